@@ -1,0 +1,473 @@
+//! `pipeline.yaml`: the file model, profile and `-S` overrides, and validation with errors that
+//! name the file, line and column.
+//!
+//! ```yaml
+//! version: 1
+//! default_profile: demo
+//! stages:
+//!   il:
+//!     desc: imitation learning (paper Sec. 3.2)
+//!     bin: il                      # a cargo binary of this workspace (or `cmd: [...]` + `code: [...]`)
+//!     deps: [connectome, rollouts]
+//!     params: {lr: 1.0e-4}         # each with a comment naming the paper's section
+//!     matrix: {model: [flygm, mlp], seed: [1, 2]}
+//!     env: [flygym]                # environment facts beyond the automatic ones
+//!     publish: figures             # copy outputs there after a run
+//! profiles:
+//!   toy: {il.lr: 1.0e-3, il.matrix.seed: [1], connectome.deps: [synthetic]}
+//! ```
+
+use crate::value::Value;
+use indexmap::IndexMap;
+use serde::Deserialize;
+use serde_saphyr::Spanned;
+use std::collections::{BTreeMap, HashMap};
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+/// The current `version:` of the pipeline file format.
+pub const FILE_VERSION: u32 = 1;
+
+/// A line and column in `pipeline.yaml` (1-based; 0 = unknown).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Span {
+    /// 1-based line.
+    pub line: u64,
+    /// 1-based column.
+    pub col: u64,
+}
+
+impl<T> From<&Spanned<T>> for Span {
+    fn from(s: &Spanned<T>) -> Span {
+        Span { line: s.referenced.line(), col: s.referenced.column() }
+    }
+}
+
+/// An error in the pipeline file, or in an override that refers to it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConfigError {
+    /// The file (or `-S` for a command-line override).
+    pub file: String,
+    /// Where in it, when known.
+    pub span: Option<Span>,
+    /// What is wrong.
+    pub message: String,
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.span {
+            Some(s) if s.line > 0 => write!(f, "{}:{}:{}: {}", self.file, s.line, s.col, self.message),
+            _ => write!(f, "{}: {}", self.file, self.message),
+        }
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+/// How a stage is started.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Exec {
+    /// A binary of this cargo workspace, found in `target/release/`.
+    Bin(String),
+    /// Any command; its code identity is the content of the files listed in `code`.
+    Cmd(Vec<String>),
+}
+
+/// One stage after profile and overrides were applied.
+#[derive(Debug, Clone)]
+pub struct Stage {
+    /// Stage name.
+    pub name: String,
+    /// One-line description.
+    pub desc: String,
+    /// How it runs.
+    pub exec: Exec,
+    /// Extra files or folders (relative to the project) whose content is part of its code identity.
+    pub code: Vec<String>,
+    /// Upstream stages.
+    pub deps: Vec<String>,
+    /// Resolved parameters.
+    pub params: BTreeMap<String, Value>,
+    /// Matrix axes in file order with their values.
+    pub matrix: Vec<(String, Vec<Value>)>,
+    /// Environment facts declared to enter its key.
+    pub env: Vec<String>,
+    /// Folder (relative to the project) its outputs are published to after a run.
+    pub publish: Option<String>,
+    /// Where the stage is declared.
+    pub span: Span,
+    deps_spans: Vec<Span>,
+    matrix_span: Span,
+}
+
+/// A parsed, validated pipeline for one profile.
+#[derive(Debug, Clone)]
+pub struct Pipeline {
+    /// Path of `pipeline.yaml`.
+    pub file: PathBuf,
+    /// Project root (the folder holding `pipeline.yaml`).
+    pub root: PathBuf,
+    /// Profile in force.
+    pub profile: String,
+    /// Every profile the file declares.
+    pub profiles: Vec<String>,
+    /// Stages in file order.
+    pub stages: Vec<Stage>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFile {
+    version: Spanned<u32>,
+    #[serde(default)]
+    default_profile: Option<Spanned<String>>,
+    stages: IndexMap<String, Spanned<RawStage>>,
+    #[serde(default)]
+    profiles: IndexMap<String, Spanned<IndexMap<String, Spanned<Value>>>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawStage {
+    #[serde(default)]
+    desc: Option<String>,
+    #[serde(default)]
+    bin: Option<Spanned<String>>,
+    #[serde(default)]
+    cmd: Option<Spanned<Vec<String>>>,
+    #[serde(default)]
+    code: Vec<String>,
+    #[serde(default)]
+    deps: Vec<Spanned<String>>,
+    #[serde(default)]
+    params: IndexMap<String, Spanned<Value>>,
+    #[serde(default)]
+    matrix: Option<Spanned<IndexMap<String, Spanned<Vec<Value>>>>>,
+    #[serde(default)]
+    env: Vec<String>,
+    #[serde(default)]
+    publish: Option<Spanned<String>>,
+}
+
+impl Pipeline {
+    /// Reads `file`, applies `profile` (or the file's default) and `-S` overrides, and validates.
+    pub fn load(file: &Path, profile: Option<&str>, overrides: &[String]) -> Result<Pipeline, ConfigError> {
+        let name = file.display().to_string();
+        let text = std::fs::read_to_string(file)
+            .map_err(|e| ConfigError { file: name.clone(), span: None, message: format!("cannot read: {e}") })?;
+        Pipeline::parse(&text, &name, file, profile, overrides)
+    }
+
+    /// Like [`Pipeline::load`], from text (`name` is used in messages).
+    pub fn parse(text: &str, name: &str, file: &Path, profile: Option<&str>, overrides: &[String]) -> Result<Pipeline, ConfigError> {
+        let err = |span: Option<Span>, message: String| ConfigError { file: name.to_string(), span, message };
+        let raw: RawFile = serde_saphyr::from_str(text).map_err(|e| {
+            let span = e.location().map(|l| Span { line: l.line(), col: l.column() });
+            err(span, yaml_message(&e))
+        })?;
+        if raw.version.value != FILE_VERSION {
+            return Err(err(Some((&raw.version).into()), format!("version {} is not supported (this flypipe reads version {FILE_VERSION})", raw.version.value)));
+        }
+        let mut stages = Vec::new();
+        for (sname, rs) in &raw.stages {
+            stages.push(convert_stage(sname, rs).map_err(|(span, m)| err(Some(span), m))?);
+        }
+        let profiles: Vec<String> = raw.profiles.keys().cloned().collect();
+        let profile = match profile.map(str::to_string).or_else(|| raw.default_profile.as_ref().map(|p| p.value.clone())) {
+            Some(p) => p,
+            None if raw.profiles.is_empty() => "default".to_string(),
+            None => return Err(err(None, "no profile given and no `default_profile` set".into())),
+        };
+        if !(raw.profiles.is_empty() && profile == "default") {
+            let Some(overs) = raw.profiles.get(&profile) else {
+                let span = raw.default_profile.as_ref().filter(|p| p.value == profile).map(Span::from);
+                return Err(err(span, format!("unknown profile `{profile}` (declared: {})", profiles.join(", "))));
+            };
+            for (key, v) in &overs.value {
+                apply_override(&mut stages, key, v.value.clone(), Some(v.into())).map_err(|(span, m)| err(span, m))?;
+            }
+        }
+        for o in overrides {
+            let (key, val) = o
+                .split_once('=')
+                .ok_or_else(|| ConfigError { file: "-S".into(), span: None, message: format!("`{o}`: expected STAGE.KEY=VALUE") })?;
+            let v = Value::parse_cli(val).map_err(|m| ConfigError { file: "-S".into(), span: None, message: m })?;
+            apply_override(&mut stages, key, v, None)
+                .map_err(|(_, m)| ConfigError { file: "-S".into(), span: None, message: format!("`{o}`: {m}") })?;
+        }
+        let root = file.parent().map(Path::to_path_buf).unwrap_or_default();
+        let root = if root.as_os_str().is_empty() { PathBuf::from(".") } else { root };
+        let p = Pipeline { file: file.to_path_buf(), root, profile, profiles, stages };
+        p.validate_graph().map_err(|(span, m)| err(Some(span), m))?;
+        Ok(p)
+    }
+
+    /// The stage called `name`.
+    pub fn stage(&self, name: &str) -> Option<&Stage> {
+        self.stages.iter().find(|s| s.name == name)
+    }
+
+    /// Index of the stage called `name`.
+    pub fn stage_index(&self, name: &str) -> Option<usize> {
+        self.stages.iter().position(|s| s.name == name)
+    }
+
+    fn validate_graph(&self) -> Result<(), (Span, String)> {
+        for s in &self.stages {
+            for (d, span) in s.deps.iter().zip(&s.deps_spans) {
+                if self.stage(d).is_none() {
+                    return Err((*span, format!("stage `{}` depends on unknown stage `{d}` (stages: {})", s.name, self.names().join(", "))));
+                }
+                if d == &s.name {
+                    return Err((*span, format!("stage `{}` depends on itself", s.name)));
+                }
+            }
+        }
+        // Cycle detection: depth-first search with colours; report the edge that closes the cycle.
+        let idx: HashMap<&str, usize> = self.stages.iter().enumerate().map(|(i, s)| (s.name.as_str(), i)).collect();
+        let mut colour = vec![0u8; self.stages.len()];
+        let mut path = Vec::new();
+        fn visit(p: &Pipeline, i: usize, idx: &HashMap<&str, usize>, colour: &mut [u8], path: &mut Vec<usize>) -> Result<(), (Span, String)> {
+            colour[i] = 1;
+            path.push(i);
+            let s = &p.stages[i];
+            for (d, span) in s.deps.iter().zip(&s.deps_spans) {
+                let j = idx[d.as_str()];
+                if colour[j] == 1 {
+                    let start = path.iter().position(|&k| k == j).unwrap_or(0);
+                    let mut names: Vec<&str> = path[start..].iter().map(|&k| p.stages[k].name.as_str()).collect();
+                    names.push(&p.stages[j].name);
+                    return Err((*span, format!("dependency cycle: {}", names.join(" -> "))));
+                }
+                if colour[j] == 0 {
+                    visit(p, j, idx, colour, path)?;
+                }
+            }
+            path.pop();
+            colour[i] = 2;
+            Ok(())
+        }
+        for i in 0..self.stages.len() {
+            if colour[i] == 0 {
+                visit(self, i, &idx, &mut colour, &mut path)?;
+            }
+        }
+        // Every matrix instance must find the upstream instances it needs.
+        for s in &self.stages {
+            for d in &s.deps {
+                let ds = self.stage(d).expect("checked above");
+                for (axis, values) in &s.matrix {
+                    if let Some((_, dvalues)) = ds.matrix.iter().find(|(a, _)| a == axis) {
+                        if let Some(v) = values.iter().find(|v| !dvalues.contains(v)) {
+                            return Err((s.matrix_span, format!(
+                                "stage `{}` has {axis}={v} but its dependency `{d}` has no instance with {axis}={v} ({axis} takes {})",
+                                s.name, join_values(dvalues)
+                            )));
+                        }
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn names(&self) -> Vec<String> {
+        self.stages.iter().map(|s| s.name.clone()).collect()
+    }
+}
+
+/// Joins values for messages: `1, 2, 3`.
+pub fn join_values(v: &[Value]) -> String {
+    v.iter().map(Value::to_string).collect::<Vec<_>>().join(", ")
+}
+
+fn yaml_message(e: &serde_saphyr::Error) -> String {
+    // serde-saphyr renders a source snippet after the first line; the first line is the message.
+    let s = e.to_string();
+    let first = s.lines().find(|l| !l.trim().is_empty()).unwrap_or(&s).trim();
+    let first = first.strip_prefix("error: ").unwrap_or(first);
+    // ... and may start with its own "line L column C: "; we print file:line:col ourselves.
+    let first = match first.strip_prefix("line ").and_then(|r| r.split_once(": ")) {
+        Some((pos, msg)) if pos.split(" column ").all(|n| n.chars().all(|c| c.is_ascii_digit())) => msg,
+        _ => first,
+    };
+    // Drop a trailing " at line X, column Y" if the renderer added one: we print our own.
+    match first.find(" at line ") {
+        Some(i) => first[..i].to_string(),
+        None => first.to_string(),
+    }
+}
+
+const STAGE_KEYS: &[&str] = &["desc", "bin", "cmd", "code", "deps", "params", "matrix", "env", "publish"];
+
+fn convert_stage(name: &str, rs: &Spanned<RawStage>) -> Result<Stage, (Span, String)> {
+    let span = Span::from(rs);
+    let r = &rs.value;
+    if name.is_empty() || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
+        return Err((span, format!("stage name `{name}`: use letters, digits, `_` and `-`")));
+    }
+    let exec = match (&r.bin, &r.cmd) {
+        (Some(b), None) => Exec::Bin(b.value.clone()),
+        (None, Some(c)) if !c.value.is_empty() => {
+            if r.code.is_empty() {
+                return Err((c.into(), format!("stage `{name}`: a `cmd` stage must list its source files in `code` (they are its code identity)")));
+            }
+            Exec::Cmd(c.value.clone())
+        }
+        (None, Some(c)) => return Err((c.into(), format!("stage `{name}`: `cmd` is empty"))),
+        (Some(b), Some(_)) => return Err((b.into(), format!("stage `{name}`: give `bin` or `cmd`, not both"))),
+        (None, None) => return Err((span, format!("stage `{name}`: needs `bin` (a workspace binary) or `cmd`"))),
+    };
+    let mut params = BTreeMap::new();
+    for (k, v) in &r.params {
+        if k.contains('.') || k == "matrix" || k == "deps" {
+            return Err((v.into(), format!("stage `{name}`: `{k}` cannot be a parameter name")));
+        }
+        params.insert(k.clone(), v.value.clone());
+    }
+    let mut matrix = Vec::new();
+    let matrix_span = r.matrix.as_ref().map(Span::from).unwrap_or(span);
+    if let Some(m) = &r.matrix {
+        for (axis, values) in &m.value {
+            check_axis_values(name, axis, &values.value).map_err(|msg| (Span::from(values), msg))?;
+            if params.contains_key(axis) {
+                return Err((values.into(), format!("stage `{name}`: `{axis}` is both a parameter and a matrix axis")));
+            }
+            matrix.push((axis.clone(), values.value.clone()));
+        }
+    }
+    if let Some(p) = &r.publish {
+        if p.value.is_empty() || Path::new(&p.value).is_absolute() || p.value.split('/').any(|c| c == ".." || c.is_empty()) {
+            return Err((p.into(), format!("stage `{name}`: `publish` must be a relative folder inside the project")));
+        }
+    }
+    Ok(Stage {
+        name: name.to_string(),
+        desc: r.desc.clone().unwrap_or_default(),
+        exec,
+        code: r.code.clone(),
+        deps: r.deps.iter().map(|d| d.value.clone()).collect(),
+        deps_spans: r.deps.iter().map(Span::from).collect(),
+        params,
+        matrix,
+        env: r.env.clone(),
+        publish: r.publish.as_ref().map(|p| p.value.clone()),
+        span,
+        matrix_span,
+    })
+}
+
+fn check_axis_values(stage: &str, axis: &str, values: &[Value]) -> Result<(), String> {
+    if values.is_empty() {
+        return Err(format!("stage `{stage}`: matrix axis `{axis}` has no values"));
+    }
+    for (i, v) in values.iter().enumerate() {
+        if !matches!(v, Value::Int(_) | Value::Str(_) | Value::Bool(_)) {
+            return Err(format!("stage `{stage}`: matrix axis `{axis}`: values must be integers, strings or booleans, found {} {v}", v.type_name()));
+        }
+        if values[..i].contains(v) {
+            return Err(format!("stage `{stage}`: matrix axis `{axis}`: value {v} appears twice"));
+        }
+        if let Value::Str(s) = v {
+            if s.is_empty() || s.contains([',', '=', '[', ']']) {
+                return Err(format!("stage `{stage}`: matrix axis `{axis}`: value `{s}` may not be empty or contain , = [ ]"));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Applies one `stage.key: value` override; `span` is its place in a profile (None for `-S`).
+fn apply_override(stages: &mut [Stage], key: &str, v: Value, span: Option<Span>) -> Result<(), (Option<Span>, String)> {
+    let names: Vec<String> = stages.iter().map(|s| s.name.clone()).collect();
+    let (sname, rest) = key.split_once('.').ok_or_else(|| (span, format!("`{key}`: expected STAGE.PARAM, STAGE.matrix.AXIS or STAGE.deps")))?;
+    let stage = stages
+        .iter_mut()
+        .find(|s| s.name == sname)
+        .ok_or_else(|| (span, format!("`{key}`: unknown stage `{sname}` (stages: {})", names.join(", "))))?;
+    if let Some(axis) = rest.strip_prefix("matrix.") {
+        let axes: Vec<String> = stage.matrix.iter().map(|(a, _)| a.clone()).collect();
+        let slot = stage.matrix.iter_mut().find(|(a, _)| a == axis).ok_or_else(|| {
+            (span, format!("`{key}`: stage `{sname}` has no matrix axis `{axis}` (axes: {})", if axes.is_empty() { "none".into() } else { axes.join(", ") }))
+        })?;
+        let values = match v {
+            Value::List(l) => l,
+            one @ (Value::Int(_) | Value::Str(_) | Value::Bool(_)) => vec![one],
+            other => return Err((span, format!("`{key}`: expected a list of matrix values, found {} {other}", other.type_name()))),
+        };
+        check_axis_values(sname, axis, &values).map_err(|m| (span, m))?;
+        slot.1 = values;
+        return Ok(());
+    }
+    if rest == "deps" {
+        let Value::List(l) = v else { return Err((span, format!("`{key}`: expected a list of stage names"))) };
+        let mut deps = Vec::new();
+        for d in l {
+            let Value::Str(d) = d else { return Err((span, format!("`{key}`: expected stage names, found {d}"))) };
+            deps.push(d);
+        }
+        stage.deps_spans = vec![span.unwrap_or(stage.span); deps.len()];
+        stage.deps = deps;
+        return Ok(());
+    }
+    if STAGE_KEYS.contains(&rest) {
+        return Err((span, format!("`{key}`: only parameters, `matrix.AXIS` and `deps` can be overridden")));
+    }
+    let declared: Vec<String> = stage.params.keys().cloned().collect();
+    let slot = stage.params.get_mut(rest).ok_or_else(|| {
+        (span, format!("`{key}`: stage `{sname}` has no parameter `{rest}` (parameters: {})", if declared.is_empty() { "none".into() } else { declared.join(", ") }))
+    })?;
+    *slot = v.coerce_to(slot).map_err(|m| (span, format!("`{key}`: {m}")))?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<Pipeline, ConfigError> {
+        Pipeline::parse(text, "pipeline.yaml", Path::new("/p/pipeline.yaml"), None, &[])
+    }
+
+    const GOOD: &str = "version: 1\ndefault_profile: demo\nstages:\n  a:\n    bin: a\n    params: {lr: 1.0e-4, n: 3}\n    matrix: {seed: [1, 2]}\n  b:\n    bin: b\n    deps: [a]\n    matrix: {seed: [1, 2]}\nprofiles:\n  demo: {}\n  toy: {a.lr: 3.0e-4, a.matrix.seed: [1], b.matrix.seed: [1]}\n";
+
+    #[test]
+    fn profile_and_cli_overrides() {
+        let p = Pipeline::parse(GOOD, "pipeline.yaml", Path::new("/p/pipeline.yaml"), Some("toy"), &["a.n=7".into()]).unwrap();
+        let a = p.stage("a").unwrap();
+        assert_eq!(a.params["lr"], Value::Float(3e-4));
+        assert_eq!(a.params["n"], Value::Int(7));
+        assert_eq!(a.matrix[0].1, vec![Value::Int(1)]);
+        assert_eq!(parse(GOOD).unwrap().profile, "demo");
+    }
+
+    #[test]
+    fn cli_override_type_error() {
+        let e = Pipeline::parse(GOOD, "pipeline.yaml", Path::new("/p/pipeline.yaml"), None, &["a.lr=fast".into()]).unwrap_err();
+        assert_eq!(e.to_string(), "-S: `a.lr=fast`: `a.lr`: expected float (like the default 1e-4), found string fast");
+    }
+
+    #[test]
+    fn yaml_errors_carry_line_and_column() {
+        for (text, want) in [
+            (
+                "version: 1\nstages:\n  a:\n    bin: a\n    dpes: [b]\n",
+                "pipeline.yaml:5:5: unknown field `dpes`, expected one of desc, bin, cmd, code, deps, params, matrix, env, publish",
+            ),
+            ("version: 1\nstages:\n  a:\n    bin: a\n    deps: 3\n", "pipeline.yaml:5:11: expected sequence start"),
+            ("version: one\nstages: {}\n", "pipeline.yaml:1:10: invalid u32"),
+            ("version: 1\nstages:\n  a:\n    bin: a\n   deps: [b]\n", "pipeline.yaml:5:4: while parsing a block mapping, did not find expected key"),
+        ] {
+            assert_eq!(parse(text).unwrap_err().to_string(), want);
+        }
+    }
+
+    #[test]
+    fn matrix_mismatch_between_stages_is_an_error() {
+        let t = GOOD.replace("b:\n    bin: b\n    deps: [a]\n    matrix: {seed: [1, 2]}", "b:\n    bin: b\n    deps: [a]\n    matrix: {seed: [1, 3]}");
+        let e = parse(&t).unwrap_err();
+        assert_eq!(e.span.unwrap().line, 11, "{e}");
+        assert!(e.message.contains("seed=3"), "{e}");
+    }
+}
