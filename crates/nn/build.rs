@@ -1,0 +1,33 @@
+//! Embed libtorch's rpath, and compile the small C++ shim (a libtorch custom autograd function)
+//! against the same libtorch that torch-sys found.
+
+use std::path::PathBuf;
+
+fn main() {
+    flypipe_build::rpath_for(&["torch"]);
+
+    // torch-sys (links = "tch") exports its libtorch lib/ folder; the headers sit beside it.
+    let lib = PathBuf::from(
+        std::env::var("DEP_TCH_LIBTORCH_LIB").expect("torch-sys did not export DEP_TCH_LIBTORCH_LIB"),
+    );
+    let root = lib.parent().expect("libtorch lib dir has a parent").to_path_buf();
+    let include = match std::env::var("LIBTORCH_INCLUDE") {
+        Ok(d) if std::env::var("LIBTORCH_USE_PYTORCH").is_err() => PathBuf::from(d).join("include"),
+        _ => root.join("include"),
+    };
+    let abi = std::env::var("LIBTORCH_CXX11_ABI").unwrap_or_else(|_| "1".to_owned());
+    println!("cargo:rerun-if-env-changed=LIBTORCH_INCLUDE");
+    println!("cargo:rerun-if-env-changed=LIBTORCH_CXX11_ABI");
+    println!("cargo:rerun-if-changed=csrc/csr_matmul.cpp");
+
+    cc::Build::new()
+        .cpp(true)
+        .pic(true)
+        .warnings(false)
+        .include(&include)
+        .flag("-std=c++17")
+        .flag(format!("-D_GLIBCXX_USE_CXX11_ABI={abi}"))
+        .flag("-DGLOG_USE_GLOG_EXPORT")
+        .file("csrc/csr_matmul.cpp")
+        .compile("flypipe_nn_shim");
+}
