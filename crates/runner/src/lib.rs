@@ -6,3 +6,17 @@
 pub mod graph;
 pub mod pipeline;
 pub mod value;
+pub mod code_id;
+pub mod env_facts;
+pub mod hash;
+pub mod key;
+pub mod lock;
+pub mod store;
+pub mod exec;
+pub mod lockfile;
+pub mod publish;
+pub mod project;
+pub mod run;
+pub mod ui;
+pub mod status;
+pub mod commands;

@@ -1,1 +1,145 @@
-fn main(){}
+//! `flypipe`: the command line over the runner library.
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+use flypipe::commands;
+use flypipe::project::Project;
+use flypipe::run::{run, Outcome, RunOptions};
+use flypipe::status::{assess, status_lines, why_lines};
+use flypipe::ui::Ui;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// flypipe: the FlyGM study as a content-hashed pipeline.
+#[derive(Parser)]
+#[command(version, about)]
+struct Cli {
+    /// The pipeline file.
+    #[arg(long, short = 'f', default_value = "pipeline.yaml", global = true)]
+    file: PathBuf,
+    /// Profile (toy, demo, paper); default: the file's `default_profile`.
+    #[arg(long, short = 'p', global = true)]
+    profile: Option<String>,
+    /// Override one parameter: STAGE.KEY=VALUE (also STAGE.matrix.AXIS=[...], STAGE.deps=[...]).
+    #[arg(short = 'S', value_name = "STAGE.KEY=VALUE", global = true)]
+    set: Vec<String>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Bring instances up to date: `all`, or stages / instances and whatever depends on them.
+    Run {
+        /// `all`, `STAGE`, `STAGE[axis=value,...]`.
+        #[arg(required = true)]
+        targets: Vec<String>,
+        /// Show what would run; run nothing.
+        #[arg(long, short = 'n')]
+        dry_run: bool,
+        /// Rerun these even if cached.
+        #[arg(long, value_name = "STAGE")]
+        force: Vec<String>,
+        /// Stop after this stage (run it and what it needs only).
+        #[arg(long, value_name = "STAGE")]
+        until: Option<String>,
+        /// Instances to run at once.
+        #[arg(long, short = 'j', default_value_t = 1)]
+        jobs: usize,
+        /// Plain lines even on a terminal.
+        #[arg(long)]
+        plain: bool,
+    },
+    /// Every instance: fresh or stale, and why.
+    Status,
+    /// Which fields of a stage's key changed since the last run.
+    Why {
+        /// `STAGE` or `STAGE[axis=value,...]`.
+        selector: String,
+    },
+    /// The stage graph (text, or Graphviz DOT with --dot).
+    Dag {
+        /// Graphviz DOT output.
+        #[arg(long)]
+        dot: bool,
+    },
+    /// Rehash the whole cache; report (and quarantine) entries whose bytes no longer match.
+    Verify,
+    /// Remove cache entries pipeline.lock no longer references.
+    Gc {
+        /// Show what would be removed.
+        #[arg(long, short = 'n')]
+        dry_run: bool,
+        /// Also remove failed-run logs and resumable scratch state.
+        #[arg(long)]
+        all: bool,
+    },
+    /// Where a stage's outputs are.
+    Show {
+        /// `STAGE` or `STAGE[axis=value,...]`.
+        selector: String,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match real_main(cli) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn print(lines: &[String]) {
+    for l in lines {
+        println!("{l}");
+    }
+}
+
+fn real_main(cli: Cli) -> Result<ExitCode> {
+    let project = Project::open(&cli.file, cli.profile.as_deref(), &cli.set)?;
+    match cli.command {
+        Command::Run { targets, dry_run, force, until, jobs, plain } => {
+            let ui = Ui::new(plain);
+            let opts = RunOptions { targets, dry_run, force, until, jobs };
+            let report = run(&project, &opts, &ui)?;
+            let failed = report.count(|o| matches!(o, Outcome::Failed(_)));
+            let skipped = report.count(|o| matches!(o, Outcome::Skipped(_)));
+            ui.line(&format!(
+                "{}: {} ran, {} cached, {} would run, {failed} failed, {skipped} skipped",
+                project.pipeline().profile,
+                report.count(|o| *o == Outcome::Ran),
+                report.count(|o| *o == Outcome::Cached),
+                report.count(|o| *o == Outcome::WouldRun),
+            ));
+            Ok(if failed + skipped > 0 { ExitCode::from(1) } else { ExitCode::SUCCESS })
+        }
+        Command::Status => {
+            print(&status_lines(&assess(&project)?));
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Why { selector } => {
+            print(&why_lines(&project, &assess(&project)?, &selector)?);
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Dag { dot } => {
+            print!("{}", commands::dag(&project, dot));
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Verify => {
+            let (lines, bad) = commands::verify(&project)?;
+            print(&lines);
+            Ok(if bad > 0 { ExitCode::from(1) } else { ExitCode::SUCCESS })
+        }
+        Command::Gc { dry_run, all } => {
+            print(&commands::gc(&project, dry_run, all)?);
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Show { selector } => {
+            print(&commands::show(&project, &selector)?);
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}

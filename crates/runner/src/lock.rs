@@ -1,0 +1,97 @@
+//! Per-instance locks: `flock(2)` on a file under `cache/locks/`. The kernel drops the lock when
+//! its holder dies, however it dies, so a lock left by a killed process is never "stale": the
+//! next run simply gets it. The holder's pid is written into the file for messages.
+
+use std::fs::{File, OpenOptions};
+use std::io::{self, Read, Seek, Write};
+use std::os::fd::AsRawFd;
+use std::path::{Path, PathBuf};
+
+/// A held lock; released on drop (or when the process dies).
+#[derive(Debug)]
+pub struct InstanceLock {
+    file: File,
+    path: PathBuf,
+}
+
+fn flock(file: &File, op: libc::c_int) -> io::Result<bool> {
+    loop {
+        // SAFETY: flock on a valid, open file descriptor.
+        let r = unsafe { libc::flock(file.as_raw_fd(), op) };
+        if r == 0 {
+            return Ok(true);
+        }
+        let e = io::Error::last_os_error();
+        match e.raw_os_error() {
+            Some(libc::EWOULDBLOCK) => return Ok(false),
+            Some(libc::EINTR) => continue,
+            _ => return Err(e),
+        }
+    }
+}
+
+impl InstanceLock {
+    /// Takes the lock at `path` without waiting; `Ok(None)` when another process holds it.
+    pub fn try_acquire(path: &Path) -> io::Result<Option<InstanceLock>> {
+        Self::acquire_with(path, libc::LOCK_EX | libc::LOCK_NB)
+    }
+
+    /// Takes the lock at `path`, waiting for its holder to finish (or die).
+    pub fn acquire(path: &Path) -> io::Result<InstanceLock> {
+        Self::acquire_with(path, libc::LOCK_EX).map(|l| l.expect("blocking flock returns only when held"))
+    }
+
+    fn acquire_with(path: &Path, op: libc::c_int) -> io::Result<Option<InstanceLock>> {
+        if let Some(parent) = path.parent() {
+            std::fs::create_dir_all(parent)?;
+        }
+        let mut file = OpenOptions::new().read(true).write(true).create(true).truncate(false).open(path)?;
+        if !flock(&file, op)? {
+            return Ok(None);
+        }
+        file.set_len(0)?;
+        file.rewind()?;
+        write!(file, "{}", std::process::id())?;
+        Ok(Some(InstanceLock { file, path: path.to_path_buf() }))
+    }
+
+    /// The lock file's path.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+impl Drop for InstanceLock {
+    fn drop(&mut self) {
+        let _ = flock(&self.file, libc::LOCK_UN);
+    }
+}
+
+/// The pid of the live process holding the lock at `path`, if one does.
+pub fn holder(path: &Path) -> Option<u32> {
+    let mut file = File::open(path).ok()?;
+    if flock(&file, libc::LOCK_SH | libc::LOCK_NB).ok()? {
+        let _ = flock(&file, libc::LOCK_UN);
+        return None;
+    }
+    let mut s = String::new();
+    file.read_to_string(&mut s).ok()?;
+    s.trim().parse().ok()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exclusive_and_released_on_drop() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("x.lock");
+        let l = InstanceLock::try_acquire(&p).unwrap().unwrap();
+        assert!(InstanceLock::try_acquire(&p).unwrap().is_none());
+        assert_eq!(holder(&p), Some(std::process::id()));
+        drop(l);
+        assert_eq!(holder(&p), None);
+        assert!(InstanceLock::try_acquire(&p).unwrap().is_some());
+    }
+}

@@ -1,0 +1,370 @@
+//! `flypipe run`: bring the selected instances up to date.
+//!
+//! An instance is ready once every upstream instance is resolved (cached or run) and its output
+//! hash is known; then its key is computed and looked up. A miss is built by a worker: take the
+//! instance lock (waiting if another `flypipe run` is building the same key), look again, run the
+//! stage into a temporary folder, commit. Independent instances run in parallel (`-j N`). After
+//! the run, `pipeline.lock` is updated and published stages are copied out.
+
+use crate::exec::run_stage;
+use crate::graph::Graph;
+use crate::lock::{holder, InstanceLock};
+use crate::lockfile::{LockFile, LockedInstance};
+use crate::project::Project;
+use crate::publish::publish;
+use crate::store::{remove_tree, Lookup, Manifest};
+use crate::ui::{tail, Ui};
+use anyhow::{bail, Context, Result};
+use flypipe_stage::{Input, Job, JOB_FORMAT};
+use std::collections::BTreeMap;
+use std::sync::mpsc;
+use std::time::{SystemTime, UNIX_EPOCH};
+
+/// Options of `flypipe run`.
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    /// `all`, or instance selectors (their dependents are included).
+    pub targets: Vec<String>,
+    /// Print what would run, run nothing.
+    pub dry_run: bool,
+    /// Selectors of instances to rerun even when cached.
+    pub force: Vec<String>,
+    /// Stop after this selector (run only it and what it needs).
+    pub until: Option<String>,
+    /// Instances at once.
+    pub jobs: usize,
+}
+
+/// What happened to each instance of the plan.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Outcome {
+    /// Found in the cache.
+    Cached,
+    /// Ran and committed.
+    Ran,
+    /// Would run (dry run).
+    WouldRun,
+    /// Failed, with the message.
+    Failed(String),
+    /// Not run because an upstream instance failed.
+    Skipped(String),
+}
+
+/// The result of a run: instance name -> outcome, in graph order.
+#[derive(Debug, Clone, Default)]
+pub struct RunReport {
+    /// Outcomes in graph order.
+    pub outcomes: Vec<(String, Outcome)>,
+}
+
+impl RunReport {
+    /// Number of instances with an outcome matching `f`.
+    pub fn count(&self, f: impl Fn(&Outcome) -> bool) -> usize {
+        self.outcomes.iter().filter(|(_, o)| f(o)).count()
+    }
+
+    /// Names of the instances that ran.
+    pub fn ran(&self) -> Vec<&str> {
+        self.outcomes.iter().filter(|(_, o)| *o == Outcome::Ran).map(|(n, _)| n.as_str()).collect()
+    }
+}
+
+/// Marks the instances a run covers: the targets with their dependents, cut by `until`, plus
+/// whatever they need upstream.
+pub fn plan(graph: &Graph, targets: &[String], until: Option<&str>) -> Result<Vec<bool>> {
+    let n = graph.instances.len();
+    let mut mark = if targets.is_empty() || targets.iter().any(|t| t == "all") {
+        vec![true; n]
+    } else {
+        let mut roots = Vec::new();
+        for t in targets {
+            roots.extend(graph.select(t)?);
+        }
+        graph.with_dependents(&roots)
+    };
+    if let Some(u) = until {
+        let upto = graph.with_dependencies(&graph.select(u)?);
+        for i in 0..n {
+            mark[i] &= upto[i];
+        }
+    }
+    let roots: Vec<usize> = (0..n).filter(|&i| mark[i]).collect();
+    Ok(graph.with_dependencies(&roots))
+}
+
+enum State {
+    Pending,
+    Running,
+    Done(Box<Manifest>),
+    DryRun,
+    Failed,
+    Skipped,
+}
+
+fn now_unix() -> f64 {
+    SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0)
+}
+
+fn mib(b: u64) -> String {
+    format!("{:.0} MiB", b as f64 / (1024.0 * 1024.0))
+}
+
+/// Runs the plan. Returns the report; failures are in it (the caller sets the exit status).
+pub fn run(project: &Project, opts: &RunOptions, ui: &Ui) -> Result<RunReport> {
+    let graph = &project.graph;
+    let n = graph.instances.len();
+    let in_plan = plan(graph, &opts.targets, opts.until.as_deref())?;
+    let mut forced = vec![false; n];
+    for f in &opts.force {
+        for i in graph.select(f)? {
+            if !in_plan[i] {
+                bail!("--force {f}: {} is not part of this run", graph.instances[i].name);
+            }
+            forced[i] = true;
+        }
+    }
+    let jobs = opts.jobs.max(1);
+    let cores = std::thread::available_parallelism().map(|c| c.get()).unwrap_or(1);
+    let threads = (cores / jobs).max(1);
+    let mut state: Vec<State> = (0..n).map(|_| State::Pending).collect();
+    let mut outcome: Vec<Option<Outcome>> = vec![None; n];
+    let (tx, rx) = mpsc::channel::<(usize, Result<(Manifest, bool), String>)>();
+
+    std::thread::scope(|scope| -> Result<()> {
+        let mut running = 0usize;
+        loop {
+            let mut progressed = false;
+            for i in 0..n {
+                if !in_plan[i] || !matches!(state[i], State::Pending) {
+                    continue;
+                }
+                let inst = &graph.instances[i];
+                if let Some(&bad) = inst.deps.iter().find(|&&d| matches!(state[d], State::Failed | State::Skipped)) {
+                    state[i] = State::Skipped;
+                    outcome[i] = Some(Outcome::Skipped(format!("upstream {} did not complete", graph.instances[bad].name)));
+                    ui.line(&format!("skip    {} (upstream {} did not complete)", inst.name, graph.instances[bad].name));
+                    progressed = true;
+                    continue;
+                }
+                if inst.deps.iter().any(|&d| matches!(state[d], State::DryRun)) {
+                    state[i] = State::DryRun;
+                    outcome[i] = Some(Outcome::WouldRun);
+                    ui.line(&format!("would run {} (after its inputs are rebuilt)", inst.name));
+                    progressed = true;
+                    continue;
+                }
+                if !inst.deps.iter().all(|&d| matches!(state[d], State::Done(_))) {
+                    continue;
+                }
+                let record = match inputs_record(project, &state, i) {
+                    Ok(r) => r,
+                    Err(e) => {
+                        ui.line(&format!("FAILED  {}: {e:#}", inst.name));
+                        state[i] = State::Failed;
+                        outcome[i] = Some(Outcome::Failed(format!("{e:#}")));
+                        progressed = true;
+                        continue;
+                    }
+                };
+                let key = record.key();
+                if !forced[i] {
+                    match project.store.lookup(&key)? {
+                        Lookup::Hit(m) => {
+                            ui.line(&format!("cached  {}", inst.name));
+                            state[i] = State::Done(m);
+                            outcome[i] = Some(Outcome::Cached);
+                            progressed = true;
+                            continue;
+                        }
+                        Lookup::Corrupt { reason, moved_to } => {
+                            ui.line(&format!("corrupt {}: {reason}; entry moved to {} and rebuilt", inst.name, moved_to.display()));
+                        }
+                        Lookup::Miss => {}
+                    }
+                }
+                if opts.dry_run {
+                    progressed = true;
+                    ui.line(&format!("would run {}{}", inst.name, if forced[i] { " (forced)" } else { "" }));
+                    state[i] = State::DryRun;
+                    outcome[i] = Some(Outcome::WouldRun);
+                    continue;
+                }
+                if running >= jobs {
+                    continue; // stays pending; looked up again when a worker frees up
+                }
+                progressed = true;
+                state[i] = State::Running;
+                running += 1;
+                let tx = tx.clone();
+                let force = forced[i];
+                let job_inputs = job_inputs(project, &state, i);
+                scope.spawn(move || {
+                    let r = build(project, i, &record, job_inputs, force, threads, ui).map_err(|e| format!("{e:#}"));
+                    let _ = tx.send((i, r));
+                });
+            }
+            if running == 0 {
+                if progressed {
+                    continue;
+                }
+                break;
+            }
+            let (i, r) = rx.recv().expect("workers hold a sender");
+            running -= 1;
+            match r {
+                Ok((m, ran)) => {
+                    state[i] = State::Done(Box::new(m));
+                    outcome[i] = Some(if ran { Outcome::Ran } else { Outcome::Cached });
+                }
+                Err(e) => {
+                    state[i] = State::Failed;
+                    outcome[i] = Some(Outcome::Failed(e));
+                }
+            }
+        }
+        Ok(())
+    })?;
+
+    // Record and publish what this run resolved.
+    let mut resolved = BTreeMap::new();
+    for i in 0..n {
+        if let State::Done(m) = &state[i] {
+            resolved.insert(graph.instances[i].name.clone(), LockedInstance::from_manifest(m));
+        }
+    }
+    if !opts.dry_run {
+        let keep: Vec<String> = graph.instances.iter().map(|i| i.name.clone()).collect();
+        LockFile::update(&project.lock_path, &project.lock_guard(), &project.pipeline().profile, &resolved, &keep)?;
+        for (si, stage) in project.pipeline().stages.iter().enumerate() {
+            let Some(folder) = &stage.publish else { continue };
+            let all: Vec<usize> = graph.of_stage(si).collect();
+            let done: Vec<&Manifest> = all.iter().filter_map(|&i| if let State::Done(m) = &state[i] { Some(&**m) } else { None }).collect();
+            if !done.is_empty() && done.len() == all.len() {
+                let wrote = publish(&project.store, &project.root.join(folder), &done, all.len() == 1)
+                    .with_context(|| format!("publishing {} into {folder}/", stage.name))?;
+                if wrote > 0 {
+                    ui.line(&format!("publish {} -> {folder}/ ({wrote} files)", stage.name));
+                }
+            }
+        }
+    }
+    let outcomes = (0..n).filter(|&i| in_plan[i]).map(|i| (graph.instances[i].name.clone(), outcome[i].clone().unwrap_or(Outcome::Skipped("not reached".into())))).collect();
+    Ok(RunReport { outcomes })
+}
+
+fn inputs_record(project: &Project, state: &[State], i: usize) -> Result<crate::key::KeyRecord> {
+    let inputs = project.graph.instances[i]
+        .deps
+        .iter()
+        .map(|&d| match &state[d] {
+            State::Done(m) => (project.graph.instances[d].name.clone(), m.output_hash.clone()),
+            _ => unreachable!("inputs are resolved before a record is made"),
+        })
+        .collect();
+    project.record(i, inputs)
+}
+
+fn job_inputs(project: &Project, state: &[State], i: usize) -> BTreeMap<String, Vec<Input>> {
+    let g = &project.graph;
+    let mut map: BTreeMap<String, Vec<Input>> = BTreeMap::new();
+    for &d in &g.instances[i].deps {
+        let State::Done(m) = &state[d] else { continue };
+        let up = &g.instances[d];
+        let dir = std::path::absolute(project.store.entry_dir(&m.key).join("out")).unwrap_or_else(|_| project.store.entry_dir(&m.key).join("out"));
+        map.entry(g.pipeline.stages[up.stage].name.clone()).or_default().push(Input {
+            instance: up.name.clone(),
+            matrix: up.matrix.iter().map(|(a, v)| (a.clone(), v.to_json())).collect(),
+            dir,
+            hash: m.output_hash.clone(),
+        });
+    }
+    map
+}
+
+/// Builds one instance under its lock. Returns the manifest and whether the stage actually ran.
+fn build(project: &Project, i: usize, record: &crate::key::KeyRecord, inputs: BTreeMap<String, Vec<Input>>, force: bool, threads: usize, ui: &Ui) -> Result<(Manifest, bool)> {
+    let inst = &project.graph.instances[i];
+    let stage = &project.pipeline().stages[inst.stage];
+    let key = record.key();
+    let store = &project.store;
+    let lock_path = store.lock_path(&key);
+    let _lock = match InstanceLock::try_acquire(&lock_path)? {
+        Some(l) => l,
+        None => {
+            let who = holder(&lock_path).map(|p| format!("pid {p}")).unwrap_or_else(|| "another run".into());
+            ui.line(&format!("wait    {} ({who} is building it)", inst.name));
+            InstanceLock::acquire(&lock_path)?
+        }
+    };
+    if !force {
+        if let Lookup::Hit(m) = store.lookup(&key)? {
+            ui.line(&format!("cached  {} (built by a concurrent run)", inst.name));
+            return Ok((*m, false));
+        }
+    }
+    let sc = project.stage_code(inst.stage)?;
+    if let Some(why) = &sc.not_runnable {
+        bail!("{}: {why}", inst.name);
+    }
+    let tmp = store.new_tmp(&key)?;
+    let scratch = store.scratch_dir(&key);
+    std::fs::create_dir_all(&scratch)?;
+    let abs = |p: &std::path::Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
+    let job = Job {
+        format: JOB_FORMAT,
+        stage: stage.name.clone(),
+        instance: inst.name.clone(),
+        profile: project.pipeline().profile.clone(),
+        matrix: record.matrix.clone(),
+        params: record.params.clone(),
+        inputs,
+        out_dir: abs(&tmp.out),
+        metrics_path: abs(&tmp.metrics),
+        scratch_dir: abs(&scratch),
+        project_dir: abs(&project.root),
+        env: record.env.clone(),
+        threads,
+    };
+    std::fs::write(&tmp.job, serde_json::to_vec_pretty(&job)?)?;
+    // Arguments naming a file of the project are made absolute: the stage runs in its own folder.
+    let argv: Vec<String> = sc
+        .argv
+        .iter()
+        .map(|a| {
+            let p = project.root.join(a);
+            if !a.starts_with('/') && !a.starts_with('-') && p.exists() { abs(&p).display().to_string() } else { a.clone() }
+        })
+        .collect();
+    let shown = ui.start(&inst.name, tmp.log.clone());
+    let started = now_unix();
+    let result = run_stage(&argv, &abs(&tmp.job), &tmp.work, &tmp.log, threads);
+    let finished = now_unix();
+    match result {
+        Ok(o) if o.success() => match store.commit(tmp, &inst.name, record, (started, finished, o.wall_s, o.peak_rss_bytes)) {
+            Ok(m) => {
+                shown.done(ui, &format!("done    {} ({:.1} s, peak {})", inst.name, o.wall_s, mib(o.peak_rss_bytes)));
+                Ok((m, true))
+            }
+            Err(e) => {
+                shown.done(ui, &format!("FAILED  {}: {e:#}", inst.name));
+                Err(e)
+            }
+        },
+        Ok(o) => {
+            let log_tail = tail(&tmp.log, 15);
+            let kept = store.keep_failed(tmp, &inst.name)?;
+            let mut msg = format!("FAILED  {} ({} after {:.1} s); log: {}", inst.name, o.describe(), o.wall_s, kept.join("log.txt").display());
+            for l in &log_tail {
+                msg.push_str("\n    | ");
+                msg.push_str(l);
+            }
+            shown.done(ui, &msg);
+            bail!("{} failed ({}); log: {}", inst.name, o.describe(), kept.join("log.txt").display())
+        }
+        Err(e) => {
+            let _ = remove_tree(&tmp.dir);
+            shown.done(ui, &format!("FAILED  {}: {e}", inst.name));
+            Err(e.into())
+        }
+    }
+}
