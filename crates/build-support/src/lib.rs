@@ -7,9 +7,8 @@
 //! it. So every package whose binaries or tests link libtorch or MuJoCo carries a tiny `build.rs`:
 //!
 //! ```no_run
-//! fn main() {
-//!     flypipe_build::rpath_for(&["torch", "mujoco"]);
-//! }
+//! // build.rs, in `fn main()`:
+//! flypipe_build::rpath_for(&["torch", "mujoco"]);
 //! ```
 //!
 //! with `flypipe-build` as a build-dependency. The library folders come from the same

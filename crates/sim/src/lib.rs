@@ -1,0 +1,114 @@
+//! MuJoCo physics for flypipe, through `mujoco-rs` (MuJoCo 3.17.0).
+//!
+//! For now: load an MJCF model from a file or a string ([`Sim`]) and step it. Every entry point
+//! first calls [`init`], which stops MuJoCo from writing `MUJOCO_LOG.TXT` into the working
+//! directory (warnings still go to the console).
+
+use anyhow::{Context, Result};
+use mujoco_rs::prelude::*;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Once};
+
+pub use mujoco_rs;
+
+/// The NeuroMechFly body shipped by flygym 1.2.1, relative to its `data/` folder.
+pub const NEUROMECHFLY_XML: &str = "mjcf/neuromechfly_seqik_kinorder_ypr.xml";
+
+/// Path of the NeuroMechFly MJCF below a flygym `data/` folder (`flygym_data_dir` in
+/// `.flypipe/paths.json`).
+pub fn neuromechfly_xml(flygym_data_dir: &Path) -> PathBuf {
+    flygym_data_dir.join(NEUROMECHFLY_XML)
+}
+
+static INIT: Once = Once::new();
+
+/// Process-wide MuJoCo setup, done once: turn off MuJoCo's log file (`MUJOCO_LOG.TXT` in the
+/// working directory); console output stays on. Called by every loader here; call it yourself
+/// before using `mujoco_rs` directly.
+pub fn init() {
+    INIT.call_once(|| {
+        // SAFETY: the configuration is a MuJoCo global. Every flypipe path into MuJoCo goes
+        // through this Once first, so no other thread is inside MuJoCo while it is written.
+        unsafe { set_log_config(log_config().with_logto_file(false)) };
+    });
+}
+
+/// A compiled model and one simulation state on it.
+pub struct Sim {
+    data: MjData<Arc<MjModel>>,
+}
+
+impl Sim {
+    /// Compile the MJCF file at `path` (relative asset paths resolve against its folder).
+    pub fn from_file(path: impl AsRef<Path>) -> Result<Self> {
+        let path = path.as_ref();
+        Ok(Self::from_model(load_file(path)?))
+    }
+
+    /// Compile an MJCF document held in a string (it must not reference files on disk by
+    /// relative path).
+    pub fn from_xml_str(xml: &str) -> Result<Self> {
+        Ok(Self::from_model(load_str(xml)?))
+    }
+
+    /// A fresh state (the model's defaults: `qpos0`, zero velocity, time 0) for `model`.
+    pub fn from_model(model: Arc<MjModel>) -> Self {
+        Self { data: MjData::new(model) }
+    }
+
+    /// The compiled model.
+    pub fn model(&self) -> &MjModel {
+        self.data.model()
+    }
+
+    /// The simulation state.
+    pub fn data(&self) -> &MjData<Arc<MjModel>> {
+        &self.data
+    }
+
+    /// The simulation state, mutable (controls, `qpos`, ...).
+    pub fn data_mut(&mut self) -> &mut MjData<Arc<MjModel>> {
+        &mut self.data
+    }
+
+    /// Advance by one physics step (`mj_step`).
+    pub fn step(&mut self) {
+        self.data.step();
+    }
+
+    /// Advance by `n` physics steps.
+    pub fn step_n(&mut self, n: usize) {
+        for _ in 0..n {
+            self.data.step();
+        }
+    }
+
+    /// Simulation time in seconds.
+    pub fn time(&self) -> f64 {
+        self.data.time()
+    }
+
+    /// Total number of warnings MuJoCo raised on this state so far (all kinds: instability,
+    /// contact/constraint buffer overflows, bad qacc, ...).
+    pub fn warning_count(&self) -> i64 {
+        self.data.ffi().warning.iter().map(|w| w.number as i64).sum()
+    }
+}
+
+/// Compile the MJCF file at `path`.
+pub fn load_file(path: &Path) -> Result<Arc<MjModel>> {
+    init();
+    let model = MjModel::from_xml(path)
+        .map_err(|e| anyhow::anyhow!("{e:?}"))
+        .with_context(|| format!("MuJoCo could not load {}", path.display()))?;
+    Ok(Arc::new(model))
+}
+
+/// Compile an MJCF document held in a string.
+pub fn load_str(xml: &str) -> Result<Arc<MjModel>> {
+    init();
+    let model = MjModel::from_xml_string(xml)
+        .map_err(|e| anyhow::anyhow!("{e:?}"))
+        .context("MuJoCo could not load the MJCF string")?;
+    Ok(Arc::new(model))
+}
