@@ -11,6 +11,7 @@
 //! - [`csr`]: CSR storage of `W` and `W^T` and its safetensors form.
 //! - [`stats`]: `stats.json` and the super_class x super_class matrix.
 //! - [`output`]: the files of a graph folder.
+//! - [`pipeline`]: the stage bodies (synthetic, connectome, controls).
 //! - [`controls`]: degree-preserving rewiring and Erdos–Renyi, unit-weighted.
 //! - [`synthetic`]: the stand-in generator.
 //! - [`rng`]: the seeded generator everything random uses.
@@ -20,6 +21,7 @@ pub mod controls;
 pub mod csr;
 pub mod error;
 pub mod output;
+pub mod pipeline;
 pub mod rng;
 pub mod scaling;
 pub mod sign;

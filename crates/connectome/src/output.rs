@@ -18,7 +18,7 @@ use crate::build::{Graph, Nodes, SuperclassMatrix};
 use crate::csr::Csr;
 use anyhow::{Context, Result};
 use arrow_array::{ArrayRef, Float32Array, Int32Array, Int64Array, Int8Array, RecordBatch, StringArray};
-use arrow_schema::{DataType, Field, Schema};
+use arrow_schema::{Field, Schema};
 use parquet::arrow::ArrowWriter;
 use parquet::basic::{Compression, ZstdLevel};
 use parquet::file::properties::WriterProperties;
@@ -193,6 +193,5 @@ pub fn read_nodes(path: &Path) -> Result<Nodes> {
         }
         n.sign.extend(col("sign")?.as_primitive::<Int8Type>().values().iter());
     }
-    let _ = DataType::Int32;
     Ok(n)
 }

@@ -18,7 +18,7 @@ use arrow_schema::DataType;
 use std::collections::HashMap;
 use std::fs::File;
 use std::hash::{BuildHasherDefault, Hasher};
-use std::io::{BufRead, BufReader, Read};
+use std::io::{BufRead, BufReader};
 use std::path::Path;
 
 /// Neuron flow class (FlyWire `flow` column, paper Section 3.1).
@@ -477,13 +477,6 @@ pub fn read_connections_feather(path: &Path, index: &RootIndex) -> Result<Connec
         return Err(InputError::at(path, None, None, "the table has a schema but no rows"));
     }
     Ok(out)
-}
-
-/// Reads a whole small file into memory (used by tests and by the fetch checks).
-pub fn read_all(path: &Path) -> std::io::Result<Vec<u8>> {
-    let mut v = Vec::new();
-    File::open(path)?.read_to_end(&mut v)?;
-    Ok(v)
 }
 
 #[cfg(test)]
