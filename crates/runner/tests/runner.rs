@@ -1,0 +1,375 @@
+//! End-to-end tests of the runner on fixture projects: a temporary folder with a
+//! `pipeline.yaml` whose stages run `tests/fixture/stage.py` (it speaks the job protocol).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+const BIN: &str = env!("CARGO_BIN_EXE_flypipe");
+
+struct Project {
+    dir: tempfile::TempDir,
+}
+
+/// a -> b[seed=1,2] -> c (published), and d independent of a.
+const PIPELINE: &str = r#"version: 1
+default_profile: demo
+stages:
+  a:
+    desc: the source
+    cmd: [python3, stage.py]
+    code: [stage.py]
+    params: {value: hello, constant: false, sleep: 0}
+  b:
+    cmd: [python3, stage.py]
+    code: [stage.py]
+    deps: [a]
+    params: {value: b, lr: 1.0e-4}
+    matrix: {seed: [1, 2]}
+  c:
+    cmd: [python3, stage.py]
+    code: [stage.py, c_extra.txt]
+    deps: [b]
+    params: {value: c, fail: false}
+    publish: figures
+  d:
+    cmd: [python3, stage.py]
+    code: [stage.py]
+    params: {value: d}
+profiles:
+  demo: {}
+  toy: {b.matrix.seed: [1], a.value: toy}
+"#;
+
+impl Project {
+    fn new(pipeline: &str) -> Project {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::copy(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixture/stage.py"), dir.path().join("stage.py")).unwrap();
+        std::fs::write(dir.path().join("c_extra.txt"), "v1").unwrap();
+        std::fs::write(dir.path().join("pipeline.yaml"), pipeline).unwrap();
+        Project { dir }
+    }
+
+    fn path(&self) -> &Path {
+        self.dir.path()
+    }
+
+    fn cmd(&self, args: &[&str]) -> Command {
+        let mut c = Command::new(BIN);
+        c.current_dir(self.path()).args(args).env("CI", "1").env_remove("FLYPIPE_ENV_FILE");
+        c
+    }
+
+    fn run(&self, args: &[&str]) -> Output {
+        self.cmd(args).output().unwrap()
+    }
+
+    /// Runs and returns (exit code, stdout + stderr).
+    fn out(&self, args: &[&str]) -> (i32, String) {
+        let o = self.run(args);
+        (o.status.code().unwrap_or(-1), format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr)))
+    }
+
+    fn ok(&self, args: &[&str]) -> String {
+        let (code, text) = self.out(args);
+        assert_eq!(code, 0, "flypipe {args:?} failed:\n{text}");
+        text
+    }
+
+    /// Instance names a run reports as executed.
+    fn ran(&self, args: &[&str]) -> Vec<String> {
+        ran_in(&self.ok(args))
+    }
+
+    fn entries(&self) -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(self.path().join("cache/entries"))
+            .map(|rd| rd.flatten().map(|e| e.file_name().to_string_lossy().into_owned()).collect())
+            .unwrap_or_default();
+        v.sort();
+        v
+    }
+
+    fn lock(&self) -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(self.path().join("pipeline.lock")).unwrap()).unwrap()
+    }
+}
+
+fn ran_in(text: &str) -> Vec<String> {
+    let mut v: Vec<String> = text.lines().filter_map(|l| l.strip_prefix("done    ")).map(|l| l.split(" (").next().unwrap().to_string()).collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn second_run_executes_nothing() {
+    let p = Project::new(PIPELINE);
+    assert_eq!(p.ran(&["run", "all"]), ["a", "b[seed=1]", "b[seed=2]", "c", "d"]);
+    let lock1 = std::fs::read(p.path().join("pipeline.lock")).unwrap();
+    let text = p.ok(&["run", "all"]);
+    assert!(ran_in(&text).is_empty(), "{text}");
+    assert!(text.contains("0 ran, 5 cached"), "{text}");
+    assert_eq!(std::fs::read(p.path().join("pipeline.lock")).unwrap(), lock1, "a no-op run must not rewrite pipeline.lock");
+    assert!(p.ok(&["status"]).lines().all(|l| l.starts_with("fresh")));
+}
+
+#[test]
+fn parameter_change_reruns_the_stage_and_its_dependents_only() {
+    let p = Project::new(PIPELINE);
+    p.ok(&["run", "all"]);
+    // `value` of b changes b's bytes, so c reruns too; a and d stay cached.
+    let why = p.ok(&["-S", "b.value=B2", "why", "b"]);
+    assert!(why.contains("b[seed=1]: will run because\n  params.value b -> B2"), "{why}");
+    let status = p.ok(&["-S", "b.value=B2", "status"]);
+    assert!(status.contains("fresh   a") && status.contains("fresh   d"), "{status}");
+    assert!(status.contains("stale   c: input b[seed=1] is stale"), "{status}");
+    assert_eq!(p.ran(&["-S", "b.value=B2", "run", "all"]), ["b[seed=1]", "b[seed=2]", "c"]);
+    // Going back is free: the first configuration's entries are still in the cache.
+    let why = p.ok(&["why", "b[seed=2]"]);
+    assert!(why.starts_with("b[seed=2]: up to date (key "), "{why}");
+    assert!(ran_in(&p.ok(&["run", "all"])).is_empty());
+    // After gc (which keeps only what pipeline.lock references) `why` diffs against the last run.
+    p.ok(&["gc"]);
+    let why = p.ok(&["-S", "b.value=B2", "why", "b[seed=2]"]);
+    assert_eq!(why.trim(), "b[seed=2]: will run because\n  params.value b -> B2");
+    // A float parameter prints as written.
+    let why = p.ok(&["-S", "b.value=B2", "-S", "b.lr=3e-4", "why", "b[seed=1]"]);
+    assert!(why.contains("params.lr 1e-4 -> 3e-4"), "{why}");
+}
+
+#[test]
+fn early_cutoff_keeps_consumers_cached() {
+    let p = Project::new(&PIPELINE.replace("constant: false", "constant: true"));
+    p.ok(&["run", "all"]);
+    // a's parameter changes, a reruns, but its output bytes are identical: b and c stay cached.
+    let text = p.ok(&["-S", "a.value=other", "run", "all"]);
+    assert_eq!(ran_in(&text), ["a"], "{text}");
+    assert!(text.contains("cached  b[seed=1]") && text.contains("cached  c"), "{text}");
+}
+
+#[test]
+fn code_change_reruns_the_stage() {
+    let p = Project::new(PIPELINE);
+    p.ok(&["run", "all"]);
+    std::fs::write(p.path().join("c_extra.txt"), "v2").unwrap();
+    let why = p.ok(&["why", "c"]);
+    assert_eq!(why.trim(), "c: will run because\n  code changed (file:c_extra.txt)");
+    assert_eq!(p.ran(&["run", "all"]), ["c"]);
+    // Editing the shared stage script reruns everything.
+    let mut s = std::fs::read_to_string(p.path().join("stage.py")).unwrap();
+    s.push_str("\n# edited\n");
+    std::fs::write(p.path().join("stage.py"), s).unwrap();
+    assert_eq!(p.ran(&["run", "all"]), ["a", "b[seed=1]", "b[seed=2]", "c", "d"]);
+}
+
+#[test]
+fn selecting_a_stage_runs_it_and_its_dependents() {
+    let p = Project::new(PIPELINE);
+    p.ok(&["run", "all"]);
+    assert_eq!(p.ran(&["run", "b[seed=2]", "--force", "b[seed=2]"]), ["b[seed=2]"]);
+    let p = Project::new(PIPELINE);
+    // b[seed=1] and what depends on it (c), and what c needs (b[seed=2]); not d.
+    assert_eq!(p.ran(&["run", "b[seed=1]", "--until", "b"]), ["a", "b[seed=1]"]);
+    assert_eq!(p.ran(&["run", "b[seed=1]"]), ["b[seed=2]", "c"]);
+    assert!(p.ran(&["run", "all", "--until", "b"]).is_empty());
+    let text = p.ok(&["run", "all", "--dry-run"]);
+    assert!(text.contains("would run d") && text.contains("cached  c"), "{text}");
+    assert!(p.entries().len() == 4, "a dry run builds nothing");
+    let text = p.ok(&["-S", "a.value=x", "run", "all", "--dry-run"]);
+    assert!(text.contains("would run a") && text.contains("would run c (after its inputs are rebuilt)"), "{text}");
+}
+
+#[test]
+fn profiles_change_matrix_and_parameters() {
+    let p = Project::new(PIPELINE);
+    assert_eq!(p.ran(&["-p", "toy", "run", "all"]), ["a", "b[seed=1]", "c", "d"]);
+    assert_eq!(p.lock()["profile"], "toy");
+    let out = std::fs::read_to_string(p.path().join("figures/out.txt")).unwrap();
+    assert!(out.contains("toy {}"), "{out}");
+}
+
+#[test]
+fn failed_stage_leaves_its_log_and_no_entry() {
+    let p = Project::new(PIPELINE);
+    let (code, text) = p.out(&["-S", "c.fail=true", "run", "all"]);
+    assert_eq!(code, 1, "{text}");
+    assert!(text.contains("FAILED  c (exit status 3"), "{text}");
+    assert!(text.contains("| something went wrong in the fixture"), "{text}");
+    assert_eq!(p.entries().len(), 4, "a, b x2, d committed; c not");
+    let log = std::fs::read_to_string(p.path().join("cache/failed/c/log.txt")).unwrap();
+    assert!(log.contains("something went wrong"));
+    assert!(p.lock()["instances"].get("c").is_none());
+}
+
+#[test]
+fn kill_during_a_stage_leaves_no_entry_and_no_blocking_lock() {
+    let p = Project::new(&PIPELINE.replace("sleep: 0", "sleep: 2.5"));
+    let mut child = p.cmd(&["run", "a", "--until", "a"]).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
+    let started = wait_for(|| glob_one(&p.path().join("cache/scratch"), "started"), Duration::from_secs(20)).expect("stage started");
+    let stage_pid: i32 = std::fs::read_to_string(&started).unwrap().trim().parse().unwrap();
+    // SAFETY: sending a signal to our own child.
+    unsafe { libc::kill(child.id() as i32, libc::SIGKILL) };
+    child.wait().unwrap();
+    // The stage dies with the runner (it would otherwise write on).
+    assert!(wait_for(|| (unsafe { libc::kill(stage_pid, 0) } != 0).then_some(()), Duration::from_secs(5)).is_some(), "stage outlived the runner");
+    assert!(p.entries().is_empty(), "a killed stage left an entry");
+    // The next run neither waits on a dead lock nor finds a half-written entry.
+    let t = Instant::now();
+    let text = p.ok(&["run", "a", "--until", "a"]);
+    assert!(!text.contains("wait "), "{text}");
+    assert_eq!(ran_in(&text), ["a"]);
+    assert!(t.elapsed() < Duration::from_secs(15));
+    // gc clears the dead temporary folder.
+    let gc = p.ok(&["gc"]);
+    assert!(gc.contains("remove tmp"), "{gc}");
+}
+
+#[test]
+fn corrupted_cache_file_is_reported_and_never_served() {
+    let p = Project::new(PIPELINE);
+    p.ok(&["run", "all"]);
+    assert!(p.ok(&["verify"]).contains("5 ok, 0 corrupt"));
+    let key = p.lock()["instances"]["a"]["key"].as_str().unwrap().to_string();
+    let f = p.path().join("cache/entries").join(&key).join("out/out.txt");
+    let mut perm = std::fs::metadata(&f).unwrap().permissions();
+    std::os::unix::fs::PermissionsExt::set_mode(&mut perm, 0o644);
+    std::fs::set_permissions(&f, perm).unwrap();
+    // Same size, different bytes.
+    let mut bytes = std::fs::read(&f).unwrap();
+    bytes[0] ^= 0x20;
+    std::fs::write(&f, &bytes).unwrap();
+    let (code, text) = p.out(&["verify"]);
+    assert_eq!(code, 1, "{text}");
+    assert!(text.contains(&format!("CORRUPT {key}: a (out.txt: content hash no longer matches the manifest)")), "{text}");
+    assert!(text.contains("4 ok, 1 corrupt"));
+    // The corrupt entry is gone from the store; the next run rebuilds a (same bytes: early cutoff).
+    let text = p.ok(&["run", "all"]);
+    assert_eq!(ran_in(&text), ["a"], "{text}");
+    assert!(std::fs::read_to_string(&f).unwrap().starts_with("hello"));
+}
+
+#[test]
+fn corruption_is_caught_at_lookup_too() {
+    let p = Project::new(PIPELINE);
+    p.ok(&["run", "all"]);
+    let key = p.lock()["instances"]["d"]["key"].as_str().unwrap().to_string();
+    let f = p.path().join("cache/entries").join(&key).join("out/out.txt");
+    std::fs::remove_file(&f).unwrap();
+    std::fs::write(&f, "D {}").unwrap(); // same size, other bytes, new mtime
+    let text = p.ok(&["run", "all"]);
+    assert!(text.contains("corrupt d:"), "{text}");
+    assert_eq!(ran_in(&text), ["d"]);
+}
+
+#[test]
+fn concurrent_runs_make_the_same_cache_as_one() {
+    let slow = PIPELINE.replace("sleep: 0", "sleep: 0.5");
+    let one = Project::new(&slow);
+    one.ok(&["run", "all"]);
+    let two = Project::new(&slow);
+    let spawn = || two.cmd(&["run", "all", "-j", "2"]).stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped()).spawn().unwrap();
+    let (c1, c2) = (spawn(), spawn());
+    let (o1, o2) = (c1.wait_with_output().unwrap(), c2.wait_with_output().unwrap());
+    assert!(o1.status.success() && o2.status.success(), "{}\n{}", String::from_utf8_lossy(&o1.stderr), String::from_utf8_lossy(&o2.stderr));
+    // Each instance was built once, by one of the two.
+    let mut ran = ran_in(&String::from_utf8_lossy(&o1.stderr));
+    ran.extend(ran_in(&String::from_utf8_lossy(&o2.stderr)));
+    ran.sort();
+    assert_eq!(ran, ["a", "b[seed=1]", "b[seed=2]", "c", "d"]);
+    // Keys do not depend on where the project is: the same entries, with the same bytes.
+    assert_eq!(one.entries(), two.entries());
+    let hashes = |p: &Project| -> Vec<String> {
+        p.entries().iter().map(|k| {
+            let m: serde_json::Value = serde_json::from_slice(&std::fs::read(p.path().join("cache/entries").join(k).join("manifest.json")).unwrap()).unwrap();
+            m["output_hash"].as_str().unwrap().to_string()
+        }).collect()
+    };
+    assert_eq!(hashes(&one), hashes(&two));
+    assert_eq!(one.lock()["instances"], two.lock()["instances"]);
+    assert!(two.ok(&["verify"]).contains("5 ok, 0 corrupt"));
+}
+
+#[test]
+fn gc_drops_unreferenced_entries() {
+    let p = Project::new(PIPELINE);
+    p.ok(&["run", "all"]);
+    p.ok(&["-S", "d.value=D2", "run", "all"]);
+    assert_eq!(p.entries().len(), 6);
+    let dry = p.ok(&["gc", "--dry-run"]);
+    assert!(dry.contains("would remove entry"), "{dry}");
+    assert_eq!(p.entries().len(), 6);
+    p.ok(&["gc"]);
+    assert_eq!(p.entries().len(), 5);
+    assert!(p.ok(&["-S", "d.value=D2", "run", "all"]).contains("0 ran, 5 cached"));
+}
+
+#[test]
+fn publish_and_show() {
+    let p = Project::new(PIPELINE);
+    p.ok(&["run", "all"]);
+    let out = std::fs::read_to_string(p.path().join("figures/out.txt")).unwrap();
+    assert!(out.starts_with("c {}\nb {\"seed\": 1}\nhello {}"), "{out}");
+    let prov: serde_json::Value = serde_json::from_slice(&std::fs::read(p.path().join("figures/provenance.json")).unwrap()).unwrap();
+    assert_eq!(prov["out.txt"]["instance"], "c");
+    assert_eq!(prov["out.txt"]["data_source"], "fixture");
+    let show = p.ok(&["show", "c"]);
+    assert!(show.contains("(fresh, key") && show.contains("out.txt") && show.contains("\"data_source\":\"fixture\""), "{show}");
+    let manifest: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(p.path().join("cache/entries").join(p.lock()["instances"]["c"]["key"].as_str().unwrap()).join("manifest.json")).unwrap(),
+    )
+    .unwrap();
+    assert!(manifest["peak_rss_bytes"].as_u64().unwrap() > 1_000_000);
+    assert!(manifest["wall_s"].as_f64().unwrap() > 0.0);
+    assert_eq!(manifest["record"]["params"]["value"], "c");
+}
+
+#[test]
+fn dag_text_and_dot() {
+    let p = Project::new(PIPELINE);
+    insta::assert_snapshot!("dag_text", p.ok(&["dag"]));
+    insta::assert_snapshot!("dag_dot", p.ok(&["dag", "--dot"]));
+}
+
+#[test]
+fn bad_pipeline_files_name_line_and_column() {
+    let cases: Vec<(&str, String)> = vec![
+        ("unknown stage key", PIPELINE.replace("    deps: [a]\n    params: {value: b", "    dpes: [a]\n    params: {value: b")),
+        ("wrong type", PIPELINE.replace("deps: [b]", "deps: b")),
+        ("unknown dependency", PIPELINE.replace("deps: [b]", "deps: [bb]")),
+        ("cycle", PIPELINE.replace("    params: {value: hello", "    deps: [c]\n    params: {value: hello")),
+        ("matrix typo in a profile", PIPELINE.replace("b.matrix.seed: [1]", "b.matrix.sed: [1]")),
+        ("unknown parameter in a profile", PIPELINE.replace("a.value: toy", "a.valeu: toy")),
+        ("profile value of the wrong type", PIPELINE.replace("a.value: toy", "b.lr: fast")),
+        ("matrix value missing upstream", PIPELINE.replace("  c:\n", "  e:\n    cmd: [python3, stage.py]\n    code: [stage.py]\n    deps: [b]\n    matrix: {seed: [1, 3]}\n  c:\n")),
+        ("cmd without code", PIPELINE.replace("    code: [stage.py]\n    params: {value: d}", "    params: {value: d}")),
+        ("yaml syntax", PIPELINE.replace("  d:\n", "  d:\n   x\n")),
+    ];
+    let mut report = String::new();
+    for (what, text) in &cases {
+        let p = Project::new(text);
+        let (code, out) = p.out(&["-p", "toy", "status"]);
+        assert_eq!(code, 2, "{what}: {out}");
+        report.push_str(&format!("{what}:\n  {}\n", out.trim()));
+    }
+    let p = Project::new(PIPELINE);
+    for args in [&["-S", "b.lr=fast", "status"][..], &["-S", "b.nope=1", "status"], &["run", "b[sed=1]"], &["-p", "paper", "status"]] {
+        let (code, out) = p.out(args);
+        assert_eq!(code, 2, "{args:?}: {out}");
+        report.push_str(&format!("{}:\n  {}\n", args.join(" "), out.trim()));
+    }
+    insta::assert_snapshot!("config_errors", report);
+}
+
+fn glob_one(dir: &Path, file: &str) -> Option<PathBuf> {
+    std::fs::read_dir(dir).ok()?.flatten().map(|e| e.path().join(file)).find(|p| p.exists())
+}
+
+fn wait_for<T>(mut f: impl FnMut() -> Option<T>, limit: Duration) -> Option<T> {
+    let t = Instant::now();
+    while t.elapsed() < limit {
+        if let Some(x) = f() {
+            return Some(x);
+        }
+        std::thread::sleep(Duration::from_millis(25));
+    }
+    None
+}
