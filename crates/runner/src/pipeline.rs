@@ -95,6 +95,8 @@ pub struct Stage {
     pub env: Vec<String>,
     /// Folder (relative to the project) its outputs are published to after a run.
     pub publish: Option<String>,
+    /// Whether the stage is part of the pipeline in this profile (`enabled: false` drops it).
+    pub enabled: bool,
     /// Where the stage is declared.
     pub span: Span,
     deps_spans: Vec<Span>,
@@ -148,6 +150,8 @@ struct RawStage {
     env: Vec<String>,
     #[serde(default)]
     publish: Option<Spanned<String>>,
+    #[serde(default)]
+    enabled: Option<bool>,
 }
 
 impl Pipeline {
@@ -195,6 +199,16 @@ impl Pipeline {
             let v = Value::parse_cli(val).map_err(|m| ConfigError { file: "-S".into(), span: None, message: m })?;
             apply_override(&mut stages, key, v, None)
                 .map_err(|(_, m)| ConfigError { file: "-S".into(), span: None, message: format!("`{o}`: {m}") })?;
+        }
+        // Disabled stages leave the pipeline; nothing enabled may depend on them.
+        let disabled: Vec<String> = stages.iter().filter(|s| !s.enabled).map(|s| s.name.clone()).collect();
+        stages.retain(|s| s.enabled);
+        for s in &stages {
+            for (d, span) in s.deps.iter().zip(&s.deps_spans) {
+                if disabled.contains(d) {
+                    return Err(err(Some(*span), format!("stage `{}` depends on `{d}`, which is disabled in profile `{profile}`", s.name)));
+                }
+            }
         }
         let root = file.parent().map(Path::to_path_buf).unwrap_or_default();
         let root = if root.as_os_str().is_empty() { PathBuf::from(".") } else { root };
@@ -299,7 +313,7 @@ fn yaml_message(e: &serde_saphyr::Error) -> String {
     }
 }
 
-const STAGE_KEYS: &[&str] = &["desc", "bin", "cmd", "code", "deps", "params", "matrix", "env", "publish"];
+const STAGE_KEYS: &[&str] = &["desc", "bin", "cmd", "code", "deps", "params", "matrix", "env", "publish", "enabled"];
 
 fn convert_stage(name: &str, rs: &Spanned<RawStage>) -> Result<Stage, (Span, String)> {
     let span = Span::from(rs);
@@ -321,7 +335,7 @@ fn convert_stage(name: &str, rs: &Spanned<RawStage>) -> Result<Stage, (Span, Str
     };
     let mut params = BTreeMap::new();
     for (k, v) in &r.params {
-        if k.contains('.') || k == "matrix" || k == "deps" {
+        if k.contains('.') || STAGE_KEYS.contains(&k.as_str()) {
             return Err((v.into(), format!("stage `{name}`: `{k}` cannot be a parameter name")));
         }
         params.insert(k.clone(), v.value.clone());
@@ -353,6 +367,7 @@ fn convert_stage(name: &str, rs: &Spanned<RawStage>) -> Result<Stage, (Span, Str
         matrix,
         env: r.env.clone(),
         publish: r.publish.as_ref().map(|p| p.value.clone()),
+        enabled: r.enabled.unwrap_or(true),
         span,
         matrix_span,
     })
@@ -400,6 +415,11 @@ fn apply_override(stages: &mut [Stage], key: &str, v: Value, span: Option<Span>)
         slot.1 = values;
         return Ok(());
     }
+    if rest == "enabled" {
+        let Value::Bool(b) = v else { return Err((span, format!("`{key}`: expected true or false"))) };
+        stage.enabled = b;
+        return Ok(());
+    }
     if rest == "deps" {
         let Value::List(l) = v else { return Err((span, format!("`{key}`: expected a list of stage names"))) };
         let mut deps = Vec::new();
@@ -412,7 +432,7 @@ fn apply_override(stages: &mut [Stage], key: &str, v: Value, span: Option<Span>)
         return Ok(());
     }
     if STAGE_KEYS.contains(&rest) {
-        return Err((span, format!("`{key}`: only parameters, `matrix.AXIS` and `deps` can be overridden")));
+        return Err((span, format!("`{key}`: only parameters, `matrix.AXIS`, `deps` and `enabled` can be overridden")));
     }
     let declared: Vec<String> = stage.params.keys().cloned().collect();
     let slot = stage.params.get_mut(rest).ok_or_else(|| {
@@ -453,7 +473,7 @@ mod tests {
         for (text, want) in [
             (
                 "version: 1\nstages:\n  a:\n    bin: a\n    dpes: [b]\n",
-                "pipeline.yaml:5:5: unknown field `dpes`, expected one of desc, bin, cmd, code, deps, params, matrix, env, publish",
+                "pipeline.yaml:5:5: unknown field `dpes`, expected one of desc, bin, cmd, code, deps, params, matrix, env, publish, enabled",
             ),
             ("version: 1\nstages:\n  a:\n    bin: a\n    deps: 3\n", "pipeline.yaml:5:11: expected sequence start"),
             ("version: one\nstages: {}\n", "pipeline.yaml:1:10: invalid u32"),
@@ -461,6 +481,17 @@ mod tests {
         ] {
             assert_eq!(parse(text).unwrap_err().to_string(), want);
         }
+    }
+
+    #[test]
+    fn disabled_stages_leave_the_graph() {
+        let t = "version: 1\nstages:\n  fetch:\n    bin: f\n    enabled: false\n  synth:\n    bin: s\n  build:\n    bin: b\n    deps: [synth]\nprofiles:\n  demo: {}\n  paper: {fetch.enabled: true, synth.enabled: false, build.deps: [fetch]}\n";
+        let demo = Pipeline::parse(t, "pipeline.yaml", Path::new("p.yaml"), Some("demo"), &[]).unwrap();
+        assert_eq!(demo.names(), ["synth", "build"]);
+        let paper = Pipeline::parse(t, "pipeline.yaml", Path::new("p.yaml"), Some("paper"), &[]).unwrap();
+        assert_eq!(paper.names(), ["fetch", "build"]);
+        let e = Pipeline::parse(t, "pipeline.yaml", Path::new("p.yaml"), Some("demo"), &["build.deps=[fetch]".into()]).unwrap_err();
+        assert_eq!(e.to_string(), "pipeline.yaml:9:5: stage `build` depends on `fetch`, which is disabled in profile `demo`");
     }
 
     #[test]

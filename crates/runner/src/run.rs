@@ -217,6 +217,7 @@ pub fn run(project: &Project, opts: &RunOptions, ui: &Ui) -> Result<RunReport> {
                     outcome[i] = Some(if ran { Outcome::Ran } else { Outcome::Cached });
                 }
                 Err(e) => {
+                    ui.line(&format!("FAILED  {}: {e}", graph.instances[i].name));
                     state[i] = State::Failed;
                     outcome[i] = Some(Outcome::Failed(e));
                 }
@@ -304,7 +305,7 @@ fn build(project: &Project, i: usize, record: &crate::key::KeyRecord, inputs: BT
     }
     let sc = project.stage_code(inst.stage)?;
     if let Some(why) = &sc.not_runnable {
-        bail!("{}: {why}", inst.name);
+        bail!("{why}");
     }
     let tmp = store.new_tmp(&key)?;
     let scratch = store.scratch_dir(&key);
@@ -346,24 +347,24 @@ fn build(project: &Project, i: usize, record: &crate::key::KeyRecord, inputs: BT
                 Ok((m, true))
             }
             Err(e) => {
-                shown.done(ui, &format!("FAILED  {}: {e:#}", inst.name));
+                shown.clear();
                 Err(e)
             }
         },
         Ok(o) => {
             let log_tail = tail(&tmp.log, 15);
             let kept = store.keep_failed(tmp, &inst.name)?;
-            let mut msg = format!("FAILED  {} ({} after {:.1} s); log: {}", inst.name, o.describe(), o.wall_s, kept.join("log.txt").display());
+            let mut msg = format!("{} after {:.1} s; log: {}", o.describe(), o.wall_s, kept.join("log.txt").display());
             for l in &log_tail {
                 msg.push_str("\n    | ");
                 msg.push_str(l);
             }
-            shown.done(ui, &msg);
-            bail!("{} failed ({}); log: {}", inst.name, o.describe(), kept.join("log.txt").display())
+            shown.clear();
+            bail!("{msg}")
         }
         Err(e) => {
             let _ = remove_tree(&tmp.dir);
-            shown.done(ui, &format!("FAILED  {}: {e}", inst.name));
+            shown.clear();
             Err(e.into())
         }
     }

@@ -61,6 +61,14 @@ impl Ui {
 }
 
 impl Running {
+    /// Removes the spinner without a line (the caller reports the outcome).
+    pub fn clear(self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(b) = self.bar {
+            b.finish_and_clear();
+        }
+    }
+
     /// Removes the spinner and prints the final line.
     pub fn done(self, ui: &Ui, msg: &str) {
         self.stop.store(true, Ordering::Relaxed);

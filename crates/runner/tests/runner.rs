@@ -192,7 +192,7 @@ fn failed_stage_leaves_its_log_and_no_entry() {
     let p = Project::new(PIPELINE);
     let (code, text) = p.out(&["-S", "c.fail=true", "run", "all"]);
     assert_eq!(code, 1, "{text}");
-    assert!(text.contains("FAILED  c (exit status 3"), "{text}");
+    assert!(text.contains("FAILED  c: exit status 3 after "), "{text}");
     assert!(text.contains("| something went wrong in the fixture"), "{text}");
     assert_eq!(p.entries().len(), 4, "a, b x2, d committed; c not");
     let log = std::fs::read_to_string(p.path().join("cache/failed/c/log.txt")).unwrap();
@@ -372,4 +372,83 @@ fn wait_for<T>(mut f: impl FnMut() -> Option<T>, limit: Duration) -> Option<T> {
         std::thread::sleep(Duration::from_millis(25));
     }
     None
+}
+
+/// A cargo workspace in miniature: `stage-x` (binary `x`) uses library `liba` and registry crate
+/// `serde`; `stage-y` (binary `y`) uses nothing. The "binaries" are scripts running the fixture.
+fn mini_workspace() -> Project {
+    let p = Project::new("version: 1\nstages:\n  x:\n    bin: x\n    params: {value: x}\n  y:\n    bin: y\n    params: {value: y}\n");
+    let w = |rel: &str, text: &str| {
+        let f = p.path().join(rel);
+        std::fs::create_dir_all(f.parent().unwrap()).unwrap();
+        std::fs::write(f, text).unwrap();
+    };
+    w("Cargo.toml", "[workspace]\nmembers = [\"crates/*\"]\n");
+    w("crates/liba/Cargo.toml", "[package]\nname = \"liba\"\n");
+    w("crates/liba/src/lib.rs", "pub fn f() {}\n");
+    w("crates/liba/tests/t.rs", "#[test] fn t() {}\n");
+    w("crates/stagex/Cargo.toml", "[package]\nname = \"stage-x\"\n[[bin]]\nname = \"x\"\npath = \"src/main.rs\"\n");
+    w("crates/stagex/src/main.rs", "fn main() { liba::f() }\n");
+    w("crates/stagey/Cargo.toml", "[package]\nname = \"stage-y\"\n[[bin]]\nname = \"y\"\npath = \"src/main.rs\"\n");
+    w("crates/stagey/src/main.rs", "fn main() {}\n");
+    w("Cargo.lock", &lock_text("1.0.0"));
+    w("env.json", r#"{"rustc": "1.95.0", "platform": "x86_64-linux"}"#);
+    build_bins(&p);
+    p
+}
+
+fn lock_text(serde: &str) -> String {
+    format!(
+        "version = 4\n\n[[package]]\nname = \"liba\"\nversion = \"0.1.0\"\n\n[[package]]\nname = \"serde\"\nversion = \"{serde}\"\nsource = \"registry+https://github.com/rust-lang/crates.io-index\"\nchecksum = \"00ff\"\n\n[[package]]\nname = \"stage-x\"\nversion = \"0.1.0\"\ndependencies = [\n \"liba\",\n \"serde\",\n]\n\n[[package]]\nname = \"stage-y\"\nversion = \"0.1.0\"\n"
+    )
+}
+
+/// "Builds" the binaries: scripts newer than every source.
+fn build_bins(p: &Project) {
+    std::thread::sleep(Duration::from_millis(20));
+    for b in ["x", "y"] {
+        let f = p.path().join("target/release").join(b);
+        std::fs::create_dir_all(f.parent().unwrap()).unwrap();
+        std::fs::write(&f, "#!/bin/sh\nexec python3 \"$(dirname \"$0\")/../../stage.py\"\n").unwrap();
+        let mut perm = std::fs::metadata(&f).unwrap().permissions();
+        std::os::unix::fs::PermissionsExt::set_mode(&mut perm, 0o755);
+        std::fs::set_permissions(&f, perm).unwrap();
+    }
+}
+
+#[test]
+fn workspace_code_identity_follows_cargo_lock() {
+    let p = mini_workspace();
+    let env = p.path().join("env.json");
+    let run = |args: &[&str]| -> (i32, String) {
+        let o = p.cmd(args).env("FLYPIPE_ENV_FILE", &env).output().unwrap();
+        (o.status.code().unwrap(), format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr)))
+    };
+    let (code, text) = run(&["run", "all"]);
+    assert_eq!((code, ran_in(&text)), (0, vec!["x".to_string(), "y".to_string()]), "{text}");
+    // Editing a test of the library changes nothing.
+    std::fs::write(p.path().join("crates/liba/tests/t.rs"), "#[test] fn t2() {}\n").unwrap();
+    assert!(ran_in(&run(&["run", "all"]).1).is_empty());
+    // Editing the library reruns only the stage that links it, once it is rebuilt.
+    std::fs::write(p.path().join("crates/liba/src/lib.rs"), "pub fn f() { println!() }\n").unwrap();
+    assert_eq!(run(&["why", "x"]).1.trim(), "x: will run because\n  code changed (pkg:liba)");
+    let (code, text) = run(&["run", "all"]);
+    assert_eq!(code, 1);
+    assert!(text.contains("is older than its sources: rebuild"), "{text}");
+    build_bins(&p);
+    assert_eq!(ran_in(&run(&["run", "all"]).1), ["x"]);
+    // A dependency upgrade in Cargo.lock.
+    std::fs::write(p.path().join("Cargo.lock"), lock_text("1.0.1")).unwrap();
+    assert_eq!(run(&["why", "x"]).1.trim(), "x: will run because\n  code changed (registry)");
+    assert_eq!(run(&["why", "y"]).1.trim().split(" (key").next().unwrap(), "y: up to date");
+    assert_eq!(ran_in(&run(&["run", "all"]).1), ["x"]);
+    // A compiler upgrade reruns every compiled stage.
+    std::fs::write(&env, r#"{"rustc": "1.96.0", "platform": "x86_64-linux"}"#).unwrap();
+    assert!(run(&["why", "y"]).1.contains("env.rustc 1.95.0 -> 1.96.0"));
+    assert_eq!(ran_in(&run(&["run", "all"]).1), ["x", "y"]);
+    // Missing facts say how to get them.
+    std::fs::write(&env, "{}").unwrap();
+    let (code, text) = run(&["run", "all"]);
+    assert_eq!(code, 1, "{text}");
+    assert!(text.contains("depends on environment fact `platform`") && text.contains("./flypipe setup"), "{text}");
 }
