@@ -1,0 +1,84 @@
+//! Helpers for the end-to-end tests: a throw-away project that shares this checkout's code,
+//! built binaries and installed environment (by symlinks) but has its own `pipeline.yaml`,
+//! `cache/`, `pipeline.lock` and published folders.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// The checkout this test suite belongs to.
+pub fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ is inside the repo").to_path_buf()
+}
+
+/// A temporary project.
+pub struct Project {
+    dir: tempfile::TempDir,
+}
+
+impl Project {
+    /// A project running this checkout's `pipeline.yaml`.
+    pub fn new() -> Project {
+        let repo = repo();
+        let runner = repo.join("target/release/flypipe");
+        assert!(runner.exists(), "{} is missing: run the tests with `./flypipe test` (it builds the release binaries first)", runner.display());
+        let dir = tempfile::tempdir().expect("temp dir");
+        for shared in ["Cargo.toml", "Cargo.lock", "crates", "stages", "tests", "target", ".venv", ".flypipe"] {
+            let src = repo.join(shared);
+            if src.exists() {
+                std::os::unix::fs::symlink(&src, dir.path().join(shared)).expect("symlink");
+            }
+        }
+        std::fs::copy(repo.join("pipeline.yaml"), dir.path().join("pipeline.yaml")).expect("copy pipeline.yaml");
+        Project { dir }
+    }
+
+    /// The project folder.
+    pub fn path(&self) -> &Path {
+        self.dir.path()
+    }
+
+    /// Runs the runner with `args`; returns (exit code, stdout + stderr).
+    pub fn flypipe(&self, args: &[&str]) -> (i32, String) {
+        let o = Command::new(repo().join("target/release/flypipe"))
+            .current_dir(self.path())
+            .args(args)
+            .env("CI", "1")
+            .output()
+            .expect("start flypipe");
+        (o.status.code().unwrap_or(-1), format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr)))
+    }
+
+    /// Like [`Project::flypipe`], failing the test on a non-zero exit.
+    pub fn ok(&self, args: &[&str]) -> String {
+        let (code, text) = self.flypipe(args);
+        assert_eq!(code, 0, "flypipe {args:?} failed:\n{text}");
+        text
+    }
+
+    /// `pipeline.lock` as JSON.
+    pub fn lock(&self) -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(self.path().join("pipeline.lock")).expect("pipeline.lock")).expect("lock JSON")
+    }
+
+    /// An instance's manifest.
+    pub fn manifest(&self, instance: &str) -> serde_json::Value {
+        let key = self.lock()["instances"][instance]["key"].as_str().unwrap_or_else(|| panic!("{instance} not in pipeline.lock")).to_string();
+        serde_json::from_slice(&std::fs::read(self.entry(&key).join("manifest.json")).expect("manifest")).expect("manifest JSON")
+    }
+
+    /// The cache entry folder of a key.
+    pub fn entry(&self, key: &str) -> PathBuf {
+        self.path().join("cache/entries").join(key)
+    }
+}
+
+impl Default for Project {
+    fn default() -> Self {
+        Project::new()
+    }
+}
+
+/// The project's Python (the set-up venv), for checking outputs open with pyarrow / safetensors.
+pub fn python() -> PathBuf {
+    repo().join(".venv/bin/python")
+}
