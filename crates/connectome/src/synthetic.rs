@@ -15,6 +15,8 @@
 //!   paths, visual_centrifugal back to optic, and a small floor everywhere else;
 //! - synapses per pair: `1 + floor(exp(mu + 0.5 (ln a_u + ln a_v) + 1.36 Z))`, heavy-tailed, with
 //!   `mu` set so exactly 17.9 % of pairs have >= 5 synapses (v783: 2.70 M of 15.09 M), mean ~3.6;
+//! - reciprocity: a pair inside one super_class gets its reverse with probability
+//!   [`RECIPROCAL`];
 //! - 1.12 rows per pair (a pair split over neuropils), per-row transmitter probabilities led by
 //!   the presynaptic neuron's transmitter.
 //!
@@ -63,6 +65,10 @@ pub const AFFINITY: [[f64; 9]; 9] = [
     [0.02, 0.02, 0.01, 0.2, 0.01, 0.01, 0.1, 0.5, 0.05], // motor
     [0.05, 0.05, 0.01, 0.5, 0.01, 0.01, 0.1, 0.1, 0.5], // endocrine
 ];
+
+/// Probability that a pair inside one super_class also gets its reverse pair (our choice, tuned so
+/// the reciprocity of the thresholded graph comes out near v783's ~0.14).
+pub const RECIPROCAL: f64 = 0.45;
 
 /// Fraction of pairs with >= 5 synapses in v783 (2,700,513 / 15,091,983).
 pub const FRACTION_AT_5: f64 = 2_700_513.0 / 15_091_983.0;
@@ -258,8 +264,8 @@ pub fn generate(p: &SyntheticParams) -> Result<Network> {
         };
         let class = CLASSES[s][rng.below(CLASSES[s].len() as u64) as usize];
         let log_a = 0.9 * rng.normal();
-        out_w[i] = (log_a + 0.5 * rng.normal()).exp();
-        in_w[i] = (log_a + 0.5 * rng.normal()).exp();
+        out_w[i] = (log_a + 0.8 * rng.normal()).exp();
+        in_w[i] = (log_a + 0.8 * rng.normal()).exp();
         neurons.push(Neuron { root_id: root_ids[i], super_class: s, nt: nt[i], side, class, neuropil, log_a });
     }
     // Blocks.
@@ -287,7 +293,8 @@ pub fn generate(p: &SyntheticParams) -> Result<Network> {
         for b in 0..k {
             let (na, nb) = (members[a].len() as f64, members[b].len() as f64);
             let cap = 0.25 * na * (nb - if a == b { 1.0 } else { 0.0 });
-            let want = (target * weight[a * k + b] / wsum).min(cap).round() as usize;
+            let share = target * weight[a * k + b] / wsum / if a == b { 1.0 + RECIPROCAL } else { 1.0 };
+            let want = share.min(cap).round() as usize;
             if want == 0 {
                 continue;
             }
@@ -317,7 +324,18 @@ pub fn generate(p: &SyntheticParams) -> Result<Network> {
             keys.extend_from_slice(&block);
         }
     }
+    // Reciprocal pairs inside a super_class.
+    let mut rrng = Rng::derive(p.seed, 4);
+    let mut rev = Vec::new();
+    for &key in &keys {
+        let (u, v) = ((key >> 32) as usize, (key & 0xffff_ffff) as usize);
+        if sc[u] == sc[v] && rrng.chance(RECIPROCAL) {
+            rev.push(((v as u64) << 32) | u as u64);
+        }
+    }
+    keys.extend(rev);
     keys.sort_unstable();
+    keys.dedup();
     // Synapse counts: latent z per pair, mu so that FRACTION_AT_5 of pairs reach 5.
     let mut crng = Rng::derive(p.seed, 2);
     let z: Vec<f32> = keys
