@@ -25,7 +25,9 @@ stages:
         neurons.csv.gz: ""
         connections_no_threshold.csv.gz: ""
       retries: 5               # our choice: attempts per file, exponential back-off from 1 s
-      timeout_s: 60            # our choice: per-request connect/read timeout
+      timeout_s: 60            # our choice: per-request wait for the response head
+      connect_timeout_s: 10    # our choice: a first connection not made in 10 s = offline -> fail at once with instructions
+      backoff_ms: 1000         # our choice: first retry back-off, doubling
 
   connectome:
     bin: connectome

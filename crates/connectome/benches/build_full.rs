@@ -5,7 +5,8 @@
 //!
 //! The data set is generated once (not timed) into `$CARGO_TARGET_TMPDIR/flypipe-full-<n>/`;
 //! the build then runs in a child process so its peak RSS (`VmHWM`) is the build's alone.
-//! `FLYPIPE_BENCH_NEURONS` picks another size; `benches/aggregate_pandas.py` does the same
+//! `FLYPIPE_BENCH_NEURONS` picks another size, `FLYPIPE_BENCH_EDGES=csv` reads
+//! `connections_no_threshold.csv.gz` instead of the Feather file; `benches/aggregate_pandas.py` does the same
 //! aggregation with pandas/pyarrow on the same files, for the ratio.
 
 use flypipe_connectome::build::{self, InputFiles};
@@ -28,7 +29,9 @@ fn vm_hwm_mib() -> f64 {
 fn child(dir: PathBuf) -> anyhow::Result<()> {
     let p = ConnectomeParams::default();
     let bp = p.build_params();
-    let files = InputFiles::locate(&dir, "feather")?;
+    let edges = std::env::var("FLYPIPE_BENCH_EDGES").unwrap_or_else(|_| "feather".into());
+    let files = InputFiles::locate(&dir, &edges)?;
+    println!("connections file     {}", files.connections.path().display());
     let t0 = Instant::now();
     let (nodes, _) = build::read_nodes(&files, &bp.sign)?;
     let t_nodes = t0.elapsed().as_secs_f64();
@@ -47,8 +50,8 @@ fn child(dir: PathBuf) -> anyhow::Result<()> {
     println!("rows read            {nrows}");
     println!("neurons / edges      {} / {}", g.nodes.len(), g.w.nnz());
     println!("read node tables     {:7.2} s", t_nodes);
-    println!("read feather rows    {:7.2} s", t_rows - t_nodes);
-    println!("aggregate+sign+scale {:7.2} s  (incl. 2 x {} power iterations)", t_build - t_rows, bp.scaling.iterations);
+    println!("read connection rows {:7.2} s", t_rows - t_nodes);
+    println!("aggregate+sign+scale {:7.2} s  (incl. {} power iterations)", t_build - t_rows, bp.scaling.iterations);
     println!("stats                {:7.2} s", t_stats - t_build);
     println!("build total (W, W^T, nodes, stats) {:7.2} s", t_stats);
     println!("write outputs        {:7.2} s", t_write - t_stats);
@@ -66,7 +69,7 @@ fn main() -> anyhow::Result<()> {
     if !dir.join("source.json").exists() {
         let p = SyntheticParams {
             neurons: n,
-            formats: vec![Format::Feather],
+            formats: vec![Format::Feather, Format::Csv],
             feather_compression: FeatherCompression::Lz4,
             ..Default::default()
         };

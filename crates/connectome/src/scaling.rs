@@ -102,9 +102,8 @@ pub fn apply(w: &mut Csr, input_total: &[u64], p: &ScalingParams) -> ScalingRepo
     match p.method {
         Scaling::None => {}
         Scaling::InputTotal => {
-            for r in 0..w.nrows {
+            for (r, &t) in input_total.iter().enumerate().take(w.nrows) {
                 let (a, b) = (w.indptr[r] as usize, w.indptr[r + 1] as usize);
-                let t = input_total[r];
                 if t > 0 {
                     for v in &mut w.values[a..b] {
                         *v = (*v as f64 / t as f64) as f32;
@@ -122,7 +121,12 @@ pub fn apply(w: &mut Csr, input_total: &[u64], p: &ScalingParams) -> ScalingRepo
             }
         }
     }
-    let after = if p.method == Scaling::None { before } else { spectral_radius(w, p.iterations) };
+    // A global factor scales the spectrum exactly: no second estimate needed.
+    let after = match (p.method, factor) {
+        (Scaling::InputTotal, _) => spectral_radius(w, p.iterations),
+        (_, Some(f)) => before * f,
+        _ => before,
+    };
     ScalingReport { method: p.method, factor, spectral_radius_before: before, spectral_radius_after: after, iterations: p.iterations }
 }
 

@@ -83,9 +83,9 @@ pub fn topology_stats(w: &Csr, flow: &[Flow]) -> Value {
     let n = w.nrows;
     let mut indeg = vec![0f64; n];
     let mut outdeg = vec![0f64; n];
-    for v in 0..n {
+    for (v, d) in indeg.iter_mut().enumerate() {
         let (cols, _) = w.row(v);
-        indeg[v] = cols.len() as f64;
+        *d = cols.len() as f64;
         for &u in cols {
             outdeg[u as usize] += 1.0;
         }

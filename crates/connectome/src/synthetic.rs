@@ -226,7 +226,7 @@ pub fn generate(p: &SyntheticParams) -> Result<Network> {
     if p.neurons < 20 {
         bail!("synthetic: neurons = {} is too small (at least 20)", p.neurons);
     }
-    if !(p.mean_degree > 0.0) || p.mean_degree >= (p.neurons as f64 - 1.0) * 0.5 {
+    if p.mean_degree.is_nan() || p.mean_degree <= 0.0 || p.mean_degree >= (p.neurons as f64 - 1.0) * 0.5 {
         bail!("synthetic: mean_degree = {} must be in (0, (neurons - 1) / 2)", p.mean_degree);
     }
     let n = p.neurons;
@@ -545,7 +545,7 @@ pub fn write(dir: &Path, net: &Network, p: &SyntheticParams) -> Result<Value> {
             rows += 1;
             if csv {
                 line.clear();
-                write!(line, "{},{},{},{},{}\n", nu.root_id, nv.root_id, np, parts[i], SLOT_NAMES[argmax(&pr)])?;
+                writeln!(line, "{},{},{},{},{}", nu.root_id, nv.root_id, np, parts[i], SLOT_NAMES[argmax(&pr)])?;
                 w_all.as_mut().unwrap().write_all(&line)?;
                 if c >= 5 {
                     w_5.as_mut().unwrap().write_all(&line)?;

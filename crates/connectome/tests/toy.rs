@@ -92,9 +92,9 @@ fn controls_keep_degrees_counts_and_node_table() {
     let deg = |m: &Csr| {
         let mut i = vec![0; m.nrows];
         let mut o = vec![0; m.nrows];
-        for r in 0..m.nrows {
+        for (r, ir) in i.iter_mut().enumerate() {
             let (cols, _) = m.row(r);
-            i[r] = cols.len();
+            *ir = cols.len();
             for &c in cols {
                 o[c as usize] += 1;
             }

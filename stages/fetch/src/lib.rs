@@ -13,8 +13,9 @@
 //!   should then be written into `pipeline.yaml`, after which a changed file is an error.
 //! - Retries (with back-off `backoff_ms * 2^k`) cover timeouts, dropped connections,
 //!   truncated bodies and HTTP 5xx. A 404 fails at once. A host that cannot be resolved or
-//!   reached fails at once too (offline), with a message saying what to download and where to put
-//!   it, or which mirror to set.
+//!   reached on the first attempt (refused, or no connection within `connect_timeout_s`, 10 s)
+//!   fails at once too (offline), with a message saying what to download and where to put it,
+//!   or which mirror to set.
 
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
@@ -40,8 +41,11 @@ pub struct FetchParams {
     pub files: BTreeMap<String, String>,
     /// Attempts per file.
     pub retries: u32,
-    /// Connect / read timeout per request, seconds.
+    /// Read timeout per request (waiting for the response head), seconds.
     pub timeout_s: u64,
+    /// Connect timeout, seconds; a first connection that times out counts as offline.
+    #[serde(default = "default_connect")]
+    pub connect_timeout_s: u64,
     /// First back-off, milliseconds (doubles per retry).
     #[serde(default = "default_backoff")]
     pub backoff_ms: u64,
@@ -49,6 +53,10 @@ pub struct FetchParams {
 
 fn default_backoff() -> u64 {
     1000
+}
+
+fn default_connect() -> u64 {
+    10
 }
 
 /// The public URL of a FlyWire v783 file.
@@ -84,11 +92,14 @@ enum Attempt {
     Fatal(anyhow::Error),
 }
 
-fn agent(timeout_s: u64) -> ureq::Agent {
+fn agent(timeout_s: u64, connect_s: u64) -> ureq::Agent {
+    // ring is deprecated in rustls 0.23.48 only for lacking post-quantum key exchange; it is
+    // enough to fetch public data and compiles much faster than aws-lc-rs.
+    #[allow(deprecated)]
     let _ = rustls::crypto::ring::default_provider().install_default();
     ureq::Agent::config_builder()
         .http_status_as_error(false)
-        .timeout_connect(Some(Duration::from_secs(timeout_s)))
+        .timeout_connect(Some(Duration::from_secs(connect_s)))
         .timeout_recv_response(Some(Duration::from_secs(timeout_s)))
         .timeout_recv_body(None)
         .timeout_per_call(None)
@@ -116,7 +127,12 @@ fn http_attempt(agent: &ureq::Agent, url: &str, name: &str, part: &Path, out: &P
         Ok(r) => r,
         Err(e) => {
             let text = e.to_string();
-            let unreachable = matches!(e, ureq::Error::HostNotFound | ureq::Error::ConnectionFailed)
+            let unreachable = matches!(
+                e,
+                ureq::Error::HostNotFound
+                    | ureq::Error::ConnectionFailed
+                    | ureq::Error::Timeout(ureq::Timeout::Connect | ureq::Timeout::Resolve)
+            )
                 || matches!(&e, ureq::Error::Io(io) if matches!(io.kind(),
                     std::io::ErrorKind::ConnectionRefused | std::io::ErrorKind::NotFound
                     | std::io::ErrorKind::AddrNotAvailable | std::io::ErrorKind::NetworkUnreachable
@@ -189,7 +205,7 @@ pub fn fetch_one(p: &FetchParams, name: &str, pin: &str, out: &Path, scratch: &P
     let url;
     if p.mirror.is_empty() || p.mirror.starts_with("http://") || p.mirror.starts_with("https://") {
         url = if p.mirror.is_empty() { origin_url(name) } else { format!("{}/{name}", p.mirror.trim_end_matches('/')) };
-        let agent = agent(p.timeout_s);
+        let agent = agent(p.timeout_s, p.connect_timeout_s);
         let mut last = String::new();
         let mut ok = false;
         for k in 0..p.retries.max(1) {

@@ -28,9 +28,12 @@ fn sha(b: &[u8]) -> String {
 }
 
 /// A tiny HTTP/1.1 server; stops when dropped (and after 60 s or 200 connections regardless).
+/// (path, Range start) per request.
+type Log = Arc<Mutex<Vec<(String, Option<u64>)>>>;
+
 struct Server {
     port: u16,
-    log: Arc<Mutex<Vec<(String, Option<u64>)>>>,
+    log: Log,
     stop: Arc<AtomicBool>,
 }
 
@@ -144,6 +147,7 @@ fn params(mirror: &str, files: &[(&str, &str)]) -> FetchParams {
         files: files.iter().map(|(a, b)| (a.to_string(), b.to_string())).collect::<BTreeMap<_, _>>(),
         retries: 3,
         timeout_s: 5,
+        connect_timeout_s: 5,
         backoff_ms: 10,
     }
 }
