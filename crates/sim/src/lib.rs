@@ -11,6 +11,19 @@ use std::sync::{Arc, Once};
 
 pub use mujoco_rs;
 
+pub mod body;
+pub mod cpg;
+pub mod expert;
+pub mod neuromechfly;
+pub mod pickle;
+pub mod rng;
+pub mod rollout;
+pub mod steps;
+pub mod walk;
+
+pub use body::{Body, BodyLayout, Data, Physics, LEGS};
+pub use neuromechfly::{FlyConfig, NeuroMechFly};
+
 /// The NeuroMechFly body shipped by flygym 1.2.1, relative to its `data/` folder.
 pub const NEUROMECHFLY_XML: &str = "mjcf/neuromechfly_seqik_kinorder_ypr.xml";
 

@@ -1,0 +1,144 @@
+//! Expert episodes: settle at rest, optionally walk into a walking state, then roll the hybrid
+//! turning controller out on the walking task, recording what the dataset stores.
+
+use crate::body::Body;
+use crate::expert::{ExpertConfig, HybridTurningController};
+use crate::rng::Rng;
+use crate::steps::PreprogrammedSteps;
+use crate::walk::{Command, EpisodeMetrics, WalkConfig, WalkEnv};
+
+/// How an episode starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StartKind {
+    /// Standing still, CPG magnitudes 0 (gait initiation).
+    Rest,
+    /// After `warmup_s` of walking under the same drive.
+    Walking,
+}
+
+impl StartKind {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            StartKind::Rest => "rest",
+            StartKind::Walking => "walking",
+        }
+    }
+}
+
+/// Episode set-up.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EpisodeConfig {
+    /// Standing in the neutral pose after spawning, before anything else (s). Our choice: 0.1.
+    pub settle_s: f64,
+    /// Walking before a `walking` episode starts (s). Our choice: 0.2.
+    pub warmup_s: f64,
+    /// Fraction of the teacher's std added as Gaussian noise to the applied action (0: the
+    /// applied action is the expert's mean).
+    pub action_noise: f64,
+}
+
+impl Default for EpisodeConfig {
+    fn default() -> Self {
+        EpisodeConfig { settle_s: 0.1, warmup_s: 0.2, action_noise: 0.0 }
+    }
+}
+
+/// What one episode produced.
+#[derive(Debug, Clone, Default)]
+pub struct EpisodeRecord {
+    /// Per control step: observation before the action.
+    pub obs: Vec<Vec<f32>>,
+    /// Per control step: the expert's mean action (normalised), its std, and the applied action.
+    pub expert_mean: Vec<Vec<f32>>,
+    pub expert_std: Vec<Vec<f32>>,
+    pub action: Vec<Vec<f32>>,
+    pub reward: Vec<f32>,
+    /// Per control step: actuated joint angles after the step (rad), for gait analysis.
+    pub joint_angles: Vec<Vec<f64>>,
+    /// Per control step: CPG phases after the step.
+    pub cpg_phases: Vec<[f64; 6]>,
+    pub metrics: EpisodeMetrics,
+}
+
+/// Rolls one expert episode out. `drive` is the descending drive (d_L, d_R).
+#[allow(clippy::too_many_arguments)]
+pub fn run_episode(
+    body: &dyn Body,
+    steps: &PreprogrammedSteps,
+    walk: &WalkConfig,
+    expert_cfg: &ExpertConfig,
+    ep: &EpisodeConfig,
+    cmd: Command,
+    drive: [f64; 2],
+    start: StartKind,
+    seed: u64,
+) -> EpisodeRecord {
+    let mut rng = Rng::new(seed);
+    let mut data = body.spawn();
+    let l = body.layout();
+    // Settle holding the neutral pose, adhesion on.
+    let neutral = steps.neutral_pose();
+    {
+        let c = data.ctrl_mut();
+        for (i, &a) in l.joint_actuator.iter().enumerate() {
+            c[a] = neutral[i];
+        }
+        for &a in &l.adhesion_actuator {
+            c[a] = 1.0;
+        }
+    }
+    let ts = body.model().opt().timestep;
+    for _ in 0..(ep.settle_s / ts).round() as usize {
+        data.step();
+    }
+    let mut expert = HybridTurningController::new(expert_cfg.clone(), steps.clone(), &mut rng);
+    let mut env = WalkEnv::new(body, walk.clone(), data, cmd);
+    let dt = env.control_dt();
+    if start == StartKind::Walking {
+        let n = (ep.warmup_s / dt).round() as usize;
+        let mut warm = WalkEnv::new(body, WalkConfig { episode_steps: usize::MAX, ..walk.clone() }, env.data, cmd);
+        for _ in 0..n {
+            let a = expert.step(&warm.data, l, drive, dt);
+            let act = warm.normalise(&a.joints, &a.adhesion);
+            warm.step(&act);
+            if warm.done.is_some() {
+                break;
+            }
+        }
+        let failed = warm.done;
+        env = WalkEnv::new(body, walk.clone(), warm.data, cmd);
+        if let Some(r) = failed {
+            // The warm-up itself failed: report it as this episode's end.
+            env.done = Some(r);
+            let mut rec = EpisodeRecord::default();
+            rec.metrics = env.metrics();
+            rec.metrics.end_reason = format!("warmup_{}", r.as_str());
+            rec.metrics.success = false;
+            return rec;
+        }
+    }
+    let std = expert_cfg.action_std;
+    let mut rec = EpisodeRecord::default();
+    while env.done.is_none() {
+        let obs = env.observe();
+        let a = expert.step(&env.data, l, drive, dt);
+        let mean = env.normalise(&a.joints, &a.adhesion);
+        let applied: Vec<f64> = if ep.action_noise > 0.0 {
+            mean.iter().map(|&m| (m + ep.action_noise * std * rng.normal()).clamp(-1.0, 1.0)).collect()
+        } else {
+            mean.clone()
+        };
+        let r = env.step(&applied);
+        rec.obs.push(obs);
+        rec.expert_mean.push(mean.iter().map(|&x| x as f32).collect());
+        rec.expert_std.push(vec![std as f32; mean.len()]);
+        rec.action.push(applied.iter().map(|&x| x as f32).collect());
+        rec.reward.push(r as f32);
+        rec.joint_angles.push(l.joint_qpos.iter().map(|&q| env.data.qpos()[q]).collect());
+        rec.cpg_phases.push(expert.cpg.phases);
+    }
+    rec.metrics = env.metrics();
+    rec
+}

@@ -1,0 +1,397 @@
+//! The walking task: track a reference trajectory of constant speed v and yaw rate psi.
+//!
+//! **Reference.** Starts at the thorax's position and heading at episode start:
+//! heading(t) = h0 + psi t; position(t) = p0 + integral of v (cos, sin)(heading), i.e. a
+//! straight line (psi = 0) or a circle of radius v / |psi|.
+//!
+//! **Control step.** `control_dt` (default 2 ms, flybody's) = `n_substeps` physics steps; the
+//! action is held over the step.
+//!
+//! **Action** (size 48, each in [-1, 1]): 42 joint targets, legs LF, LM, LH, RF, RM, RH x DoF
+//! Coxa, Coxa_roll, Coxa_yaw, Femur, Femur_roll, Tibia, Tarsus1, mapped linearly onto the
+//! body's `joint_action_range` ([-pi, pi] rad, flygym's action bound); then 6 adhesion levels,
+//! a -> (a + 1) / 2 in [0, 1].
+//!
+//! **Observation** ([`OBS_LAYOUT`], float32, 224 with the defaults), all vectors in the body
+//! (thorax) frame:
+//! | block | size | units / scale |
+//! | joint angles | 42 | rad |
+//! | joint velocities | 42 | rad/s x 0.01 |
+//! | actuator forces | 42 | / forcerange (65) |
+//! | adhesion states | 6 | last applied adhesion level [0, 1] |
+//! | thorax linear velocity | 3 | cm/s (mm/s x 0.1) |
+//! | thorax angular velocity | 3 | rad/s x 0.1 |
+//! | world z axis in body frame | 3 | unit vector (orientation / gravity) |
+//! | thorax height | 1 | mm |
+//! | contact force per leg (Tibia..Tarsus5 summed) | 18 | model units (g mm/s^2) x 0.1 |
+//! | reference: n_ref future frames, each (dx, dy) in the body frame in mm and (sin, cos) of the heading difference | 4 n_ref = 64 | |
+//! Frame k (k = 1..n_ref) is the reference `k * ref_stride` control steps ahead (defaults 16 x 4:
+//! 128 ms ahead, as flybody's 64 frames at 2 ms). Vision is off.
+//!
+//! **Reward** (DeepMimic-style product, in (0, 1]): exp(-|p - p_ref|^2 / (2 sigma_pos^2)) x
+//! exp(-dh^2 / (2 sigma_heading^2)) x (1 + z_body . z_world) / 2, with sigma_pos 0.785 mm
+//! (flybody's centre-of-mass sigma, 0.0785 cm) and sigma_heading 0.5 rad (our choice).
+//!
+//! **Termination** (checked after every control step): `flip` (body z axis pointing down,
+//! flygym's flip rule), `too_low` (thorax below `min_height`), `too_far` (more than
+//! `max_distance` from the reference; flybody: 0.3 cm), `physics` (non-finite state, |qacc| >
+//! 1e14 or a MuJoCo warning: reported, never a crash), else `time_limit` at `episode_steps`
+//! (success).
+//!
+//! **Metrics** ([`EpisodeMetrics`], every table uses these definitions):
+//! - `angle_error_deg`: mean over control steps of |wrap(h_thorax - h_ref)| in degrees, where h
+//!   is the yaw of the body's forward axis;
+//! - `position_error_mm`: mean over control steps of the thorax's xy distance to the reference;
+//! - `forward_speed_cm_s`: mean over control steps of the thorax xy velocity projected on its
+//!   heading, in cm/s;
+//! - `yaw_rate_rad_s`: (unwrapped heading at the end - at the start) / episode duration;
+//! - `length`: control steps taken; `success`: reached the time limit without termination.
+
+use crate::body::{Body, Data};
+use std::f64::consts::PI;
+
+/// Task parameters.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WalkConfig {
+    /// Control step (s).
+    pub control_dt: f64,
+    /// Control steps per episode.
+    pub episode_steps: usize,
+    /// Reference frames in the observation and their spacing in control steps.
+    pub n_ref: usize,
+    pub ref_stride: usize,
+    pub sigma_pos: f64,
+    pub sigma_heading: f64,
+    /// Termination thresholds (mm).
+    pub min_height: f64,
+    pub max_distance: f64,
+}
+
+impl Default for WalkConfig {
+    fn default() -> Self {
+        WalkConfig {
+            control_dt: 2e-3,
+            episode_steps: 500,
+            n_ref: 16,
+            ref_stride: 4,
+            sigma_pos: 0.785,
+            sigma_heading: 0.5,
+            min_height: 0.3,
+            max_distance: 3.0,
+        }
+    }
+}
+
+/// A command: forward speed v (mm/s) and yaw rate psi (rad/s, positive = left/counter-clockwise).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Command {
+    pub v: f64,
+    pub psi: f64,
+}
+
+/// The reference trajectory.
+#[derive(Debug, Clone, Copy)]
+pub struct Reference {
+    pub cmd: Command,
+    pub p0: [f64; 2],
+    pub h0: f64,
+}
+
+impl Reference {
+    /// Position and heading at time t.
+    pub fn at(&self, t: f64) -> ([f64; 2], f64) {
+        let Command { v, psi } = self.cmd;
+        let h = self.h0 + psi * t;
+        let (dx, dy) = if psi.abs() < 1e-9 {
+            (v * t * self.h0.cos(), v * t * self.h0.sin())
+        } else {
+            (v / psi * (h.sin() - self.h0.sin()), -v / psi * (h.cos() - self.h0.cos()))
+        };
+        ([self.p0[0] + dx, self.p0[1] + dy], h)
+    }
+}
+
+/// Why an episode ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EndReason {
+    TimeLimit,
+    Flip,
+    TooLow,
+    TooFar,
+    Physics,
+}
+
+impl EndReason {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            EndReason::TimeLimit => "time_limit",
+            EndReason::Flip => "flip",
+            EndReason::TooLow => "too_low",
+            EndReason::TooFar => "too_far",
+            EndReason::Physics => "physics",
+        }
+    }
+}
+
+/// Per-episode metrics (definitions in the module docs).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct EpisodeMetrics {
+    pub angle_error_deg: f64,
+    pub position_error_mm: f64,
+    pub forward_speed_cm_s: f64,
+    pub yaw_rate_rad_s: f64,
+    pub length: usize,
+    pub success: bool,
+    pub end_reason: String,
+    pub mean_reward: f64,
+}
+
+/// Wraps an angle into (-pi, pi].
+pub fn wrap(a: f64) -> f64 {
+    let mut x = (a + PI).rem_euclid(2.0 * PI) - PI;
+    if x <= -PI {
+        x += 2.0 * PI;
+    }
+    x
+}
+
+/// Block sizes of the observation, in order.
+pub fn obs_layout(cfg: &WalkConfig, n_joints: usize, n_adh: usize) -> Vec<(&'static str, usize)> {
+    vec![
+        ("joint_angles", n_joints),
+        ("joint_velocities", n_joints),
+        ("actuator_forces", n_joints),
+        ("adhesion", n_adh),
+        ("thorax_linvel_body", 3),
+        ("thorax_angvel_body", 3),
+        ("world_z_in_body", 3),
+        ("thorax_height", 1),
+        ("leg_contact_forces_body", 18),
+        ("reference", 4 * cfg.n_ref),
+    ]
+}
+
+/// The observation layout with the defaults and NeuroMechFly (42 joints, 6 adhesion).
+pub fn default_obs_size() -> usize {
+    obs_layout(&WalkConfig::default(), 42, 6).iter().map(|b| b.1).sum()
+}
+
+/// One walking episode on a body.
+pub struct WalkEnv<'a> {
+    pub body: &'a dyn Body,
+    pub cfg: WalkConfig,
+    pub data: Data,
+    pub reference: Reference,
+    pub n_substeps: usize,
+    pub step_i: usize,
+    adhesion: Vec<f64>,
+    warnings0: i64,
+    // metric accumulators
+    sum_angle: f64,
+    sum_pos: f64,
+    sum_speed: f64,
+    sum_reward: f64,
+    heading_unwrapped: f64,
+    heading_start: f64,
+    last_heading: f64,
+    pub done: Option<EndReason>,
+}
+
+fn warnings(d: &Data) -> i64 {
+    d.ffi().warning.iter().map(|w| w.number as i64).sum()
+}
+
+/// Yaw of the thorax's forward axis.
+pub fn heading(d: &Data, body: &dyn Body) -> f64 {
+    let m = d.site_xmat()[body.layout().thorax_site];
+    m[3].atan2(m[0])
+}
+
+impl<'a> WalkEnv<'a> {
+    /// Starts an episode from the state `data` (at rest or walking) under `cmd`; the reference
+    /// starts at the current thorax position and heading.
+    pub fn new(body: &'a dyn Body, cfg: WalkConfig, data: Data, cmd: Command) -> Self {
+        let ts = body.model().opt().timestep;
+        let n_substeps = ((cfg.control_dt / ts).round() as usize).max(1);
+        let l = body.layout();
+        let p = data.site_xpos()[l.thorax_site];
+        let h0 = heading(&data, body);
+        let adhesion = l.adhesion_actuator.iter().map(|&a| data.ctrl()[a]).collect();
+        let w0 = warnings(&data);
+        WalkEnv {
+            body,
+            cfg,
+            data,
+            reference: Reference { cmd, p0: [p[0], p[1]], h0 },
+            n_substeps,
+            step_i: 0,
+            adhesion,
+            warnings0: w0,
+            sum_angle: 0.0,
+            sum_pos: 0.0,
+            sum_speed: 0.0,
+            sum_reward: 0.0,
+            heading_unwrapped: h0,
+            heading_start: h0,
+            last_heading: h0,
+            done: None,
+        }
+    }
+
+    /// Control step duration actually used (s).
+    pub fn control_dt(&self) -> f64 {
+        self.n_substeps as f64 * self.body.model().opt().timestep
+    }
+
+    /// Elapsed episode time (s).
+    pub fn time(&self) -> f64 {
+        self.step_i as f64 * self.control_dt()
+    }
+
+    /// Maps joint angles (rad) and adhesion levels in [0, 1] to the normalised action.
+    pub fn normalise(&self, joints: &[f64], adhesion: &[f64]) -> Vec<f64> {
+        let [lo, hi] = self.body.layout().joint_action_range;
+        joints
+            .iter()
+            .map(|&q| (2.0 * (q - lo) / (hi - lo) - 1.0).clamp(-1.0, 1.0))
+            .chain(adhesion.iter().map(|&a| (2.0 * a - 1.0).clamp(-1.0, 1.0)))
+            .collect()
+    }
+
+    /// The observation (layout in the module docs).
+    pub fn observe(&self) -> Vec<f32> {
+        let l = self.body.layout();
+        let d = &self.data;
+        let m = self.body.model();
+        let mut o: Vec<f64> = Vec::with_capacity(256);
+        let xm = d.site_xmat()[l.thorax_site];
+        // world -> body: R^T v, R = xmat row-major
+        let to_body = |v: [f64; 3]| -> [f64; 3] {
+            [
+                xm[0] * v[0] + xm[3] * v[1] + xm[6] * v[2],
+                xm[1] * v[0] + xm[4] * v[1] + xm[7] * v[2],
+                xm[2] * v[0] + xm[5] * v[1] + xm[8] * v[2],
+            ]
+        };
+        for &a in &l.joint_qpos {
+            o.push(d.qpos()[a]);
+        }
+        for &a in &l.joint_dof {
+            o.push(d.qvel()[a] * 0.01);
+        }
+        let fr = m.actuator_forcerange();
+        for &a in &l.joint_actuator {
+            let lim = fr[a][1].abs().max(1e-9);
+            o.push(d.actuator_force()[a] / lim);
+        }
+        o.extend_from_slice(&self.adhesion);
+        // Free joint velocity: qvel linear part is in world frame, angular in body (root) frame.
+        let qv = &d.qvel()[l.free_dof..l.free_dof + 6];
+        let lin = to_body([qv[0], qv[1], qv[2]]);
+        o.extend(lin.iter().map(|x| x * 0.1));
+        o.extend(qv[3..6].iter().map(|x| x * 0.1));
+        o.extend_from_slice(&to_body([0.0, 0.0, 1.0]));
+        let p = d.site_xpos()[l.thorax_site];
+        o.push(p[2]);
+        let cf = d.cfrc_ext();
+        for leg in 0..6 {
+            let mut f = [0.0; 3];
+            for &b in &l.leg_contact_bodies[leg] {
+                for k in 0..3 {
+                    f[k] += cf[b][3 + k];
+                }
+            }
+            o.extend(to_body(f).iter().map(|x| x * 0.1));
+        }
+        let h = heading(d, self.body);
+        let t = self.time();
+        for k in 1..=self.cfg.n_ref {
+            let (rp, rh) = self.reference.at(t + (k * self.cfg.ref_stride) as f64 * self.control_dt());
+            let b = to_body([rp[0] - p[0], rp[1] - p[1], 0.0]);
+            let dh = wrap(rh - h);
+            o.extend_from_slice(&[b[0], b[1], dh.sin(), dh.cos()]);
+        }
+        o.into_iter().map(|x| x as f32).collect()
+    }
+
+    /// Applies a normalised action for one control step; returns the reward. After the
+    /// episode ended, [`WalkEnv::done`] holds the reason.
+    pub fn step(&mut self, action: &[f64]) -> f64 {
+        assert!(self.done.is_none(), "step after the episode ended");
+        let l = self.body.layout();
+        let nj = l.n_joints();
+        assert_eq!(action.len(), l.n_action(), "action size");
+        let [lo, hi] = l.joint_action_range;
+        {
+            let c = self.data.ctrl_mut();
+            for (i, &a) in l.joint_actuator.iter().enumerate() {
+                let x = action[i].clamp(-1.0, 1.0);
+                c[a] = lo + (x + 1.0) * 0.5 * (hi - lo);
+            }
+            for (i, &a) in l.adhesion_actuator.iter().enumerate() {
+                let x = action[nj + i].clamp(-1.0, 1.0);
+                c[a] = (x + 1.0) * 0.5;
+                self.adhesion[i] = c[a];
+            }
+        }
+        for _ in 0..self.n_substeps {
+            self.data.step();
+        }
+        self.step_i += 1;
+        // Numerical health.
+        let bad = !self.data.qpos().iter().all(|x| x.is_finite())
+            || self.data.qacc().iter().any(|x| !x.is_finite() || x.abs() > 1e14)
+            || warnings(&self.data) > self.warnings0;
+        if bad {
+            self.done = Some(EndReason::Physics);
+            return 0.0;
+        }
+        let d = &self.data;
+        let p = d.site_xpos()[l.thorax_site];
+        let xm = d.site_xmat()[l.thorax_site];
+        let h = heading(d, self.body);
+        self.heading_unwrapped += wrap(h - self.last_heading);
+        self.last_heading = h;
+        let (rp, rh) = self.reference.at(self.time());
+        let dist = ((p[0] - rp[0]).powi(2) + (p[1] - rp[1]).powi(2)).sqrt();
+        let dh = wrap(h - rh);
+        let up = xm[8];
+        let r = (-dist * dist / (2.0 * self.cfg.sigma_pos.powi(2))).exp()
+            * (-dh * dh / (2.0 * self.cfg.sigma_heading.powi(2))).exp()
+            * (1.0 + up) / 2.0;
+        let qv = &d.qvel()[l.free_dof..l.free_dof + 3];
+        let fwd_speed = qv[0] * h.cos() + qv[1] * h.sin();
+        self.sum_angle += dh.abs().to_degrees();
+        self.sum_pos += dist;
+        self.sum_speed += fwd_speed * 0.1;
+        self.sum_reward += r;
+        if up < 0.0 {
+            self.done = Some(EndReason::Flip);
+        } else if p[2] < self.cfg.min_height {
+            self.done = Some(EndReason::TooLow);
+        } else if dist > self.cfg.max_distance {
+            self.done = Some(EndReason::TooFar);
+        } else if self.step_i >= self.cfg.episode_steps {
+            self.done = Some(EndReason::TimeLimit);
+        }
+        r
+    }
+
+    /// Metrics of the episode so far.
+    pub fn metrics(&self) -> EpisodeMetrics {
+        let n = self.step_i.max(1) as f64;
+        let reason = self.done.unwrap_or(EndReason::TimeLimit);
+        EpisodeMetrics {
+            angle_error_deg: self.sum_angle / n,
+            position_error_mm: self.sum_pos / n,
+            forward_speed_cm_s: self.sum_speed / n,
+            yaw_rate_rad_s: (self.heading_unwrapped - self.heading_start) / (n * self.control_dt()),
+            length: self.step_i,
+            success: self.done == Some(EndReason::TimeLimit),
+            end_reason: reason.as_str().to_string(),
+            mean_reward: self.sum_reward / n,
+        }
+    }
+}
