@@ -5,6 +5,7 @@
 //!
 //! The data set is generated once (not timed) into `$CARGO_TARGET_TMPDIR/flypipe-full-<n>/`;
 //! the build then runs in a child process so its peak RSS (`VmHWM`) is the build's alone.
+//! `FLYPIPE_BENCH_CONTROLS=1` also times the controls stage on the result;
 //! `FLYPIPE_BENCH_NEURONS` picks another size, `FLYPIPE_BENCH_EDGES=csv` reads
 //! `connections_no_threshold.csv.gz` instead of the Feather file; `benches/aggregate_pandas.py` does the same
 //! aggregation with pandas/pyarrow on the same files, for the ratio.
@@ -57,6 +58,14 @@ fn child(dir: PathBuf) -> anyhow::Result<()> {
     println!("write outputs        {:7.2} s", t_write - t_stats);
     println!("total incl. writing  {:7.2} s", t_write);
     println!("peak RSS (VmHWM)     {:7.0} MiB", vm_hwm_mib());
+    if std::env::var("FLYPIPE_BENCH_CONTROLS").is_ok() {
+        let t = Instant::now();
+        let ctl = dir.join("bench-controls");
+        let _ = std::fs::remove_dir_all(&ctl);
+        let m = flypipe_connectome::pipeline::controls_stage(&out, &ctl, &Default::default())?;
+        println!("controls (rewired 10 swaps/edge + ER, written) {:7.2} s  {m}", t.elapsed().as_secs_f64());
+        println!("peak RSS (VmHWM)     {:7.0} MiB", vm_hwm_mib());
+    }
     Ok(())
 }
 

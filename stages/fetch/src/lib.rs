@@ -99,6 +99,7 @@ fn agent(timeout_s: u64, connect_s: u64) -> ureq::Agent {
     let _ = rustls::crypto::ring::default_provider().install_default();
     ureq::Agent::config_builder()
         .http_status_as_error(false)
+        .timeout_resolve(Some(Duration::from_secs(connect_s)))
         .timeout_connect(Some(Duration::from_secs(connect_s)))
         .timeout_recv_response(Some(Duration::from_secs(timeout_s)))
         .timeout_recv_body(None)
