@@ -33,7 +33,9 @@ stages:
         neurons.csv.gz: ""
         connections_no_threshold.csv.gz: ""
       retries: 5               # our choice: attempts per file, exponential back-off from 1 s
-      timeout_s: 60            # our choice: per-request connect/read timeout
+      timeout_s: 60            # our choice: per-request wait for the response head
+      connect_timeout_s: 10    # our choice: a first connection not made in 10 s = offline -> fail at once with instructions
+      backoff_ms: 1000         # our choice: first retry back-off, doubling
 
   synthetic:
     desc: a synthetic stand-in connectome in the FlyWire file formats (toy and demo profiles); always labelled synthetic
@@ -72,7 +74,7 @@ stages:
 profiles:
   toy:                         # CI: minutes on 2 cores
     synthetic.neurons: 300       # a few hundred neurons
-    synthetic.mean_degree: 25    # ~4.5 edges per neuron at threshold 5
+    synthetic.mean_degree: 25    # ~4.2 edges per neuron at threshold 5
   demo:                        # the default: offline, a laptop-class 2-core machine, real physics, synthetic connectome
     synthetic.neurons: 2000      # a few thousand neurons: trains on 2 cores in minutes
     synthetic.mean_degree: 108.4 # v783's per-neuron partner count (~19 edges per neuron at >= 5)
