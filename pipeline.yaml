@@ -28,7 +28,7 @@ stages:
     enabled: false             # the paper profile turns it on; toy and demo run offline
     params:
       mirror: ""               # our choice: "" = the public origins; a folder or http://127.0.0.1:PORT replaces them
-      files:                   # name -> pinned sha256 ("" = record on first download, then enforced)
+      files:                   # name -> pinned sha256; "" = the first download records it in data/pins/flywire-v783.json (and says so), later ones must match. Alternative edge source: proofread_connections_783.feather (Zenodo 10676866)
         classification.csv.gz: ""
         neurons.csv.gz: ""
         connections_no_threshold.csv.gz: ""

@@ -259,19 +259,44 @@ pub fn fetch_one(p: &FetchParams, name: &str, pin: &str, out: &Path, scratch: &P
     Ok((sum, bytes, url, recorded))
 }
 
+/// Pins recorded by earlier first downloads: a JSON object file name -> sha256, kept at
+/// `data/pins/flywire-v783.json` in the project so that a pin left empty in `pipeline.yaml`
+/// is still enforced after the first download. A pin written in `pipeline.yaml` wins.
+pub fn read_recorded_pins(path: &Path) -> Result<BTreeMap<String, String>> {
+    match std::fs::read_to_string(path) {
+        Ok(t) => serde_json::from_str(&t).with_context(|| format!("{}: expected a JSON object of file name -> sha256", path.display())),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(BTreeMap::new()),
+        Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
+    }
+}
+
 /// Fetches every file of `p.files` into `out` and writes `source.json`; returns the metrics.
-pub fn fetch_all(p: &FetchParams, out: &Path, scratch: &Path) -> Result<Value> {
+/// With `pins_file`, pins missing from `p.files` are taken from it, and new ones recorded there.
+pub fn fetch_all(p: &FetchParams, out: &Path, scratch: &Path, pins_file: Option<&Path>) -> Result<Value> {
     if p.files.is_empty() {
         bail!("fetch: `files` is empty");
     }
+    let mut known = match pins_file {
+        Some(f) => read_recorded_pins(f)?,
+        None => BTreeMap::new(),
+    };
     let mut files = serde_json::Map::new();
     let mut recorded = serde_json::Map::new();
     for (name, pin) in &p.files {
-        let (sum, bytes, url, rec) = fetch_one(p, name, pin, out, scratch)?;
+        let pin = if pin.is_empty() { known.get(name).cloned().unwrap_or_default() } else { pin.clone() };
+        let (sum, bytes, url, rec) = fetch_one(p, name, &pin, out, scratch)?;
         files.insert(name.clone(), json!({"sha256": sum, "bytes": bytes, "url": url}));
         if rec {
             recorded.insert(name.clone(), json!(sum));
+            known.insert(name.clone(), sum.clone());
         }
+    }
+    if let (Some(f), false) = (pins_file, recorded.is_empty()) {
+        std::fs::create_dir_all(f.parent().unwrap_or(Path::new(".")))?;
+        let tmp = f.with_extension("json.tmp");
+        std::fs::write(&tmp, serde_json::to_string_pretty(&known)? + "\n")?;
+        std::fs::rename(&tmp, f).with_context(|| format!("recording pins in {}", f.display()))?;
+        eprintln!("fetch: recorded {} new pin(s) in {}; later downloads must match them", recorded.len(), f.display());
     }
     let source = json!({
         "data_source": "flywire-v783",

@@ -163,7 +163,7 @@ fn good_download_with_pin() {
     let srv = Server::start();
     let (out, scratch) = (Tmp::new("out"), Tmp::new("scratch"));
     let pin = sha(&body());
-    let m = fetch_all(&params(&srv.url(), &[("good.bin", &pin)]), &out.0, &scratch.0).unwrap();
+    let m = fetch_all(&params(&srv.url(), &[("good.bin", &pin)]), &out.0, &scratch.0, None).unwrap();
     assert_eq!(m["data_source"], "flywire-v783");
     assert_eq!(std::fs::read(out.0.join("good.bin")).unwrap(), body());
     assert_eq!(ls(&out.0), ["good.bin", "source.json"]);
@@ -177,21 +177,41 @@ fn good_download_with_pin() {
 fn missing_pin_is_recorded_and_then_enforced() {
     let srv = Server::start();
     let (out, scratch) = (Tmp::new("out"), Tmp::new("scratch"));
-    let m = fetch_all(&params(&srv.url(), &[("good.bin", "")]), &out.0, &scratch.0).unwrap();
+    let m = fetch_all(&params(&srv.url(), &[("good.bin", "")]), &out.0, &scratch.0, None).unwrap();
     let recorded = m["pins_recorded"]["good.bin"].as_str().unwrap().to_string();
     assert_eq!(recorded, sha(&body()));
     assert_eq!(sha256_file(&out.0.join("good.bin")).unwrap(), recorded);
     // With the recorded pin, a changed file (corrupt.bin served under that pin) is an error.
     let out2 = Tmp::new("out");
-    let e = fetch_all(&params(&srv.url(), &[("corrupt.bin", &recorded)]), &out2.0, &scratch.0).unwrap_err();
+    let e = fetch_all(&params(&srv.url(), &[("corrupt.bin", &recorded)]), &out2.0, &scratch.0, None).unwrap_err();
     assert!(format!("{e:#}").contains("checksum mismatch"));
+}
+
+#[test]
+fn first_download_records_its_pin_in_the_pins_file_and_later_ones_must_match() {
+    let srv = Server::start();
+    let (out, scratch, data) = (Tmp::new("out"), Tmp::new("scratch"), Tmp::new("data"));
+    let pins = data.0.join("pins/flywire-v783.json");
+    fetch_all(&params(&srv.url(), &[("good.bin", "")]), &out.0, &scratch.0, Some(&pins)).unwrap();
+    let recorded = stage_fetch::read_recorded_pins(&pins).unwrap();
+    assert_eq!(recorded["good.bin"], sha(&body()));
+    // The same download again matches the recorded pin and records nothing new.
+    let out2 = Tmp::new("out");
+    let m = fetch_all(&params(&srv.url(), &[("good.bin", "")]), &out2.0, &scratch.0, Some(&pins)).unwrap();
+    assert!(m["pins_recorded"].as_object().unwrap().is_empty());
+    // Bytes that differ from the recorded pin are an error, though pipeline.yaml pins nothing.
+    std::fs::write(&pins, format!("{{\"good.bin\": \"{}\"}}", sha(b"other bytes"))).unwrap();
+    let out3 = Tmp::new("out");
+    let e = fetch_all(&params(&srv.url(), &[("good.bin", "")]), &out3.0, &scratch.0, Some(&pins)).unwrap_err();
+    assert!(format!("{e:#}").contains("checksum mismatch"), "{e:#}");
+    assert!(ls(&out3.0).is_empty(), "nothing kept");
 }
 
 #[test]
 fn interrupted_download_resumes_with_range() {
     let srv = Server::start();
     let (out, scratch) = (Tmp::new("out"), Tmp::new("scratch"));
-    fetch_all(&params(&srv.url(), &[("flaky.bin", &sha(&body()))]), &out.0, &scratch.0).unwrap();
+    fetch_all(&params(&srv.url(), &[("flaky.bin", &sha(&body()))]), &out.0, &scratch.0, None).unwrap();
     assert_eq!(std::fs::read(out.0.join("flaky.bin")).unwrap(), body());
     assert_eq!(srv.requests("/flaky.bin"), vec![None, Some(100_000)], "second request resumes at 100 kB");
 }
@@ -200,7 +220,7 @@ fn interrupted_download_resumes_with_range() {
 fn truncated_download_fails_and_keeps_nothing_final() {
     let srv = Server::start();
     let (out, scratch) = (Tmp::new("out"), Tmp::new("scratch"));
-    let e = fetch_all(&params(&srv.url(), &[("truncated.bin", "")]), &out.0, &scratch.0).unwrap_err();
+    let e = fetch_all(&params(&srv.url(), &[("truncated.bin", "")]), &out.0, &scratch.0, None).unwrap_err();
     let e = format!("{e:#}");
     assert!(e.contains("gave up after 3 attempts") && e.contains("truncated.bin"), "{e}");
     assert!(ls(&out.0).is_empty(), "nothing final: {:?}", ls(&out.0));
@@ -211,7 +231,7 @@ fn truncated_download_fails_and_keeps_nothing_final() {
 fn corrupted_download_is_a_clear_error_and_deleted() {
     let srv = Server::start();
     let (out, scratch) = (Tmp::new("out"), Tmp::new("scratch"));
-    let e = fetch_all(&params(&srv.url(), &[("corrupt.bin", &sha(&body()))]), &out.0, &scratch.0).unwrap_err();
+    let e = fetch_all(&params(&srv.url(), &[("corrupt.bin", &sha(&body()))]), &out.0, &scratch.0, None).unwrap_err();
     let e = format!("{e:#}");
     assert!(e.contains("corrupt.bin: checksum mismatch") && e.contains("nothing kept"), "{e}");
     assert!(ls(&out.0).is_empty());
@@ -222,7 +242,7 @@ fn corrupted_download_is_a_clear_error_and_deleted() {
 fn not_found_fails_at_once() {
     let srv = Server::start();
     let (out, scratch) = (Tmp::new("out"), Tmp::new("scratch"));
-    let e = fetch_all(&params(&srv.url(), &[("nothere.bin", "")]), &out.0, &scratch.0).unwrap_err();
+    let e = fetch_all(&params(&srv.url(), &[("nothere.bin", "")]), &out.0, &scratch.0, None).unwrap_err();
     assert!(format!("{e:#}").contains("HTTP 404"), "{e:#}");
     assert_eq!(srv.requests("/nothere.bin").len(), 1, "no retries on 404");
     assert!(ls(&out.0).is_empty());
@@ -237,7 +257,7 @@ fn unreachable_origin_fails_at_once_with_instructions() {
     p.retries = 5;
     p.backoff_ms = 2000;
     let t = Instant::now();
-    let e = format!("{:#}", fetch_all(&p, &out.0, &scratch.0).unwrap_err());
+    let e = format!("{:#}", fetch_all(&p, &out.0, &scratch.0, None).unwrap_err());
     assert!(t.elapsed() < Duration::from_secs(3), "took {:?}", t.elapsed());
     assert!(e.contains("offline?") && e.contains("fetch.mirror") && e.contains("classification.csv.gz"), "{e}");
 }
@@ -247,9 +267,9 @@ fn folder_mirror() {
     let (mirror, out, scratch) = (Tmp::new("mirror"), Tmp::new("out"), Tmp::new("scratch"));
     std::fs::write(mirror.0.join("neurons.csv.gz"), body()).unwrap();
     let m = params(mirror.0.to_str().unwrap(), &[("neurons.csv.gz", &sha(&body()))]);
-    fetch_all(&m, &out.0, &scratch.0).unwrap();
+    fetch_all(&m, &out.0, &scratch.0, None).unwrap();
     assert_eq!(std::fs::read(out.0.join("neurons.csv.gz")).unwrap(), body());
     let m = params(mirror.0.to_str().unwrap(), &[("classification.csv.gz", "")]);
-    let e = format!("{:#}", fetch_all(&m, &Tmp::new("out").0, &scratch.0).unwrap_err());
+    let e = format!("{:#}", fetch_all(&m, &Tmp::new("out").0, &scratch.0, None).unwrap_err());
     assert!(e.contains("is missing") && e.contains("storage.googleapis.com"), "{e}");
 }
