@@ -1,6 +1,6 @@
 //! Prints an expert walk's metrics: `cargo run -p flypipe-sim --release --example walk -- dL dR steps`.
 use flypipe_sim::expert::ExpertConfig;
-use flypipe_sim::rollout::{run_episode, EpisodeConfig, StartKind};
+use flypipe_sim::rollout::{run_episode, Drive, EpisodeConfig, StartKind};
 use flypipe_sim::steps::PreprogrammedSteps;
 use flypipe_sim::walk::{Command, WalkConfig};
 use flypipe_sim::{FlyConfig, NeuroMechFly, Physics};
@@ -11,6 +11,6 @@ fn main() {
     let steps = PreprogrammedSteps::load(dir).unwrap();
     let walk = WalkConfig { episode_steps: a.get(2).copied().unwrap_or(250.0) as usize, max_distance: 1e9, ..WalkConfig::default() };
     let t = std::time::Instant::now();
-    let rec = run_episode(&fly, &steps, &walk, &ExpertConfig::default(), &EpisodeConfig::default(), Command { v: 0.0, psi: 0.0 }, [a[0], a[1]], StartKind::Rest, 1);
+    let rec = run_episode(&fly, &steps, &walk, &ExpertConfig::default(), &EpisodeConfig::default(), Command { v: 0.0, psi: 0.0 }, Drive::Fixed([a[0], a[1]]), StartKind::Rest, 1);
     println!("{:?} in {:.1}s", rec.metrics, t.elapsed().as_secs_f64());
 }

@@ -12,9 +12,11 @@ use std::sync::{Arc, Once};
 pub use mujoco_rs;
 
 pub mod body;
+pub mod calibrate;
 pub mod cpg;
 pub mod expert;
 pub mod neuromechfly;
+pub mod par;
 pub mod pickle;
 pub mod rng;
 pub mod rollout;
@@ -31,6 +33,15 @@ pub const NEUROMECHFLY_XML: &str = "mjcf/neuromechfly_seqik_kinorder_ypr.xml";
 /// `.flypipe/paths.json`).
 pub fn neuromechfly_xml(flygym_data_dir: &Path) -> PathBuf {
     flygym_data_dir.join(NEUROMECHFLY_XML)
+}
+
+/// `flygym_data_dir` from `<project>/.flypipe/paths.json` (written by scripts/setup.sh).
+pub fn flygym_data_dir(project_dir: &Path) -> Result<PathBuf> {
+    let p = project_dir.join(".flypipe/paths.json");
+    let text = std::fs::read_to_string(&p).with_context(|| format!("reading {} (run scripts/setup.sh)", p.display()))?;
+    let v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("parsing {}", p.display()))?;
+    let d = v["flygym_data_dir"].as_str().ok_or_else(|| anyhow::anyhow!("{}: no flygym_data_dir", p.display()))?;
+    Ok(PathBuf::from(d))
 }
 
 static INIT: Once = Once::new();

@@ -5,7 +5,37 @@ use crate::body::Body;
 use crate::expert::{ExpertConfig, HybridTurningController};
 use crate::rng::Rng;
 use crate::steps::PreprogrammedSteps;
-use crate::walk::{Command, EpisodeMetrics, WalkConfig, WalkEnv};
+use crate::calibrate::{drive_of, tracked_command, DriveMap, TrackingGains};
+use crate::walk::{heading, wrap, Command, EpisodeMetrics, WalkConfig, WalkEnv};
+
+/// Where the expert's descending drive comes from.
+#[derive(Debug, Clone, Copy)]
+pub enum Drive<'a> {
+    /// A constant drive (d_L, d_R) (calibration).
+    Fixed([f64; 2]),
+    /// The calibrated map applied to the command corrected by the tracking loop, every control step.
+    Tracking(&'a DriveMap, &'a TrackingGains),
+}
+
+impl Drive<'_> {
+    fn drive(&self, env: &WalkEnv) -> [f64; 2] {
+        match self {
+            Drive::Fixed(d) => *d,
+            Drive::Tracking(map, g) => {
+                let l = env.body.layout();
+                let p = env.data.site_xpos()[l.thorax_site];
+                let h = heading(&env.data, env.body);
+                let (rp, rh) = env.reference.at(env.time());
+                let (dx, dy) = (rp[0] - p[0], rp[1] - p[1]);
+                let (ex, ey) = (dx * h.cos() + dy * h.sin(), -dx * h.sin() + dy * h.cos());
+                let c = env.reference.cmd;
+                let (v, psi) = tracked_command(c.v * 0.1, c.psi, ex, ey, wrap(rh - h), g);
+                let (m, delta, _, _) = map.invert(v, psi);
+                drive_of(m, delta)
+            }
+        }
+    }
+}
 
 /// How an episode starts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -62,7 +92,7 @@ pub struct EpisodeRecord {
     pub metrics: EpisodeMetrics,
 }
 
-/// Rolls one expert episode out. `drive` is the descending drive (d_L, d_R).
+/// Rolls one expert episode out. `drive` gives the descending drive (d_L, d_R) per control step.
 #[allow(clippy::too_many_arguments)]
 pub fn run_episode(
     body: &dyn Body,
@@ -71,7 +101,7 @@ pub fn run_episode(
     expert_cfg: &ExpertConfig,
     ep: &EpisodeConfig,
     cmd: Command,
-    drive: [f64; 2],
+    drive: Drive,
     start: StartKind,
     seed: u64,
 ) -> EpisodeRecord {
@@ -100,7 +130,8 @@ pub fn run_episode(
         let n = (ep.warmup_s / dt).round() as usize;
         let mut warm = WalkEnv::new(body, WalkConfig { episode_steps: usize::MAX, ..walk.clone() }, env.data, cmd);
         for _ in 0..n {
-            let a = expert.step(&warm.data, l, drive, dt);
+            let dr = drive.drive(&warm);
+            let a = expert.step(&warm.data, l, dr, dt);
             let act = warm.normalise(&a.joints, &a.adhesion);
             warm.step(&act);
             if warm.done.is_some() {
@@ -123,7 +154,8 @@ pub fn run_episode(
     let mut rec = EpisodeRecord::default();
     while env.done.is_none() {
         let obs = env.observe();
-        let a = expert.step(&env.data, l, drive, dt);
+        let dr = drive.drive(&env);
+        let a = expert.step(&env.data, l, dr, dt);
         let mean = env.normalise(&a.joints, &a.adhesion);
         let applied: Vec<f64> = if ep.action_noise > 0.0 {
             mean.iter().map(|&m| (m + ep.action_noise * std * rng.normal()).clamp(-1.0, 1.0)).collect()

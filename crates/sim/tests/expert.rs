@@ -1,7 +1,7 @@
 //! flygym's behaviour data read from Rust, the preprogrammed steps, and the expert's tripod gait.
 
 use flypipe_sim::expert::ExpertConfig;
-use flypipe_sim::rollout::{run_episode, EpisodeConfig, StartKind};
+use flypipe_sim::rollout::{run_episode, Drive, EpisodeConfig, StartKind};
 use flypipe_sim::steps::PreprogrammedSteps;
 use flypipe_sim::walk::{wrap, Command, WalkConfig};
 use flypipe_sim::{pickle, FlyConfig, NeuroMechFly, Physics};
@@ -81,7 +81,7 @@ fn expert_walks_in_a_tripod_gait() {
     let walk = WalkConfig { episode_steps: 150, max_distance: 1e9, ..WalkConfig::default() };
     let rec = run_episode(
         &fly, &steps, &walk, &ExpertConfig::default(), &EpisodeConfig::default(),
-        Command { v: 15.0, psi: 0.0 }, [1.0, 1.0], StartKind::Rest, 7,
+        Command { v: 15.0, psi: 0.0 }, Drive::Fixed([1.0, 1.0]), StartKind::Rest, 7,
     );
     assert!(rec.metrics.success, "{:?}", rec.metrics);
     assert!(rec.metrics.forward_speed_cm_s > 0.5, "{:?}", rec.metrics);

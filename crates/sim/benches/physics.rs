@@ -1,0 +1,64 @@
+//! Benchmarks of issue 4 (prints figures; `cargo bench -p flypipe-sim`):
+//! 1. physics steps/s on one core: a plain `mj_step` loop on the NeuroMechFly model vs the
+//!    walking task driven by the expert (observation, expert, action mapping included);
+//! 2. rollout throughput (expert episodes) on 2 threads vs 1.
+use flypipe_sim::expert::{ExpertConfig, HybridTurningController};
+use flypipe_sim::rng::Rng;
+use flypipe_sim::rollout::{run_episode, Drive, EpisodeConfig, StartKind};
+use flypipe_sim::steps::PreprogrammedSteps;
+use flypipe_sim::walk::{Command, WalkConfig, WalkEnv};
+use flypipe_sim::{Body, FlyConfig, NeuroMechFly, Physics};
+use std::time::Instant;
+
+fn main() {
+    let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let dir = flypipe_sim::flygym_data_dir(&root).unwrap();
+    let fly = NeuroMechFly::build(&dir, &FlyConfig::default(), &Physics::from_file()).unwrap();
+    let steps = PreprogrammedSteps::load(&dir).unwrap();
+    let l = fly.layout().clone();
+    let n_ctrl = 250; // 0.5 s, 5000 physics steps
+    // Warm state: walk 0.1 s first so both loops step a walking fly.
+    let walk = WalkConfig { episode_steps: usize::MAX, max_distance: f64::INFINITY, ..WalkConfig::default() };
+    let mut rng = Rng::new(0);
+    let mut ex = HybridTurningController::new(ExpertConfig::default(), steps.clone(), &mut rng);
+    let mut env = WalkEnv::new(&fly, walk.clone(), fly.spawn(), Command { v: 10.0, psi: 0.0 });
+    let dt = env.control_dt();
+    for _ in 0..50 {
+        let a = ex.step(&env.data, &l, [1.0, 1.0], dt);
+        let act = env.normalise(&a.joints, &a.adhesion);
+        env.step(&act);
+    }
+    let mut plain = fly.spawn();
+    plain.copy_state_from_data(&env.data, mujoco_rs::prelude::MjtState::mjSTATE_INTEGRATION as u32);
+    // 1a. Plain loop: fixed controls (the last expert action), mj_step only.
+    let t = Instant::now();
+    for _ in 0..n_ctrl * env.n_substeps {
+        plain.step();
+    }
+    let plain_sps = (n_ctrl * env.n_substeps) as f64 / t.elapsed().as_secs_f64();
+    // 1b. The task: expert + observation + action mapping + the same physics steps.
+    let t = Instant::now();
+    for _ in 0..n_ctrl {
+        let _o = env.observe();
+        let a = ex.step(&env.data, &l, [1.0, 1.0], dt);
+        let act = env.normalise(&a.joints, &a.adhesion);
+        env.step(&act);
+    }
+    let task_sps = (n_ctrl * env.n_substeps) as f64 / t.elapsed().as_secs_f64();
+    println!("physics steps/s, one core: plain mj_step loop {plain_sps:.0}; walking task + expert {task_sps:.0} ({:.1}% of plain; flygym 1.2.1 Simulation.step ~765/s per notes: {:.2}x)", 100.0 * task_sps / plain_sps, task_sps / 765.0);
+    // 2. Rollout throughput.
+    let w = WalkConfig { episode_steps: 100, max_distance: f64::INFINITY, ..WalkConfig::default() };
+    let ep = EpisodeConfig { settle_s: 0.02, warmup_s: 0.0, action_noise: 0.0 };
+    let n_eps = 4;
+    let mut rate = [0.0; 2];
+    for (k, threads) in [1usize, 2].iter().enumerate() {
+        let t = Instant::now();
+        let recs = flypipe_sim::par::par_map(n_eps, *threads, |i| {
+            run_episode(&fly, &steps, &w, &ExpertConfig::default(), &ep, Command { v: 10.0, psi: 0.0 }, Drive::Fixed([1.0, 1.0]), StartKind::Rest, i as u64)
+        });
+        let ctrl: usize = recs.iter().map(|r| r.metrics.length).sum();
+        rate[k] = ctrl as f64 / t.elapsed().as_secs_f64();
+        println!("rollouts, {threads} thread(s): {n_eps} episodes, {ctrl} control steps, {:.1} control steps/s", rate[k]);
+    }
+    println!("rollout speed-up 2 threads vs 1: {:.2}x", rate[1] / rate[0]);
+}
