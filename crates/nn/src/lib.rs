@@ -1,7 +1,34 @@
-//! The connectome-constrained network on libtorch (through `tch`).
+//! The models of the study and their training, on libtorch (through `tch`).
 //!
-//! For now: [`sparse`], the fixed sparse matrix product the model's message passing needs.
+//! - [`sparse`]: the fixed sparse product `W · H` with a precomputed-`W^T` backward;
+//! - [`graph`]: a graph folder (from the `connectome` or `controls` stage) made ready for the model;
+//! - [`running_norm`], [`layers`]: observation normalisation; linear layers and the Gaussian head;
+//! - [`flygm`]: the connectome graph model (paper Sec. 3.1, Alg. 1);
+//! - [`mlp`], [`snn`]: the baselines (paper Sec. 4.1, App. E);
+//! - [`policy`]: the one interface all of them expose, their configs and the study's variants;
+//! - [`checkpoint`]: safetensors weights + JSON config;
+//! - [`il`]: the imitation-learning loss and training loop (paper Sec. 3.2, App. A, E).
+//!
+//! ```no_run
+//! use flypipe_nn::{checkpoint, policy::{self, Policy}};
+//! # fn f(cfg: policy::PolicyConfig, obs: tch::Tensor) -> anyhow::Result<()> {
+//! let mut p = policy::build(&cfg, None, 0)?;      // an MLP or SNN config; FlyGM also takes a graph
+//! p.reset();                                       // start of an episode
+//! let g = p.step(&obs);                            // obs [B, obs_dim] -> N(g.mean, g.std)
+//! checkpoint::save(p.as_ref(), std::path::Path::new("out"), "policy")?;
+//! # Ok(()) }
+//! ```
 
+pub mod checkpoint;
+pub mod flygm;
+pub mod graph;
+pub mod il;
+pub mod layers;
+pub mod mlp;
+pub mod policy;
+pub mod running_norm;
+pub mod snn;
 pub mod sparse;
 
+pub use policy::{Gaussian, Policy, PolicyConfig};
 pub use sparse::SparseMatrix;

@@ -175,6 +175,20 @@ impl SparseMatrix {
         }
     }
 
+    /// A copy with values of `kind` (e.g. `Double` for a finite-difference gradient check).
+    pub fn to_kind(&self, kind: Kind) -> Self {
+        let conv = |t: &Tensor| {
+            Tensor::sparse_csr_tensor_crow_col_value_size(
+                &t.crow_indices(),
+                &t.col_indices(),
+                &t.values().to_kind(kind),
+                t.size(),
+                (kind, t.device()),
+            )
+        };
+        Self { n_rows: self.n_rows, n_cols: self.n_cols, nnz: self.nnz, w: conv(&self.w), wt: conv(&self.wt) }
+    }
+
     fn check_operand(&self, h: &Tensor) -> Result<()> {
         let size = h.size();
         ensure!(
@@ -182,7 +196,7 @@ impl SparseMatrix {
             "dense operand has shape {size:?}, expected [{}, C]",
             self.n_cols
         );
-        ensure!(h.kind() == Kind::Float, "dense operand has kind {:?}, expected Float", h.kind());
+        ensure!(h.kind() == self.w.kind(), "dense operand has kind {:?}, the matrix {:?}", h.kind(), self.w.kind());
         ensure!(
             h.device() == self.w.device(),
             "dense operand is on {:?}, the matrix on {:?}",

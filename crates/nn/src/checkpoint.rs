@@ -1,0 +1,85 @@
+//! Checkpoints: the weights as one safetensors file, the config as JSON beside it.
+//!
+//! | file | content |
+//! | --- | --- |
+//! | `{stem}.safetensors` | every parameter by its path (`encoder.weight`, `f_psi.0.bias`, `eta`, `head.mean.weight`, ...; F32) and the RunningNorm statistics `obs_norm.mean`, `obs_norm.var`, `obs_norm.count` (F64) |
+//! | `{stem}.json` | `format`, the [`PolicyConfig`] (`config`), the graph fingerprint (FlyGM), and each tensor's shape |
+//!
+//! Python: `safetensors.numpy.load_file("policy.safetensors")` gives the same arrays. The file is
+//! a pure function of the tensors (names sorted by the writer), so the same weights give the
+//! same bytes; the stage's determinism test hashes it.
+
+use crate::graph::ModelGraph;
+use crate::policy::{build, Policy, PolicyConfig};
+use anyhow::{bail, ensure, Context, Result};
+use serde_json::json;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use tch::Tensor;
+
+/// Format tag in `{stem}.json`.
+pub const FORMAT: &str = "flypipe-policy/1";
+
+/// The two file paths of a checkpoint.
+pub fn paths(dir: &Path, stem: &str) -> (PathBuf, PathBuf) {
+    (dir.join(format!("{stem}.safetensors")), dir.join(format!("{stem}.json")))
+}
+
+/// All tensors of a policy, by name, sorted.
+pub fn named_tensors(p: &dyn Policy) -> Vec<(String, Tensor)> {
+    let mut v: Vec<(String, Tensor)> = p.var_store().variables().into_iter().map(|(k, t)| (k, t.detach())).collect();
+    v.extend(p.obs_norm().tensors("obs_norm"));
+    v.sort_by(|a, b| a.0.cmp(&b.0));
+    v
+}
+
+/// Writes `{stem}.safetensors` and `{stem}.json` into `dir`.
+pub fn save(p: &dyn Policy, dir: &Path, stem: &str) -> Result<()> {
+    let (wp, cp) = paths(dir, stem);
+    let tensors = named_tensors(p);
+    let shapes: BTreeMap<&str, Vec<i64>> = tensors.iter().map(|(k, t)| (k.as_str(), t.size())).collect();
+    Tensor::write_safetensors(&tensors, &wp).with_context(|| format!("writing {}", wp.display()))?;
+    let meta = json!({
+        "format": FORMAT,
+        "config": p.config(),
+        "graph_fingerprint": p.graph_fingerprint(),
+        "tensors": shapes,
+    });
+    std::fs::write(&cp, serde_json::to_string_pretty(&meta)? + "\n").with_context(|| format!("writing {}", cp.display()))
+}
+
+/// Reads `{stem}.json`'s config.
+pub fn read_config(dir: &Path, stem: &str) -> Result<PolicyConfig> {
+    let (_, cp) = paths(dir, stem);
+    let meta: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&cp).with_context(|| format!("reading {}", cp.display()))?)?;
+    ensure!(meta["format"] == FORMAT, "{}: format {} is not {FORMAT}", cp.display(), meta["format"]);
+    serde_json::from_value(meta["config"].clone()).with_context(|| format!("{}: config", cp.display()))
+}
+
+/// Rebuilds the policy a checkpoint holds; a FlyGM checkpoint needs the same graph it was
+/// trained on (checked by fingerprint).
+pub fn load(dir: &Path, stem: &str, graph: Option<ModelGraph>) -> Result<Box<dyn Policy>> {
+    let (wp, cp) = paths(dir, stem);
+    let cfg = read_config(dir, stem)?;
+    let meta: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&cp)?)?;
+    let mut p = build(&cfg, graph, 0)?;
+    if let Some(want) = meta["graph_fingerprint"].as_str() {
+        let got = p.graph_fingerprint().unwrap_or_default();
+        ensure!(got == want, "{}: trained on graph {want}, given graph {got}", cp.display());
+    }
+    let stored: BTreeMap<String, Tensor> =
+        Tensor::read_safetensors(&wp).with_context(|| format!("reading {}", wp.display()))?.into_iter().collect();
+    let vars = p.var_store().variables();
+    tch::no_grad(|| -> Result<()> {
+        for (name, var) in &vars {
+            let Some(t) = stored.get(name) else { bail!("{}: no tensor `{name}`", wp.display()) };
+            ensure!(t.size() == var.size(), "{}: `{name}` has shape {:?}, the model {:?}", wp.display(), t.size(), var.size());
+            var.shallow_clone().copy_(t);
+        }
+        Ok(())
+    })?;
+    let get = |k: &str| stored.get(k).with_context(|| format!("{}: no tensor `{k}`", wp.display()));
+    p.obs_norm_mut().load(get("obs_norm.mean")?, get("obs_norm.var")?, get("obs_norm.count")?)?;
+    ensure!(stored.len() == vars.len() + 3, "{}: {} tensors, the model has {}", wp.display(), stored.len(), vars.len() + 3);
+    Ok(p)
+}

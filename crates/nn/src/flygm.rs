@@ -1,0 +1,343 @@
+//! FlyGM, the connectome graph model (paper Sec. 3.1, Alg. 1, App. A), one control step:
+//!
+//! ```text
+//! x~   = ReLU(Enc(RunningNorm(x_t)))                              encoder, d_enc
+//! H[Va] <- tanh(W_g [H[Va] || 1 x~^T] + b_g)                      afferent gate
+//! repeat K rounds:
+//!     M = W H                                                      fixed sparse operator
+//!     H[v] <- f_psi([M[v] || eta_v])          (update = replace, Alg. 1)
+//!       or H[v] <- H[v] + z (f_psi(..) - H[v]),
+//!          z = sigmoid(W_z [M[v] || eta_v || H[v]] + b_z)          (update = gated, App. A)
+//! a_t ~ N(mu, sigma),  (mu, sigma) = heads(ReLU-MLP(flatten(H[Ve])))   decoder
+//! ```
+//!
+//! `H` (`[N, B, C]`: neurons x environments x channels) is the recurrent state: it is carried
+//! from one control step to the next and cleared (zeros) at the start of an episode. All
+//! environments share one sparse product per round: `W` multiplies `H` viewed as `[N, B*C]`,
+//! i.e. environments are batched along the channel dimension.
+//!
+//! Where the paper leaves a choice open, [`FlyGmConfig`] has a parameter (documented with its
+//! default in `stages/il/pipeline-fragment.yaml`): the gate's "previous state" is `H[Va]` as
+//! left by the previous control step (zeros at an episode's start); the gate is applied once
+//! per control step before the K rounds (`inject = once`, Alg. 1) or before every round;
+//! `W` is applied once per round; the descriptor size `D`; the widths of `f_psi` and of the
+//! decoder; `f_psi`'s output non-linearity.
+//!
+//! Cost: the first layer of `f_psi` and of the gate are computed blockwise
+//! (`W1 [M || eta] = W1_M M + W1_eta eta`), so the descriptor term is computed once per neuron
+//! and broadcast over the environments instead of once per (neuron, environment).
+
+use crate::graph::ModelGraph;
+use crate::layers::{GaussianHead, Linear};
+use crate::graph::Weights;
+use crate::policy::{Descriptors, Gaussian, ModelConfig, Policy, PolicyConfig, Topology};
+use crate::running_norm::RunningNorm;
+use anyhow::{bail, ensure, Result};
+use serde::{Deserialize, Serialize};
+use tch::nn::{Init, VarStore};
+use tch::{Device, Kind, Tensor};
+
+/// How `f_psi` updates a neuron's state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Update {
+    /// `H[v] <- f_psi([M[v] || eta_v])` (Alg. 1).
+    Replace,
+    /// A convex gate between the previous state and `f_psi`'s output (App. A: "gated updates
+    /// combining previous states and incoming messages").
+    Gated,
+}
+
+/// When observations enter the afferent neurons.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Inject {
+    /// Once per control step, before the K rounds (Alg. 1, line 5).
+    Once,
+    /// Before every round.
+    EveryRound,
+}
+
+/// Output non-linearity of `f_psi`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PsiOutput {
+    /// `tanh`: states bounded in (-1, 1), like the afferent gate's.
+    Tanh,
+    /// No non-linearity after the last linear layer.
+    Identity,
+}
+
+/// Initialisation of FlyGM's encoder, gate, `f_psi` and decoder layers (the Gaussian head
+/// always uses PyTorch's default).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LayerInit {
+    /// He-uniform weights (std `sqrt(2 / fan_in)`), zero biases: the signal keeps its scale
+    /// through the K rounds.
+    He,
+    /// PyTorch's `nn.Linear` default (weights and biases uniform in `±1/sqrt(fan_in)`): the
+    /// variance shrinks about 3x per layer, so at initialisation the action barely depends on
+    /// the observation after K rounds (measured: learning is several times slower).
+    Torch,
+}
+
+/// FlyGM's architecture parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FlyGmConfig {
+    /// Node channels `C` (paper App. A: 32).
+    pub channels: usize,
+    /// Message-passing rounds `K` per control step (paper App. A: 4).
+    pub rounds: usize,
+    /// Encoder width `d_enc` (paper Sec. 3.1: 32).
+    pub enc_dim: usize,
+    /// Descriptor variant (paper App. F).
+    pub descriptors: Descriptors,
+    /// Descriptor size `D` (ignored for `descriptors: none`).
+    pub descriptor_dim: usize,
+    /// Hidden widths of `f_psi` (ReLU between layers); its output has `C` channels.
+    pub psi_hidden: Vec<usize>,
+    /// Output non-linearity of `f_psi`.
+    pub psi_output: PsiOutput,
+    /// Replace or gated update.
+    pub update: Update,
+    /// When the afferent gate runs.
+    pub inject: Inject,
+    /// Hidden widths of the decoder MLP (ReLU).
+    pub dec_hidden: Vec<usize>,
+    /// Layer initialisation.
+    pub init: LayerInit,
+    /// Edge weights (applied when the graph is loaded; recorded here).
+    pub weights: Weights,
+    /// Which graph (recorded here; the stage picks the folder).
+    pub topology: Topology,
+}
+
+/// A FlyGM policy on one graph.
+pub struct FlyGm {
+    cfg: PolicyConfig,
+    g: FlyGmConfig,
+    graph: ModelGraph,
+    aff: Tensor,
+    eff: Tensor,
+    sc: Tensor,
+    norm: RunningNorm,
+    vs: VarStore,
+    enc: Linear,
+    gate: Linear,
+    eta: Option<Tensor>,
+    psi: Vec<Linear>,
+    zgate: Option<Linear>,
+    dec: Vec<Linear>,
+    head: GaussianHead,
+    h: Option<Tensor>,
+}
+
+impl FlyGm {
+    /// Builds the model (parameters from libtorch's current generator state).
+    pub fn new(cfg: PolicyConfig, graph: ModelGraph, norm: RunningNorm) -> Result<Self> {
+        let ModelConfig::Flygm(g) = &cfg.model else { bail!("FlyGm::new: not a FlyGM config") };
+        let g = g.clone();
+        ensure!(g.channels > 0 && g.rounds > 0 && g.enc_dim > 0, "FlyGM: channels, rounds and enc_dim must be positive");
+        ensure!(cfg.obs_dim > 0 && cfg.act_dim > 0, "FlyGM: obs_dim and act_dim must be positive");
+        let (c, n) = (g.channels, graph.n());
+        let d = if g.descriptors == Descriptors::None { 0 } else { g.descriptor_dim };
+        let vs = VarStore::new(Device::Cpu);
+        let root = vs.root();
+        let init = g.init;
+        let lin = move |p: tch::nn::Path, i: usize, o: usize| match init {
+            LayerInit::He => Linear::with_gain(p, i, o, std::f64::consts::SQRT_2),
+            LayerInit::Torch => Linear::new(p, i, o),
+        };
+        let enc = lin(&root / "encoder", cfg.obs_dim, g.enc_dim);
+        let gate = lin(&root / "afferent_gate", c + g.enc_dim, c);
+        let eta = match g.descriptors {
+            Descriptors::None => None,
+            Descriptors::PerNeuron => Some(root.var("eta", &[n as i64, d as i64], Init::Randn { mean: 0.0, stdev: 1.0 })),
+            Descriptors::PerSuperClass => Some(root.var(
+                "eta_super_class",
+                &[graph.super_classes.len() as i64, d as i64],
+                Init::Randn { mean: 0.0, stdev: 1.0 },
+            )),
+        };
+        let mut psi = Vec::new();
+        let mut fan_in = c + d;
+        for (i, &w) in g.psi_hidden.iter().chain(std::iter::once(&c)).enumerate() {
+            psi.push(lin(&root / "f_psi" / i, fan_in, w));
+            fan_in = w;
+        }
+        let zgate = (g.update == Update::Gated).then(|| Linear::new(&root / "update_gate", c + d + c, c));
+        let mut dec = Vec::new();
+        let mut fan_in = graph.efferent.len() * c;
+        for (i, &w) in g.dec_hidden.iter().enumerate() {
+            dec.push(lin(&root / "decoder" / i, fan_in, w));
+            fan_in = w;
+        }
+        let head = GaussianHead::new(&root / "head", fan_in, cfg.act_dim, cfg.min_std);
+        Ok(FlyGm {
+            aff: Tensor::from_slice(&graph.afferent),
+            eff: Tensor::from_slice(&graph.efferent),
+            sc: Tensor::from_slice(&graph.super_class),
+            cfg,
+            g,
+            graph,
+            norm,
+            vs,
+            enc,
+            gate,
+            eta,
+            psi,
+            zgate,
+            dec,
+            head,
+            h: None,
+        })
+    }
+
+    /// Converts parameters and `W` to `f64` (for the finite-difference gradient check).
+    pub fn to_double(&mut self) {
+        self.vs.double();
+        self.graph.w = self.graph.w.to_kind(Kind::Double);
+        self.h = None;
+    }
+
+    /// The graph the model runs on.
+    pub fn graph(&self) -> &ModelGraph {
+        &self.graph
+    }
+
+    fn descriptor_dim(&self) -> usize {
+        if self.eta.is_some() { self.g.descriptor_dim } else { 0 }
+    }
+
+    /// `eta` per neuron, `[N, D]` (gathered from the super_class table when shared).
+    fn eta_per_neuron(&self) -> Option<Tensor> {
+        self.eta.as_ref().map(|e| match self.g.descriptors {
+            Descriptors::PerSuperClass => e.index_select(0, &self.sc),
+            _ => e.shallow_clone(),
+        })
+    }
+
+    /// The afferent gate: `H[Va] <- tanh(W_g [H[Va] || x~] + b_g)`; `gx` = `W_g,x x~ + b_g` `[B, C]`.
+    fn inject(&self, h: &Tensor, gx: &Tensor) -> Tensor {
+        let c = self.g.channels;
+        let ha = h.index_select(0, &self.aff);
+        let ga = (self.gate.part(&ha, 0, c) + gx.unsqueeze(0)).tanh();
+        h.index_copy(0, &self.aff, &ga)
+    }
+
+    /// One round: `M = W H`, then the per-neuron update. `eta_terms` = (first `f_psi` layer's
+    /// descriptor term + bias `[N|1, h0]`, the update gate's `[N|1, C]`).
+    fn round(&self, h: &Tensor, eta_terms: &(Tensor, Option<Tensor>)) -> Tensor {
+        let (n, b, c) = (h.size()[0], h.size()[1], self.g.channels);
+        let m = self.graph.w.matmul(&h.reshape([n, b * c as i64])).expect("W H: shapes checked at build").view([n, b, c as i64]);
+        let first = self.psi[0].part(&m, 0, c) + eta_terms.0.unsqueeze(1);
+        let last = self.psi.len() - 1;
+        let mut cand = if last == 0 {
+            first
+        } else {
+            let mut z = first.relu();
+            for l in &self.psi[1..last] {
+                z = l.forward(&z).relu();
+            }
+            self.psi[last].forward(&z)
+        };
+        if self.g.psi_output == PsiOutput::Tanh {
+            cand = cand.tanh();
+        }
+        match (&self.zgate, &eta_terms.1) {
+            (Some(zg), Some(ez)) => {
+                let d = self.descriptor_dim();
+                let zl = (zg.part(&m, 0, c) + zg.part(h, c + d, c) + ez.unsqueeze(1)).sigmoid();
+                h + zl * (cand - h)
+            }
+            _ => cand,
+        }
+    }
+}
+
+impl Policy for FlyGm {
+    fn step(&mut self, obs: &Tensor) -> Gaussian {
+        let kind = self.enc.ws.kind();
+        let b = obs.size()[0];
+        let (n, c) = (self.graph.n() as i64, self.g.channels as i64);
+        let x = self.norm.normalize(&obs.to_kind(kind));
+        let xe = self.enc.forward(&x).relu();
+        let gx = self.gate.part(&xe, c as usize, self.g.enc_dim) + &self.gate.bs;
+        let d = self.descriptor_dim();
+        let eta = self.eta_per_neuron();
+        let psi_eta = match &eta {
+            Some(e) => self.psi[0].part(e, c as usize, d) + &self.psi[0].bs,
+            None => self.psi[0].bs.unsqueeze(0),
+        };
+        let z_eta = self.zgate.as_ref().map(|zg| match &eta {
+            Some(e) => zg.part(e, c as usize, d) + &zg.bs,
+            None => zg.bs.unsqueeze(0),
+        });
+        let terms = (psi_eta, z_eta);
+        let mut h = match &self.h {
+            Some(h) if h.size()[1] == b => h.shallow_clone(),
+            _ => Tensor::zeros([n, b, c], (kind, Device::Cpu)),
+        };
+        for k in 0..self.g.rounds {
+            if k == 0 || self.g.inject == Inject::EveryRound {
+                h = self.inject(&h, &gx);
+            }
+            h = self.round(&h, &terms);
+        }
+        let ne = self.graph.efferent.len() as i64;
+        let mut y = h.index_select(0, &self.eff).permute([1, 0, 2]).reshape([b, ne * c]);
+        self.h = Some(h);
+        for l in &self.dec {
+            y = l.forward(&y).relu();
+        }
+        let (mean, std) = self.head.forward(&y);
+        Gaussian { mean, std }
+    }
+
+    fn reset(&mut self) {
+        self.h = None;
+    }
+
+    fn reset_where(&mut self, done: &[bool]) {
+        if let Some(h) = &self.h {
+            assert_eq!(done.len() as i64, h.size()[1], "reset_where: one flag per environment");
+            let keep: Vec<f32> = done.iter().map(|&d| if d { 0.0 } else { 1.0 }).collect();
+            let keep = Tensor::from_slice(&keep).to_kind(h.kind()).view([1, -1, 1]);
+            self.h = Some(h * keep);
+        }
+    }
+
+    fn detach_state(&mut self) {
+        self.h = self.h.as_ref().map(|h| h.detach());
+    }
+
+    fn state(&self) -> Vec<Tensor> {
+        self.h.iter().map(|h| h.shallow_clone()).collect()
+    }
+
+    fn set_state(&mut self, s: Vec<Tensor>) {
+        self.h = s.into_iter().next();
+    }
+
+    fn obs_norm(&self) -> &RunningNorm {
+        &self.norm
+    }
+
+    fn obs_norm_mut(&mut self) -> &mut RunningNorm {
+        &mut self.norm
+    }
+
+    fn var_store(&self) -> &VarStore {
+        &self.vs
+    }
+
+    fn config(&self) -> &PolicyConfig {
+        &self.cfg
+    }
+
+    fn graph_fingerprint(&self) -> Option<String> {
+        Some(self.graph.fingerprint.clone())
+    }
+}

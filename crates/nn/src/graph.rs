@@ -1,0 +1,113 @@
+//! The graph a FlyGM model runs on: the fixed operator `W` (rows = postsynaptic, cols =
+//! presynaptic, so `M = W H` sums each neuron's presynaptic partners), the afferent and efferent
+//! index sets `V_a`, `V_e`, and each neuron's `super_class` (for shared descriptors).
+//!
+//! [`ModelGraph::read`] loads a graph folder as the `connectome` stage writes it (and the
+//! `controls` stage writes for `rewired/` and `erdos_renyi/`): `w.csr.safetensors` and
+//! `nodes.parquet` (see `flypipe_connectome::output`). The edge-weight variant is applied
+//! here: [`Weights::Unweighted`] keeps the sparsity pattern and sets every stored entry to 1
+//! (paper App. F, "sets all edges to unit strength").
+
+use crate::sparse::SparseMatrix;
+use anyhow::{ensure, Context, Result};
+use flypipe_connectome::csr::Csr;
+use flypipe_connectome::tables::Flow;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// Edge weights of `W` (paper App. F).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Weights {
+    /// The stored values (signed, scaled synapse counts for the connectome).
+    Weighted,
+    /// Every stored entry set to 1, the pattern unchanged.
+    Unweighted,
+}
+
+/// A graph ready for the model.
+#[derive(Debug)]
+pub struct ModelGraph {
+    /// The fixed sparse operator (and its transpose for the backward pass).
+    pub w: SparseMatrix,
+    /// Indices of the afferent neurons `V_a`, ascending.
+    pub afferent: Vec<i64>,
+    /// Indices of the efferent neurons `V_e`, ascending.
+    pub efferent: Vec<i64>,
+    /// Per neuron, the index of its super_class in `super_classes`.
+    pub super_class: Vec<i64>,
+    /// The distinct super_class labels, sorted.
+    pub super_classes: Vec<String>,
+    /// A fingerprint of `W` as used (pattern and values after the weight variant) and of the
+    /// partition; a checkpoint records it so that it is never loaded onto another graph.
+    pub fingerprint: String,
+}
+
+fn fnv(h: &mut u64, bytes: &[u8]) {
+    for &b in bytes {
+        *h ^= b as u64;
+        *h = h.wrapping_mul(0x100000001b3);
+    }
+}
+
+impl ModelGraph {
+    /// Reads `dir/w.csr.safetensors` and `dir/nodes.parquet`.
+    pub fn read(dir: &Path, weights: Weights) -> Result<Self> {
+        let wp = dir.join("w.csr.safetensors");
+        let (w, _) = Csr::read_safetensors(&wp).with_context(|| format!("reading {}", wp.display()))?;
+        let np = dir.join("nodes.parquet");
+        let nodes = flypipe_connectome::output::read_nodes(&np).with_context(|| format!("reading {}", np.display()))?;
+        ensure!(nodes.len() == w.nrows && w.nrows == w.ncols, "{}: {} nodes but W is {} x {}", dir.display(), nodes.len(), w.nrows, w.ncols);
+        Self::from_parts(&w, &nodes.flow, &nodes.super_class, weights)
+    }
+
+    /// Builds from a square CSR matrix and the node partition.
+    pub fn from_parts(w: &Csr, flow: &[Flow], super_class: &[String], weights: Weights) -> Result<Self> {
+        let n = w.nrows;
+        ensure!(w.ncols == n && flow.len() == n && super_class.len() == n, "graph parts disagree in size");
+        ensure!(w.nnz() < i32::MAX as usize, "W has too many entries for i32 row pointers");
+        let row_ptr: Vec<i32> = w.indptr.iter().map(|&p| p as i32).collect();
+        let values: Vec<f32> = match weights {
+            Weights::Weighted => w.values.clone(),
+            Weights::Unweighted => vec![1.0; w.nnz()],
+        };
+        let idx = |f: Flow| (0..n).filter(|&i| flow[i] == f).map(|i| i as i64).collect::<Vec<_>>();
+        let (afferent, efferent) = (idx(Flow::Afferent), idx(Flow::Efferent));
+        ensure!(!afferent.is_empty(), "the graph has no afferent neurons: observations could not enter");
+        ensure!(!efferent.is_empty(), "the graph has no efferent neurons: no action could be read out");
+        let labels: BTreeMap<&str, i64> = {
+            let mut s: Vec<&str> = super_class.iter().map(String::as_str).collect();
+            s.sort();
+            s.dedup();
+            s.into_iter().enumerate().map(|(i, l)| (l, i as i64)).collect()
+        };
+        let mut h = 0xcbf29ce484222325u64;
+        fnv(&mut h, &(n as u64).to_le_bytes());
+        for p in &row_ptr {
+            fnv(&mut h, &p.to_le_bytes());
+        }
+        for c in &w.indices {
+            fnv(&mut h, &c.to_le_bytes());
+        }
+        for v in &values {
+            fnv(&mut h, &v.to_le_bytes());
+        }
+        for f in flow {
+            fnv(&mut h, &[*f as u8]);
+        }
+        Ok(ModelGraph {
+            w: SparseMatrix::from_csr(n, n, &row_ptr, &w.indices, &values)?,
+            afferent,
+            efferent,
+            super_class: super_class.iter().map(|s| labels[s.as_str()]).collect(),
+            super_classes: labels.keys().map(|s| s.to_string()).collect(),
+            fingerprint: format!("{h:016x}"),
+        })
+    }
+
+    /// Number of neurons.
+    pub fn n(&self) -> usize {
+        self.w.n_rows()
+    }
+}

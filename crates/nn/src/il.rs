@@ -1,0 +1,545 @@
+//! Imitation learning: fit a policy's Gaussian to the expert's on the expert's own observations
+//! (paper Sec. 3.2, App. A and E). Read top to bottom: the parameters, the loss, the data
+//! (episode-wise split, sequences), the learning-rate schedule, the training loop, the logs.
+//!
+//! The loss per control step (paper Eq. in Sec. 3.2; `t` = teacher/expert, `s` = student):
+//!
+//! ```text
+//! L = KL(N(mu_t, sigma_t^2) || N(mu_s, sigma_s^2))
+//!     + lambda(step) (||mu_s - mu_t||^2 + alpha ||log sigma_s - log sigma_t||^2)
+//! lambda(step) = max(0, lambda0 (1 - step / lambda_steps))     (App. E: lambda0 = 10, lambda_steps = 100)
+//! ```
+//!
+//! KL and the squared norms are summed over action dimensions and averaged over the steps of a
+//! batch; `step` counts optimizer updates. Every model trains through the same loop: batches of
+//! sequences of `seq_len` control steps cut from within episodes, the state cleared at each
+//! sequence's start (App. E: "reset_net clears all LIF states at the start of each sequence"),
+//! optionally warmed up for `burn_in` steps without loss or gradient, then unrolled with
+//! backpropagation through the whole sequence (truncated BPTT). A feed-forward model simply
+//! ignores the sequence structure.
+//!
+//! Deterministic on CPU for a fixed seed: parameters come from libtorch's generator seeded
+//! once, the data order from a seeded SplitMix64, and every reduction runs in a fixed order.
+
+use crate::checkpoint;
+use crate::policy::{Gaussian, Policy};
+use anyhow::{ensure, Context, Result};
+use arrow_array::{ArrayRef, BooleanArray, Float64Array, Int64Array, RecordBatch};
+use arrow_schema::{Field, Schema};
+use flypipe_dataset::Dataset;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use std::sync::Arc;
+use tch::nn::OptimizerConfig;
+use tch::{Kind, Tensor};
+
+/// The IL stage's training parameters (defaults and provenance: `stages/il/pipeline-fragment.yaml`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IlParams {
+    /// Passes over the training sequences.
+    pub epochs: usize,
+    /// Sequences per update (the environment batch `B` of the model).
+    pub batch_size: usize,
+    /// Control steps per sequence (the truncated-BPTT length).
+    pub seq_len: usize,
+    /// Warm-up steps before each sequence (state only: no loss, no gradient).
+    pub burn_in: usize,
+    /// AdamW learning rate.
+    pub lr: f64,
+    /// AdamW decoupled weight decay.
+    pub weight_decay: f64,
+    /// Clip the global gradient norm to this value.
+    pub grad_clip: f64,
+    /// Weight of the log-sigma MSE.
+    pub alpha: f64,
+    /// lambda(0).
+    pub lambda0: f64,
+    /// Updates over which lambda decays linearly to 0.
+    pub lambda_steps: f64,
+    /// ReduceLROnPlateau factor.
+    pub plateau_factor: f64,
+    /// ReduceLROnPlateau patience (epochs without improvement).
+    pub plateau_patience: usize,
+    /// ReduceLROnPlateau relative improvement threshold.
+    pub plateau_threshold: f64,
+    /// Learning-rate floor.
+    pub min_lr: f64,
+    /// Fraction of episodes held out for validation.
+    pub val_fraction: f64,
+    /// Seed of the episode split (the same for every model and seed, so all see the same data).
+    pub split_seed: u64,
+    /// Cap on training sequences per epoch (0 = all), drawn afresh each epoch.
+    pub max_sequences_per_epoch: usize,
+}
+
+/// `lambda(step) = max(0, lambda0 (1 - step / lambda_steps))`.
+pub fn lambda(p: &IlParams, step: usize) -> f64 {
+    (p.lambda0 * (1.0 - step as f64 / p.lambda_steps)).max(0.0)
+}
+
+/// The loss of one batch of steps and its parts (scalars, means over the batch).
+pub struct Loss {
+    /// `kl + lambda (mu_mse + alpha log_std_mse)`.
+    pub total: Tensor,
+    /// `KL(teacher || student)`, summed over action dimensions.
+    pub kl: Tensor,
+    /// `||mu_s - mu_t||^2`.
+    pub mu_mse: Tensor,
+    /// `||log sigma_s - log sigma_t||^2`.
+    pub log_std_mse: Tensor,
+}
+
+/// The IL loss for a student Gaussian against the teacher's `mu_t`, `std_t` (`[B, act_dim]`).
+pub fn il_loss(s: &Gaussian, mu_t: &Tensor, std_t: &Tensor, lambda: f64, alpha: f64) -> Loss {
+    let (ls, lt) = (s.std.log(), std_t.log());
+    let d = mu_t - &s.mean;
+    let kl = (&ls - &lt + (std_t.square() + d.square()) / (s.std.square() * 2.0) - 0.5).sum_dim_intlist(-1, false, Kind::Float);
+    let kl = kl.mean(Kind::Float);
+    let mu_mse = d.square().sum_dim_intlist(-1, false, Kind::Float).mean(Kind::Float);
+    let log_std_mse = (&ls - &lt).square().sum_dim_intlist(-1, false, Kind::Float).mean(Kind::Float);
+    let total = &kl + (&mu_mse + &log_std_mse * alpha) * lambda;
+    Loss { total, kl, mu_mse, log_std_mse }
+}
+
+/// SplitMix64: the data-order generator.
+#[derive(Debug, Clone)]
+pub struct Rng(u64);
+
+impl Rng {
+    /// A generator from a seed.
+    pub fn new(seed: u64) -> Self {
+        Rng(seed)
+    }
+    /// The next 64 random bits.
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e3779b97f4a7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58476d1ce4e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d049bb133111eb);
+        z ^ (z >> 31)
+    }
+    /// Fisher-Yates shuffle.
+    pub fn shuffle<T>(&mut self, v: &mut [T]) {
+        for i in (1..v.len()).rev() {
+            let j = (self.next_u64() % (i as u64 + 1)) as usize;
+            v.swap(i, j);
+        }
+    }
+}
+
+/// Episode-wise split: `(train, validation)` lists of `(first row, length)` spans.
+pub fn split_episodes(data: &Dataset, val_fraction: f64, seed: u64) -> Result<(Vec<(usize, usize)>, Vec<(usize, usize)>)> {
+    let mut spans = data.steps.episode_spans();
+    ensure!(spans.len() >= 2, "IL needs at least 2 episodes (one for validation), the dataset has {}", spans.len());
+    Rng::new(seed).shuffle(&mut spans);
+    let n_val = ((spans.len() as f64 * val_fraction).round() as usize).clamp(1, spans.len() - 1);
+    let val = spans.split_off(spans.len() - n_val);
+    Ok((spans, val))
+}
+
+/// Window starts: each episode tiled from its first step with stride `seq_len`; a window spans
+/// `burn_in + seq_len` rows and must lie inside its episode (a shorter tail is left out).
+pub fn windows(spans: &[(usize, usize)], seq_len: usize, burn_in: usize) -> Vec<usize> {
+    let w = burn_in + seq_len;
+    let mut out = Vec::new();
+    for &(start, len) in spans {
+        let mut s = 0;
+        while s + w <= len {
+            out.push(start + s);
+            s += seq_len;
+        }
+    }
+    out
+}
+
+/// `[rows, B, dim]` tensor of `rows` consecutive rows from each start.
+fn gather(values: &[f32], dim: usize, starts: &[usize], rows: usize) -> Tensor {
+    let b = starts.len();
+    let mut out = vec![0f32; rows * b * dim];
+    for t in 0..rows {
+        for (j, &s) in starts.iter().enumerate() {
+            let src = &values[(s + t) * dim..(s + t + 1) * dim];
+            out[(t * b + j) * dim..(t * b + j + 1) * dim].copy_from_slice(src);
+        }
+    }
+    Tensor::from_slice(&out).view([rows as i64, b as i64, dim as i64])
+}
+
+/// Sums of the loss parts over a batch, as `f64`.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Parts {
+    /// Total loss.
+    pub loss: f64,
+    /// KL.
+    pub kl: f64,
+    /// mu MSE.
+    pub mu_mse: f64,
+    /// log-sigma MSE.
+    pub log_std_mse: f64,
+}
+
+impl Parts {
+    fn add(&mut self, o: Parts, w: f64) {
+        self.loss += o.loss * w;
+        self.kl += o.kl * w;
+        self.mu_mse += o.mu_mse * w;
+        self.log_std_mse += o.log_std_mse * w;
+    }
+}
+
+/// Runs one batch of sequences through the policy and returns the mean loss over its
+/// `seq_len` loss steps (with the autograd graph when not under `no_grad`).
+fn sequence_loss(policy: &mut dyn Policy, data: &Dataset, starts: &[usize], p: &IlParams, lam: f64) -> (Tensor, Parts) {
+    let (od, ad) = (data.summary.obs_dim, data.summary.act_dim);
+    let rows = p.burn_in + p.seq_len;
+    let obs = gather(&data.steps.obs, od, starts, rows);
+    let mu = gather(&data.steps.expert_mean, ad, starts, rows);
+    let sd = gather(&data.steps.expert_std, ad, starts, rows);
+    policy.reset();
+    if p.burn_in > 0 {
+        tch::no_grad(|| {
+            for t in 0..p.burn_in {
+                policy.step(&obs.get(t as i64));
+            }
+        });
+        policy.detach_state();
+    }
+    let mut total = Tensor::zeros([], (Kind::Float, tch::Device::Cpu));
+    let mut parts = Parts::default();
+    for t in p.burn_in..rows {
+        let g = policy.step(&obs.get(t as i64));
+        let l = il_loss(&g, &mu.get(t as i64), &sd.get(t as i64), lam, p.alpha);
+        parts.add(
+            Parts { loss: l.total.double_value(&[]), kl: l.kl.double_value(&[]), mu_mse: l.mu_mse.double_value(&[]), log_std_mse: l.log_std_mse.double_value(&[]) },
+            1.0 / p.seq_len as f64,
+        );
+        total = total + l.total;
+    }
+    (total / p.seq_len as f64, parts)
+}
+
+/// Mean loss over every validation window, batched like training, without gradient.
+pub fn evaluate(policy: &mut dyn Policy, data: &Dataset, wins: &[usize], p: &IlParams, lam: f64) -> Parts {
+    let mut sum = Parts::default();
+    tch::no_grad(|| {
+        for chunk in wins.chunks(p.batch_size) {
+            let (_, parts) = sequence_loss(policy, data, chunk, p, lam);
+            sum.add(parts, chunk.len() as f64 / wins.len() as f64);
+        }
+    });
+    policy.reset();
+    sum
+}
+
+/// PyTorch's `ReduceLROnPlateau(mode="min", threshold_mode="rel", cooldown=0)`.
+#[derive(Debug, Clone)]
+pub struct Plateau {
+    factor: f64,
+    patience: usize,
+    threshold: f64,
+    min_lr: f64,
+    best: f64,
+    bad: usize,
+}
+
+impl Plateau {
+    /// A scheduler.
+    pub fn new(factor: f64, patience: usize, threshold: f64, min_lr: f64) -> Self {
+        Plateau { factor, patience, threshold, min_lr, best: f64::INFINITY, bad: 0 }
+    }
+    /// Feeds one epoch's validation loss; returns the (possibly reduced) learning rate.
+    pub fn step(&mut self, val: f64, lr: f64) -> f64 {
+        if val < self.best * (1.0 - self.threshold) {
+            self.best = val;
+            self.bad = 0;
+        } else {
+            self.bad += 1;
+        }
+        if self.bad > self.patience {
+            self.bad = 0;
+            return (lr * self.factor).max(self.min_lr);
+        }
+        lr
+    }
+}
+
+/// One row of the per-update log.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepLog {
+    /// Update number, from 1.
+    pub update: usize,
+    /// Epoch, from 1.
+    pub epoch: usize,
+    /// Learning rate used.
+    pub lr: f64,
+    /// lambda used.
+    pub lambda: f64,
+    /// Loss parts of the batch.
+    pub parts: Parts,
+    /// Global gradient norm before clipping.
+    pub grad_norm: f64,
+}
+
+/// One row of the per-epoch log (epoch 0: the untrained model's validation loss).
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpochLog {
+    /// Epoch, from 0.
+    pub epoch: usize,
+    /// Updates so far.
+    pub updates: usize,
+    /// Learning rate at the end of the epoch (after the scheduler).
+    pub lr: f64,
+    /// Mean training loss parts over the epoch's updates (NaN for epoch 0).
+    pub train: Parts,
+    /// Validation loss parts (lambda of the last update).
+    pub val: Parts,
+    /// Whether this epoch's validation loss is the best so far (its weights are kept).
+    pub best: bool,
+}
+
+/// What training produced.
+#[derive(Debug, Clone)]
+pub struct Report {
+    /// Per-update log.
+    pub steps: Vec<StepLog>,
+    /// Per-epoch log.
+    pub epochs: Vec<EpochLog>,
+    /// Epoch whose weights the policy holds at the end (best validation loss).
+    pub best_epoch: usize,
+    /// Training and validation windows.
+    pub windows: (usize, usize),
+}
+
+fn grad_norm_and_clip(vars: &[Tensor], max: f64) -> f64 {
+    let mut sq = 0.0;
+    for v in vars {
+        let g = v.grad();
+        if g.defined() {
+            sq += g.square().sum(Kind::Double).double_value(&[]);
+        }
+    }
+    let norm = sq.sqrt();
+    if norm > max {
+        let c = max / (norm + 1e-6);
+        tch::no_grad(|| {
+            for v in vars {
+                let mut g = v.grad();
+                if g.defined() {
+                    let _ = g.g_mul_scalar_(c);
+                }
+            }
+        });
+    }
+    norm
+}
+
+/// Trains `policy` on `data`; at the end the policy holds the weights (and normaliser) of the
+/// epoch with the lowest validation loss. `seed` orders the data (the parameters were drawn
+/// when the policy was built). `on_epoch` sees each epoch's row as it is made (for logging).
+pub fn train(policy: &mut dyn Policy, data: &Dataset, p: &IlParams, seed: u64, mut on_epoch: impl FnMut(&EpochLog)) -> Result<Report> {
+    ensure!(p.seq_len > 0 && p.batch_size > 0, "seq_len and batch_size must be positive");
+    ensure!(policy.config().obs_dim == data.summary.obs_dim && policy.config().act_dim == data.summary.act_dim,
+        "the policy is {} -> {}, the dataset {} -> {}", policy.config().obs_dim, policy.config().act_dim, data.summary.obs_dim, data.summary.act_dim);
+    let (train_spans, val_spans) = split_episodes(data, p.val_fraction, p.split_seed)?;
+    let train_w = windows(&train_spans, p.seq_len, p.burn_in);
+    let val_w = windows(&val_spans, p.seq_len, p.burn_in);
+    ensure!(!train_w.is_empty() && !val_w.is_empty(), "no sequence of {} steps fits in the training or validation episodes", p.burn_in + p.seq_len);
+
+    let mut opt = tch::nn::AdamW { wd: p.weight_decay, ..Default::default() }.build(policy.var_store(), p.lr)?;
+    let vars = policy.var_store().trainable_variables();
+    let mut sched = Plateau::new(p.plateau_factor, p.plateau_patience, p.plateau_threshold, p.min_lr);
+    let mut rng = Rng::new(seed ^ 0x5eed_da7a);
+    let (mut lr, mut update) = (p.lr, 0usize);
+    let mut steps = Vec::new();
+    let mut epochs = Vec::new();
+
+    let val0 = evaluate(policy, data, &val_w, p, lambda(p, 0));
+    let nan = Parts { loss: f64::NAN, kl: f64::NAN, mu_mse: f64::NAN, log_std_mse: f64::NAN };
+    let e0 = EpochLog { epoch: 0, updates: 0, lr, train: nan, val: val0, best: true };
+    on_epoch(&e0);
+    epochs.push(e0);
+    let (mut best_val, mut best_epoch) = (val0.loss, 0usize);
+    let mut best = snapshot(policy);
+
+    for epoch in 1..=p.epochs {
+        let mut order = train_w.clone();
+        rng.shuffle(&mut order);
+        if p.max_sequences_per_epoch > 0 {
+            order.truncate(p.max_sequences_per_epoch);
+        }
+        let mut train_sum = Parts::default();
+        let mut n_batches = 0usize;
+        for batch in order.chunks(p.batch_size) {
+            // RunningNorm: online, on the observations the model is about to train on.
+            let od = data.summary.obs_dim;
+            let rows = p.burn_in + p.seq_len;
+            let mut seen = Vec::with_capacity(batch.len() * rows * od);
+            for &s in batch {
+                seen.extend_from_slice(&data.steps.obs[s * od..(s + rows) * od]);
+            }
+            policy.obs_norm_mut().update(&seen)?;
+            let lam = lambda(p, update);
+            let (loss, parts) = sequence_loss(policy, data, batch, p, lam);
+            opt.zero_grad();
+            loss.backward();
+            let gn = grad_norm_and_clip(&vars, p.grad_clip);
+            opt.step();
+            update += 1;
+            steps.push(StepLog { update, epoch, lr, lambda: lam, parts, grad_norm: gn });
+            train_sum.add(parts, 1.0);
+            n_batches += 1;
+        }
+        policy.reset();
+        let mut train_mean = Parts::default();
+        train_mean.add(train_sum, 1.0 / n_batches.max(1) as f64);
+        let val = evaluate(policy, data, &val_w, p, lambda(p, update));
+        ensure!(val.loss.is_finite(), "epoch {epoch}: validation loss is {}", val.loss);
+        lr = sched.step(val.loss, lr);
+        opt.set_lr(lr);
+        let is_best = val.loss < best_val;
+        if is_best {
+            best_val = val.loss;
+            best_epoch = epoch;
+            best = snapshot(policy);
+        }
+        let e = EpochLog { epoch, updates: update, lr, train: train_mean, val, best: is_best };
+        on_epoch(&e);
+        epochs.push(e);
+    }
+    restore(policy, &best)?;
+    Ok(Report { steps, epochs, best_epoch, windows: (train_w.len(), val_w.len()) })
+}
+
+/// A deep copy of every tensor of the policy (parameters and normaliser).
+fn snapshot(p: &dyn Policy) -> Vec<(String, Tensor)> {
+    checkpoint::named_tensors(p).into_iter().map(|(k, t)| (k, t.copy())).collect()
+}
+
+fn restore(p: &mut dyn Policy, snap: &[(String, Tensor)]) -> Result<()> {
+    let vars = p.var_store().variables();
+    let get = |k: &str| snap.iter().find(|(n, _)| n == k).map(|(_, t)| t).with_context(|| format!("snapshot lacks {k}"));
+    tch::no_grad(|| -> Result<()> {
+        for (k, v) in &vars {
+            v.shallow_clone().copy_(get(k)?);
+        }
+        Ok(())
+    })?;
+    let (m, v, c) = (get("obs_norm.mean")?.shallow_clone(), get("obs_norm.var")?.shallow_clone(), get("obs_norm.count")?.shallow_clone());
+    p.obs_norm_mut().load(&m, &v, &c)
+}
+
+fn write_table(path: &Path, cols: Vec<(&str, ArrayRef)>) -> Result<()> {
+    use parquet::arrow::ArrowWriter;
+    use parquet::basic::{Compression, ZstdLevel};
+    use parquet::file::properties::WriterProperties;
+    let fields: Vec<Field> = cols.iter().map(|(n, a)| Field::new(*n, a.data_type().clone(), false)).collect();
+    let schema = Arc::new(Schema::new(fields));
+    let batch = RecordBatch::try_new(schema.clone(), cols.into_iter().map(|(_, a)| a).collect())?;
+    let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let props = WriterProperties::builder().set_compression(Compression::ZSTD(ZstdLevel::try_new(1)?)).build();
+    let mut w = ArrowWriter::try_new(f, schema, Some(props))?;
+    w.write(&batch)?;
+    w.close()?;
+    Ok(())
+}
+
+fn f64s(v: impl Iterator<Item = f64>) -> ArrayRef {
+    Arc::new(Float64Array::from(v.collect::<Vec<_>>()))
+}
+
+fn i64s(v: impl Iterator<Item = usize>) -> ArrayRef {
+    Arc::new(Int64Array::from(v.map(|x| x as i64).collect::<Vec<_>>()))
+}
+
+/// Writes `il_steps.parquet` (update, epoch, lr, lambda, loss, kl, mu_mse, log_std_mse,
+/// grad_norm) and `il_epochs.parquet` (epoch, updates, lr, train_* and val_* loss parts, best)
+/// into `dir`: the data of the paper's Figure 3.
+pub fn write_logs(dir: &Path, r: &Report) -> Result<()> {
+    let s = &r.steps;
+    write_table(
+        &dir.join("il_steps.parquet"),
+        vec![
+            ("update", i64s(s.iter().map(|x| x.update))),
+            ("epoch", i64s(s.iter().map(|x| x.epoch))),
+            ("lr", f64s(s.iter().map(|x| x.lr))),
+            ("lambda", f64s(s.iter().map(|x| x.lambda))),
+            ("loss", f64s(s.iter().map(|x| x.parts.loss))),
+            ("kl", f64s(s.iter().map(|x| x.parts.kl))),
+            ("mu_mse", f64s(s.iter().map(|x| x.parts.mu_mse))),
+            ("log_std_mse", f64s(s.iter().map(|x| x.parts.log_std_mse))),
+            ("grad_norm", f64s(s.iter().map(|x| x.grad_norm))),
+        ],
+    )?;
+    let e = &r.epochs;
+    write_table(
+        &dir.join("il_epochs.parquet"),
+        vec![
+            ("epoch", i64s(e.iter().map(|x| x.epoch))),
+            ("updates", i64s(e.iter().map(|x| x.updates))),
+            ("lr", f64s(e.iter().map(|x| x.lr))),
+            ("train_loss", f64s(e.iter().map(|x| x.train.loss))),
+            ("train_kl", f64s(e.iter().map(|x| x.train.kl))),
+            ("train_mu_mse", f64s(e.iter().map(|x| x.train.mu_mse))),
+            ("train_log_std_mse", f64s(e.iter().map(|x| x.train.log_std_mse))),
+            ("val_loss", f64s(e.iter().map(|x| x.val.loss))),
+            ("val_kl", f64s(e.iter().map(|x| x.val.kl))),
+            ("val_mu_mse", f64s(e.iter().map(|x| x.val.mu_mse))),
+            ("val_log_std_mse", f64s(e.iter().map(|x| x.val.log_std_mse))),
+            ("best", Arc::new(BooleanArray::from(e.iter().map(|x| x.best).collect::<Vec<_>>()))),
+        ],
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lambda_schedule_is_appendix_e() {
+        let p: IlParams = serde_json::from_value(serde_json::json!({
+            "epochs": 1, "batch_size": 1, "seq_len": 1, "burn_in": 0, "lr": 1e-4, "weight_decay": 0.01, "grad_clip": 1.0,
+            "alpha": 1.0, "lambda0": 10.0, "lambda_steps": 100.0, "plateau_factor": 0.5, "plateau_patience": 5,
+            "plateau_threshold": 1e-4, "min_lr": 0.0, "val_fraction": 0.2, "split_seed": 0, "max_sequences_per_epoch": 0
+        }))
+        .unwrap();
+        assert_eq!(lambda(&p, 0), 10.0);
+        assert!((lambda(&p, 50) - 5.0).abs() < 1e-12);
+        assert_eq!(lambda(&p, 100), 0.0);
+        assert_eq!(lambda(&p, 1000), 0.0);
+    }
+
+    #[test]
+    fn kl_matches_the_closed_form_and_vanishes_at_the_teacher() {
+        let mu_t = Tensor::from_slice(&[0.3f32, -1.0]).view([1, 2]);
+        let sd_t = Tensor::from_slice(&[0.5f32, 2.0]).view([1, 2]);
+        let s = Gaussian { mean: Tensor::from_slice(&[0.1f32, 0.0]).view([1, 2]), std: Tensor::from_slice(&[1.0f32, 1.0]).view([1, 2]) };
+        let l = il_loss(&s, &mu_t, &sd_t, 2.0, 0.5);
+        let kl = |mt: f64, st: f64, ms: f64, ss: f64| (ss / st).ln() + (st * st + (mt - ms) * (mt - ms)) / (2.0 * ss * ss) - 0.5;
+        let want = kl(0.3, 0.5, 0.1, 1.0) + kl(-1.0, 2.0, 0.0, 1.0);
+        assert!((l.kl.double_value(&[]) - want).abs() < 1e-6);
+        let mse = 0.2f64 * 0.2 + 1.0;
+        let lmse = 0.5f64.ln().powi(2) + 2.0f64.ln().powi(2);
+        assert!((l.total.double_value(&[]) - (want + 2.0 * (mse + 0.5 * lmse))).abs() < 1e-5);
+        let same = Gaussian { mean: mu_t.copy(), std: sd_t.copy() };
+        assert!(il_loss(&same, &mu_t, &sd_t, 1.0, 1.0).total.double_value(&[]).abs() < 1e-7);
+    }
+
+    #[test]
+    fn plateau_halves_after_patience_bad_epochs() {
+        let mut s = Plateau::new(0.5, 2, 1e-4, 1e-6);
+        let mut lr = 1.0;
+        for v in [1.0, 0.9, 0.9, 0.9] {
+            lr = s.step(v, lr);
+        }
+        assert_eq!(lr, 1.0);
+        lr = s.step(0.95, lr);
+        assert_eq!(lr, 0.5);
+    }
+
+    #[test]
+    fn windows_stay_inside_episodes() {
+        assert_eq!(windows(&[(0, 10), (10, 7)], 4, 0), vec![0, 4, 10]);
+        assert_eq!(windows(&[(0, 10)], 4, 2), vec![0, 4]);
+    }
+}

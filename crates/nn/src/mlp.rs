@@ -1,0 +1,80 @@
+//! The MLP baseline (paper Sec. 4.1: "an MLP with four 512-unit hidden layers"; the layer
+//! pattern of the flybody expert, App. A: the first layer Linear -> LayerNorm -> tanh, then
+//! Linear -> ELU), with the same RunningNorm and Gaussian head as FlyGM. Feed-forward: it has
+//! no state, so `reset` and friends do nothing.
+
+use crate::layers::{GaussianHead, LayerNorm, Linear};
+use crate::policy::{Gaussian, ModelConfig, Policy, PolicyConfig};
+use crate::running_norm::RunningNorm;
+use anyhow::{bail, ensure, Result};
+use serde::{Deserialize, Serialize};
+use tch::nn::VarStore;
+use tch::{Device, Tensor};
+
+/// MLP widths.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MlpConfig {
+    /// Hidden widths (paper: [512, 512, 512, 512]).
+    pub hidden: Vec<usize>,
+}
+
+/// The MLP policy.
+pub struct Mlp {
+    cfg: PolicyConfig,
+    norm: RunningNorm,
+    vs: VarStore,
+    layers: Vec<Linear>,
+    ln: LayerNorm,
+    head: GaussianHead,
+}
+
+impl Mlp {
+    /// Builds the model (parameters from libtorch's current generator state).
+    pub fn new(cfg: PolicyConfig, norm: RunningNorm) -> Result<Self> {
+        let ModelConfig::Mlp(m) = &cfg.model else { bail!("Mlp::new: not an MLP config") };
+        ensure!(!m.hidden.is_empty(), "MLP: at least one hidden layer");
+        let vs = VarStore::new(Device::Cpu);
+        let root = vs.root();
+        let mut layers = Vec::new();
+        let mut fan_in = cfg.obs_dim;
+        for (i, &w) in m.hidden.iter().enumerate() {
+            layers.push(Linear::new(&root / "hidden" / i, fan_in, w));
+            fan_in = w;
+        }
+        let ln = LayerNorm::new(&root / "layer_norm", m.hidden[0]);
+        let head = GaussianHead::new(&root / "head", fan_in, cfg.act_dim, cfg.min_std);
+        Ok(Mlp { cfg, norm, vs, layers, ln, head })
+    }
+}
+
+impl Policy for Mlp {
+    fn step(&mut self, obs: &Tensor) -> Gaussian {
+        let x = self.norm.normalize(&obs.to_kind(self.layers[0].ws.kind()));
+        let mut y = self.ln.forward(&self.layers[0].forward(&x)).tanh();
+        for l in &self.layers[1..] {
+            y = l.forward(&y).elu();
+        }
+        let (mean, std) = self.head.forward(&y);
+        Gaussian { mean, std }
+    }
+    fn reset(&mut self) {}
+    fn reset_where(&mut self, _done: &[bool]) {}
+    fn detach_state(&mut self) {}
+    fn state(&self) -> Vec<Tensor> {
+        Vec::new()
+    }
+    fn set_state(&mut self, _s: Vec<Tensor>) {}
+    fn obs_norm(&self) -> &RunningNorm {
+        &self.norm
+    }
+    fn obs_norm_mut(&mut self) -> &mut RunningNorm {
+        &mut self.norm
+    }
+    fn var_store(&self) -> &VarStore {
+        &self.vs
+    }
+    fn config(&self) -> &PolicyConfig {
+        &self.cfg
+    }
+}

@@ -1,0 +1,169 @@
+//! The one interface every model exposes, so that training and evaluation never branch on the
+//! model: raw observations in (normalised inside by the model's RunningNorm), a diagonal
+//! Gaussian over actions out, any recurrent state (FlyGM's `H`, the SNN's membranes) kept
+//! inside and carried from one [`Policy::step`] to the next.
+//!
+//! Batched environments: `obs` is `[B, obs_dim]`, one row per environment; the state holds one
+//! slot per environment. [`Policy::reset`] clears every slot (the start of an episode or of a
+//! training sequence), [`Policy::reset_where`] only those whose episode ended. A step with a
+//! different `B` than the state's starts from a cleared state.
+//!
+//! [`PolicyConfig`] says what to build; [`build`] builds it. The same config, written as JSON
+//! next to the weights, is how a checkpoint is reloaded ([`crate::checkpoint`]).
+
+use crate::flygm::{FlyGm, FlyGmConfig};
+use crate::graph::{ModelGraph, Weights};
+use crate::mlp::{Mlp, MlpConfig};
+use crate::running_norm::RunningNorm;
+use crate::snn::{Snn, SnnConfig};
+use anyhow::{bail, Result};
+use serde::{Deserialize, Serialize};
+use tch::{nn::VarStore, Tensor};
+
+/// A diagonal Gaussian, `[B, act_dim]` each.
+#[derive(Debug)]
+pub struct Gaussian {
+    /// Means.
+    pub mean: Tensor,
+    /// Standard deviations (positive).
+    pub std: Tensor,
+}
+
+/// Observation in, Gaussian out, recurrent state inside.
+pub trait Policy {
+    /// One control step for a batch of environments: `obs` `[B, obs_dim]` (raw).
+    fn step(&mut self, obs: &Tensor) -> Gaussian;
+    /// Clears the state of every environment.
+    fn reset(&mut self);
+    /// Clears the state of the environments where `done` is true (length `B`).
+    fn reset_where(&mut self, done: &[bool]);
+    /// Cuts the autograd history of the state (truncated backpropagation through time).
+    fn detach_state(&mut self);
+    /// The recurrent state (empty for a feed-forward model), e.g. to store with a rollout.
+    fn state(&self) -> Vec<Tensor>;
+    /// Restores a state from [`Policy::state`].
+    fn set_state(&mut self, s: Vec<Tensor>);
+    /// The observation normaliser (updated by training, frozen otherwise).
+    fn obs_norm(&self) -> &RunningNorm;
+    /// Mutable access to the normaliser.
+    fn obs_norm_mut(&mut self) -> &mut RunningNorm;
+    /// The trainable (and stored) parameters.
+    fn var_store(&self) -> &VarStore;
+    /// What was built.
+    fn config(&self) -> &PolicyConfig;
+    /// The graph fingerprint the model runs on (`None` for graph-free models).
+    fn graph_fingerprint(&self) -> Option<String> {
+        None
+    }
+}
+
+/// Which model, with its architecture parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "model", rename_all = "snake_case")]
+pub enum ModelConfig {
+    /// The connectome graph model (paper Sec. 3.1, Alg. 1).
+    Flygm(FlyGmConfig),
+    /// The MLP baseline (paper Sec. 4.1, App. A expert architecture).
+    Mlp(MlpConfig),
+    /// The spiking baseline (paper App. E).
+    Snn(SnnConfig),
+}
+
+/// Everything needed to build (or rebuild) a policy, except a FlyGM model's graph.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PolicyConfig {
+    /// Observation length.
+    pub obs_dim: usize,
+    /// Action length.
+    pub act_dim: usize,
+    /// RunningNorm: clip normalised observations to `±norm_clip` (our choice: 10).
+    pub norm_clip: f64,
+    /// RunningNorm: variance floor (our choice: 1e-8).
+    pub norm_eps: f64,
+    /// Standard-deviation floor added after the softplus head (our choice).
+    pub min_std: f64,
+    /// The model.
+    pub model: ModelConfig,
+}
+
+/// Builds a fresh policy; parameters are drawn from libtorch's generator, seeded with `seed`.
+/// FlyGM needs `graph`.
+pub fn build(cfg: &PolicyConfig, graph: Option<ModelGraph>, seed: u64) -> Result<Box<dyn Policy>> {
+    tch::manual_seed(seed as i64);
+    let norm = RunningNorm::new(cfg.obs_dim, cfg.norm_eps, cfg.norm_clip);
+    Ok(match (&cfg.model, graph) {
+        (ModelConfig::Flygm(_), Some(g)) => Box::new(FlyGm::new(cfg.clone(), g, norm)?),
+        (ModelConfig::Flygm(_), None) => bail!("a FlyGM policy needs its graph"),
+        (ModelConfig::Mlp(_), _) => Box::new(Mlp::new(cfg.clone(), norm)?),
+        (ModelConfig::Snn(_), _) => Box::new(Snn::new(cfg.clone(), norm)?),
+    })
+}
+
+/// The graph folder a FlyGM variant runs on, relative to the connectome and controls stages.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Topology {
+    /// The `connectome` stage's graph.
+    Connectome,
+    /// `controls/rewired/`: degree-preserving rewiring (unit weights).
+    Rewired,
+    /// `controls/erdos_renyi/`: matched node and edge counts (unit weights).
+    ErdosRenyi,
+}
+
+/// Descriptor variant (paper App. F).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Descriptors {
+    /// One trainable `eta_v` per neuron (the full model).
+    PerNeuron,
+    /// One per super_class, shared by its neurons ("Shared Desc").
+    PerSuperClass,
+    /// No descriptor ("No Desc"): `f_psi` sees only `M[v]`.
+    None,
+}
+
+/// The model variants of the study (the `il` stage's `model` matrix axis), by name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Variant {
+    /// A FlyGM variant.
+    Graph { topology: Topology, weights: Weights, descriptors: Descriptors },
+    /// The MLP baseline.
+    Mlp,
+    /// The SNN baseline.
+    Snn,
+}
+
+/// `(name, variant)` for every model the study trains: paper Table 1 (FlyGM, DP rewiring,
+/// Erdos-Renyi, MLP), App. E (SNN) and App. F (the weight x descriptor ablations). The graph
+/// controls are unit-weighted with per-neuron descriptors (paper Sec. 4.1).
+pub const VARIANTS: [(&str, Variant); 10] = [
+    ("flygm", graph(Topology::Connectome, Weights::Weighted, Descriptors::PerNeuron)),
+    ("flygm_unweighted", graph(Topology::Connectome, Weights::Unweighted, Descriptors::PerNeuron)),
+    ("flygm_shared_desc", graph(Topology::Connectome, Weights::Weighted, Descriptors::PerSuperClass)),
+    ("flygm_shared_desc_unweighted", graph(Topology::Connectome, Weights::Unweighted, Descriptors::PerSuperClass)),
+    ("flygm_no_desc", graph(Topology::Connectome, Weights::Weighted, Descriptors::None)),
+    ("flygm_no_desc_unweighted", graph(Topology::Connectome, Weights::Unweighted, Descriptors::None)),
+    ("rewired", graph(Topology::Rewired, Weights::Unweighted, Descriptors::PerNeuron)),
+    ("erdos_renyi", graph(Topology::ErdosRenyi, Weights::Unweighted, Descriptors::PerNeuron)),
+    ("mlp", Variant::Mlp),
+    ("snn", Variant::Snn),
+];
+
+const fn graph(topology: Topology, weights: Weights, descriptors: Descriptors) -> Variant {
+    Variant::Graph { topology, weights, descriptors }
+}
+
+impl Variant {
+    /// Looks a variant up by its name in [`VARIANTS`].
+    pub fn parse(name: &str) -> Result<Variant> {
+        match VARIANTS.iter().find(|(n, _)| *n == name) {
+            Some((_, v)) => Ok(*v),
+            None => bail!(
+                "unknown model `{name}`; known: {}",
+                VARIANTS.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")
+            ),
+        }
+    }
+}

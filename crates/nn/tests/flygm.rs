@@ -1,0 +1,135 @@
+//! FlyGM forward: gradients (finite differences), the weight variants, batching along the
+//! channel dimension, state across steps and per-environment resets.
+
+mod common;
+use common::*;
+use flypipe_nn::flygm::{FlyGm, Update};
+use flypipe_nn::graph::Weights;
+use flypipe_nn::policy::{self, Descriptors, Policy};
+use flypipe_nn::running_norm::RunningNorm;
+use tch::{Kind, Tensor};
+
+fn obs_seq(steps: usize, b: usize, seed: i64) -> Vec<Tensor> {
+    tch::manual_seed(seed);
+    (0..steps).map(|_| Tensor::randn([b as i64, OBS as i64], (Kind::Float, tch::Device::Cpu)) * 2.0 + 1.0).collect()
+}
+
+/// A scalar of everything the policy outputs over a few steps with state carried.
+fn objective(p: &mut dyn Policy, obs: &[Tensor], r1: &Tensor, r2: &Tensor) -> Tensor {
+    p.reset();
+    let mut acc = Tensor::zeros([], (Kind::Double, tch::Device::Cpu));
+    for o in obs {
+        let g = p.step(&o.to_kind(Kind::Double));
+        acc = acc + (g.mean * r1).sum(Kind::Double) + (g.std.log() * r2).sum(Kind::Double);
+    }
+    acc
+}
+
+fn gradient_check(descriptors: Descriptors, update: Update) {
+    let cfg = flygm_cfg(descriptors, update, Weights::Weighted);
+    tch::manual_seed(3);
+    let mut m = FlyGm::new(cfg, graph(40, Weights::Weighted), RunningNorm::new(OBS, 1e-8, 10.0)).unwrap();
+    m.obs_norm_mut().update(&Vec::<f32>::try_from(obs_seq(4, 8, 9)[0].flatten(0, -1)).unwrap()).unwrap();
+    m.to_double();
+    let obs = obs_seq(3, 2, 1);
+    tch::manual_seed(5);
+    let r1 = Tensor::randn([2, ACT as i64], (Kind::Double, tch::Device::Cpu));
+    let r2 = Tensor::randn([2, ACT as i64], (Kind::Double, tch::Device::Cpu));
+    let vars = m.var_store().variables();
+    let f = objective(&mut m, &obs, &r1, &r2);
+    f.backward();
+    let mut names: Vec<&String> = vars.keys().collect();
+    names.sort();
+    let (mut checked, mut worst, mut largest) = (0, 0.0f64, 0.0f64);
+    for name in names {
+        let v = &vars[name];
+        let g = v.grad();
+        assert!(g.defined(), "{name}: no gradient");
+        let n = v.numel() as i64;
+        // Up to 12 entries per tensor, spread over it.
+        let picks: Vec<i64> = (0..n.min(12)).map(|k| k * n / n.min(12)).collect();
+        for i in picks {
+            let flat = v.view([-1]);
+            let orig = flat.double_value(&[i]);
+            let eps = 1e-6;
+            let at = |x: f64, m: &mut FlyGm| {
+                tch::no_grad(|| {
+                    let _ = v.view([-1]).get(i).fill_(x);
+                });
+                tch::no_grad(|| objective(m, &obs, &r1, &r2).double_value(&[]))
+            };
+            let fp = at(orig + eps, &mut m);
+            let fm = at(orig - eps, &mut m);
+            at(orig, &mut m);
+            let fd = (fp - fm) / (2.0 * eps);
+            let an = g.view([-1]).double_value(&[i]);
+            let err = (fd - an).abs() / (1e-6 + fd.abs().max(an.abs()));
+            assert!(err < 1e-4 || (fd - an).abs() < 1e-8, "{name}[{i}]: finite difference {fd}, autograd {an}");
+            worst = worst.max((fd - an).abs());
+            largest = largest.max(an.abs());
+            checked += 1;
+        }
+    }
+    assert!(checked > 100, "only {checked} entries checked");
+    assert!(largest > 1e-2, "all gradients are tiny ({largest}): the check would prove nothing");
+    eprintln!("{descriptors:?}/{update:?}: {checked} entries, largest |grad| {largest:.3}, worst |fd - autograd| {worst:.2e}");
+}
+
+#[test]
+fn gradient_matches_finite_differences_per_neuron_replace() {
+    gradient_check(Descriptors::PerNeuron, Update::Replace);
+}
+
+#[test]
+fn gradient_matches_finite_differences_shared_gated() {
+    gradient_check(Descriptors::PerSuperClass, Update::Gated);
+}
+
+#[test]
+fn unweighted_equals_weighted_with_unit_weights() {
+    let (mut w, f, s) = tiny_graph(40, 0.15, 7);
+    let unweighted = flypipe_nn::graph::ModelGraph::from_parts(&w, &f, &s, Weights::Unweighted).unwrap();
+    w.values.iter_mut().for_each(|v| *v = 1.0);
+    let ones = flypipe_nn::graph::ModelGraph::from_parts(&w, &f, &s, Weights::Weighted).unwrap();
+    assert_eq!(unweighted.fingerprint, ones.fingerprint);
+    let cfg = flygm_cfg(Descriptors::PerNeuron, Update::Replace, Weights::Weighted);
+    let mut a = policy::build(&cfg, Some(ones), 11).unwrap();
+    let mut b = policy::build(&cfg, Some(unweighted), 11).unwrap();
+    let (wd, _, _) = tiny_graph(40, 0.15, 7);
+    let mut c = policy::build(&cfg, Some(flypipe_nn::graph::ModelGraph::from_parts(&wd, &f, &s, Weights::Weighted).unwrap()), 11).unwrap();
+    let mut differs = false;
+    for o in obs_seq(3, 2, 4) {
+        let (ga, gb, gc) = (a.step(&o), b.step(&o), c.step(&o));
+        assert_eq!(Vec::<f32>::try_from(ga.mean.flatten(0, -1)).unwrap(), Vec::<f32>::try_from(gb.mean.flatten(0, -1)).unwrap());
+        assert_eq!(Vec::<f32>::try_from(ga.std.flatten(0, -1)).unwrap(), Vec::<f32>::try_from(gb.std.flatten(0, -1)).unwrap());
+        differs |= (ga.mean - gc.mean).abs().max().double_value(&[]) > 1e-6;
+    }
+    assert!(differs, "the signed weights made no difference: the test would not catch a weight mix-up");
+}
+
+#[test]
+fn batched_environments_equal_separate_runs_and_reset_where_clears_one() {
+    for d in [Descriptors::PerNeuron, Descriptors::PerSuperClass, Descriptors::None] {
+        let cfg = flygm_cfg(d, Update::Gated, Weights::Weighted);
+        let mut batched = policy::build(&cfg, Some(graph(40, Weights::Weighted)), 2).unwrap();
+        let mut single = policy::build(&cfg, Some(graph(40, Weights::Weighted)), 2).unwrap();
+        let obs = obs_seq(4, 3, 8);
+        let outs: Vec<Tensor> = obs.iter().map(|o| batched.step(o).mean).collect();
+        for e in 0..3 {
+            single.reset();
+            for (t, o) in obs.iter().enumerate() {
+                let g = single.step(&o.narrow(0, e, 1));
+                let diff = (g.mean - outs[t].narrow(0, e, 1)).abs().max().double_value(&[]);
+                assert!(diff < 1e-5, "{d:?}: env {e} step {t}: batched and separate differ by {diff}");
+            }
+        }
+        // The state matters (a recurrent model), and reset_where clears exactly env 1.
+        let again = batched.step(&obs[0]).mean;
+        assert!((&again - &outs[0]).abs().max().double_value(&[]) > 1e-6, "{d:?}: output does not depend on the carried state");
+        batched.reset_where(&[false, true, false]);
+        let after = batched.step(&obs[0]).mean;
+        let fresh_env1 = (after.narrow(0, 1, 1) - outs[0].narrow(0, 1, 1)).abs().max().double_value(&[]);
+        assert!(fresh_env1 < 1e-6, "{d:?}: env 1 was not reset ({fresh_env1})");
+        assert!((after.narrow(0, 0, 1) - outs[0].narrow(0, 0, 1)).abs().max().double_value(&[]) > 1e-6, "{d:?}: env 0 was reset too");
+    }
+}
