@@ -1,0 +1,152 @@
+//! Per-control-step cost of FlyGM and the MLP on a synthetic connectome: inference (forward
+//! only) and training (forward + IL loss + backward over an 8-step sequence, per step), at
+//! batch 1 and 8, with the paper's sizes (C = 32, K = 4, d_enc = 32), and peak RSS.
+//!
+//! `cargo bench -p flypipe-nn --bench flygm_step` (demo size: 2,000 neurons), or
+//! `FLYPIPE_BENCH_NEURONS=139255 cargo bench -p flypipe-nn --bench flygm_step` for v783 size
+//! (the graph build needs several GB and minutes, once: it is cached under
+//! `$CARGO_TARGET_TMPDIR/flypipe-nn-graph-<n>/`). `FLYPIPE_BENCH_THREADS` (default 2),
+//! `FLYPIPE_BENCH_BATCHES` (default `1,8`), `FLYPIPE_BENCH_MODELS` (default `flygm,mlp`).
+//!
+//! Each (model, batch) runs in its own child process so that its peak RSS (VmHWM) is its own.
+//! The graph is the synthetic stand-in through the real `connectome` stage code (threshold 5,
+//! spectral-radius scaling): labelled synthetic, never FlyWire.
+
+use flypipe_connectome::pipeline::{self, ConnectomeParams};
+use flypipe_connectome::synthetic::{FeatherCompression, Format, SyntheticParams};
+use flypipe_nn::flygm::{FlyGmConfig, Inject, LayerInit, PsiOutput, Update};
+use flypipe_nn::graph::{ModelGraph, Weights};
+use flypipe_nn::il::il_loss;
+use flypipe_nn::mlp::MlpConfig;
+use flypipe_nn::policy::{self, Descriptors, ModelConfig, PolicyConfig, Topology};
+use std::path::PathBuf;
+use std::time::Instant;
+use tch::nn::OptimizerConfig;
+use tch::{Kind, Tensor};
+
+const OBS: usize = 224; // the rollouts stage's observation (42 joints x 3, adhesion, body state, 16 reference frames)
+const ACT: usize = 48; // 42 joints + 6 adhesion
+const SEQ: usize = 8;
+
+fn vm_hwm_mib() -> f64 {
+    let s = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    s.lines()
+        .find(|l| l.starts_with("VmHWM:"))
+        .and_then(|l| l.split_whitespace().nth(1))
+        .and_then(|k| k.parse::<f64>().ok())
+        .map(|k| k / 1024.0)
+        .unwrap_or(f64::NAN)
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    v[v.len() / 2]
+}
+
+fn cfg(model: &str) -> PolicyConfig {
+    let m = match model {
+        "flygm" => ModelConfig::Flygm(FlyGmConfig {
+            channels: 32,
+            rounds: 4,
+            enc_dim: 32,
+            descriptors: Descriptors::PerNeuron,
+            descriptor_dim: 16,
+            psi_hidden: vec![32],
+            psi_output: PsiOutput::Tanh,
+            update: Update::Replace,
+            inject: Inject::Once,
+            dec_hidden: vec![256],
+            init: LayerInit::He,
+            weights: Weights::Weighted,
+            topology: Topology::Connectome,
+        }),
+        "mlp" => ModelConfig::Mlp(MlpConfig { hidden: vec![512; 4] }),
+        other => panic!("unknown model {other}"),
+    };
+    PolicyConfig { obs_dim: OBS, act_dim: ACT, norm_clip: 10.0, norm_eps: 1e-8, min_std: 1e-3, model: m }
+}
+
+fn child(dir: PathBuf, model: &str, b: usize, reps: usize) -> anyhow::Result<()> {
+    let graph = if model == "flygm" { Some(ModelGraph::read(&dir, Weights::Weighted)?) } else { None };
+    let info = graph.as_ref().map(|g| format!("{} neurons, {} edges, {} aff, {} eff", g.n(), g.w.nnz(), g.afferent.len(), g.efferent.len()));
+    let mut p = policy::build(&cfg(model), graph, 0)?;
+    let n_params: i64 = p.var_store().trainable_variables().iter().map(|t| t.numel() as i64).sum();
+    let mut opt = tch::nn::AdamW::default().build(p.var_store(), 1e-4)?;
+    tch::manual_seed(1);
+    let obs: Vec<Tensor> = (0..SEQ).map(|_| Tensor::randn([b as i64, OBS as i64], (Kind::Float, tch::Device::Cpu))).collect();
+    let mu = Tensor::zeros([b as i64, ACT as i64], (Kind::Float, tch::Device::Cpu));
+    let sd = Tensor::ones([b as i64, ACT as i64], (Kind::Float, tch::Device::Cpu)) * 0.1;
+    let (mut inf, mut fb, mut st) = (vec![], vec![], vec![]);
+    for r in 0..reps + 1 {
+        p.reset();
+        let t = Instant::now();
+        tch::no_grad(|| {
+            for o in &obs {
+                let g = p.step(o);
+                let _ = g.mean.double_value(&[0, 0]);
+            }
+        });
+        let t_inf = t.elapsed().as_secs_f64();
+        p.reset();
+        let t = Instant::now();
+        let mut loss = Tensor::zeros([], (Kind::Float, tch::Device::Cpu));
+        for o in &obs {
+            let g = p.step(o);
+            loss = loss + il_loss(&g, &mu, &sd, 1.0, 1.0).total;
+        }
+        opt.zero_grad();
+        loss.backward();
+        let t_fb = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        opt.step();
+        let t_step = t.elapsed().as_secs_f64();
+        if r > 0 {
+            inf.push(t_inf);
+            fb.push(t_fb);
+            st.push(t_step);
+        }
+    }
+    let ms = |v: Vec<f64>| median(v) * 1e3 / SEQ as f64;
+    println!(
+        "{model:5} B={b}  params {n_params:>9}  inference {:8.2} ms/step  train fwd+bwd {:8.2} ms/step ({:8.1} ms per {SEQ}-step sequence)  AdamW {:6.2} ms/update  peak RSS {:6.0} MiB  [{}]",
+        ms(inf),
+        ms(fb.clone()),
+        median(fb) * 1e3,
+        median(st) * 1e3,
+        vm_hwm_mib(),
+        info.unwrap_or_else(|| "no graph".into())
+    );
+    Ok(())
+}
+
+fn main() -> anyhow::Result<()> {
+    let threads: i32 = std::env::var("FLYPIPE_BENCH_THREADS").ok().and_then(|s| s.parse().ok()).unwrap_or(2);
+    let reps: usize = std::env::var("FLYPIPE_BENCH_REPS").ok().and_then(|s| s.parse().ok()).unwrap_or(5);
+    if let Ok(spec) = std::env::var("FLYPIPE_BENCH_CHILD") {
+        tch::set_num_threads(threads);
+        let f: Vec<&str> = spec.split(',').collect();
+        return child(PathBuf::from(f[0]), f[1], f[2].parse()?, reps);
+    }
+    let n: usize = std::env::var("FLYPIPE_BENCH_NEURONS").ok().and_then(|s| s.parse().ok()).unwrap_or(2000);
+    let batches = std::env::var("FLYPIPE_BENCH_BATCHES").unwrap_or_else(|_| "1,8".into());
+    let models = std::env::var("FLYPIPE_BENCH_MODELS").unwrap_or_else(|_| "flygm,mlp".into());
+    let root = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("flypipe-nn-graph-{n}"));
+    let graph = root.join("connectome");
+    if !graph.join("w.csr.safetensors").exists() {
+        let t = Instant::now();
+        let p = SyntheticParams { neurons: n, formats: vec![Format::Feather], feather_compression: FeatherCompression::Lz4, ..Default::default() };
+        pipeline::synthetic_stage(&root.join("synthetic"), &p)?;
+        pipeline::connectome_stage(&root.join("synthetic"), &graph, &ConnectomeParams::default())?;
+        println!("built the synthetic graph ({n} neurons) in {:.1} s: {}", t.elapsed().as_secs_f64(), graph.display());
+    }
+    println!("threads {threads}, obs {OBS}, act {ACT}, FlyGM C=32 K=4 d_enc=32 D=16 f_psi [32] dec [256]; median of {reps}");
+    for model in models.split(',') {
+        for b in batches.split(',') {
+            let st = std::process::Command::new(std::env::current_exe()?)
+                .env("FLYPIPE_BENCH_CHILD", format!("{},{model},{b}", graph.display()))
+                .status()?;
+            anyhow::ensure!(st.success(), "child {model} B={b} failed");
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,73 @@
+# Issue 5: imitation learning of FlyGM, its topology controls and ablations, the MLP and the SNN
+# from the expert rollouts. For the lead to merge into pipeline.yaml (stages: and profiles:).
+stages:
+  # ---------------------------------------------------------------- imitation learning (paper Sec. 3.2, App. A, E, F)
+  il:
+    desc: imitation learning of one model variant and seed from the expert rollouts (KL + annealed MSE, AdamW, ReduceLROnPlateau); training curves = Fig. 3 data
+    bin: il
+    deps: [connectome, controls, rollouts]
+    matrix:
+      model:                   # flypipe_nn::policy::VARIANTS
+        - flygm                          # paper Sec. 3.1: connectome, signed weights, per-neuron descriptors
+        - flygm_unweighted               # App. F: unit edge weights
+        - flygm_shared_desc              # App. F: descriptors shared per super_class
+        - flygm_shared_desc_unweighted   # App. F
+        - flygm_no_desc                  # App. F: no descriptors
+        - flygm_no_desc_unweighted       # App. F
+        - rewired                        # Sec. 4.1: degree-preserving rewiring, unit weights, per-neuron descriptors
+        - erdos_renyi                    # Sec. 4.1: matched node and edge counts, unit weights, per-neuron descriptors
+        - mlp                            # Sec. 4.1: 4 x 512
+        - snn                            # App. E
+      seed: [0, 1, 2]          # our choice: the paper reports mean +- std over "multiple runs" (count not stated)
+    params:
+      policy:                  # shared by every model
+        norm_clip: 10.0        # our choice (paper: RunningNorm, App. A; clip not stated): CleanRL's observation clip
+        norm_eps: 1.0e-8       # our choice: variance floor of RunningNorm
+        min_std: 1.0e-3        # our choice: added after the softplus std head so log sigma stays finite
+      flygm:                   # FlyGM architecture (paper Sec. 3.1, Alg. 1, App. A); the variant sets topology, weights, descriptors
+        channels: 32           # paper App. A: 32 node channels
+        rounds: 4              # paper App. A: 4 message-passing layers = K rounds of M = W H per control step, W applied once per round
+        enc_dim: 32            # paper Sec. 3.1: d_enc = 32
+        descriptor_dim: 16     # our choice (paper: eta_v in R^D, D not stated)
+        psi_hidden: [32]       # our choice (paper: "a shared MLP f_psi", widths not stated): [C+D] -> 32 -> ReLU -> C
+        psi_output: tanh       # our choice: bounded states like the afferent gate's tanh; also identity
+        update: replace        # paper Alg. 1: H[v] <- f_psi([M[v] || eta_v]); also gated (App. A: "gated updates combining previous states and incoming messages")
+        inject: once           # paper Alg. 1: the afferent gate once per control step before the K rounds, its "previous state" = H[V_a] left by the previous step (zeros at an episode's start); also every_round
+        dec_hidden: [256]      # our choice (paper: "a multi-layer perceptron with ReLU", widths not stated)
+        init: he               # our choice: He-uniform, zero bias (measured: PyTorch's default init shrinks the signal ~3x per layer and learns several times slower on the test teacher); also torch
+      mlp:
+        hidden: [512, 512, 512, 512]  # paper Sec. 4.1; layer pattern of the flybody expert (App. A): Linear -> LayerNorm -> tanh, then Linear -> ELU
+      snn:                     # paper App. E (SpikingJelly LIFNode, surrogate.ATan)
+        widths: [32, 512, 512, 512, 512]  # paper App. E: Linear(obs->32) -> LIF -> Linear(32->512) -> LIF -> [Linear(512->512) -> LIF] x 3
+        tau: 2.0               # paper App. E
+        v_threshold: 1.0       # SpikingJelly default
+        v_reset: 0.0           # SpikingJelly default (hard reset)
+        surrogate_alpha: 2.0   # SpikingJelly ATan default
+      train:                   # the IL loop (flypipe_nn::il)
+        epochs: 100            # our choice (paper: "trained to convergence"); the best-validation epoch is kept
+        batch_size: 16         # our choice: sequences per update (= environments batched along FlyGM's channels)
+        seq_len: 8             # our choice (paper: not stated): truncated-BPTT length; the state is reset at each sequence's start (App. E: reset_net per sequence)
+        burn_in: 0             # our choice: no state warm-up before a sequence
+        lr: 1.0e-4             # paper App. A/E: AdamW, 1e-4 (walking)
+        weight_decay: 0.01     # our choice: PyTorch's AdamW default
+        grad_clip: 1.0         # our choice (paper App. A: "gradient clipping", norm not stated)
+        alpha: 1.0             # our choice (paper Sec. 3.2: "a constant balancing the scale of mu and log sigma", value not stated)
+        lambda0: 10.0          # paper App. E: lambda = max(0, 10 (1 - step/100))
+        lambda_steps: 100.0    # paper App. E (step = optimizer update)
+        plateau_factor: 0.5    # paper App. E: ReduceLROnPlateau factor 0.5
+        plateau_patience: 5    # paper App. E: patience 5 (epochs), on validation loss
+        plateau_threshold: 1.0e-4  # PyTorch default (relative)
+        min_lr: 0.0            # PyTorch default
+        val_fraction: 0.2      # our choice: episodes held out for validation (split by episode)
+        split_seed: 0          # our choice: one split for every model and seed
+        max_sequences_per_epoch: 0  # 0 = every training sequence each epoch
+
+profiles:
+  toy:                         # CI: every variant once, tiny widths, a few epochs
+    il.matrix.seed: [0]
+    il.flygm: {channels: 8, enc_dim: 8, descriptor_dim: 4, psi_hidden: [8], dec_hidden: [32]}
+    il.mlp: {hidden: [64, 64, 64, 64]}
+    il.snn: {widths: [16, 64, 64, 64, 64]}
+    il.train: {epochs: 8, batch_size: 8, lr: 3.0e-3, max_sequences_per_epoch: 64}   # our choice: a larger lr so ~60 updates show learning
+  demo: {}                     # sized below once the benchmark figures are in
+  paper: {}                    # the defaults above (GPU)

@@ -1,0 +1,166 @@
+//! The `il` binary under the stage protocol, on the toy connectome (the real synthetic ->
+//! connectome -> controls code, 300 neurons) and a small TEST dataset (a known tanh teacher),
+//! with the parameters of `pipeline-fragment.yaml` and its toy profile: every model trains and
+//! its loss falls, each graph variant runs on its own graph, and the checkpoint is reproducible.
+
+use flypipe_connectome::pipeline::{self, ConnectomeParams, ControlsParams};
+use flypipe_connectome::synthetic::{FeatherCompression, Format, SyntheticParams};
+use flypipe_dataset::{Dataset, Episode, ObsField, Steps, Summary};
+use flypipe_nn::graph::{ModelGraph, Weights};
+use flypipe_stage::{Input, Job, JOB_ENV, JOB_FORMAT};
+use serde_json::{json, Value};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// `stages.il.params` of the fragment with the toy profile's `il.*` overrides merged in.
+fn toy_params() -> BTreeMap<String, Value> {
+    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("pipeline-fragment.yaml")).unwrap();
+    let f: Value = serde_saphyr::from_str(&text).unwrap();
+    let mut params = f["stages"]["il"]["params"].as_object().unwrap().clone();
+    fn merge(into: &mut Value, over: &Value) {
+        match (into, over) {
+            (Value::Object(a), Value::Object(b)) => {
+                for (k, v) in b {
+                    merge(a.entry(k.clone()).or_insert(Value::Null), v);
+                }
+            }
+            (a, b) => *a = b.clone(),
+        }
+    }
+    for (k, v) in f["profiles"]["toy"].as_object().unwrap() {
+        if let Some(key) = k.strip_prefix("il.") {
+            if !key.starts_with("matrix.") {
+                merge(params.get_mut(key).unwrap_or_else(|| panic!("toy overrides unknown il.{key}")), v);
+            }
+        }
+    }
+    params.into_iter().collect()
+}
+
+/// TEST DATA: 12 episodes of 48 steps, sinusoidal observations, expert mean = tanh(A obs).
+fn teacher(dir: &Path) {
+    let (od, ad, eps, len) = (6usize, 3usize, 12usize, 48usize);
+    let mut s = Steps::default();
+    let mut episodes = vec![];
+    for e in 0..eps {
+        for t in 0..len {
+            let o: Vec<f32> = (0..od).map(|i| 2.0 + ((0.15 + 0.05 * i as f32) * t as f32 + e as f32 * 0.7 + i as f32).sin()).collect();
+            for k in 0..ad {
+                let z: f32 = (0..od).map(|i| ((k * od + i) as f32 * 0.37).sin() * (o[i] - 2.0)).sum();
+                s.expert_mean.push(z.tanh());
+                s.expert_std.push(0.2);
+                s.action.push(z.tanh());
+            }
+            s.obs.extend(o);
+            s.episode.push(e as i32);
+            s.step.push(t as i32);
+            s.reward.push(0.0);
+            s.cmd_speed.push(0.0);
+            s.cmd_yaw_rate.push(0.0);
+            s.start.push("walking".into());
+        }
+        episodes.push(Episode {
+            episode: e as i32, seed: 0, cmd_speed: 0.0, cmd_yaw_rate: 0.0, start: "walking".into(), length: len as i32, success: true,
+            kept: true, drop_reason: String::new(), angle_error_deg: 0.0, position_error_mm: 0.0, forward_speed_mm_s: 0.0,
+            yaw_rate_rad_s: 0.0, episode_return: 0.0,
+        });
+    }
+    let summary = Summary {
+        obs_dim: od, act_dim: ad, obs_layout: vec![ObsField { name: "sines".into(), size: od, doc: "test data".into() }],
+        control_dt: 0.002, episodes_run: eps, episodes_kept: eps, dropped: Default::default(), steps: eps * len,
+        data_source: "test teacher".into(),
+    };
+    Dataset { summary, steps: s, episodes }.write(dir).unwrap();
+}
+
+struct Fixture {
+    _tmp: tempfile::TempDir,
+    root: PathBuf,
+}
+
+fn fixture() -> Fixture {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().to_path_buf();
+    let p = SyntheticParams { neurons: 300, mean_degree: 25.0, seed: 0, formats: vec![Format::Feather], feather_compression: FeatherCompression::Zstd };
+    pipeline::synthetic_stage(&root.join("synthetic"), &p).unwrap();
+    pipeline::connectome_stage(&root.join("synthetic"), &root.join("connectome"), &ConnectomeParams::default()).unwrap();
+    pipeline::controls_stage(&root.join("connectome"), &root.join("controls"), &ControlsParams::default()).unwrap();
+    std::fs::create_dir_all(root.join("rollouts")).unwrap();
+    teacher(&root.join("rollouts"));
+    Fixture { _tmp: tmp, root }
+}
+
+fn run(fx: &Fixture, model: &str, seed: u64, threads: usize, tag: &str) -> (PathBuf, Value) {
+    let run_dir = fx.root.join(format!("run-{model}-{seed}-{tag}"));
+    let out = run_dir.join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    let input = |s: &str| (s.to_string(), vec![Input { instance: s.into(), matrix: BTreeMap::new(), dir: fx.root.join(s), hash: "h".into() }]);
+    let job = Job {
+        format: JOB_FORMAT,
+        stage: "il".into(),
+        instance: format!("il[model={model},seed={seed}]"),
+        profile: "toy".into(),
+        matrix: [("model".to_string(), json!(model)), ("seed".to_string(), json!(seed))].into(),
+        params: toy_params(),
+        inputs: [input("connectome"), input("controls"), input("rollouts")].into(),
+        out_dir: out.clone(),
+        metrics_path: run_dir.join("metrics.json"),
+        scratch_dir: run_dir.join("scratch"),
+        project_dir: fx.root.clone(),
+        env: BTreeMap::new(),
+        threads,
+    };
+    let jp = run_dir.join("job.json");
+    std::fs::write(&jp, serde_json::to_string(&job).unwrap()).unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_il")).env(JOB_ENV, &jp).output().unwrap();
+    assert!(o.status.success(), "il[{model}] failed:\n{}", String::from_utf8_lossy(&o.stderr));
+    let m: Value = serde_json::from_str(&std::fs::read_to_string(run_dir.join("metrics.json")).unwrap()).unwrap();
+    (out, m)
+}
+
+#[test]
+fn every_model_trains_on_its_graph_and_checkpoints_reproduce() {
+    let fx = fixture();
+    let mut prints = BTreeMap::new();
+    for model in ["flygm", "flygm_shared_desc_unweighted", "flygm_no_desc", "rewired", "erdos_renyi", "mlp", "snn"] {
+        let (out, m) = run(&fx, model, 0, 1, "a");
+        for f in ["policy.safetensors", "policy.json", "il_steps.parquet", "il_epochs.parquet", "il.json"] {
+            assert!(out.join(f).is_file(), "{model}: no {f}");
+        }
+        // ~60 updates: lambda(step) is still large, so the MSE part is what the loss drives down
+        // (KL falls once lambda reaches 0 after 100 updates; flypipe-nn's IL test checks that).
+        let (e0, eb) = (m["val_mse_initial"].as_f64().unwrap(), m["val_mse_best"].as_f64().unwrap());
+        assert!(eb < 0.85 * e0, "{model}: validation mu + log-sigma MSE {e0} -> {eb} (want -15%; the SNN is the slowest, ~-20%)");
+        let ds = m["data_source"].as_str().unwrap();
+        let cfg: Value = serde_json::from_str(&std::fs::read_to_string(out.join("policy.json")).unwrap()).unwrap();
+        if model == "mlp" || model == "snn" {
+            assert_eq!(ds, "test teacher (no connectome)");
+            assert!(cfg["graph_fingerprint"].is_null());
+            continue;
+        }
+        assert!(ds.starts_with("synthetic connectome") && ds.ends_with("; test teacher"), "{model}: data_source {ds}");
+        let (dir, w) = match model {
+            "rewired" => (fx.root.join("controls/rewired"), Weights::Unweighted),
+            "erdos_renyi" => (fx.root.join("controls/erdos_renyi"), Weights::Unweighted),
+            "flygm_shared_desc_unweighted" => (fx.root.join("connectome"), Weights::Unweighted),
+            _ => (fx.root.join("connectome"), Weights::Weighted),
+        };
+        let want = ModelGraph::read(&dir, w).unwrap().fingerprint;
+        assert_eq!(cfg["graph_fingerprint"], json!(want), "{model}: trained on the wrong graph");
+        prints.insert(model, want);
+    }
+    let distinct: std::collections::BTreeSet<&String> = prints.values().collect();
+    assert_eq!(distinct.len(), 4, "connectome (weighted, unweighted), rewired and ER graphs must all differ: {prints:?}");
+    assert_eq!(prints["flygm"], prints["flygm_no_desc"]);
+
+    // Same seed, same bytes; at 2 threads too; another seed differs.
+    let hash = |d: &Path| std::fs::read(d.join("policy.safetensors")).unwrap();
+    let (a, _) = run(&fx, "flygm", 0, 1, "b");
+    let (b, _) = run(&fx, "flygm", 0, 2, "c");
+    let (c, _) = run(&fx, "flygm", 1, 1, "d");
+    let first = hash(&fx.root.join("run-flygm-0-a/out"));
+    assert!(hash(&a) == first, "flygm: the same run twice gave different checkpoints");
+    assert!(hash(&b) == first, "flygm: 1 and 2 threads gave different checkpoints");
+    assert!(hash(&c) != first, "flygm: the seed does not matter");
+    assert_eq!(std::fs::read(a.join("il_epochs.parquet")).unwrap(), std::fs::read(fx.root.join("run-flygm-0-a/out/il_epochs.parquet")).unwrap());
+}
