@@ -8,13 +8,13 @@ stages:
     deps: []
     env: [flygym]
     params:
-      physics:                 # flygym 1.2.1's NeuroMechFly file: Euler, Newton, 1000 iterations, tol 1e-12, noslip 100, multiccd, dt 1e-4 s
+      physics:                 # flygym 1.2.1's NeuroMechFly file (Euler, Newton, 1000 iterations, tol 1e-12, multiccd, dt 1e-4 s) ...
         timestep: 0.0001
         integrator: euler
         solver: newton
         iterations: 1000
         tolerance: 1.0e-12
-        noslip_iterations: 100
+        noslip_iterations: 0   # ... except our choice: no no-slip pass (file: 100), ~3x faster; crates/sim tests/expert.rs fast_physics_keeps_the_gait: speed within 10%, yaw within 0.5 rad/s, tripod kept
         multiccd: true
       cpg_freqs: [12, 18]      # NeuroMechFly v2: 12 Hz; our choice: also 18 Hz, since 12 Hz tops out below the paper's 3 cm/s
       ms: [0.4, 0.8, 1.2]      # our choice: mean descending drive grid (flygym range [-0.5, 1.5])
@@ -32,13 +32,13 @@ stages:
     deps: [calibrate]
     env: [flygym]
     params:
-      physics:                 # as calibrate (the file's own settings)
+      physics:                 # must equal calibrate.physics (the drive map is measured under it)
         timestep: 0.0001
         integrator: euler
         solver: newton
         iterations: 1000
         tolerance: 1.0e-12
-        noslip_iterations: 100
+        noslip_iterations: 0   # see calibrate.physics
         multiccd: true
       walk:
         control_dt: 0.002      # flybody walking task: 2 ms control step (20 physics steps)
@@ -76,5 +76,7 @@ profiles:
     rollouts.mirror_turns: false
   demo: {}                     # the defaults above
   paper:
+    calibrate.physics: {noslip_iterations: 100}   # flygym's file settings, exactly
+    rollouts.physics: {noslip_iterations: 100}
     rollouts.episodes_per_command: 16  # our choice: more data on a bigger machine
     rollouts.walk: {episode_steps: 1000}  # our choice: 2 s

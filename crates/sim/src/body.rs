@@ -137,6 +137,13 @@ impl Physics {
         }
     }
 
+    /// The file's settings without the no-slip pass (`noslip_iterations` 0): about 3x faster
+    /// on this model. `tests/expert.rs::fast_physics_keeps_the_gait` bounds what it changes in
+    /// the expert's gait (forward speed within 10%, yaw rate within 0.5 rad/s, tripod phases).
+    pub fn fast() -> Self {
+        Physics { noslip_iterations: 0, ..Physics::from_file() }
+    }
+
     /// Writes these settings into a model's options.
     pub fn apply(&self, opt: &mut MjOption) -> anyhow::Result<()> {
         opt.timestep = self.timestep;

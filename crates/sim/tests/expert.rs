@@ -75,8 +75,38 @@ fn phase_from_angles(steps: &PreprogrammedSteps, leg: usize, q: &[f64]) -> f64 {
 
 #[test]
 fn expert_walks_in_a_tripod_gait() {
+    tripod_gait(&Physics::from_file());
+}
+
+/// The faster physics setting changes the expert's gait by less than the stated tolerances:
+/// forward speed within 10%, yaw rate within 0.5 rad/s (straight and turning drives), and the
+/// tripod test passes.
+#[test]
+fn fast_physics_keeps_the_gait() {
     let d = flygym_data_dir();
-    let fly = NeuroMechFly::build(&d, &FlyConfig::default(), &Physics::from_file()).unwrap();
+    let steps = PreprogrammedSteps::load(&d).unwrap();
+    let walk = WalkConfig { episode_steps: 150, max_distance: f64::INFINITY, ..WalkConfig::default() };
+    let mut res = vec![];
+    for ph in [Physics::from_file(), Physics::fast()] {
+        let fly = NeuroMechFly::build(&d, &FlyConfig::default(), &ph).unwrap();
+        for drive in [[1.0, 1.0], [1.2, 0.4]] {
+            let r = run_episode(&fly, &steps, &walk, &ExpertConfig::default(), &EpisodeConfig::default(), Command { v: 0.0, psi: 0.0 }, Drive::Fixed(drive), StartKind::Walking, 5);
+            assert!(r.metrics.success, "{:?}", r.metrics);
+            res.push((r.metrics.forward_speed_cm_s, r.metrics.yaw_rate_rad_s));
+        }
+    }
+    for k in 0..2 {
+        let (f, q) = (res[k], res[k + 2]);
+        println!("file {f:?} fast {q:?}");
+        assert!((f.0 - q.0).abs() <= 0.1 * f.0.abs(), "speed {f:?} vs {q:?}");
+        assert!((f.1 - q.1).abs() <= 0.5, "yaw rate {f:?} vs {q:?}");
+    }
+    tripod_gait(&Physics::fast());
+}
+
+fn tripod_gait(physics: &Physics) {
+    let d = flygym_data_dir();
+    let fly = NeuroMechFly::build(&d, &FlyConfig::default(), physics).unwrap();
     let steps = PreprogrammedSteps::load(&d).unwrap();
     let walk = WalkConfig { episode_steps: 150, max_distance: 1e9, ..WalkConfig::default() };
     let rec = run_episode(
