@@ -187,3 +187,41 @@ impl Default for TrackingGains {
 pub fn tracked_command(cmd_v_cm_s: f64, cmd_psi: f64, ex: f64, ey: f64, dh: f64, g: &TrackingGains) -> (f64, f64) {
     (cmd_v_cm_s + g.k_forward * ex, cmd_psi + g.k_heading * wrap(dh) + g.k_lateral * ey)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A map whose measurements are exactly linear (v = 2 m, psi = 5 delta): bilinear
+    /// interpolation must reproduce it and the inverse must recover (m, delta).
+    fn linear_map() -> DriveMap {
+        let ms = vec![0.4, 0.8, 1.2];
+        let ds = vec![0.0, 0.4, 0.8];
+        let pts = ms
+            .iter()
+            .flat_map(|&m| ds.iter().map(move |&d| CalibPoint { m, delta: d, drive: drive_of(m, d), speed_cm_s: 2.0 * m, yaw_rate_rad_s: 5.0 * d, ok: true }))
+            .collect();
+        DriveMap::new(12.0, ms, ds, pts).unwrap()
+    }
+
+    #[test]
+    fn interpolation_inverse_and_mirror() {
+        let map = linear_map();
+        let (v, p) = map.predict(0.7, 0.3);
+        assert!((v - 1.4).abs() < 1e-12 && (p - 1.5).abs() < 1e-12, "{v} {p}");
+        let (v, p) = map.predict(0.7, -0.3);
+        assert!((v - 1.4).abs() < 1e-12 && (p + 1.5).abs() < 1e-12, "mirror: {v} {p}");
+        let (m, d, pv, pp) = map.invert(1.6, -2.0);
+        assert!((m - 0.8).abs() < 0.02 && (d + 0.4).abs() < 0.02, "{m} {d}");
+        assert!((pv - 1.6).abs() < 0.05 && (pp + 2.0).abs() < 0.1);
+        let e = map.envelope();
+        assert_eq!((e.max_speed_cm_s, e.max_yaw_rate_rad_s), (2.4, 4.0));
+        // Paper grid (3 cm/s, 7 rad/s) scaled to 90% of (2.4, 4.0); never scaled up.
+        let (kv, kp) = grid_scaling(&e, &[[2.0, 0.0], [3.0, 7.0]], 0.9);
+        assert!((kv - 0.72).abs() < 1e-12 && (kp - 0.9 * 4.0 / 7.0).abs() < 1e-12);
+        assert_eq!(grid_scaling(&e, &[[1.0, 1.0]], 0.9), (1.0, 1.0));
+        let dr = drive_of(1.2, 0.8);
+        assert!((dr[0] - 0.4).abs() < 1e-12 && dr[1] == 1.5, "{dr:?}");
+        assert!(DriveMap::new(12.0, vec![0.4], vec![0.0], vec![]).is_err());
+    }
+}
