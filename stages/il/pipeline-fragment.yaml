@@ -20,6 +20,7 @@ stages:
         - snn                            # App. E
       seed: [0, 1, 2]          # our choice: the paper reports mean +- std over "multiple runs" (count not stated)
     params:
+      torch_threads: 1         # our choice: libtorch intra-op threads per instance; a parameter because results depend on it (dense-product reduction order; measured: MLP checkpoints differ at 1 vs 2), and 1 is also the fastest at demo sizes on a loaded 2-core machine (run instances in parallel with -j instead)
       policy:                  # shared by every model
         norm_clip: 10.0        # our choice (paper: RunningNorm, App. A; clip not stated): CleanRL's observation clip
         norm_eps: 1.0e-8       # our choice: variance floor of RunningNorm
@@ -60,7 +61,8 @@ stages:
         min_lr: 0.0            # PyTorch default
         val_fraction: 0.2      # our choice: episodes held out for validation (split by episode)
         split_seed: 0          # our choice: one split for every model and seed
-        max_sequences_per_epoch: 0  # 0 = every training sequence each epoch
+        max_sequences_per_epoch: 0  # our choice: 0 = every training sequence each epoch
+        max_val_sequences: 0   # our choice: 0 = every validation sequence; else a fixed subset drawn with split_seed
 
 profiles:
   toy:                         # CI: every variant once, tiny widths, a few epochs

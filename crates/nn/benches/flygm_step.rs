@@ -6,7 +6,13 @@
 //! `FLYPIPE_BENCH_NEURONS=139255 cargo bench -p flypipe-nn --bench flygm_step` for v783 size
 //! (the graph build needs several GB and minutes, once: it is cached under
 //! `$CARGO_TARGET_TMPDIR/flypipe-nn-graph-<n>/`). `FLYPIPE_BENCH_THREADS` (default 2),
-//! `FLYPIPE_BENCH_BATCHES` (default `1,8`), `FLYPIPE_BENCH_MODELS` (default `flygm,mlp`).
+//! `FLYPIPE_BENCH_BATCHES` (default `1,8`), `FLYPIPE_BENCH_MODELS` (default `flygm,mlp,snn`),
+//! `FLYPIPE_BENCH_SEQ` (control steps per training sequence, default 8; 1 = one control step),
+//! `FLYPIPE_BENCH_REPS` (default 5).
+//!
+//! On a 2-core machine shared with other work, run with `FLYPIPE_BENCH_THREADS=1`: libtorch's
+//! intra-op threads then cost more in waiting than they gain (measured: a 2,000-neuron FlyGM
+//! step 26 ms at 2 threads vs 2.3 ms at 1 under a load average of 4).
 //!
 //! Each (model, batch) runs in its own child process so that its peak RSS (VmHWM) is its own.
 //! The graph is the synthetic stand-in through the real `connectome` stage code (threshold 5,
@@ -18,6 +24,7 @@ use flypipe_nn::flygm::{FlyGmConfig, Inject, LayerInit, PsiOutput, Update};
 use flypipe_nn::graph::{ModelGraph, Weights};
 use flypipe_nn::il::il_loss;
 use flypipe_nn::mlp::MlpConfig;
+use flypipe_nn::snn::SnnConfig;
 use flypipe_nn::policy::{self, Descriptors, ModelConfig, PolicyConfig, Topology};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -26,7 +33,6 @@ use tch::{Kind, Tensor};
 
 const OBS: usize = 224; // the rollouts stage's observation (42 joints x 3, adhesion, body state, 16 reference frames)
 const ACT: usize = 48; // 42 joints + 6 adhesion
-const SEQ: usize = 8;
 
 fn vm_hwm_mib() -> f64 {
     let s = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
@@ -61,19 +67,20 @@ fn cfg(model: &str) -> PolicyConfig {
             topology: Topology::Connectome,
         }),
         "mlp" => ModelConfig::Mlp(MlpConfig { hidden: vec![512; 4] }),
+        "snn" => ModelConfig::Snn(SnnConfig { widths: vec![32, 512, 512, 512, 512], tau: 2.0, v_threshold: 1.0, v_reset: 0.0, surrogate_alpha: 2.0 }),
         other => panic!("unknown model {other}"),
     };
     PolicyConfig { obs_dim: OBS, act_dim: ACT, norm_clip: 10.0, norm_eps: 1e-8, min_std: 1e-3, model: m }
 }
 
-fn child(dir: PathBuf, model: &str, b: usize, reps: usize) -> anyhow::Result<()> {
+fn child(dir: PathBuf, model: &str, b: usize, reps: usize, seq: usize) -> anyhow::Result<()> {
     let graph = if model == "flygm" { Some(ModelGraph::read(&dir, Weights::Weighted)?) } else { None };
     let info = graph.as_ref().map(|g| format!("{} neurons, {} edges, {} aff, {} eff", g.n(), g.w.nnz(), g.afferent.len(), g.efferent.len()));
     let mut p = policy::build(&cfg(model), graph, 0)?;
     let n_params: i64 = p.var_store().trainable_variables().iter().map(|t| t.numel() as i64).sum();
     let mut opt = tch::nn::AdamW::default().build(p.var_store(), 1e-4)?;
     tch::manual_seed(1);
-    let obs: Vec<Tensor> = (0..SEQ).map(|_| Tensor::randn([b as i64, OBS as i64], (Kind::Float, tch::Device::Cpu))).collect();
+    let obs: Vec<Tensor> = (0..seq).map(|_| Tensor::randn([b as i64, OBS as i64], (Kind::Float, tch::Device::Cpu))).collect();
     let mu = Tensor::zeros([b as i64, ACT as i64], (Kind::Float, tch::Device::Cpu));
     let sd = Tensor::ones([b as i64, ACT as i64], (Kind::Float, tch::Device::Cpu)) * 0.1;
     let (mut inf, mut fb, mut st) = (vec![], vec![], vec![]);
@@ -106,9 +113,9 @@ fn child(dir: PathBuf, model: &str, b: usize, reps: usize) -> anyhow::Result<()>
             st.push(t_step);
         }
     }
-    let ms = |v: Vec<f64>| median(v) * 1e3 / SEQ as f64;
+    let ms = |v: Vec<f64>| median(v) * 1e3 / seq as f64;
     println!(
-        "{model:5} B={b}  params {n_params:>9}  inference {:8.2} ms/step  train fwd+bwd {:8.2} ms/step ({:8.1} ms per {SEQ}-step sequence)  AdamW {:6.2} ms/update  peak RSS {:6.0} MiB  [{}]",
+        "{model:5} B={b}  params {n_params:>9}  inference {:8.2} ms/step  train fwd+bwd {:8.2} ms/step ({:8.1} ms per {seq}-step sequence)  AdamW {:6.2} ms/update  peak RSS {:6.0} MiB  [{}]",
         ms(inf),
         ms(fb.clone()),
         median(fb) * 1e3,
@@ -122,14 +129,15 @@ fn child(dir: PathBuf, model: &str, b: usize, reps: usize) -> anyhow::Result<()>
 fn main() -> anyhow::Result<()> {
     let threads: i32 = std::env::var("FLYPIPE_BENCH_THREADS").ok().and_then(|s| s.parse().ok()).unwrap_or(2);
     let reps: usize = std::env::var("FLYPIPE_BENCH_REPS").ok().and_then(|s| s.parse().ok()).unwrap_or(5);
+    let seq: usize = std::env::var("FLYPIPE_BENCH_SEQ").ok().and_then(|s| s.parse().ok()).unwrap_or(8);
     if let Ok(spec) = std::env::var("FLYPIPE_BENCH_CHILD") {
         tch::set_num_threads(threads);
         let f: Vec<&str> = spec.split(',').collect();
-        return child(PathBuf::from(f[0]), f[1], f[2].parse()?, reps);
+        return child(PathBuf::from(f[0]), f[1], f[2].parse()?, reps, seq);
     }
     let n: usize = std::env::var("FLYPIPE_BENCH_NEURONS").ok().and_then(|s| s.parse().ok()).unwrap_or(2000);
     let batches = std::env::var("FLYPIPE_BENCH_BATCHES").unwrap_or_else(|_| "1,8".into());
-    let models = std::env::var("FLYPIPE_BENCH_MODELS").unwrap_or_else(|_| "flygm,mlp".into());
+    let models = std::env::var("FLYPIPE_BENCH_MODELS").unwrap_or_else(|_| "flygm,mlp,snn".into());
     let root = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("flypipe-nn-graph-{n}"));
     let graph = root.join("connectome");
     if !graph.join("w.csr.safetensors").exists() {
@@ -139,7 +147,8 @@ fn main() -> anyhow::Result<()> {
         pipeline::connectome_stage(&root.join("synthetic"), &graph, &ConnectomeParams::default())?;
         println!("built the synthetic graph ({n} neurons) in {:.1} s: {}", t.elapsed().as_secs_f64(), graph.display());
     }
-    println!("threads {threads}, obs {OBS}, act {ACT}, FlyGM C=32 K=4 d_enc=32 D=16 f_psi [32] dec [256]; median of {reps}");
+    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    println!("threads {threads}, obs {OBS}, act {ACT}, FlyGM C=32 K=4 d_enc=32 D=16 f_psi [32] dec [256]; median of {reps}; load average {}", load.split_whitespace().next().unwrap_or("?"));
     for model in models.split(',') {
         for b in batches.split(',') {
             let st = std::process::Command::new(std::env::current_exe()?)

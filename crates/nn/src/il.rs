@@ -71,6 +71,8 @@ pub struct IlParams {
     pub split_seed: u64,
     /// Cap on training sequences per epoch (0 = all), drawn afresh each epoch.
     pub max_sequences_per_epoch: usize,
+    /// Cap on validation sequences (0 = all): a fixed subset, drawn once with `split_seed`.
+    pub max_val_sequences: usize,
 }
 
 /// `lambda(step) = max(0, lambda0 (1 - step / lambda_steps))`.
@@ -343,7 +345,12 @@ pub fn train(policy: &mut dyn Policy, data: &Dataset, p: &IlParams, seed: u64, m
         "the policy is {} -> {}, the dataset {} -> {}", policy.config().obs_dim, policy.config().act_dim, data.summary.obs_dim, data.summary.act_dim);
     let (train_spans, val_spans) = split_episodes(data, p.val_fraction, p.split_seed)?;
     let train_w = windows(&train_spans, p.seq_len, p.burn_in);
-    let val_w = windows(&val_spans, p.seq_len, p.burn_in);
+    let mut val_w = windows(&val_spans, p.seq_len, p.burn_in);
+    if p.max_val_sequences > 0 && val_w.len() > p.max_val_sequences {
+        Rng::new(p.split_seed ^ 0x0a11_da7a).shuffle(&mut val_w);
+        val_w.truncate(p.max_val_sequences);
+        val_w.sort_unstable();
+    }
     ensure!(!train_w.is_empty() && !val_w.is_empty(), "no sequence of {} steps fits in the training or validation episodes", p.burn_in + p.seq_len);
 
     let mut opt = tch::nn::AdamW { wd: p.weight_decay, ..Default::default() }.build(policy.var_store(), p.lr)?;
@@ -500,7 +507,7 @@ mod tests {
         let p: IlParams = serde_json::from_value(serde_json::json!({
             "epochs": 1, "batch_size": 1, "seq_len": 1, "burn_in": 0, "lr": 1e-4, "weight_decay": 0.01, "grad_clip": 1.0,
             "alpha": 1.0, "lambda0": 10.0, "lambda_steps": 100.0, "plateau_factor": 0.5, "plateau_patience": 5,
-            "plateau_threshold": 1e-4, "min_lr": 0.0, "val_fraction": 0.2, "split_seed": 0, "max_sequences_per_epoch": 0
+            "plateau_threshold": 1e-4, "min_lr": 0.0, "val_fraction": 0.2, "split_seed": 0, "max_sequences_per_epoch": 0, "max_val_sequences": 0
         }))
         .unwrap();
         assert_eq!(lambda(&p, 0), 10.0);

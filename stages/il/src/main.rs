@@ -50,6 +50,10 @@ struct PolicyParams {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Params {
+    /// libtorch intra-op threads. A parameter (in the cache key), not the runner's
+    /// `job.threads`: dense products reduce in a thread-count-dependent order, so the
+    /// checkpoint bytes depend on it (measured: the MLP at 1 vs 2 threads).
+    torch_threads: usize,
     policy: PolicyParams,
     flygm: FlyGmParams,
     mlp: MlpConfig,
@@ -77,7 +81,7 @@ fn main() {
         let p: Params = job.params()?;
         let name: String = job.matrix_value("model")?;
         let seed: u64 = job.matrix_value("seed")?;
-        tch::set_num_threads(job.threads.max(1) as i32);
+        tch::set_num_threads(p.torch_threads.max(1) as i32);
         let variant = Variant::parse(&name)?;
         let data_dir = job.input("rollouts")?;
         let data = Dataset::read(data_dir).with_context(|| format!("reading the expert dataset in {}", data_dir.display()))?;

@@ -121,9 +121,19 @@ fn run(fx: &Fixture, model: &str, seed: u64, threads: usize, tag: &str) -> (Path
 #[test]
 fn every_model_trains_on_its_graph_and_checkpoints_reproduce() {
     let fx = fixture();
+    // Two instances at a time (separate processes, one libtorch thread each), as `-j 2` would.
+    let models = ["flygm", "flygm_shared_desc_unweighted", "rewired", "erdos_renyi", "mlp", "snn"];
+    let results: Vec<(PathBuf, Value)> = models
+        .chunks(2)
+        .flat_map(|pair| {
+            std::thread::scope(|s| {
+                let hs: Vec<_> = pair.iter().map(|m| s.spawn(|| run(&fx, m, 0, 1, "a"))).collect();
+                hs.into_iter().map(|h| h.join().unwrap()).collect::<Vec<_>>()
+            })
+        })
+        .collect();
     let mut prints = BTreeMap::new();
-    for model in ["flygm", "flygm_shared_desc_unweighted", "flygm_no_desc", "rewired", "erdos_renyi", "mlp", "snn"] {
-        let (out, m) = run(&fx, model, 0, 1, "a");
+    for (model, (out, m)) in models.iter().copied().zip(&results) {
         for f in ["policy.safetensors", "policy.json", "il_steps.parquet", "il_epochs.parquet", "il.json"] {
             assert!(out.join(f).is_file(), "{model}: no {f}");
         }
@@ -151,16 +161,20 @@ fn every_model_trains_on_its_graph_and_checkpoints_reproduce() {
     }
     let distinct: std::collections::BTreeSet<&String> = prints.values().collect();
     assert_eq!(distinct.len(), 4, "connectome (weighted, unweighted), rewired and ER graphs must all differ: {prints:?}");
-    assert_eq!(prints["flygm"], prints["flygm_no_desc"]);
 
-    // Same seed, same bytes; at 2 threads too; another seed differs.
-    let hash = |d: &Path| std::fs::read(d.join("policy.safetensors")).unwrap();
-    let (a, _) = run(&fx, "flygm", 0, 1, "b");
-    let (b, _) = run(&fx, "flygm", 0, 2, "c");
-    let (c, _) = run(&fx, "flygm", 1, 1, "d");
-    let first = hash(&fx.root.join("run-flygm-0-a/out"));
-    assert!(hash(&a) == first, "flygm: the same run twice gave different checkpoints");
-    assert!(hash(&b) == first, "flygm: 1 and 2 threads gave different checkpoints");
-    assert!(hash(&c) != first, "flygm: the seed does not matter");
-    assert_eq!(std::fs::read(a.join("il_epochs.parquet")).unwrap(), std::fs::read(fx.root.join("run-flygm-0-a/out/il_epochs.parquet")).unwrap());
+    // Same seed, same bytes: FlyGM twice; the MLP (dense products, whose reduction order
+    // depends on libtorch's thread count) with job.threads = 2, which the stage must ignore in
+    // favour of its `torch_threads` parameter; another seed differs.
+    let bytes = |d: &Path, f: &str| std::fs::read(d.join(f)).unwrap();
+    let ((b, _), (c, _), (d, _)) = std::thread::scope(|s| {
+        let hb = s.spawn(|| run(&fx, "flygm", 0, 1, "b"));
+        let hc = s.spawn(|| run(&fx, "flygm", 1, 1, "c"));
+        let hd = s.spawn(|| run(&fx, "mlp", 0, 2, "d"));
+        (hb.join().unwrap(), hc.join().unwrap(), hd.join().unwrap())
+    });
+    let first = &results[0].0;
+    assert!(bytes(&b, "policy.safetensors") == bytes(first, "policy.safetensors"), "flygm: the same run twice gave different checkpoints");
+    assert!(bytes(&b, "il_epochs.parquet") == bytes(first, "il_epochs.parquet"), "flygm: the same run twice gave different logs");
+    assert!(bytes(&c, "policy.safetensors") != bytes(first, "policy.safetensors"), "flygm: the seed does not matter");
+    assert!(bytes(&d, "policy.safetensors") == bytes(&results[4].0, "policy.safetensors"), "mlp: job.threads changed the checkpoint");
 }

@@ -148,5 +148,6 @@ pub fn il_params(epochs: usize, lr: f64) -> IlParams {
         val_fraction: 0.2,
         split_seed: 0,
         max_sequences_per_epoch: 0,
+        max_val_sequences: 0,
     }
 }
