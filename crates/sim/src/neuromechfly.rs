@@ -148,6 +148,13 @@ impl NeuroMechFly {
         *spec.option_mut() = fly.option().clone();
         *spec.visual_mut() = fly.visual().clone();
         spec.set_memory(fly.memory());
+        // The file's <size njmax nconmax> (4096 each), as dm_control's attach keeps them.
+        // SAFETY: plain integer fields of a live spec; nothing else holds the spec.
+        unsafe {
+            let (nj, nc) = (fly.ffi().njmax, fly.ffi().nconmax);
+            spec.ffi_mut().njmax = nj;
+            spec.ffi_mut().nconmax = nc;
+        }
         {
             let root = spec.body_mut("fly_root").ok_or_else(|| anyhow!("no fly_root"))?;
             *root.pos_mut() = cfg.spawn_pos;
