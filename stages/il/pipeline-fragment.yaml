@@ -71,5 +71,24 @@ profiles:
     il.mlp: {hidden: [64, 64, 64, 64]}
     il.snn: {widths: [16, 64, 64, 64, 64]}
     il.train: {epochs: 8, batch_size: 8, lr: 3.0e-3, max_sequences_per_epoch: 64}   # our choice: a larger lr so ~60 updates show learning
-  demo: {}                     # sized below once the benchmark figures are in
-  paper: {}                    # the defaults above (GPU)
+  # Demo sizing (measured with `FLYPIPE_BENCH_THREADS=1 cargo bench -p flypipe-nn --bench flygm_step`
+  # on the 2-core machine, load average ~4 from other builds; synthetic 2,000-neuron demo graph,
+  # 36,790 edges, C = 32, K = 4, obs 224, act 48):
+  #   FlyGM training (forward + loss + backward) 61-88 ms per 8-step sequence at B = 1 and
+  #   445-521 ms at B = 8: linear in B (no batching gain at this size; f_psi, not W H, dominates);
+  #   inference 2.3-3.3 ms per step (B = 1), 19-25 ms (B = 8). MLP 4 x 512: 19-34 ms per 8-step
+  #   sequence (B = 1), 30-38 ms (B = 8); SNN 39-46 ms. At 2 threads FlyGM was 5-10x SLOWER under
+  #   that load (idle-waiting OpenMP threads), hence torch_threads: 1 and -j 2.
+  # The demo dataset (rollouts defaults: 6 commands x 2 starts x 4 episodes x 500 steps, ~24k
+  # steps) holds ~2,400 training sequences of 8 steps: one full epoch is ~160 s per FlyGM instance.
+  # Budget: IL for every variant and seed should take ~1/4 of the study's hour on 2 cores, leaving
+  # the rest to rollouts, PPO and evaluation. With 2 seeds x 10 models:
+  #   FlyGM-like instance: 10 epochs x 120 sequences x ~65 ms = 78 s + validation 11 x 64 sequences
+  #   (8 batches x 8 steps x ~22 ms = 1.4 s) = 15 s -> ~95 s; 16 of them = ~1,520 core-s;
+  #   MLP/SNN: 4 x ~10 s; total ~1,560 core-s = ~13 min wall at -j 2 (one libtorch thread each).
+  # 150 updates = 100 with the annealed MSE (lambda0 = 10 -> 0 over 100, App. E) + 50 KL-only;
+  # lr 10x the paper's so the curves move within that many updates.
+  demo:
+    il.matrix.seed: [0, 1]
+    il.train: {epochs: 10, batch_size: 8, lr: 1.0e-3, max_sequences_per_epoch: 120, max_val_sequences: 64}
+  paper: {}                    # the defaults above (a GPU: the full v783 graph costs ~1.6 s per training step at B = 1 on this CPU)

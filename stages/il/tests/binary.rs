@@ -14,6 +14,11 @@ use std::path::{Path, PathBuf};
 
 /// `stages.il.params` of the fragment with the toy profile's `il.*` overrides merged in.
 fn toy_params() -> BTreeMap<String, Value> {
+    profile_params("toy")
+}
+
+/// `stages.il.params` of the fragment with a profile's `il.*` overrides merged in.
+fn profile_params(profile: &str) -> BTreeMap<String, Value> {
     let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("pipeline-fragment.yaml")).unwrap();
     let f: Value = serde_saphyr::from_str(&text).unwrap();
     let mut params = f["stages"]["il"]["params"].as_object().unwrap().clone();
@@ -27,7 +32,7 @@ fn toy_params() -> BTreeMap<String, Value> {
             (a, b) => *a = b.clone(),
         }
     }
-    for (k, v) in f["profiles"]["toy"].as_object().unwrap() {
+    for (k, v) in f["profiles"][profile].as_object().unwrap() {
         if let Some(key) = k.strip_prefix("il.") {
             if !key.starts_with("matrix.") {
                 merge(params.get_mut(key).unwrap_or_else(|| panic!("toy overrides unknown il.{key}")), v);
@@ -91,6 +96,13 @@ fn fixture() -> Fixture {
 }
 
 fn run(fx: &Fixture, model: &str, seed: u64, threads: usize, tag: &str) -> (PathBuf, Value) {
+    let (o, run_dir, out) = start(fx, model, seed, threads, tag, toy_params());
+    assert!(o.status.success(), "il[{model}] failed:\n{}", String::from_utf8_lossy(&o.stderr));
+    let m: Value = serde_json::from_str(&std::fs::read_to_string(run_dir.join("metrics.json")).unwrap()).unwrap();
+    (out, m)
+}
+
+fn start(fx: &Fixture, model: &str, seed: u64, threads: usize, tag: &str, params: BTreeMap<String, Value>) -> (std::process::Output, PathBuf, PathBuf) {
     let run_dir = fx.root.join(format!("run-{model}-{seed}-{tag}"));
     let out = run_dir.join("out");
     std::fs::create_dir_all(&out).unwrap();
@@ -101,7 +113,7 @@ fn run(fx: &Fixture, model: &str, seed: u64, threads: usize, tag: &str) -> (Path
         instance: format!("il[model={model},seed={seed}]"),
         profile: "toy".into(),
         matrix: [("model".to_string(), json!(model)), ("seed".to_string(), json!(seed))].into(),
-        params: toy_params(),
+        params,
         inputs: [input("connectome"), input("controls"), input("rollouts")].into(),
         out_dir: out.clone(),
         metrics_path: run_dir.join("metrics.json"),
@@ -113,9 +125,21 @@ fn run(fx: &Fixture, model: &str, seed: u64, threads: usize, tag: &str) -> (Path
     let jp = run_dir.join("job.json");
     std::fs::write(&jp, serde_json::to_string(&job).unwrap()).unwrap();
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_il")).env(JOB_ENV, &jp).output().unwrap();
-    assert!(o.status.success(), "il[{model}] failed:\n{}", String::from_utf8_lossy(&o.stderr));
-    let m: Value = serde_json::from_str(&std::fs::read_to_string(run_dir.join("metrics.json")).unwrap()).unwrap();
-    (out, m)
+    (o, run_dir, out)
+}
+
+#[test]
+fn every_profile_gives_parameters_the_stage_accepts_and_unknown_models_are_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let fx = Fixture { root: tmp.path().to_path_buf(), _tmp: tmp };
+    for profile in ["toy", "demo", "paper"] {
+        // No inputs exist here: getting as far as reading the dataset means the parameters parsed.
+        let (o, _, _) = start(&fx, "flygm", 0, 1, profile, profile_params(profile));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains("reading the expert dataset"), "{profile}: {err}");
+    }
+    let (o, _, _) = start(&fx, "flygm_typo", 0, 1, "typo", toy_params());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("unknown model `flygm_typo`"));
 }
 
 #[test]
