@@ -21,23 +21,30 @@ fn cpu_s() -> f64 {
 fn main() {
     let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
     let dir = flypipe_sim::flygym_data_dir(&root).unwrap();
-    let fly = NeuroMechFly::build(&dir, &FlyConfig::default(), &Physics::from_file()).unwrap();
     let steps = PreprogrammedSteps::load(&dir).unwrap();
+    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    println!("load average at start: {}", load.split_whitespace().take(3).collect::<Vec<_>>().join(" "));
+    for (name, ph) in [("file settings", Physics::from_file()), ("Physics::fast (noslip 0)", Physics::fast())] {
+        let fly = NeuroMechFly::build(&dir, &FlyConfig::default(), &ph).unwrap();
+        bench(name, &fly, &steps);
+    }
+}
+
+fn bench(name: &str, fly: &NeuroMechFly, steps: &PreprogrammedSteps) {
+    let fly = fly;
     let l = fly.layout().clone();
     let n_ctrl = 250; // 0.5 s, 5000 physics steps
     // Warm state: walk 0.1 s first so both loops step a walking fly.
     let walk = WalkConfig { episode_steps: usize::MAX, max_distance: f64::INFINITY, ..WalkConfig::default() };
     let mut rng = Rng::new(0);
     let mut ex = HybridTurningController::new(ExpertConfig::default(), steps.clone(), &mut rng);
-    let mut env = WalkEnv::new(&fly, walk.clone(), fly.spawn(), Command { v: 10.0, psi: 0.0 });
+    let mut env = WalkEnv::new(fly, walk.clone(), fly.spawn(), Command { v: 10.0, psi: 0.0 });
     let dt = env.control_dt();
     for _ in 0..50 {
         let a = ex.step(&env.data, &l, [1.0, 1.0], dt);
         let act = env.normalise(&a.joints, &a.adhesion);
         env.step(&act);
     }
-    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
-    println!("load average at start: {}", load.split_whitespace().take(3).collect::<Vec<_>>().join(" "));
     // Best of 3 interleaved rounds (the machine is shared).
     let (mut plain_sps, mut task_sps) = (0.0f64, 0.0f64);
     for _ in 0..3 {
@@ -59,7 +66,7 @@ fn main() {
         }
         task_sps = task_sps.max((n_ctrl * env.n_substeps) as f64 / t.elapsed().as_secs_f64());
     }
-    println!("physics steps/s, one core: plain mj_step loop {plain_sps:.0}; walking task + expert {task_sps:.0} ({:.1}% of plain; flygym 1.2.1 Simulation.step ~765/s per notes: {:.2}x)", 100.0 * task_sps / plain_sps, task_sps / 765.0);
+    println!("[{name}] physics steps/s, one core: plain mj_step loop {plain_sps:.0}; walking task + expert {task_sps:.0} ({:.1}% of plain; flygym 1.2.1 Simulation.step ~765/s per notes: {:.2}x)", 100.0 * task_sps / plain_sps, task_sps / 765.0);
     // 2. Rollout throughput.
     let w = WalkConfig { episode_steps: 100, max_distance: f64::INFINITY, ..WalkConfig::default() };
     let ep = EpisodeConfig { settle_s: 0.02, warmup_s: 0.0, action_noise: 0.0 };
@@ -69,12 +76,12 @@ fn main() {
         let t = Instant::now();
         let c0 = cpu_s();
         let recs = flypipe_sim::par::par_map(n_eps, *threads, |i| {
-            run_episode(&fly, &steps, &w, &ExpertConfig::default(), &ep, Command { v: 10.0, psi: 0.0 }, Drive::Fixed([1.0, 1.0]), StartKind::Rest, i as u64)
+            run_episode(fly, steps, &w, &ExpertConfig::default(), &ep, Command { v: 10.0, psi: 0.0 }, Drive::Fixed([1.0, 1.0]), StartKind::Rest, i as u64)
         });
         let ctrl: usize = recs.iter().map(|r| r.metrics.length).sum();
         rate[k] = ctrl as f64 / t.elapsed().as_secs_f64();
         let per_cpu = ctrl as f64 / (cpu_s() - c0).max(1e-9);
-        println!("rollouts, {threads} thread(s): {n_eps} episodes, {ctrl} control steps, {:.1} control steps/s wall, {per_cpu:.1} per CPU-second", rate[k]);
+        println!("[{name}] rollouts, {threads} thread(s): {n_eps} episodes, {ctrl} control steps, {:.1} control steps/s wall, {per_cpu:.1} per CPU-second", rate[k]);
     }
-    println!("rollout speed-up 2 threads vs 1: {:.2}x", rate[1] / rate[0]);
+    println!("[{name}] rollout speed-up 2 threads vs 1: {:.2}x", rate[1] / rate[0]);
 }
