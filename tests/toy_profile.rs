@@ -11,11 +11,15 @@ fn toy_study_runs_is_cached_and_reproducible() {
     let lock = a.lock();
     let instances = lock["instances"].as_object().expect("instances");
     assert!(!instances.is_empty());
-    // Every output says where its data came from; the toy profile never claims FlyWire.
+    // Every output says where its data came from; the toy profile never claims FlyWire, and
+    // everything made from the connectome says it is synthetic.
     for name in instances.keys() {
         let m = a.manifest(name);
         let source = m["metrics"]["data_source"].as_str().unwrap_or_else(|| panic!("{name}: metrics has no data_source: {}", m["metrics"]));
-        assert!(source.starts_with("synthetic"), "{name}: data_source {source}");
+        assert!(!source.to_lowercase().contains("flywire"), "{name}: data_source {source}");
+        if ["synthetic", "connectome", "controls"].contains(&name.as_str()) {
+            assert!(source.starts_with("synthetic"), "{name}: data_source {source}");
+        }
     }
     // An unchanged rerun costs nothing.
     let again = a.ok(&["-p", "toy", "run", "all"]);
