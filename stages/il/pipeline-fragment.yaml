@@ -86,6 +86,9 @@ profiles:
   #   FlyGM-like instance: 10 epochs x 120 sequences x ~65 ms = 78 s + validation 11 x 64 sequences
   #   (8 batches x 8 steps x ~22 ms = 1.4 s) = 15 s -> ~95 s; 16 of them = ~1,520 core-s;
   #   MLP/SNN: 4 x ~10 s; total ~1,560 core-s = ~13 min wall at -j 2 (one libtorch thread each).
+  # Checked end to end (release `il` binary, demo profile, one thread, load ~2.5, demo graph and a
+  # TEST dataset of the real shape from `cargo run --release -p stage-il --example demo_inputs`):
+  # flygm 70 s, mlp 5.7 s, snn 8.1 s per instance -> 16 x 70 + 4 x 7 = ~1,150 core-s = ~10 min at -j 2.
   # 150 updates = 100 with the annealed MSE (lambda0 = 10 -> 0 over 100, App. E) + 50 KL-only;
   # lr 10x the paper's so the curves move within that many updates.
   demo:
