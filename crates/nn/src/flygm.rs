@@ -21,7 +21,7 @@
 //! left by the previous control step (zeros at an episode's start); the gate is applied once
 //! per control step before the K rounds (`inject = once`, Alg. 1) or before every round;
 //! `W` is applied once per round; the descriptor size `D`; the widths of `f_psi` and of the
-//! decoder; `f_psi`'s output non-linearity.
+//! decoder; `f_psi`'s output non-linearity; the layer initialisation ([`LayerInit`]).
 //!
 //! Cost: the first layer of `f_psi` and of the gate are computed blockwise
 //! (`W1 [M || eta] = W1_M M + W1_eta eta`), so the descriptor term is computed once per neuron
