@@ -19,7 +19,7 @@ use std::path::Path;
 /// Name of the file that says where the tables came from (written by `synthetic` and `fetch`).
 pub const SOURCE_JSON: &str = "source.json";
 
-/// Parameters of the `connectome` stage (see `stages/connectome/pipeline-fragment.yaml`).
+/// Parameters of the `connectome` stage (see `pipeline.yaml`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ConnectomeParams {

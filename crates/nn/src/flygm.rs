@@ -17,7 +17,7 @@
 //! i.e. environments are batched along the channel dimension.
 //!
 //! Where the paper leaves a choice open, [`FlyGmConfig`] has a parameter (documented with its
-//! default in `stages/il/pipeline-fragment.yaml`): the gate's "previous state" is `H[Va]` as
+//! default in `pipeline.yaml`): the gate's "previous state" is `H[Va]` as
 //! left by the previous control step (zeros at an episode's start); the gate is applied once
 //! per control step before the K rounds (`inject = once`, Alg. 1) or before every round;
 //! `W` is applied once per round; the descriptor size `D`; the widths of `f_psi` and of the

@@ -33,7 +33,7 @@ use std::sync::Arc;
 use tch::nn::OptimizerConfig;
 use tch::{Kind, Tensor};
 
-/// The IL stage's training parameters (defaults and provenance: `stages/il/pipeline-fragment.yaml`).
+/// The IL stage's training parameters (defaults and provenance: `pipeline.yaml`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct IlParams {

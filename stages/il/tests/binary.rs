@@ -1,6 +1,6 @@
 //! The `il` binary under the stage protocol, on the toy connectome (the real synthetic ->
 //! connectome -> controls code, 300 neurons) and a small TEST dataset (a known tanh teacher),
-//! with the parameters of `pipeline-fragment.yaml` and its toy profile: every model trains and
+//! with the parameters of the project's `pipeline.yaml` and its toy profile: every model trains and
 //! its loss falls, each graph variant runs on its own graph, and the checkpoint is reproducible.
 
 use flypipe_connectome::pipeline::{self, ConnectomeParams, ControlsParams};
@@ -12,14 +12,14 @@ use serde_json::{json, Value};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-/// `stages.il.params` of the fragment with the toy profile's `il.*` overrides merged in.
+/// `stages.il.params` of pipeline.yaml with the toy profile's `il.*` overrides merged in.
 fn toy_params() -> BTreeMap<String, Value> {
     profile_params("toy")
 }
 
-/// `stages.il.params` of the fragment with a profile's `il.*` overrides merged in.
+/// `stages.il.params` of pipeline.yaml with a profile's `il.*` overrides merged in.
 fn profile_params(profile: &str) -> BTreeMap<String, Value> {
-    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("pipeline-fragment.yaml")).unwrap();
+    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../pipeline.yaml")).unwrap();
     let f: Value = serde_saphyr::from_str(&text).unwrap();
     let mut params = f["stages"]["il"]["params"].as_object().unwrap().clone();
     fn merge(into: &mut Value, over: &Value) {
