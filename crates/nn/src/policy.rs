@@ -87,9 +87,19 @@ pub struct PolicyConfig {
     pub model: ModelConfig,
 }
 
-/// Builds a fresh policy; parameters are drawn from libtorch's generator, seeded with `seed`.
+/// libtorch's random generator is process-global: seeding it and drawing from it must not
+/// interleave between threads (tests run in parallel threads; a stage could build models in
+/// threads). Hold this guard from `tch::manual_seed` until the last draw.
+pub fn global_rng_lock() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Builds a fresh policy; parameters are drawn from libtorch's generator, seeded with `seed`
+/// (under [`global_rng_lock`], so the same seed gives the same parameters in any thread).
 /// FlyGM needs `graph`.
 pub fn build(cfg: &PolicyConfig, graph: Option<ModelGraph>, seed: u64) -> Result<Box<dyn Policy>> {
+    let _rng = global_rng_lock();
     tch::manual_seed(seed as i64);
     let norm = RunningNorm::new(cfg.obs_dim, cfg.norm_eps, cfg.norm_clip);
     Ok(match (&cfg.model, graph) {

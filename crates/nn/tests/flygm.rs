@@ -10,6 +10,7 @@ use flypipe_nn::running_norm::RunningNorm;
 use tch::{Kind, Tensor};
 
 fn obs_seq(steps: usize, b: usize, seed: i64) -> Vec<Tensor> {
+    let _rng = flypipe_nn::policy::global_rng_lock();
     tch::manual_seed(seed);
     (0..steps).map(|_| Tensor::randn([b as i64, OBS as i64], (Kind::Float, tch::Device::Cpu)) * 2.0 + 1.0).collect()
 }
@@ -27,14 +28,19 @@ fn objective(p: &mut dyn Policy, obs: &[Tensor], r1: &Tensor, r2: &Tensor) -> Te
 
 fn gradient_check(descriptors: Descriptors, update: Update) {
     let cfg = flygm_cfg(descriptors, update, Weights::Weighted);
-    tch::manual_seed(3);
-    let mut m = FlyGm::new(cfg, graph(40, Weights::Weighted), RunningNorm::new(OBS, 1e-8, 10.0)).unwrap();
+    let mut m = {
+        let _rng = flypipe_nn::policy::global_rng_lock();
+        tch::manual_seed(3);
+        FlyGm::new(cfg, graph(40, Weights::Weighted), RunningNorm::new(OBS, 1e-8, 10.0)).unwrap()
+    };
     m.obs_norm_mut().update(&Vec::<f32>::try_from(obs_seq(4, 8, 9)[0].flatten(0, -1)).unwrap()).unwrap();
     m.to_double();
     let obs = obs_seq(3, 2, 1);
-    tch::manual_seed(5);
-    let r1 = Tensor::randn([2, ACT as i64], (Kind::Double, tch::Device::Cpu));
-    let r2 = Tensor::randn([2, ACT as i64], (Kind::Double, tch::Device::Cpu));
+    let (r1, r2) = {
+        let _rng = flypipe_nn::policy::global_rng_lock();
+        tch::manual_seed(5);
+        (Tensor::randn([2, ACT as i64], (Kind::Double, tch::Device::Cpu)), Tensor::randn([2, ACT as i64], (Kind::Double, tch::Device::Cpu)))
+    };
     let vars = m.var_store().variables();
     let f = objective(&mut m, &obs, &r1, &r2);
     f.backward();

@@ -12,6 +12,7 @@ use std::path::Path;
 use tch::{Kind, Tensor};
 
 fn obs_seq(steps: usize, b: usize, seed: i64) -> Vec<Tensor> {
+    let _rng = flypipe_nn::policy::global_rng_lock();
     tch::manual_seed(seed);
     (0..steps).map(|_| Tensor::randn([b as i64, OBS as i64], (Kind::Float, tch::Device::Cpu)) * 2.0 + 3.0).collect()
 }
