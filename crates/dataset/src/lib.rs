@@ -354,6 +354,70 @@ impl Dataset {
     }
 }
 
+/// Demonstrations from a known teacher, for tests and benchmarks (label them so in
+/// `data_source`): every episode kept and successful, commands zero, applied action = mean.
+#[derive(Debug, Clone)]
+pub struct Demonstrations<'a> {
+    /// Length of an observation.
+    pub obs_dim: usize,
+    /// Length of an action.
+    pub act_dim: usize,
+    /// Number of episodes.
+    pub episodes: usize,
+    /// Control steps per episode.
+    pub len: usize,
+    /// The `start` of every step and episode (`rest` / `walking`).
+    pub start: &'a str,
+    /// Seconds per control step.
+    pub control_dt: f64,
+    /// `summary.json`'s data source.
+    pub data_source: &'a str,
+    /// Doc line of the single observation block.
+    pub obs_doc: &'a str,
+}
+
+impl Demonstrations<'_> {
+    /// The dataset; `row(episode, step)` gives (observation, expert mean, expert std), called
+    /// in episode then step order.
+    pub fn build(&self, mut row: impl FnMut(usize, usize) -> (Vec<f32>, Vec<f32>, Vec<f32>)) -> Dataset {
+        let mut s = Steps::default();
+        let mut episodes = Vec::with_capacity(self.episodes);
+        for e in 0..self.episodes {
+            for t in 0..self.len {
+                let (obs, mean, std) = row(e, t);
+                assert!(obs.len() == self.obs_dim && mean.len() == self.act_dim && std.len() == self.act_dim, "row sizes");
+                s.obs.extend(obs);
+                s.action.extend_from_slice(&mean);
+                s.expert_mean.extend(mean);
+                s.expert_std.extend(std);
+                s.episode.push(e as i32);
+                s.step.push(t as i32);
+                s.reward.push(0.0);
+                s.cmd_speed.push(0.0);
+                s.cmd_yaw_rate.push(0.0);
+                s.start.push(self.start.to_string());
+            }
+            episodes.push(Episode {
+                episode: e as i32, seed: e as i64, cmd_speed: 0.0, cmd_yaw_rate: 0.0, start: self.start.to_string(), length: self.len as i32,
+                success: true, kept: true, drop_reason: String::new(), angle_error_deg: 0.0, position_error_mm: 0.0,
+                forward_speed_mm_s: 0.0, yaw_rate_rad_s: 0.0, episode_return: 0.0,
+            });
+        }
+        let summary = Summary {
+            obs_dim: self.obs_dim,
+            act_dim: self.act_dim,
+            obs_layout: vec![ObsField { name: "sines".into(), size: self.obs_dim, doc: self.obs_doc.into() }],
+            control_dt: self.control_dt,
+            episodes_run: self.episodes,
+            episodes_kept: self.episodes,
+            dropped: Default::default(),
+            steps: self.episodes * self.len,
+            data_source: self.data_source.into(),
+        };
+        Dataset { summary, steps: s, episodes }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

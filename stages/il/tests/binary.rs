@@ -5,7 +5,7 @@
 
 use flypipe_connectome::pipeline::{self, ConnectomeParams, ControlsParams};
 use flypipe_connectome::synthetic::{FeatherCompression, Format, SyntheticParams};
-use flypipe_dataset::{Dataset, Episode, ObsField, Steps, Summary};
+use flypipe_dataset::Demonstrations;
 use flypipe_nn::graph::{ModelGraph, Weights};
 use flypipe_stage::{Input, Job, JOB_ENV, JOB_FORMAT};
 use serde_json::{json, Value};
@@ -45,37 +45,13 @@ fn profile_params(profile: &str) -> BTreeMap<String, Value> {
 /// TEST DATA: 12 episodes of 48 steps, sinusoidal observations, expert mean = tanh(A obs).
 fn teacher(dir: &Path) {
     let (od, ad, eps, len) = (6usize, 3usize, 12usize, 48usize);
-    let mut s = Steps::default();
-    let mut episodes = vec![];
-    for e in 0..eps {
-        for t in 0..len {
-            let o: Vec<f32> = (0..od).map(|i| 2.0 + ((0.15 + 0.05 * i as f32) * t as f32 + e as f32 * 0.7 + i as f32).sin()).collect();
-            for k in 0..ad {
-                let z: f32 = (0..od).map(|i| ((k * od + i) as f32 * 0.37).sin() * (o[i] - 2.0)).sum();
-                s.expert_mean.push(z.tanh());
-                s.expert_std.push(0.2);
-                s.action.push(z.tanh());
-            }
-            s.obs.extend(o);
-            s.episode.push(e as i32);
-            s.step.push(t as i32);
-            s.reward.push(0.0);
-            s.cmd_speed.push(0.0);
-            s.cmd_yaw_rate.push(0.0);
-            s.start.push("walking".into());
-        }
-        episodes.push(Episode {
-            episode: e as i32, seed: 0, cmd_speed: 0.0, cmd_yaw_rate: 0.0, start: "walking".into(), length: len as i32, success: true,
-            kept: true, drop_reason: String::new(), angle_error_deg: 0.0, position_error_mm: 0.0, forward_speed_mm_s: 0.0,
-            yaw_rate_rad_s: 0.0, episode_return: 0.0,
-        });
-    }
-    let summary = Summary {
-        obs_dim: od, act_dim: ad, obs_layout: vec![ObsField { name: "sines".into(), size: od, doc: "test data".into() }],
-        control_dt: 0.002, episodes_run: eps, episodes_kept: eps, dropped: Default::default(), steps: eps * len,
-        data_source: "test teacher".into(),
-    };
-    Dataset { summary, steps: s, episodes }.write(dir).unwrap();
+    let spec = Demonstrations { obs_dim: od, act_dim: ad, episodes: eps, len, start: "walking", control_dt: 0.002, data_source: "test teacher", obs_doc: "test data" };
+    let data = spec.build(|e, t| {
+        let o: Vec<f32> = (0..od).map(|i| 2.0 + ((0.15 + 0.05 * i as f32) * t as f32 + e as f32 * 0.7 + i as f32).sin()).collect();
+        let mean: Vec<f32> = (0..ad).map(|k| (0..od).map(|i| ((k * od + i) as f32 * 0.37).sin() * (o[i] - 2.0)).sum::<f32>().tanh()).collect();
+        (o, mean, vec![0.2; ad])
+    });
+    data.write(dir).unwrap();
 }
 
 struct Fixture {

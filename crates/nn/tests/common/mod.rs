@@ -4,7 +4,7 @@
 
 use flypipe_connectome::csr::Csr;
 use flypipe_connectome::tables::Flow;
-use flypipe_dataset::{Dataset, Episode, ObsField, Steps, Summary};
+use flypipe_dataset::{Dataset, Demonstrations};
 use flypipe_nn::flygm::{FlyGmConfig, Inject, LayerInit, PsiOutput, Update};
 use flypipe_nn::graph::{ModelGraph, Weights};
 use flypipe_nn::il::{IlParams, Rng};
@@ -87,46 +87,26 @@ pub fn teacher_dataset(episodes: usize, len: usize, seed: u64) -> Dataset {
     let mut r = Rng::new(seed);
     let a: Vec<f64> = (0..ACT * OBS).map(|_| unif(&mut r) * 1.2 - 0.6).collect();
     let b: Vec<f64> = (0..ACT * OBS).map(|_| unif(&mut r) * 2.0 - 1.0).collect();
-    let mut s = Steps::default();
-    let mut eps = Vec::new();
-    for e in 0..episodes {
-        let ph: Vec<f64> = (0..OBS).map(|_| unif(&mut r) * 6.28).collect();
-        for t in 0..len {
-            let o: Vec<f64> = (0..OBS).map(|i| 3.0 + 2.0 * ((0.2 + 0.07 * i as f64) * t as f64 + ph[i]).sin()).collect();
-            let on: Vec<f64> = o.iter().map(|x| (x - 3.0) / 1.4).collect();
-            for k in 0..ACT {
-                let za: f64 = (0..OBS).map(|i| a[k * OBS + i] * on[i]).sum();
-                let zb: f64 = (0..OBS).map(|i| b[k * OBS + i] * on[i]).sum();
-                s.expert_mean.push(za.tanh() as f32);
-                s.expert_std.push((0.15 + 0.1 / (1.0 + (-zb).exp())) as f32);
-                s.action.push(za.tanh() as f32);
-            }
-            s.obs.extend(o.iter().map(|&x| x as f32));
-            s.episode.push(e as i32);
-            s.step.push(t as i32);
-            s.reward.push(0.0);
-            s.cmd_speed.push(0.0);
-            s.cmd_yaw_rate.push(0.0);
-            s.start.push("rest".into());
-        }
-        eps.push(Episode {
-            episode: e as i32, seed: e as i64, cmd_speed: 0.0, cmd_yaw_rate: 0.0, start: "rest".into(), length: len as i32,
-            success: true, kept: true, drop_reason: String::new(), angle_error_deg: 0.0, position_error_mm: 0.0,
-            forward_speed_mm_s: 0.0, yaw_rate_rad_s: 0.0, episode_return: 0.0,
-        });
-    }
-    let summary = Summary {
-        obs_dim: OBS,
-        act_dim: ACT,
-        obs_layout: vec![ObsField { name: "sines".into(), size: OBS, doc: "test data: sinusoids".into() }],
-        control_dt: 0.01,
-        episodes_run: episodes,
-        episodes_kept: episodes,
-        dropped: Default::default(),
-        steps: episodes * len,
-        data_source: "test data: synthetic tanh teacher".into(),
+    let mut ph: Vec<f64> = Vec::new();
+    let spec = Demonstrations {
+        obs_dim: OBS, act_dim: ACT, episodes, len, start: "rest", control_dt: 0.01,
+        data_source: "test data: synthetic tanh teacher", obs_doc: "test data: sinusoids",
     };
-    Dataset { summary, steps: s, episodes: eps }
+    spec.build(|_, t| {
+        if t == 0 {
+            ph = (0..OBS).map(|_| unif(&mut r) * 6.28).collect();
+        }
+        let o: Vec<f64> = (0..OBS).map(|i| 3.0 + 2.0 * ((0.2 + 0.07 * i as f64) * t as f64 + ph[i]).sin()).collect();
+        let on: Vec<f64> = o.iter().map(|x| (x - 3.0) / 1.4).collect();
+        let (mut mean, mut std) = (Vec::with_capacity(ACT), Vec::with_capacity(ACT));
+        for k in 0..ACT {
+            let za: f64 = (0..OBS).map(|i| a[k * OBS + i] * on[i]).sum();
+            let zb: f64 = (0..OBS).map(|i| b[k * OBS + i] * on[i]).sum();
+            mean.push(za.tanh() as f32);
+            std.push((0.15 + 0.1 / (1.0 + (-zb).exp())) as f32);
+        }
+        (o.iter().map(|&x| x as f32).collect(), mean, std)
+    })
 }
 
 pub fn il_params(epochs: usize, lr: f64) -> IlParams {
