@@ -25,7 +25,8 @@ pub struct CodeRecord {
 }
 
 impl CodeRecord {
-    fn from_parts(parts: BTreeMap<String, String>) -> CodeRecord {
+    /// The record of `parts`, with its hash over them.
+    pub fn from_parts(parts: BTreeMap<String, String>) -> CodeRecord {
         let mut h = blake3::Hasher::new();
         for (k, v) in &parts {
             h.update(k.as_bytes());

@@ -96,8 +96,9 @@ impl Project {
                 let mut code = id.code;
                 if !stage.code.is_empty() {
                     let extra = cmd_identity(&self.root, &[], &stage.code).map_err(ctx)?;
-                    code.parts.extend(extra.parts.into_iter().filter(|(k, _)| k != "cmd"));
-                    code = CodeRecord { hash: crate::hash::hash_bytes(serde_json::to_string(&code.parts)?.as_bytes()), parts: code.parts };
+                    let mut parts = code.parts;
+                    parts.extend(extra.parts.into_iter().filter(|(k, _)| k != "cmd"));
+                    code = CodeRecord::from_parts(parts);
                 }
                 let not_runnable = match std::fs::metadata(&id.binary).and_then(|m| m.modified()) {
                     Err(_) => Some(format!("binary {} is missing: build it with `cargo build --release --bin {bin}` (./flypipe builds everything)", id.binary.display())),

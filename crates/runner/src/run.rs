@@ -94,6 +94,8 @@ pub fn plan(graph: &Graph, targets: &[String], until: Option<&str>) -> Result<Ve
 
 enum State {
     Pending,
+    /// Looked up and missed; waits for a worker.
+    Waiting(Box<crate::key::KeyRecord>),
     Running,
     Done(Box<Manifest>),
     DryRun,
@@ -189,11 +191,18 @@ pub fn run(project: &Project, opts: &RunOptions, ui: &Ui) -> Result<RunReport> {
                     outcome[i] = Some(Outcome::WouldRun);
                     continue;
                 }
-                if running >= jobs {
-                    continue; // stays pending; looked up again when a worker frees up
-                }
+                state[i] = State::Waiting(Box::new(record));
                 progressed = true;
-                state[i] = State::Running;
+            }
+            // Start waiting instances, in graph order, while workers are free.
+            for i in 0..n {
+                if running >= jobs {
+                    break;
+                }
+                if !matches!(state[i], State::Waiting(_)) {
+                    continue;
+                }
+                let State::Waiting(record) = std::mem::replace(&mut state[i], State::Running) else { unreachable!() };
                 running += 1;
                 let tx = tx.clone();
                 let force = forced[i];
