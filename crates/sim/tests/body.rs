@@ -4,10 +4,7 @@ use flypipe_sim::{Body, FlyConfig, NeuroMechFly, Physics};
 use std::path::PathBuf;
 
 fn flygym_data_dir() -> PathBuf {
-    let paths = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../.flypipe/paths.json");
-    let text = std::fs::read_to_string(&paths).unwrap_or_else(|e| panic!("{}: {e} (run scripts/setup.sh)", paths.display()));
-    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
-    PathBuf::from(v["flygym_data_dir"].as_str().expect("flygym_data_dir"))
+    flypipe_sim::flygym_data_dir(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")).unwrap()
 }
 
 #[test]

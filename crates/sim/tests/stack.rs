@@ -40,11 +40,7 @@ fn workspace_root() -> PathBuf {
 }
 
 fn flygym_data_dir() -> PathBuf {
-    let paths = workspace_root().join(".flypipe/paths.json");
-    let text = std::fs::read_to_string(&paths)
-        .unwrap_or_else(|e| panic!("{}: {e} (run scripts/setup.sh)", paths.display()));
-    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
-    PathBuf::from(v["flygym_data_dir"].as_str().expect("flygym_data_dir in paths.json"))
+    flypipe_sim::flygym_data_dir(&workspace_root()).unwrap()
 }
 
 #[test]
