@@ -30,11 +30,11 @@
 use crate::graph::ModelGraph;
 use crate::layers::{GaussianHead, Linear};
 use crate::graph::Weights;
-use crate::policy::{Descriptors, Gaussian, ModelConfig, Policy, PolicyConfig, Topology};
+use crate::policy::{Descriptors, Gaussian, ModelConfig, Policy, PolicyConfig, PolicyCore, Topology};
 use crate::running_norm::RunningNorm;
 use anyhow::{bail, ensure, Result};
 use serde::{Deserialize, Serialize};
-use tch::nn::{Init, VarStore};
+use tch::nn::Init;
 use tch::{Device, Kind, Tensor};
 
 /// How `f_psi` updates a neuron's state.
@@ -116,14 +116,12 @@ pub struct FlyGmConfig {
 
 /// A FlyGM policy on one graph.
 pub struct FlyGm {
-    cfg: PolicyConfig,
+    core: PolicyCore,
     g: FlyGmConfig,
     graph: ModelGraph,
     aff: Tensor,
     eff: Tensor,
     sc: Tensor,
-    norm: RunningNorm,
-    vs: VarStore,
     enc: Linear,
     gate: Linear,
     eta: Option<Tensor>,
@@ -143,8 +141,8 @@ impl FlyGm {
         ensure!(cfg.obs_dim > 0 && cfg.act_dim > 0, "FlyGM: obs_dim and act_dim must be positive");
         let (c, n) = (g.channels, graph.n());
         let d = if g.descriptors == Descriptors::None { 0 } else { g.descriptor_dim };
-        let vs = VarStore::new(Device::Cpu);
-        let root = vs.root();
+        let core = PolicyCore::new(cfg.clone(), norm);
+        let root = core.vs.root();
         let init = g.init;
         let lin = move |p: tch::nn::Path, i: usize, o: usize| match init {
             LayerInit::He => Linear::with_gain(p, i, o, std::f64::consts::SQRT_2),
@@ -179,11 +177,9 @@ impl FlyGm {
             aff: Tensor::from_slice(&graph.afferent),
             eff: Tensor::from_slice(&graph.efferent),
             sc: Tensor::from_slice(&graph.super_class),
-            cfg,
+            core,
             g,
             graph,
-            norm,
-            vs,
             enc,
             gate,
             eta,
@@ -197,7 +193,7 @@ impl FlyGm {
 
     /// Converts parameters and `W` to `f64` (for the finite-difference gradient check).
     pub fn to_double(&mut self) {
-        self.vs.double();
+        self.core.vs.double();
         self.graph.w = self.graph.w.to_kind(Kind::Double);
         self.h = None;
     }
@@ -262,7 +258,7 @@ impl Policy for FlyGm {
         let kind = self.enc.ws.kind();
         let b = obs.size()[0];
         let (n, c) = (self.graph.n() as i64, self.g.channels as i64);
-        let x = self.norm.normalize(&obs.to_kind(kind));
+        let x = self.core.norm.normalize(&obs.to_kind(kind));
         let xe = self.enc.forward(&x).relu();
         let gx = self.gate.part(&xe, c as usize, self.g.enc_dim) + &self.gate.bs;
         let d = self.descriptor_dim();
@@ -321,20 +317,12 @@ impl Policy for FlyGm {
         self.h = s.into_iter().next();
     }
 
-    fn obs_norm(&self) -> &RunningNorm {
-        &self.norm
+    fn core(&self) -> &PolicyCore {
+        &self.core
     }
 
-    fn obs_norm_mut(&mut self) -> &mut RunningNorm {
-        &mut self.norm
-    }
-
-    fn var_store(&self) -> &VarStore {
-        &self.vs
-    }
-
-    fn config(&self) -> &PolicyConfig {
-        &self.cfg
+    fn core_mut(&mut self) -> &mut PolicyCore {
+        &mut self.core
     }
 
     fn graph_fingerprint(&self) -> Option<String> {

@@ -4,12 +4,11 @@
 //! no state, so `reset` and friends do nothing.
 
 use crate::layers::{GaussianHead, LayerNorm, Linear};
-use crate::policy::{Gaussian, ModelConfig, Policy, PolicyConfig};
+use crate::policy::{Gaussian, ModelConfig, Policy, PolicyConfig, PolicyCore};
 use crate::running_norm::RunningNorm;
 use anyhow::{bail, ensure, Result};
 use serde::{Deserialize, Serialize};
-use tch::nn::VarStore;
-use tch::{Device, Tensor};
+use tch::Tensor;
 
 /// MLP widths.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -21,9 +20,7 @@ pub struct MlpConfig {
 
 /// The MLP policy.
 pub struct Mlp {
-    cfg: PolicyConfig,
-    norm: RunningNorm,
-    vs: VarStore,
+    core: PolicyCore,
     layers: Vec<Linear>,
     ln: LayerNorm,
     head: GaussianHead,
@@ -34,8 +31,8 @@ impl Mlp {
     pub fn new(cfg: PolicyConfig, norm: RunningNorm) -> Result<Self> {
         let ModelConfig::Mlp(m) = &cfg.model else { bail!("Mlp::new: not an MLP config") };
         ensure!(!m.hidden.is_empty(), "MLP: at least one hidden layer");
-        let vs = VarStore::new(Device::Cpu);
-        let root = vs.root();
+        let core = PolicyCore::new(cfg.clone(), norm);
+        let root = core.vs.root();
         let mut layers = Vec::new();
         let mut fan_in = cfg.obs_dim;
         for (i, &w) in m.hidden.iter().enumerate() {
@@ -44,13 +41,13 @@ impl Mlp {
         }
         let ln = LayerNorm::new(&root / "layer_norm", m.hidden[0]);
         let head = GaussianHead::new(&root / "head", fan_in, cfg.act_dim, cfg.min_std);
-        Ok(Mlp { cfg, norm, vs, layers, ln, head })
+        Ok(Mlp { core, layers, ln, head })
     }
 }
 
 impl Policy for Mlp {
     fn step(&mut self, obs: &Tensor) -> Gaussian {
-        let x = self.norm.normalize(&obs.to_kind(self.layers[0].ws.kind()));
+        let x = self.core.norm.normalize(&obs.to_kind(self.layers[0].ws.kind()));
         let mut y = self.ln.forward(&self.layers[0].forward(&x)).tanh();
         for l in &self.layers[1..] {
             y = l.forward(&y).elu();
@@ -65,16 +62,10 @@ impl Policy for Mlp {
         Vec::new()
     }
     fn set_state(&mut self, _s: Vec<Tensor>) {}
-    fn obs_norm(&self) -> &RunningNorm {
-        &self.norm
+    fn core(&self) -> &PolicyCore {
+        &self.core
     }
-    fn obs_norm_mut(&mut self) -> &mut RunningNorm {
-        &mut self.norm
-    }
-    fn var_store(&self) -> &VarStore {
-        &self.vs
-    }
-    fn config(&self) -> &PolicyConfig {
-        &self.cfg
+    fn core_mut(&mut self) -> &mut PolicyCore {
+        &mut self.core
     }
 }

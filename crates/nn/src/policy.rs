@@ -43,17 +43,47 @@ pub trait Policy {
     fn state(&self) -> Vec<Tensor>;
     /// Restores a state from [`Policy::state`].
     fn set_state(&mut self, s: Vec<Tensor>);
+    /// The parts every model has: config, normaliser, parameters.
+    fn core(&self) -> &PolicyCore;
+    /// Mutable access to [`Policy::core`].
+    fn core_mut(&mut self) -> &mut PolicyCore;
     /// The observation normaliser (updated by training, frozen otherwise).
-    fn obs_norm(&self) -> &RunningNorm;
+    fn obs_norm(&self) -> &RunningNorm {
+        &self.core().norm
+    }
     /// Mutable access to the normaliser.
-    fn obs_norm_mut(&mut self) -> &mut RunningNorm;
+    fn obs_norm_mut(&mut self) -> &mut RunningNorm {
+        &mut self.core_mut().norm
+    }
     /// The trainable (and stored) parameters.
-    fn var_store(&self) -> &VarStore;
+    fn var_store(&self) -> &VarStore {
+        &self.core().vs
+    }
     /// What was built.
-    fn config(&self) -> &PolicyConfig;
+    fn config(&self) -> &PolicyConfig {
+        &self.core().cfg
+    }
     /// The graph fingerprint the model runs on (`None` for graph-free models).
     fn graph_fingerprint(&self) -> Option<String> {
         None
+    }
+}
+
+/// What every model holds besides its layers: the config it was built from, its observation
+/// normaliser and the store of its parameters (created empty here; the model adds its layers).
+pub struct PolicyCore {
+    /// What was built.
+    pub cfg: PolicyConfig,
+    /// The observation normaliser.
+    pub norm: RunningNorm,
+    /// The parameters, by path.
+    pub vs: VarStore,
+}
+
+impl PolicyCore {
+    /// A core with an empty CPU parameter store.
+    pub fn new(cfg: PolicyConfig, norm: RunningNorm) -> Self {
+        PolicyCore { cfg, norm, vs: VarStore::new(tch::Device::Cpu) }
     }
 }
 

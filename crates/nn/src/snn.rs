@@ -12,12 +12,11 @@
 //! state: carried across control steps, cleared per sequence / episode.
 
 use crate::layers::{GaussianHead, Linear};
-use crate::policy::{Gaussian, ModelConfig, Policy, PolicyConfig};
+use crate::policy::{Gaussian, ModelConfig, Policy, PolicyConfig, PolicyCore};
 use crate::running_norm::RunningNorm;
 use anyhow::{bail, ensure, Result};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
-use tch::nn::VarStore;
 use tch::{Device, Tensor};
 
 /// SNN widths and neuron constants.
@@ -44,10 +43,8 @@ pub fn spike(u: &Tensor, alpha: f64) -> Tensor {
 
 /// The SNN policy.
 pub struct Snn {
-    cfg: PolicyConfig,
+    core: PolicyCore,
     s: SnnConfig,
-    norm: RunningNorm,
-    vs: VarStore,
     layers: Vec<Linear>,
     head: GaussianHead,
     v: Vec<Tensor>,
@@ -59,8 +56,8 @@ impl Snn {
         let ModelConfig::Snn(s) = &cfg.model else { bail!("Snn::new: not an SNN config") };
         let s = s.clone();
         ensure!(!s.widths.is_empty() && s.tau > 0.0, "SNN: at least one layer and tau > 0");
-        let vs = VarStore::new(Device::Cpu);
-        let root = vs.root();
+        let core = PolicyCore::new(cfg.clone(), norm);
+        let root = core.vs.root();
         let mut layers = Vec::new();
         let mut fan_in = cfg.obs_dim;
         for (i, &w) in s.widths.iter().enumerate() {
@@ -68,13 +65,13 @@ impl Snn {
             fan_in = w;
         }
         let head = GaussianHead::new(&root / "head", fan_in, cfg.act_dim, cfg.min_std);
-        Ok(Snn { cfg, s, norm, vs, layers, head, v: Vec::new() })
+        Ok(Snn { core, s, layers, head, v: Vec::new() })
     }
 }
 
 impl Policy for Snn {
     fn step(&mut self, obs: &Tensor) -> Gaussian {
-        let mut x = self.norm.normalize(&obs.to_kind(self.layers[0].ws.kind()));
+        let mut x = self.core.norm.normalize(&obs.to_kind(self.layers[0].ws.kind()));
         let b = x.size()[0];
         if self.v.len() != self.layers.len() || self.v[0].size()[0] != b {
             self.v = self.s.widths.iter().map(|&w| Tensor::full([b, w as i64], self.s.v_reset, (x.kind(), Device::Cpu))).collect();
@@ -108,16 +105,10 @@ impl Policy for Snn {
     fn set_state(&mut self, s: Vec<Tensor>) {
         self.v = s;
     }
-    fn obs_norm(&self) -> &RunningNorm {
-        &self.norm
+    fn core(&self) -> &PolicyCore {
+        &self.core
     }
-    fn obs_norm_mut(&mut self) -> &mut RunningNorm {
-        &mut self.norm
-    }
-    fn var_store(&self) -> &VarStore {
-        &self.vs
-    }
-    fn config(&self) -> &PolicyConfig {
-        &self.cfg
+    fn core_mut(&mut self) -> &mut PolicyCore {
+        &mut self.core
     }
 }
