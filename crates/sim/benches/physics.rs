@@ -2,6 +2,7 @@
 //! 1. physics steps/s on one core: a plain `mj_step` loop on the NeuroMechFly model vs the
 //!    walking task driven by the expert (observation, expert, action mapping included);
 //! 2. rollout throughput (expert episodes) on 2 threads vs 1.
+use flypipe_sim::calibrate::{drive_of, CalibPoint, DriveMap, TrackingGains};
 use flypipe_sim::expert::{ExpertConfig, HybridTurningController};
 use flypipe_sim::rng::Rng;
 use flypipe_sim::rollout::{run_episode, Drive, EpisodeConfig, StartKind};
@@ -40,31 +41,49 @@ fn bench(name: &str, fly: &NeuroMechFly, steps: &PreprogrammedSteps) {
     let mut ex = HybridTurningController::new(ExpertConfig::default(), steps.clone(), &mut rng);
     let mut env = WalkEnv::new(fly, walk.clone(), fly.spawn(), Command { v: 10.0, psi: 0.0 });
     let dt = env.control_dt();
+    // The drive comes from the tracking loop through a drive map's inverse, as in the rollouts
+    // stage. The map is a stand-in (speed 1.5 m cm/s, yaw 5 delta rad/s, on the calibrate
+    // stage's default 3 x 3 grid); inverting it costs what inverting a measured one does.
+    let (ms, ds) = (vec![0.4, 0.8, 1.2], vec![0.0, 0.4, 0.8]);
+    let pts = ms.iter().flat_map(|&m| ds.iter().map(move |&d| CalibPoint { m, delta: d, drive: drive_of(m, d), speed_cm_s: 1.5 * m, yaw_rate_rad_s: 5.0 * d, ok: true })).collect();
+    let inverse = DriveMap::new(12.0, ms, ds, pts).unwrap().inverse();
+    let gains = TrackingGains::default();
+    let drive = Drive::Tracking(&inverse, &gains);
     for _ in 0..50 {
         let a = ex.step(&env.data, &l, [1.0, 1.0], dt);
         let act = env.normalise(&a.joints, &a.adhesion);
         env.step(&act);
     }
-    // Best of 3 interleaved rounds (the machine is shared).
+    // Both loops start from one saved state and are interleaved control step by control step, so
+    // a load change on the shared machine hits both alike: the task takes a step (observation,
+    // expert, action mapping, physics, health checks, metrics), then the plain loop replays the
+    // controls the task applied with bare `mj_step`s. Both compute the same trajectory (checked
+    // below), so the difference is the task's own cost. Best of 3 rounds.
     let (mut plain_sps, mut task_sps) = (0.0f64, 0.0f64);
+    let integration = mujoco_rs::prelude::MjtState::mjSTATE_INTEGRATION as u32;
     for _ in 0..3 {
-        // 1a. Plain loop from the task's current state, its controls held: mj_step only.
         let mut plain = flypipe_sim::Data::new(fly.model().clone());
-        plain.copy_state_from_data(&env.data, mujoco_rs::prelude::MjtState::mjSTATE_INTEGRATION as u32).expect("copy state");
-        let t = Instant::now();
-        for _ in 0..n_ctrl * env.n_substeps {
-            plain.step();
-        }
-        plain_sps = plain_sps.max((n_ctrl * env.n_substeps) as f64 / t.elapsed().as_secs_f64());
-        // 1b. The task: expert + observation + action mapping + the same number of physics steps.
-        let t = Instant::now();
+        plain.copy_state_from_data(&env.data, integration).expect("copy state");
+        let (mut t_task, mut t_plain) = (0.0f64, 0.0f64);
         for _ in 0..n_ctrl {
-            let _o = env.observe();
-            let a = ex.step(&env.data, &l, [1.0, 1.0], dt);
+            let t = Instant::now();
+            let _o = std::hint::black_box(env.observe());
+            let dr = drive.drive(&env);
+            let a = ex.step(&env.data, &l, dr, dt);
             let act = env.normalise(&a.joints, &a.adhesion);
             env.step(&act);
+            t_task += t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            plain.ctrl_mut().copy_from_slice(env.data.ctrl());
+            for _ in 0..env.n_substeps {
+                plain.step();
+            }
+            t_plain += t.elapsed().as_secs_f64();
         }
-        task_sps = task_sps.max((n_ctrl * env.n_substeps) as f64 / t.elapsed().as_secs_f64());
+        let diff = plain.qpos().iter().zip(env.data.qpos()).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        assert!(diff == 0.0, "plain replay diverged from the task (max |dqpos| {diff})");
+        task_sps = task_sps.max((n_ctrl * env.n_substeps) as f64 / t_task);
+        plain_sps = plain_sps.max((n_ctrl * env.n_substeps) as f64 / t_plain);
     }
     println!("[{name}] physics steps/s, one core: plain mj_step loop {plain_sps:.0}; walking task + expert {task_sps:.0} ({:.1}% of plain; flygym 1.2.1 Simulation.step ~765/s per notes: {:.2}x)", 100.0 * task_sps / plain_sps, task_sps / 765.0);
     // 2. Rollout throughput.
@@ -76,7 +95,7 @@ fn bench(name: &str, fly: &NeuroMechFly, steps: &PreprogrammedSteps) {
         let t = Instant::now();
         let c0 = cpu_s();
         let recs = flypipe_sim::par::par_map(n_eps, *threads, |i| {
-            run_episode(fly, steps, &w, &ExpertConfig::default(), &ep, Command { v: 10.0, psi: 0.0 }, Drive::Fixed([1.0, 1.0]), StartKind::Rest, i as u64)
+            run_episode(fly, steps, &w, &ExpertConfig::default(), &ep, Command { v: 10.0, psi: 0.0 }, drive, StartKind::Rest, i as u64)
         });
         let ctrl: usize = recs.iter().map(|r| r.metrics.length).sum();
         rate[k] = ctrl as f64 / t.elapsed().as_secs_f64();

@@ -102,6 +102,61 @@ pub trait Body: Send + Sync {
     }
 }
 
+/// Contact force per leg ([`LEGS`] order) in the world frame, model units (g mm/s^2): the
+/// `cfrc_ext` of the leg's contact bodies summed, minus the pull of the leg's adhesion actuator.
+///
+/// MuJoCo reports an adhering foot's contact force with the adhesion inside it (the constraint
+/// pushes back against the actuator's pull: a fly standing with adhesion on shows its weight
+/// plus 6 x 40 on its feet). As flygym's `Fly.get_observation` does, the actuator's force is
+/// removed along the mean normal of the contacts that involve the adhesion body (normals
+/// oriented towards that body); legs with no such contact are left as they are. flygym
+/// subtracts the full gain whenever adhesion is on; here it is the actuator's force
+/// (gain x level), which is the same for flygym's on/off adhesion.
+pub fn leg_contact_forces(model: &MjModel, d: &Data, l: &BodyLayout) -> [[f64; 3]; 6] {
+    let cf = d.cfrc_ext();
+    let mut out = [[0.0; 3]; 6];
+    for (leg, f) in out.iter_mut().enumerate() {
+        for &b in &l.leg_contact_bodies[leg] {
+            for k in 0..3 {
+                f[k] += cf[b][3 + k];
+            }
+        }
+    }
+    if l.adhesion_actuator.is_empty() {
+        return out;
+    }
+    let ncon = d.ffi().ncon.max(0) as usize;
+    // SAFETY: `contact` holds `ncon` initialised contacts after mj_step / mj_forward.
+    let contacts = if ncon == 0 { &[][..] } else { unsafe { std::slice::from_raw_parts(d.ffi().contact, ncon) } };
+    let geom_body = model.geom_bodyid();
+    let trn = model.actuator_trnid();
+    let force = d.actuator_force();
+    for (leg, &a) in l.adhesion_actuator.iter().enumerate() {
+        let body = trn[a][0];
+        let (mut n, mut count) = ([0.0; 3], 0usize);
+        for c in contacts.iter().filter(|c| c.exclude == 0) {
+            // The contact normal points from geom[0] to geom[1].
+            let sign = if geom_body[c.geom[1] as usize] == body {
+                1.0
+            } else if geom_body[c.geom[0] as usize] == body {
+                -1.0
+            } else {
+                continue;
+            };
+            for k in 0..3 {
+                n[k] += sign * c.frame[k];
+            }
+            count += 1;
+        }
+        if count > 0 {
+            for k in 0..3 {
+                out[leg][k] -= force[a] * n[k] / count as f64;
+            }
+        }
+    }
+    out
+}
+
 /// Physics settings that are parameters (the model file's own are the defaults of
 /// [`Physics::from_file`]; cheaper settings must be validated against the expert's gait).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]

@@ -13,7 +13,7 @@ use crate::expert::ExpertConfig;
 use crate::rollout::{run_episode, Drive, EpisodeConfig, StartKind};
 use crate::steps::PreprogrammedSteps;
 use crate::walk::{wrap, Command, WalkConfig};
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 
 /// Drive range of the hybrid turning controller.
 pub const DRIVE_RANGE: [f64; 2] = [-0.5, 1.5];
@@ -118,24 +118,28 @@ impl DriveMap {
     }
 
     /// The (m, delta) whose prediction is nearest to (v cm/s, psi rad/s), errors weighted by
-    /// 1 cm/s and 1 rad/s; returns (m, delta, predicted v, predicted psi).
+    /// 1 cm/s and 1 rad/s; returns (m, delta, predicted v, predicted psi). Builds the search
+    /// table each call: for a map inverted every control step use [`DriveMap::inverse`].
     pub fn invert(&self, v: f64, psi: f64) -> (f64, f64, f64, f64) {
+        self.inverse().invert(v, psi)
+    }
+
+    /// The search table of [`DriveMap::invert`]: the prediction at each of the
+    /// `INVERSE_SAMPLES + 1` x `INVERSE_SAMPLES + 1` candidate (m, |delta|) points, computed once.
+    pub fn inverse(&self) -> DriveInverse {
         let (m0, m1) = (self.ms[0], *self.ms.last().unwrap());
         let dmax = *self.deltas.last().unwrap();
-        let n = 60;
-        let mut best = (f64::INFINITY, 0.0, 0.0, 0.0, 0.0);
+        let n = INVERSE_SAMPLES;
+        let mut cands = Vec::with_capacity((n + 1) * (n + 1));
         for a in 0..=n {
             let m = m0 + (m1 - m0) * a as f64 / n as f64;
             for b in 0..=n {
-                let d = dmax * b as f64 / n as f64 * psi.signum();
+                let d = dmax * b as f64 / n as f64;
                 let (pv, pp) = self.predict(m, d);
-                let e = (pv - v).powi(2) + (pp - psi).powi(2);
-                if e < best.0 {
-                    best = (e, m, d, pv, pp);
-                }
+                cands.push([m, d, pv, pp]);
             }
         }
-        (best.1, best.2, best.3, best.4)
+        DriveInverse { cands }
     }
 
     /// Reach of the measured points that walked without termination.
@@ -151,6 +155,36 @@ impl DriveMap {
     }
 }
 
+/// Candidate points per axis of the inverse search (our choice: 60 intervals).
+pub const INVERSE_SAMPLES: usize = 60;
+
+/// [`DriveMap::invert`] with its search table precomputed: a grid search over
+/// (m, delta) in [m_min, m_max] x sign(psi) [0, delta_max], nearest prediction in squared error
+/// (1 cm/s ~ 1 rad/s), first minimum in (m, |delta|) order.
+#[derive(Debug, Clone)]
+pub struct DriveInverse {
+    /// (m, |delta|, predicted v, predicted psi at +|delta|), m-major.
+    cands: Vec<[f64; 4]>,
+}
+
+impl DriveInverse {
+    /// (m, delta, predicted v, predicted psi) for the command (v cm/s, psi rad/s).
+    pub fn invert(&self, v: f64, psi: f64) -> (f64, f64, f64, f64) {
+        let sgn = psi.signum();
+        let mut best = (f64::INFINITY, 0.0, 0.0, 0.0, 0.0);
+        for c in &self.cands {
+            let d = c[1] * sgn;
+            // predict() mirrors the yaw rate for delta < 0 (not for -0.0).
+            let pp = if d < 0.0 { -c[3] } else { c[3] };
+            let e = (c[2] - v).powi(2) + (pp - psi).powi(2);
+            if e < best.0 {
+                best = (e, c[0], d, c[2], pp);
+            }
+        }
+        (best.1, best.2, best.3, best.4)
+    }
+}
+
 /// The nearest faithful grid: the paper's commands scaled per axis, by one factor for speed and
 /// one for yaw rate, so that the largest commanded speed and yaw rate lie at `margin` (e.g.
 /// 0.9) of the envelope; factors are capped at 1 (a body that reaches the paper's grid gets it
@@ -161,6 +195,84 @@ pub fn grid_scaling(env: &Envelope, paper: &[[f64; 2]], margin: f64) -> (f64, f6
     let kv = if vmax > 0.0 { (margin * env.max_speed_cm_s / vmax).min(1.0) } else { 1.0 };
     let kp = if pmax > 0.0 { (margin * env.max_yaw_rate_rad_s / pmax).min(1.0) } else { 1.0 };
     (kv, kp)
+}
+
+/// What the `calibrate` stage writes (`calibration.json`) and `rollouts` reads: the measured
+/// maps, their envelopes, the chosen CPG frequency and the command grid used.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Calibration {
+    /// One map per measured CPG frequency.
+    pub maps: Vec<DriveMap>,
+    pub envelopes: Vec<Envelope>,
+    /// Chosen CPG frequency (Hz) and its map index.
+    pub cpg_freq: f64,
+    pub map_index: usize,
+    /// The paper's grid [v cm/s, psi rad/s] and the grid used, with the scale factors.
+    pub paper_grid: Vec<[f64; 2]>,
+    pub grid: Vec<[f64; 2]>,
+    pub speed_scale: f64,
+    pub yaw_scale: f64,
+    /// Predicted (v, psi) of each grid command through the chosen map.
+    pub predicted: Vec<[f64; 2]>,
+}
+
+impl Calibration {
+    /// The file name inside the stage's output folder.
+    pub const FILE: &'static str = "calibration.json";
+
+    /// Picks the CPG frequency whose scaled grid is closest to the paper's (largest product of
+    /// the two scale factors from [`grid_scaling`]; the first, i.e. lower, frequency on ties)
+    /// and scales the paper's grid for it.
+    pub fn choose(maps: Vec<DriveMap>, paper_grid: &[[f64; 2]], margin: f64) -> Result<Calibration> {
+        if maps.is_empty() {
+            bail!("calibration needs at least one measured CPG frequency");
+        }
+        let envelopes: Vec<Envelope> = maps.iter().map(DriveMap::envelope).collect();
+        let mut best = (0usize, -1.0, 1.0, 1.0);
+        for (i, e) in envelopes.iter().enumerate() {
+            let (kv, kp) = grid_scaling(e, paper_grid, margin);
+            if kv * kp > best.1 + 1e-9 {
+                best = (i, kv * kp, kv, kp);
+            }
+        }
+        let (mi, _, kv, kp) = best;
+        let grid: Vec<[f64; 2]> = paper_grid.iter().map(|c| [c[0] * kv, c[1] * kp]).collect();
+        let inverse = maps[mi].inverse();
+        let predicted = grid
+            .iter()
+            .map(|c| {
+                let (_, _, pv, pp) = inverse.invert(c[0], c[1]);
+                [pv, pp]
+            })
+            .collect();
+        Ok(Calibration {
+            cpg_freq: maps[mi].cpg_freq,
+            map_index: mi,
+            paper_grid: paper_grid.to_vec(),
+            grid,
+            speed_scale: kv,
+            yaw_scale: kp,
+            predicted,
+            maps,
+            envelopes,
+        })
+    }
+
+    /// The chosen map.
+    pub fn map(&self) -> &DriveMap {
+        &self.maps[self.map_index]
+    }
+
+    /// Reads `calibration.json` from a `calibrate` output folder.
+    pub fn read(dir: &std::path::Path) -> Result<Calibration> {
+        let p = dir.join(Self::FILE);
+        let t = std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?;
+        let c: Calibration = serde_json::from_str(&t).with_context(|| format!("parsing {}", p.display()))?;
+        if c.map_index >= c.maps.len() {
+            bail!("{}: map_index {} but {} maps", p.display(), c.map_index, c.maps.len());
+        }
+        Ok(c)
+    }
 }
 
 /// Gains of the expert's tracking loop (our choice: the published controller is open-loop in
@@ -223,5 +335,76 @@ mod tests {
         let dr = drive_of(1.2, 0.8);
         assert!((dr[0] - 0.4).abs() < 1e-12 && dr[1] == 1.5, "{dr:?}");
         assert!(DriveMap::new(12.0, vec![0.4], vec![0.0], vec![]).is_err());
+    }
+
+    /// Two frequencies: the faster map needs less scaling and is chosen; the grid is the
+    /// paper's scaled per axis, and each command's prediction lies near it.
+    #[test]
+    fn choose_picks_the_frequency_nearest_the_paper_grid() {
+        let slow = linear_map();
+        let mut fast = linear_map();
+        fast.cpg_freq = 18.0;
+        for p in &mut fast.points {
+            p.speed_cm_s *= 1.5;
+        }
+        let paper = [[2.0, 0.0], [3.0, 4.0], [3.0, 7.0]];
+        let c = Calibration::choose(vec![slow.clone(), fast], &paper, 0.9).unwrap();
+        assert_eq!((c.map_index, c.cpg_freq), (1, 18.0));
+        // 0.9 x 3.6 cm/s reaches the paper's 3 cm/s: the speed scale is capped at 1.
+        assert!(c.speed_scale == 1.0 && (c.yaw_scale - 0.9 * 4.0 / 7.0).abs() < 1e-12);
+        assert_eq!(c.grid.len(), 3);
+        for (g, p) in c.grid.iter().zip(&paper) {
+            assert!((g[0] - p[0] * c.speed_scale).abs() < 1e-12 && (g[1] - p[1] * c.yaw_scale).abs() < 1e-12);
+        }
+        for (g, pr) in c.grid.iter().zip(&c.predicted) {
+            assert!((g[0] - pr[0]).abs() < 0.05 && (g[1] - pr[1]).abs() < 0.1, "{g:?} predicted {pr:?}");
+        }
+        // Equal envelopes: the first (lower) frequency wins.
+        let c = Calibration::choose(vec![slow.clone(), slow], &paper, 0.9).unwrap();
+        assert_eq!(c.map_index, 0);
+        assert!(Calibration::choose(vec![], &paper, 0.9).is_err());
+    }
+
+    /// The table search gives bit for bit what a direct search over predict() gives, on a
+    /// non-linear map (yaw at delta = 0 not zero, as measured maps have), for both signs of psi.
+    #[test]
+    fn inverse_table_equals_direct_search() {
+        let ms = vec![0.2, 0.7, 1.1, 1.5];
+        let ds = vec![0.0, 0.3, 0.9];
+        let pts = ms
+            .iter()
+            .flat_map(|&m| {
+                ds.iter().map(move |&d| CalibPoint { m, delta: d, drive: drive_of(m, d), speed_cm_s: 1.7 * m - 0.6 * d * d + 0.1 * (m * 7.0).sin(), yaw_rate_rad_s: 4.0 * d * m + 0.05, ok: true })
+            })
+            .collect();
+        let map = DriveMap::new(12.0, ms, ds, pts).unwrap();
+        let direct = |v: f64, psi: f64| {
+            let n = INVERSE_SAMPLES;
+            let mut best = (f64::INFINITY, 0.0, 0.0, 0.0, 0.0);
+            for a in 0..=n {
+                let m = 0.2 + (1.5 - 0.2) * a as f64 / n as f64;
+                for b in 0..=n {
+                    let d = 0.9 * b as f64 / n as f64 * psi.signum();
+                    let (pv, pp) = map.predict(m, d);
+                    let e = (pv - v).powi(2) + (pp - psi).powi(2);
+                    if e < best.0 {
+                        best = (e, m, d, pv, pp);
+                    }
+                }
+            }
+            (best.1, best.2, best.3, best.4)
+        };
+        let inv = map.inverse();
+        let mut n_neg = 0;
+        for k in 0..400 {
+            let v = -0.5 + 3.0 * (k as f64 * 0.618).fract();
+            let psi = -6.0 + 12.0 * (k as f64 * 0.414).fract();
+            let (a, b) = (inv.invert(v, psi), direct(v, psi));
+            assert_eq!(a, b, "v {v} psi {psi}");
+            n_neg += (b.1 < 0.0) as usize;
+        }
+        assert!(n_neg > 50, "the test must cover negative deltas");
+        assert_eq!(inv.invert(1.0, -0.0), direct(1.0, -0.0));
+        assert_eq!(inv.invert(1.0, 0.0), direct(1.0, 0.0));
     }
 }

@@ -5,7 +5,7 @@ use crate::body::Body;
 use crate::expert::{ExpertConfig, HybridTurningController};
 use crate::rng::Rng;
 use crate::steps::PreprogrammedSteps;
-use crate::calibrate::{drive_of, tracked_command, DriveMap, TrackingGains};
+use crate::calibrate::{drive_of, tracked_command, DriveInverse, TrackingGains};
 use crate::walk::{heading, wrap, Command, EpisodeMetrics, WalkConfig, WalkEnv};
 
 /// Where the expert's descending drive comes from.
@@ -13,12 +13,14 @@ use crate::walk::{heading, wrap, Command, EpisodeMetrics, WalkConfig, WalkEnv};
 pub enum Drive<'a> {
     /// A constant drive (d_L, d_R) (calibration).
     Fixed([f64; 2]),
-    /// The calibrated map applied to the command corrected by the tracking loop, every control step.
-    Tracking(&'a DriveMap, &'a TrackingGains),
+    /// The calibrated map (its [`crate::calibrate::DriveMap::inverse`]) applied to the command
+    /// corrected by the tracking loop, every control step.
+    Tracking(&'a DriveInverse, &'a TrackingGains),
 }
 
 impl Drive<'_> {
-    fn drive(&self, env: &WalkEnv) -> [f64; 2] {
+    /// The drive (d_L, d_R) for the episode's current state.
+    pub fn drive(&self, env: &WalkEnv) -> [f64; 2] {
         match self {
             Drive::Fixed(d) => *d,
             Drive::Tracking(map, g) => {

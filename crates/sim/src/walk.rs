@@ -23,7 +23,7 @@
 //! | thorax angular velocity | 3 | rad/s x 0.1 |
 //! | world z axis in body frame | 3 | unit vector (orientation / gravity) |
 //! | thorax height | 1 | mm |
-//! | contact force per leg (Tibia..Tarsus5 summed) | 18 | model units (g mm/s^2) x 0.1 |
+//! | contact force per leg (Tibia..Tarsus5 summed, adhesion pull removed: [`leg_contact_forces`]) | 18 | model units (g mm/s^2) x 0.1 |
 //! | reference: n_ref future frames, each (dx, dy) in the body frame in mm and (sin, cos) of the heading difference | 4 n_ref = 64 | |
 //! Frame k (k = 1..n_ref) is the reference `k * ref_stride` control steps ahead (defaults 16 x 4:
 //! 128 ms ahead, as flybody's 64 frames at 2 ms). Vision is off.
@@ -47,7 +47,7 @@
 //! - `yaw_rate_rad_s`: (unwrapped heading at the end - at the start) / episode duration;
 //! - `length`: control steps taken; `success`: reached the time limit without termination.
 
-use crate::body::{Body, Data};
+use crate::body::{leg_contact_forces, Body, Data};
 use std::f64::consts::PI;
 
 /// Task parameters.
@@ -295,14 +295,7 @@ impl<'a> WalkEnv<'a> {
         o.extend_from_slice(&to_body([0.0, 0.0, 1.0]));
         let p = d.site_xpos()[l.thorax_site];
         o.push(p[2]);
-        let cf = d.cfrc_ext();
-        for leg in 0..6 {
-            let mut f = [0.0; 3];
-            for &b in &l.leg_contact_bodies[leg] {
-                for k in 0..3 {
-                    f[k] += cf[b][3 + k];
-                }
-            }
+        for f in leg_contact_forces(m, d, l) {
             o.extend(to_body(f).iter().map(|x| x * 0.1));
         }
         let h = heading(d, self.body);

@@ -59,3 +59,41 @@ fn stands_still_for_one_second() {
         assert!(d.xpos()[f][2] < 0.15, "foot {i} at z = {}", d.xpos()[f][2]);
     }
 }
+
+/// A fly standing with adhesion on: MuJoCo's raw contact forces carry the adhesion (weight +
+/// 6 x 40 on the feet); `leg_contact_forces` removes it, leaving the weight, as with adhesion off.
+#[test]
+fn leg_contact_forces_remove_the_adhesion_pull() {
+    let dir = flygym_data_dir();
+    let fly = NeuroMechFly::build(&dir, &FlyConfig::default(), &Physics::from_file()).unwrap();
+    let l = fly.layout().clone();
+    let m = fly.model();
+    let weight = -m.body_mass().iter().sum::<f64>() * m.opt().gravity[2];
+    let neutral = flypipe_sim::steps::PreprogrammedSteps::load(&dir).unwrap().neutral_pose();
+    let stand = |adhesion: f64| {
+        let mut d = fly.spawn();
+        for (i, &a) in l.joint_actuator.iter().enumerate() {
+            d.ctrl_mut()[a] = neutral[i];
+        }
+        for &a in &l.adhesion_actuator {
+            d.ctrl_mut()[a] = adhesion;
+        }
+        for _ in 0..3000 {
+            d.step();
+        }
+        let raw: f64 = l.leg_contact_bodies.iter().flatten().map(|&b| d.cfrc_ext()[b][5]).sum();
+        let legs = flypipe_sim::body::leg_contact_forces(m, &d, &l);
+        (raw, legs)
+    };
+    let (raw_off, off) = stand(0.0);
+    let (raw_on, on) = stand(1.0);
+    let z = |f: &[[f64; 3]; 6]| f.iter().map(|v| v[2]).sum::<f64>();
+    println!("weight {weight:.3}; raw z off {raw_off:.3} on {raw_on:.3}; corrected z off {:.3} on {:.3}", z(&off), z(&on));
+    assert!((raw_off - weight).abs() < 0.02 * weight, "adhesion off: feet carry the weight");
+    assert!((raw_on - weight - 6.0 * 40.0).abs() < 0.05 * weight, "adhesion on: raw forces include 6 x 40");
+    assert!((z(&on) - weight).abs() < 0.05 * weight, "corrected forces carry the weight: {}", z(&on));
+    assert!((raw_off - z(&off)).abs() < 1e-9, "nothing is removed with adhesion off");
+    for leg in 0..6 {
+        assert!((on[leg][2] - off[leg][2]).abs() < 0.5 * weight / 6.0 + 0.2, "leg {leg}: {:?} vs {:?}", on[leg], off[leg]);
+    }
+}

@@ -3,13 +3,13 @@
 //! envelope, picks the CPG frequency and the scaled command grid nearest to the paper's, and
 //! writes `calibration.json` (read by `rollouts`).
 
-use flypipe_sim::calibrate::{grid_scaling, measure, DriveMap, Envelope};
+use flypipe_sim::calibrate::{measure, Calibration, DriveMap};
 use flypipe_sim::expert::ExpertConfig;
 use flypipe_sim::rollout::EpisodeConfig;
 use flypipe_sim::steps::PreprogrammedSteps;
 use flypipe_sim::walk::WalkConfig;
 use flypipe_sim::{FlyConfig, NeuroMechFly, Physics};
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -26,23 +26,6 @@ struct Params {
     seed: u64,
 }
 
-/// `calibration.json`.
-#[derive(Debug, Serialize, Deserialize)]
-pub struct Calibration {
-    pub maps: Vec<DriveMap>,
-    pub envelopes: Vec<Envelope>,
-    /// Chosen CPG frequency (Hz) and its map index.
-    pub cpg_freq: f64,
-    pub map_index: usize,
-    /// The paper's grid [v cm/s, psi rad/s] and the grid used, with the scale factors.
-    pub paper_grid: Vec<[f64; 2]>,
-    pub grid: Vec<[f64; 2]>,
-    pub speed_scale: f64,
-    pub yaw_scale: f64,
-    /// Predicted (v, psi) of each grid command through the map.
-    pub predicted: Vec<[f64; 2]>,
-}
-
 fn main() {
     flypipe_stage::run(|job| {
         let p: Params = job.params()?;
@@ -52,7 +35,6 @@ fn main() {
         let walk = WalkConfig { control_dt: p.control_dt, ..WalkConfig::default() };
         let ep = EpisodeConfig { warmup_s: p.warmup_s, ..EpisodeConfig::default() };
         let mut maps = vec![];
-        let mut envelopes = vec![];
         for &f in &p.cpg_freqs {
             let ex = ExpertConfig { cpg_freq: f, ..ExpertConfig::default() };
             let cells: Vec<(f64, f64)> = p.ms.iter().flat_map(|&m| p.deltas.iter().map(move |&d| (m, d))).collect();
@@ -65,47 +47,18 @@ fn main() {
             }
             eprintln!("{f} Hz: {} points in {:.1} s", points.len(), t.elapsed().as_secs_f64());
             let map = DriveMap::new(f, p.ms.clone(), p.deltas.clone(), points)?;
-            envelopes.push(map.envelope());
             maps.push(map);
         }
-        // Pick the frequency whose scaled grid is closest to the paper's (largest kv * kp;
-        // the lower frequency on ties).
-        let mut best = (0usize, -1.0, 1.0, 1.0);
-        for (i, e) in envelopes.iter().enumerate() {
-            let (kv, kp) = grid_scaling(e, &p.paper_grid, p.margin);
-            if kv * kp > best.1 + 1e-9 {
-                best = (i, kv * kp, kv, kp);
-            }
-        }
-        let (mi, _, kv, kp) = best;
-        let grid: Vec<[f64; 2]> = p.paper_grid.iter().map(|c| [c[0] * kv, c[1] * kp]).collect();
-        let predicted = grid
-            .iter()
-            .map(|c| {
-                let (_, _, pv, pp) = maps[mi].invert(c[0], c[1]);
-                [pv, pp]
-            })
-            .collect();
-        let cal = Calibration {
-            cpg_freq: maps[mi].cpg_freq,
-            map_index: mi,
-            paper_grid: p.paper_grid.clone(),
-            grid: grid.clone(),
-            speed_scale: kv,
-            yaw_scale: kp,
-            predicted,
-            maps,
-            envelopes: envelopes.clone(),
-        };
-        std::fs::write(job.out_dir().join("calibration.json"), serde_json::to_string_pretty(&cal)?)?;
+        let cal = Calibration::choose(maps, &p.paper_grid, p.margin)?;
+        std::fs::write(job.out_dir().join(Calibration::FILE), serde_json::to_string_pretty(&cal)?)?;
         job.write_metrics(&serde_json::json!({
             "data_source": "neuromechfly-hybrid-cpg-expert",
             "cpg_freq_hz": cal.cpg_freq,
-            "envelopes": envelopes,
-            "speed_scale": kv,
-            "yaw_scale": kp,
-            "grid": grid,
-            "paper_grid": p.paper_grid,
+            "envelopes": cal.envelopes,
+            "speed_scale": cal.speed_scale,
+            "yaw_scale": cal.yaw_scale,
+            "grid": cal.grid,
+            "paper_grid": cal.paper_grid,
         }))
     })
 }

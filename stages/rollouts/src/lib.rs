@@ -9,9 +9,9 @@
 //! including a numerical blow-up) is recorded in episodes.parquet with its reason and its steps
 //! are not written.
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use flypipe_dataset::{Dataset, Episode, ObsField, Steps, Summary};
-use flypipe_sim::calibrate::{DriveMap, TrackingGains};
+use flypipe_sim::calibrate::{Calibration, TrackingGains};
 use flypipe_sim::expert::ExpertConfig;
 use flypipe_sim::rollout::{run_episode, Drive, EpisodeConfig, StartKind};
 use flypipe_sim::steps::PreprogrammedSteps;
@@ -38,24 +38,6 @@ pub struct Params {
     pub seed: u64,
 }
 
-/// What `rollouts` reads from `calibrate`.
-#[derive(Debug, Clone, Deserialize)]
-pub struct Calibration {
-    pub maps: Vec<DriveMap>,
-    pub map_index: usize,
-    pub cpg_freq: f64,
-    pub grid: Vec<[f64; 2]>,
-    pub paper_grid: Vec<[f64; 2]>,
-    pub speed_scale: f64,
-    pub yaw_scale: f64,
-}
-
-pub fn read_calibration(dir: &Path) -> Result<Calibration> {
-    let p = dir.join("calibration.json");
-    let t = std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?;
-    serde_json::from_str(&t).with_context(|| format!("parsing {}", p.display()))
-}
-
 const OBS_DOCS: [(&str, &str); 10] = [
     ("joint_angles", "rad, legs LF LM LH RF RM RH x Coxa Coxa_roll Coxa_yaw Femur Femur_roll Tibia Tarsus1"),
     ("joint_velocities", "rad/s x 0.01"),
@@ -65,7 +47,7 @@ const OBS_DOCS: [(&str, &str); 10] = [
     ("thorax_angvel_body", "rad/s x 0.1, body frame"),
     ("world_z_in_body", "unit vector"),
     ("thorax_height", "mm"),
-    ("leg_contact_forces_body", "per leg, Tibia..Tarsus5 summed, body frame, x 0.1"),
+    ("leg_contact_forces_body", "per leg, Tibia..Tarsus5 summed, adhesion pull removed, body frame, x 0.1"),
     ("reference", "n_ref frames: (dx, dy) mm in the body frame, sin and cos of the heading difference"),
 ];
 
@@ -73,7 +55,7 @@ const OBS_DOCS: [(&str, &str); 10] = [
 pub fn run(flygym_dir: &Path, cal: &Calibration, p: &Params, threads: usize, out: &Path) -> Result<serde_json::Value> {
     let fly = NeuroMechFly::build(flygym_dir, &FlyConfig::default(), &p.physics)?;
     let steps = PreprogrammedSteps::load(flygym_dir)?;
-    let map = &cal.maps[cal.map_index];
+    let inverse = cal.map().inverse();
     let expert = ExpertConfig { cpg_freq: cal.cpg_freq, action_std: p.action_std, ..ExpertConfig::default() };
     let mut commands: Vec<[f64; 2]> = cal.grid.clone();
     if p.mirror_turns {
@@ -98,7 +80,7 @@ pub fn run(flygym_dir: &Path, cal: &Calibration, p: &Params, threads: usize, out
         let cmd = Command { v: c[0] * 10.0, psi: c[1] };
         let seed = p.seed.wrapping_mul(1_000_003).wrapping_add(i as u64);
         let ep = EpisodeConfig { ..p.episode.clone() };
-        run_episode(&fly, &steps, &p.walk, &expert, &ep, cmd, Drive::Tracking(map, &p.tracking), s, seed)
+        run_episode(&fly, &steps, &p.walk, &expert, &ep, cmd, Drive::Tracking(&inverse, &p.tracking), s, seed)
     });
     let wall = t0.elapsed().as_secs_f64();
     let l = fly.layout();

@@ -1,13 +1,13 @@
 //! The rollouts stage on a tiny real calibration: same bytes for 1 and 2 threads, counts and
 //! drop reasons in the summary, dataset readable by flypipe-dataset.
 
-use flypipe_sim::calibrate::{measure, DriveMap, TrackingGains};
+use flypipe_sim::calibrate::{measure, Calibration, DriveMap, TrackingGains};
 use flypipe_sim::expert::ExpertConfig;
 use flypipe_sim::rollout::{EpisodeConfig, StartKind};
 use flypipe_sim::steps::PreprogrammedSteps;
 use flypipe_sim::walk::WalkConfig;
 use flypipe_sim::{FlyConfig, NeuroMechFly, Physics};
-use stage_rollouts::{run, Calibration, Params};
+use stage_rollouts::{run, Params};
 use std::path::PathBuf;
 
 #[test]
@@ -23,7 +23,7 @@ fn toy_rollouts_are_deterministic_and_filtered() {
         measure(&fly, &steps, &WalkConfig::default(), &ExpertConfig::default(), &ep, cells[i].0, cells[i].1, 40, i as u64)
     });
     let map = DriveMap::new(12.0, ms, ds, pts).unwrap();
-    let cal = Calibration { maps: vec![map], map_index: 0, cpg_freq: 12.0, grid: vec![[1.0, 0.0], [1.0, 2.0]], paper_grid: vec![[2.0, 0.0], [3.0, 4.0]], speed_scale: 0.5, yaw_scale: 0.5 };
+    let cal = Calibration { envelopes: vec![map.envelope()], maps: vec![map], map_index: 0, cpg_freq: 12.0, grid: vec![[1.0, 0.0], [1.0, 2.0]], paper_grid: vec![[2.0, 0.0], [3.0, 4.0]], speed_scale: 0.5, yaw_scale: 0.5, predicted: vec![] };
     let p = Params {
         physics: Physics::from_file(),
         walk: WalkConfig { episode_steps: 105, ..WalkConfig::default() },
