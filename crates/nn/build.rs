@@ -26,6 +26,7 @@ fn main() {
         .warnings(false)
         .include(&include)
         .flag("-std=c++17")
+        .opt_level(3)
         .flag(format!("-D_GLIBCXX_USE_CXX11_ABI={abi}"))
         .flag("-DGLOG_USE_GLOG_EXPORT")
         .file("csrc/csr_matmul.cpp")

@@ -8,7 +8,8 @@
 //! `$CARGO_TARGET_TMPDIR/flypipe-nn-graph-<n>/`). `FLYPIPE_BENCH_THREADS` (default 2),
 //! `FLYPIPE_BENCH_BATCHES` (default `1,8`), `FLYPIPE_BENCH_MODELS` (default `flygm,mlp,snn`),
 //! `FLYPIPE_BENCH_SEQ` (control steps per training sequence, default 8; 1 = one control step),
-//! `FLYPIPE_BENCH_REPS` (default 5).
+//! `FLYPIPE_BENCH_REPS` (default 5), `FLYPIPE_BENCH_KEEP_MEMORY=0` (measure without
+//! `flypipe_nn::memory::keep_freed_memory`, which the il stage calls).
 //!
 //! On a 2-core machine shared with other work, run with `FLYPIPE_BENCH_THREADS=1`: libtorch's
 //! intra-op threads then cost more in waiting than they gain (measured: a 2,000-neuron FlyGM
@@ -131,6 +132,10 @@ fn main() -> anyhow::Result<()> {
     let reps: usize = std::env::var("FLYPIPE_BENCH_REPS").ok().and_then(|s| s.parse().ok()).unwrap_or(5);
     let seq: usize = std::env::var("FLYPIPE_BENCH_SEQ").ok().and_then(|s| s.parse().ok()).unwrap_or(8);
     if let Ok(spec) = std::env::var("FLYPIPE_BENCH_CHILD") {
+        // As the il stage does (FLYPIPE_BENCH_KEEP_MEMORY=0 to measure without).
+        if std::env::var("FLYPIPE_BENCH_KEEP_MEMORY").map_or(true, |v| v != "0") {
+            assert!(flypipe_nn::memory::keep_freed_memory(), "mallopt refused");
+        }
         tch::set_num_threads(threads);
         let f: Vec<&str> = spec.split(',').collect();
         return child(PathBuf::from(f[0]), f[1], f[2].parse()?, reps, seq);

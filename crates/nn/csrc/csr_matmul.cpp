@@ -1,13 +1,27 @@
-// A libtorch custom autograd function for Y = W . H with a fixed sparse CSR matrix W and a
-// dense H: forward runs libtorch's CSR x dense product, backward computes dL/dH = W^T . G with
-// a precomputed CSR copy of W^T. (libtorch's own backward of mm(csr, dense) multiplies with
-// W.t(), a CSC view, which is many times slower on CPU.) No gradient for W or W^T.
+// The C++ side of flypipe-nn: libtorch custom autograd functions, which tch does not expose.
 //
-// tch exposes no custom autograd functions, so this is called through a C ABI with the
-// torch::Tensor pointers tch/torch-sys use (torch-sys: `typedef torch::Tensor *tensor`).
+// 1. Y = W . H with a fixed sparse CSR matrix W and a dense H (CsrMatmul): backward computes
+//    dL/dH = W^T . G with a precomputed CSR copy of W^T. (libtorch's own backward of
+//    mm(csr, dense) multiplies with W.t(), a CSC view, which is many times slower on CPU.) No
+//    gradient for W or W^T. On CPU both products run through spmm() below instead of
+//    libtorch's CSR kernel (MKL): each output row is summed in CSR order into register
+//    accumulators over a chunk of columns, so the output needs no zero fill, and every pass
+//    gathers from one column chunk of H, which stays in cache on small graphs; on large ones
+//    the rows a few entries ahead are prefetched. Measured at 1 thread (FlyGM graphs, H of
+//    256 columns): 3.5x faster than at::mm(csr, dense) at 2,000 neurons, 1.5-2x at 139,255. A
+//    row is never split between threads, so the result does not depend on the thread count.
+//    Other devices use at::mm.
+// 2. Y = act(X W^T + bias) (LinearAct): a linear layer fused with its bias (optionally one
+//    row per group of rows) and activation, blockwise, forward and backward.
+//
+// The kernels are compiled in clones for AVX-512, FMA (AVX2-class) and baseline x86-64, picked
+// at load time. Everything is called through a C ABI with the torch::Tensor pointers
+// tch/torch-sys use (torch-sys: `typedef torch::Tensor *tensor`).
 #include <torch/csrc/autograd/custom_function.h>
 #include <ATen/ATen.h>
+#include <ATen/Parallel.h>
 
+#include <cstdint>
 #include <cstdlib>
 #include <cstring>
 #include <exception>
@@ -17,11 +31,166 @@ namespace {
 using torch::autograd::AutogradContext;
 using torch::autograd::variable_list;
 
+// 64-, 32- and 16-byte vectors of T; GCC lowers each to whatever registers the clone has (one
+// zmm, two ymm, four xmm, ...). Loads and stores go through memcpy (unaligned moves): an
+// alignment attribute would be dropped on a template argument.
+template <typename T, int BYTES> struct Vec { typedef T type __attribute__((vector_size(BYTES))); };
+template <typename V, typename T> inline __attribute__((always_inline)) V load(const T* p) {
+  V v;
+  __builtin_memcpy(&v, p, sizeof(V));
+  return v;
+}
+template <typename V, typename T> inline __attribute__((always_inline)) void store(T* p, const V& v) {
+  __builtin_memcpy(p, &v, sizeof(V));
+}
+
+// out[j0 .. j0 + NV * lanes(V)) = sum_k val[k] * h[col[k], same columns] over k in [k0, k1) of
+// one row. With few accumulators (NV < 4) the sum is split into P = 4 / NV interleaved partial
+// sums over k (k mod P), added up at the end ((s0 + s1) + (s2 + s3)), so that the adds do not
+// wait on each other; the order is fixed, so the result is too.
+template <typename V, typename T, int NV, bool PREFETCH>
+inline __attribute__((always_inline)) void row_block(const int32_t* col, const T* val, int64_t k0, int64_t k1,
+                                                     int64_t nnz, const T* h, int64_t f, int64_t j0, T* out) {
+  constexpr int P = NV >= 4 ? 1 : 4 / NV;
+  constexpr int64_t L = sizeof(V) / sizeof(T);
+  constexpr int64_t PF = 16;
+  V acc[P][NV];
+  for (int p = 0; p < P; ++p)
+    for (int i = 0; i < NV; ++i) acc[p][i] = V{};
+  int64_t k = k0;
+  for (; k + P <= k1; k += P) {
+    // Rows of H are gathered at random: ask for the block of the row PF entries ahead (it may be
+    // the next output row's) so that several cache misses are in flight at once.
+    for (int p = 0; p < P; ++p) {
+      if (PREFETCH && NV >= 2 && k + p + PF < nnz) {
+        const T* ahead = h + static_cast<int64_t>(col[k + p + PF]) * f + j0;
+        for (int i = 0; i < NV; ++i) __builtin_prefetch(ahead + i * L);
+      }
+    }
+    for (int p = 0; p < P; ++p) {
+      const T v = val[k + p];
+      const T* hr = h + static_cast<int64_t>(col[k + p]) * f + j0;
+      for (int i = 0; i < NV; ++i) acc[p][i] += v * load<V>(hr + i * L);
+    }
+  }
+  for (int p = 0; k < k1; ++k, ++p) {
+    const T v = val[k];
+    const T* hr = h + static_cast<int64_t>(col[k]) * f + j0;
+    for (int i = 0; i < NV; ++i) acc[p][i] += v * load<V>(hr + i * L);
+  }
+  if (P == 4) {
+    for (int i = 0; i < NV; ++i) acc[0][i] = (acc[0][i] + acc[1][i]) + (acc[2][i] + acc[3][i]);
+  } else if (P == 2) {
+    for (int i = 0; i < NV; ++i) acc[0][i] = acc[0][i] + acc[1][i];
+  }
+  for (int i = 0; i < NV; ++i) store(out + j0 + i * L, acc[0][i]);
+}
+
+// Y[rows r0..r1) = W H for W in CSR (row pointers ptr, columns col, values val) and a dense,
+// row-major H with f columns: column blocks of 8, 2 and 1 64-byte vectors, then one 32- and one
+// 16-byte vector, then single values.
+template <typename T, bool PREFETCH>
+inline __attribute__((always_inline)) void spmm_rows(const int32_t* ptr, const int32_t* col, const T* val,
+                                                     const T* h, int64_t f, T* y, int64_t r0, int64_t r1) {
+  typedef typename Vec<T, 64>::type V64;
+  const int64_t nnz = ptr[r1];  // prefetch no further than this task's last entry
+  typedef typename Vec<T, 32>::type V32;
+  typedef typename Vec<T, 16>::type V16;
+  constexpr int64_t L = 64 / sizeof(T);
+  // Columns in chunks of 8 vectors, all rows per chunk: a chunk of H (N x 512 bytes in f32) is
+  // what one pass gathers from, and stays in cache for graphs of a few thousand neurons.
+  for (int64_t c0 = 0; c0 < f; c0 += 8 * L) {
+    const int64_t c1 = std::min(f, c0 + 8 * L);
+    for (int64_t r = r0; r < r1; ++r) {
+      const int64_t k0 = ptr[r], k1 = ptr[r + 1];
+      T* out = y + r * f;
+      int64_t j = c0;
+      if (j + 8 * L <= c1) {
+        row_block<V64, T, 8, PREFETCH>(col, val, k0, k1, nnz, h, f, j, out);
+        continue;
+      }
+      for (; j + 2 * L <= c1; j += 2 * L) row_block<V64, T, 2, PREFETCH>(col, val, k0, k1, nnz, h, f, j, out);
+      for (; j + L <= c1; j += L) row_block<V64, T, 1, false>(col, val, k0, k1, nnz, h, f, j, out);
+      if (j + L / 2 <= c1) {
+        row_block<V32, T, 1, false>(col, val, k0, k1, nnz, h, f, j, out);
+        j += L / 2;
+      }
+      if (j + L / 4 <= c1) {
+        row_block<V16, T, 1, false>(col, val, k0, k1, nnz, h, f, j, out);
+        j += L / 4;
+      }
+      for (; j < c1; ++j) {
+        T acc[4] = {};
+        int64_t k = k0;
+        for (; k + 4 <= k1; k += 4)
+          for (int p = 0; p < 4; ++p) acc[p] += val[k + p] * h[static_cast<int64_t>(col[k + p]) * f + j];
+        for (int p = 0; k < k1; ++k, ++p) acc[p] += val[k] * h[static_cast<int64_t>(col[k]) * f + j];
+        out[j] = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+      }
+    }
+  }
+}
+
+// One clone per instruction-set level, chosen at load time.
+#define FLYPIPE_CLONES __attribute__((target_clones("avx512f", "fma", "default")))
+FLYPIPE_CLONES void spmm_rows_f32(const int32_t* ptr, const int32_t* col, const float* val, const float* h,
+                                  int64_t f, float* y, int64_t r0, int64_t r1, bool prefetch) {
+  if (prefetch) {
+    spmm_rows<float, true>(ptr, col, val, h, f, y, r0, r1);
+  } else {
+    spmm_rows<float, false>(ptr, col, val, h, f, y, r0, r1);
+  }
+}
+FLYPIPE_CLONES void spmm_rows_f64(const int32_t* ptr, const int32_t* col, const double* val, const double* h,
+                                  int64_t f, double* y, int64_t r0, int64_t r1, bool prefetch) {
+  if (prefetch) {
+    spmm_rows<double, true>(ptr, col, val, h, f, y, r0, r1);
+  } else {
+    spmm_rows<double, false>(ptr, col, val, h, f, y, r0, r1);
+  }
+}
+
+// W H for a CSR tensor W (int32 indices) and a dense H, on CPU.
+at::Tensor spmm(const at::Tensor& w, const at::Tensor& h_in) {
+  if (!w.device().is_cpu() || w.crow_indices().scalar_type() != at::kInt ||
+      w.col_indices().scalar_type() != at::kInt || h_in.dim() != 2 ||
+      (h_in.scalar_type() != at::kFloat && h_in.scalar_type() != at::kDouble) ||
+      w.scalar_type() != h_in.scalar_type()) {
+    return at::mm(w, h_in);
+  }
+  TORCH_CHECK(w.size(1) == h_in.size(0), "spmm: W is ", w.sizes(), ", H is ", h_in.sizes());
+  const at::Tensor h = h_in.contiguous();
+  const at::Tensor ptr = w.crow_indices().contiguous(), col = w.col_indices().contiguous();
+  const at::Tensor val = w.values().contiguous();
+  const int64_t n = w.size(0), f = h.size(1);
+  at::Tensor y = at::empty({n, f}, h.options());
+  if (n == 0 || f == 0) return y.zero_();
+  const int32_t* p = ptr.data_ptr<int32_t>();
+  const int32_t* c = col.data_ptr<int32_t>();
+  // About 64 k multiply-adds per task.
+  const int64_t grain = std::max<int64_t>(1, 65536 / std::max<int64_t>(1, f * (val.numel() / n + 1)));
+  // Prefetching only pays when H does not fit in a core's cache (measured: it slows the
+  // 2,000-neuron graph, where H is at most 2 MB, and speeds up the 139,255-neuron one).
+  const bool prefetch = h.numel() * h.element_size() > (int64_t{8} << 20);
+  if (h.scalar_type() == at::kFloat) {
+    const float* v = val.data_ptr<float>();
+    const float* hp = h.data_ptr<float>();
+    float* yp = y.data_ptr<float>();
+    at::parallel_for(0, n, grain, [&](int64_t r0, int64_t r1) { spmm_rows_f32(p, c, v, hp, f, yp, r0, r1, prefetch); });
+  } else {
+    const double* v = val.data_ptr<double>();
+    const double* hp = h.data_ptr<double>();
+    double* yp = y.data_ptr<double>();
+    at::parallel_for(0, n, grain, [&](int64_t r0, int64_t r1) { spmm_rows_f64(p, c, v, hp, f, yp, r0, r1, prefetch); });
+  }
+  return y;
+}
+
 struct CsrMatmul : public torch::autograd::Function<CsrMatmul> {
   static at::Tensor forward(AutogradContext* ctx, const at::Tensor& h, const at::Tensor& w,
                             const at::Tensor& wt) {
     ctx->saved_data["wt"] = wt;
-    return at::mm(w, h);
+    return spmm(w, h);
   }
 
   static variable_list backward(AutogradContext* ctx, variable_list grads) {
@@ -29,9 +198,154 @@ struct CsrMatmul : public torch::autograd::Function<CsrMatmul> {
     at::Tensor g = grads[0];
     at::Tensor gh;
     if (g.defined()) {
-      gh = at::mm(wt, g.contiguous());
+      gh = spmm(wt, g);
     }
     return {gh, at::Tensor(), at::Tensor()};
+  }
+};
+
+// Y = act(X W^T + bias) for X [R, I] and W [O, I]; bias is [O] (every row) or [G, O] with
+// row r using bias[r / group] (FlyGM's per-neuron descriptor term: rows are neuron-major,
+// `group` = environments). act: 0 identity, 1 ReLU, 2 tanh.
+//
+// Rows go in blocks of kBlock: per block one GEMM into Y's rows, then bias and activation over
+// the block while it is in cache. The backward does the same per block: dPre = dY * act'(Y),
+// dX = dPre W, dW += dPre^T X, dbias += row sums of dPre (per group), so neither the
+// pre-activation nor dPre is ever materialised at full size. Sums over blocks run in block
+// order: deterministic for a given libtorch thread count.
+constexpr int64_t kBlock = 2048;
+enum Act : int64_t { kIdentity = 0, kRelu = 1, kTanh = 2 };
+
+template <typename T>
+inline __attribute__((always_inline)) void add_bias_act_rows(T* __restrict y, const T* __restrict bias, int64_t r0,
+                                                             int64_t rows, int64_t o, int64_t group, bool bias_rows,
+                                                             int64_t act) {
+  for (int64_t i = 0; i < rows; ++i) {
+    T* __restrict yr = y + i * o;
+    const T* __restrict br = bias_rows ? bias + ((r0 + i) / group) * o : bias;
+    if (act == kRelu) {
+      for (int64_t j = 0; j < o; ++j) {
+        const T v = yr[j] + br[j];
+        yr[j] = v > T(0) ? v : T(0);
+      }
+    } else {
+      for (int64_t j = 0; j < o; ++j) yr[j] += br[j];
+    }
+  }
+}
+
+// dPre = dY * act'(Y) for one block (into dpre), and the block's bias-gradient sums.
+template <typename T>
+inline __attribute__((always_inline)) void act_grad_rows(const T* __restrict gy, const T* __restrict y,
+                                                         T* __restrict dpre, T* __restrict gb, int64_t r0,
+                                                         int64_t rows, int64_t o, int64_t group, bool bias_rows,
+                                                         int64_t act) {
+  for (int64_t i = 0; i < rows; ++i) {
+    const T* __restrict g = gy + i * o;
+    const T* __restrict yr = y + i * o;
+    T* __restrict d = dpre + i * o;
+    if (act == kRelu) {
+      for (int64_t j = 0; j < o; ++j) d[j] = yr[j] > T(0) ? g[j] : T(0);
+    } else if (act == kTanh) {
+      for (int64_t j = 0; j < o; ++j) d[j] = g[j] * (T(1) - yr[j] * yr[j]);
+    } else {
+      for (int64_t j = 0; j < o; ++j) d[j] = g[j];
+    }
+    T* __restrict b = bias_rows ? gb + ((r0 + i) / group) * o : gb;
+    for (int64_t j = 0; j < o; ++j) b[j] += d[j];
+  }
+}
+
+#define FLYPIPE_ROW_KERNELS(T, SUFFIX)                                                                        \
+  FLYPIPE_CLONES void add_bias_act_##SUFFIX(T* y, const T* bias, int64_t r0, int64_t rows, int64_t o,         \
+                                            int64_t group, bool bias_rows, int64_t act) {                     \
+    add_bias_act_rows<T>(y, bias, r0, rows, o, group, bias_rows, act);                                        \
+  }                                                                                                           \
+  FLYPIPE_CLONES void act_grad_##SUFFIX(const T* gy, const T* y, T* dpre, T* gb, int64_t r0, int64_t rows,    \
+                                        int64_t o, int64_t group, bool bias_rows, int64_t act) {              \
+    act_grad_rows<T>(gy, y, dpre, gb, r0, rows, o, group, bias_rows, act);                                    \
+  }                                                                                                           \
+  inline void add_bias_act(T* y, const T* bias, int64_t r0, int64_t rows, int64_t o, int64_t group,           \
+                           bool bias_rows, int64_t act) {                                                     \
+    add_bias_act_##SUFFIX(y, bias, r0, rows, o, group, bias_rows, act);                                       \
+  }                                                                                                           \
+  inline void act_grad(const T* gy, const T* y, T* dpre, T* gb, int64_t r0, int64_t rows, int64_t o,          \
+                       int64_t group, bool bias_rows, int64_t act) {                                          \
+    act_grad_##SUFFIX(gy, y, dpre, gb, r0, rows, o, group, bias_rows, act);                                   \
+  }
+FLYPIPE_ROW_KERNELS(float, f32)
+FLYPIPE_ROW_KERNELS(double, f64)
+
+struct LinearAct : public torch::autograd::Function<LinearAct> {
+  static at::Tensor forward(AutogradContext* ctx, const at::Tensor& x_in, const at::Tensor& w,
+                            const at::Tensor& bias_in, int64_t group, int64_t act) {
+    TORCH_CHECK(x_in.dim() == 2 && w.dim() == 2 && x_in.size(1) == w.size(1), "linear_act: X is ", x_in.sizes(),
+                ", W is ", w.sizes());
+    TORCH_CHECK(act == kIdentity || act == kRelu || act == kTanh, "linear_act: unknown activation ", act);
+    const at::Tensor x = x_in.contiguous();
+    const at::Tensor bias = bias_in.contiguous();
+    const int64_t r = x.size(0), o = w.size(0);
+    const bool bias_rows = bias.dim() == 2;
+    TORCH_CHECK(bias_rows ? (group > 0 && bias.size(0) * group == r && bias.size(1) == o)
+                          : (bias.dim() == 1 && bias.size(0) == o),
+                "linear_act: bias ", bias.sizes(), " does not fit ", r, " rows of ", o, " (group ", group, ")");
+    at::Tensor y = at::empty({r, o}, x.options());
+    const at::Tensor wt = w.t();
+    for (int64_t r0 = 0; r0 < r; r0 += kBlock) {
+      const int64_t n = std::min(kBlock, r - r0);
+      at::Tensor yb = y.narrow(0, r0, n);
+      at::mm_out(yb, x.narrow(0, r0, n), wt);
+      AT_DISPATCH_FLOATING_TYPES(y.scalar_type(), "linear_act", [&] {
+        add_bias_act(yb.data_ptr<scalar_t>(), bias.data_ptr<scalar_t>(), r0, n, o, group, bias_rows,
+                                    act);
+      });
+      if (act == kTanh) yb.tanh_();
+    }
+    ctx->save_for_backward({x, w, y});
+    ctx->saved_data["group"] = group;
+    ctx->saved_data["act"] = act;
+    ctx->saved_data["bias_rows"] = bias_rows;
+    return y;
+  }
+
+  static variable_list backward(AutogradContext* ctx, variable_list grads) {
+    const auto saved = ctx->get_saved_variables();
+    const at::Tensor &x = saved[0], &w = saved[1], &y = saved[2];
+    const int64_t group = ctx->saved_data["group"].toInt(), act = ctx->saved_data["act"].toInt();
+    const bool bias_rows = ctx->saved_data["bias_rows"].toBool();
+    at::Tensor gy = grads[0];
+    if (!gy.defined()) return {at::Tensor(), at::Tensor(), at::Tensor(), at::Tensor(), at::Tensor()};
+    gy = gy.contiguous();
+    const int64_t r = x.size(0), o = w.size(0);
+    const bool need_x = ctx->needs_input_grad(0), need_w = ctx->needs_input_grad(1);
+    at::Tensor gx = need_x ? at::empty_like(x) : at::Tensor();
+    at::Tensor gw = need_w ? at::empty({o, w.size(1)}, x.options()) : at::Tensor();
+    at::Tensor gb = bias_rows ? at::zeros({r / group, o}, x.options()) : at::zeros({o}, x.options());
+    at::Tensor dpre = at::empty({std::min(kBlock, r), o}, x.options());
+    at::Tensor gb_block = bias_rows ? at::Tensor() : at::empty({o}, x.options());
+    for (int64_t r0 = 0; r0 < r; r0 += kBlock) {
+      const int64_t n = std::min(kBlock, r - r0);
+      at::Tensor d = dpre.narrow(0, 0, n);
+      AT_DISPATCH_FLOATING_TYPES(x.scalar_type(), "linear_act_backward", [&] {
+        // A shared bias sums each block on its own first, then adds the block's sum.
+        scalar_t* gbp = bias_rows ? gb.data_ptr<scalar_t>() : gb_block.zero_().data_ptr<scalar_t>();
+        act_grad(gy.data_ptr<scalar_t>() + r0 * o, y.data_ptr<scalar_t>() + r0 * o,
+                                d.data_ptr<scalar_t>(), gbp, r0, n, o, group, bias_rows, act);
+      });
+      if (!bias_rows) gb.add_(gb_block);
+      if (need_x) {
+        at::Tensor gxb = gx.narrow(0, r0, n);
+        at::mm_out(gxb, d, w);
+      }
+      if (need_w) {
+        if (r0 == 0) {
+          at::mm_out(gw, d.t(), x.narrow(0, r0, n));
+        } else {
+          gw.addmm_(d.t(), x.narrow(0, r0, n));
+        }
+      }
+    }
+    return {gx, gw, gb, at::Tensor(), at::Tensor()};
   }
 };
 
@@ -52,6 +366,20 @@ at::Tensor* flypipe_csr_matmul(const at::Tensor* h, const at::Tensor* w, const a
   *err = nullptr;
   try {
     return new at::Tensor(CsrMatmul::apply(*h, *w, *wt));
+  } catch (const std::exception& e) {
+    *err = dup_message(e.what());
+  } catch (...) {
+    *err = dup_message("unknown C++ exception");
+  }
+  return nullptr;
+}
+
+// The fused linear layer above; same ownership and error convention.
+at::Tensor* flypipe_linear_act(const at::Tensor* x, const at::Tensor* w, const at::Tensor* bias, int64_t group,
+                               int64_t act, char** err) {
+  *err = nullptr;
+  try {
+    return new at::Tensor(LinearAct::apply(*x, *w, *bias, group, act));
   } catch (const std::exception& e) {
     *err = dup_message(e.what());
   } catch (...) {

@@ -25,8 +25,13 @@
 //!
 //! Cost: the first layer of `f_psi` and of the gate are computed blockwise
 //! (`W1 [M || eta] = W1_M M + W1_eta eta`), so the descriptor term is computed once per neuron
-//! and broadcast over the environments instead of once per (neuron, environment).
+//! and control step, and broadcast over the environments and the K rounds instead of once per
+//! (neuron, environment, round). Each `f_psi` layer is one fused linear + bias + activation
+//! ([`crate::fused`]; the descriptor term is its per-neuron bias), and `W H` runs on the shim's
+//! CSR kernel ([`crate::sparse`]). The state is kept as `[N*B, C]` rows, neuron-major, so
+//! `W H` is one sparse product over all environments and `f_psi` one GEMM per layer.
 
+use crate::fused::{linear_act, Act};
 use crate::graph::ModelGraph;
 use crate::layers::{GaussianHead, Linear};
 use crate::graph::Weights;
@@ -223,34 +228,42 @@ impl FlyGm {
         h.index_copy(0, &self.aff, &ga)
     }
 
-    /// One round: `M = W H`, then the per-neuron update. `eta_terms` = (first `f_psi` layer's
-    /// descriptor term + bias `[N|1, h0]`, the update gate's `[N|1, C]`).
-    fn round(&self, h: &Tensor, eta_terms: &(Tensor, Option<Tensor>)) -> Tensor {
-        let (n, b, c) = (h.size()[0], h.size()[1], self.g.channels);
-        let m = self.graph.w.matmul(&h.reshape([n, b * c as i64])).expect("W H: shapes checked at build").view([n, b, c as i64]);
-        let first = self.psi[0].part(&m, 0, c) + eta_terms.0.unsqueeze(1);
+    /// One round: `M = W H`, then the per-neuron update; `h` and the result are `[N*B, C]`
+    /// (neuron-major: row `v * B + e` is neuron `v` in environment `e`).
+    fn round(&self, h: &Tensor, n: i64, b: i64, t: &StepTerms) -> Tensor {
+        let c = self.g.channels as i64;
+        let m = self.graph.w.matmul(&h.view([n, b * c])).expect("W H: shapes checked at build").view([n * b, c]);
+        // f_psi, each layer one fused linear + bias + activation; the first layer's bias is
+        // the per-neuron descriptor term (shared by the neuron's B rows).
+        let out_act = if self.g.psi_output == PsiOutput::Tanh { Act::Tanh } else { Act::Identity };
         let last = self.psi.len() - 1;
-        let mut cand = if last == 0 {
-            first
-        } else {
-            let mut z = first.relu();
-            for l in &self.psi[1..last] {
-                z = l.forward(&z).relu();
-            }
-            self.psi[last].forward(&z)
+        let fused = |x: &Tensor, w: &Tensor, bias: &Tensor, group: i64, act: Act| {
+            linear_act(x, w, bias, group as usize, act).expect("f_psi: shapes checked at build")
         };
-        if self.g.psi_output == PsiOutput::Tanh {
-            cand = cand.tanh();
+        let mut cand = fused(&m, &t.psi_wm, &t.psi_bias, t.psi_group, if last == 0 { out_act } else { Act::Relu });
+        for (i, l) in self.psi.iter().enumerate().skip(1) {
+            cand = fused(&cand, &l.ws, &l.bs, 1, if i == last { out_act } else { Act::Relu });
         }
-        match (&self.zgate, &eta_terms.1) {
-            (Some(zg), Some(ez)) => {
-                let d = self.descriptor_dim();
-                let zl = (zg.part(&m, 0, c) + zg.part(h, c + d, c) + ez.unsqueeze(1)).sigmoid();
+        match &t.zgate {
+            Some((bias, wm, wh)) => {
+                let zl = (bias.addmm(&m, &wm.tr()) + h.matmul(&wh.tr())).sigmoid();
                 h + zl * (cand - h)
             }
-            _ => cand,
+            None => cand,
         }
     }
+}
+
+/// What stays fixed over the K rounds of one control step: the first `f_psi` layer's bias
+/// (descriptor term + bias, `[N, h0]` with `psi_group` = B rows per neuron, or the plain bias
+/// `[h0]` without descriptors) and its weight block applied to `M`; the update gate's bias
+/// (`[N*B, C]` or `[C]`) and weight blocks for `M` and `H`. The weight blocks are views shared
+/// by the rounds, so autograd sums their gradients once per step.
+struct StepTerms {
+    psi_bias: Tensor,
+    psi_group: i64,
+    psi_wm: Tensor,
+    zgate: Option<(Tensor, Tensor, Tensor)>,
 }
 
 impl Policy for FlyGm {
@@ -263,15 +276,24 @@ impl Policy for FlyGm {
         let gx = self.gate.part(&xe, c as usize, self.g.enc_dim) + &self.gate.bs;
         let d = self.descriptor_dim();
         let eta = self.eta_per_neuron();
-        let psi_eta = match &eta {
-            Some(e) => self.psi[0].part(e, c as usize, d) + &self.psi[0].bs,
-            None => self.psi[0].bs.unsqueeze(0),
+        // Descriptor term + bias `[N, w]`, repeated for the B environments (`[N*B, w]`).
+        let per_env = |t: Tensor| {
+            let w = t.size()[1];
+            t.unsqueeze(1).expand([n, b, w], false).reshape([n * b, w])
         };
-        let z_eta = self.zgate.as_ref().map(|zg| match &eta {
-            Some(e) => zg.part(e, c as usize, d) + &zg.bs,
-            None => zg.bs.unsqueeze(0),
+        let cu = c as usize;
+        let (psi_bias, psi_group) = match &eta {
+            Some(e) => (self.psi[0].part(e, cu, d) + &self.psi[0].bs, b),
+            None => (self.psi[0].bs.shallow_clone(), 1),
+        };
+        let zgate = self.zgate.as_ref().map(|zg| {
+            let bias = match &eta {
+                Some(e) => per_env(zg.part(e, cu, d) + &zg.bs),
+                None => zg.bs.shallow_clone(),
+            };
+            (bias, zg.ws.narrow(1, 0, c), zg.ws.narrow(1, c + d as i64, c))
         });
-        let terms = (psi_eta, z_eta);
+        let terms = StepTerms { psi_bias, psi_group, psi_wm: self.psi[0].ws.narrow(1, 0, c), zgate };
         let mut h = match &self.h {
             Some(h) if h.size()[1] == b => h.shallow_clone(),
             _ => Tensor::zeros([n, b, c], (kind, Device::Cpu)),
@@ -280,7 +302,7 @@ impl Policy for FlyGm {
             if k == 0 || self.g.inject == Inject::EveryRound {
                 h = self.inject(&h, &gx);
             }
-            h = self.round(&h, &terms);
+            h = self.round(&h.view([n * b, c]), n, b, &terms).view([n, b, c]);
         }
         let ne = self.graph.efferent.len() as i64;
         let mut y = h.index_select(0, &self.eff).permute([1, 0, 2]).reshape([b, ne * c]);

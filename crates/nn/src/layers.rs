@@ -34,9 +34,10 @@ impl Linear {
         }
     }
 
-    /// `x W^T + b` for `x` of shape `[.., in]`.
+    /// `x W^T + b` for `x` of shape `[.., in]` (libtorch's `linear`: one GEMM that starts from
+    /// the bias).
     pub fn forward(&self, x: &Tensor) -> Tensor {
-        x.matmul(&self.ws.tr()) + &self.bs
+        x.linear(&self.ws, Some(&self.bs))
     }
 
     /// `x W[:, a..a+len]^T` (no bias): the contribution of one block of the input columns.

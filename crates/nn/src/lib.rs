@@ -1,6 +1,8 @@
 //! The models of the study and their training, on libtorch (through `tch`).
 //!
 //! - [`sparse`]: the fixed sparse product `W · H` with a precomputed-`W^T` backward;
+//! - [`fused`]: a linear layer fused with its bias and activation (FlyGM's `f_psi`);
+//! - [`memory`]: keep freed memory for reuse (large tensors without page faults);
 //! - [`graph`]: a graph folder (from the `connectome` or `controls` stage) made ready for the model;
 //! - [`running_norm`], [`layers`]: observation normalisation; linear layers and the Gaussian head;
 //! - [`flygm`]: the connectome graph model (paper Sec. 3.1, Alg. 1);
@@ -21,9 +23,11 @@
 
 pub mod checkpoint;
 pub mod flygm;
+pub mod fused;
 pub mod graph;
 pub mod il;
 pub mod layers;
+pub mod memory;
 pub mod mlp;
 pub mod policy;
 pub mod running_norm;

@@ -7,10 +7,13 @@
 //! [`SparseMatrix::matmul`] runs through a libtorch custom autograd function (a small C++ shim,
 //! `csrc/csr_matmul.cpp`, because `tch` does not expose custom autograd functions) whose
 //! backward is `W^T · G` with that CSR copy. The gradient is exact (the same sums, in a
-//! different order). No gradient flows to the values of `W`: the matrix is fixed.
+//! different order). No gradient flows to the values of `W`: the matrix is fixed. On the CPU
+//! both products use the shim's own CSR kernel (3.5x faster than libtorch's at 2,000 neurons
+//! and 256 columns, 1.5-2x at v783 size; independent of the thread count); elsewhere
+//! libtorch's.
 
 use anyhow::{bail, ensure, Result};
-use std::ffi::{c_char, CStr};
+use std::ffi::c_char;
 use tch::{Device, Kind, Tensor};
 use torch_sys::C_tensor;
 
@@ -21,7 +24,6 @@ extern "C" {
         wt: *const C_tensor,
         err: *mut *mut c_char,
     ) -> *mut C_tensor;
-    fn flypipe_free_error(err: *mut c_char);
 }
 
 /// A fixed `n_rows x n_cols` sparse matrix `W` held twice as libtorch CSR tensors (`i32`
@@ -212,21 +214,10 @@ impl SparseMatrix {
         self.check_operand(h)?;
         let mut err: *mut c_char = std::ptr::null_mut();
         // SAFETY: the three pointers are live tch tensors (torch::Tensor*) borrowed for the
-        // call; the shim returns a freshly allocated torch::Tensor* that we take ownership of,
-        // or null with a malloc'd message that we copy and free.
+        // call; `from_shim` takes ownership of what the shim returns.
         unsafe {
             let out = flypipe_csr_matmul(h.as_ptr(), self.w.as_ptr(), self.wt.as_ptr(), &mut err);
-            if out.is_null() {
-                let msg = if err.is_null() {
-                    "unknown error".to_owned()
-                } else {
-                    let m = CStr::from_ptr(err).to_string_lossy().into_owned();
-                    flypipe_free_error(err);
-                    m
-                };
-                bail!("sparse matmul failed: {msg}");
-            }
-            Ok(Tensor::from_ptr(out))
+            crate::fused::from_shim(out, err, "sparse matmul")
         }
     }
 

@@ -101,3 +101,44 @@ fn rejects_bad_input() {
     let y = w.matmul(&Tensor::ones([3, 1], (Kind::Float, tch::Device::Cpu))).unwrap();
     assert_eq!(Vec::<f32>::try_from(y.view([-1])).unwrap(), vec![1.0, 2.0]);
 }
+
+#[test]
+fn csr_kernel_matches_dense_at_every_column_count_and_precision() {
+    // The kernel walks columns in chunks of 8, 2 and 1 64-byte vectors, then a 32- and a
+    // 16-byte vector, then single values: these widths hit every path and their mixtures.
+    let (n_rows, n_cols) = (70, 50);
+    let (r, col, v) = random_coo(n_rows, n_cols, 0.12, 11);
+    let w = SparseMatrix::from_coo(n_rows, n_cols, &r, &col, &v).unwrap();
+    let wd = dense_of(n_rows, n_cols, &r, &col, &v);
+    for kind in [Kind::Float, Kind::Double] {
+        let (wk, wdk) = if kind == Kind::Float { (SparseMatrix::from_coo(n_rows, n_cols, &r, &col, &v).unwrap(), wd.shallow_clone()) } else { (w.to_kind(Kind::Double), wd.to_kind(Kind::Double)) };
+        for f in [1i64, 3, 4, 7, 8, 15, 16, 17, 31, 32, 33, 40, 63, 64, 100, 128, 129, 256, 300] {
+            let h = Tensor::randn([n_cols as i64, f], (kind, tch::Device::Cpu)).set_requires_grad(true);
+            let y = wk.matmul(&h).unwrap();
+            let tol = if kind == Kind::Float { 1e-5 } else { 1e-12 };
+            let d = max_abs_diff(&y, &wdk.mm(&h.detach()));
+            assert!(d < tol, "{kind:?} F={f}: forward differs from dense by {d}");
+            let probe = Tensor::randn([n_rows as i64, f], (kind, tch::Device::Cpu));
+            (&y * &probe).sum(kind).backward();
+            let d = max_abs_diff(&h.grad(), &wdk.tr().mm(&probe));
+            assert!(d < tol, "{kind:?} F={f}: gradient differs from dense by {d}");
+        }
+    }
+}
+
+#[test]
+fn csr_kernel_does_not_depend_on_the_thread_count() {
+    // Rows are never split between threads: 1 and 2 libtorch threads give the same bits.
+    let n = 3000;
+    let (r, col, v) = random_coo(n, n, 0.004, 5);
+    let w = SparseMatrix::from_coo(n, n, &r, &col, &v).unwrap();
+    let h = Tensor::randn([n as i64, 64], (Kind::Float, tch::Device::Cpu));
+    let before = tch::get_num_threads();
+    tch::set_num_threads(1);
+    let a = w.matmul(&h).unwrap();
+    tch::set_num_threads(2);
+    let b = w.matmul(&h).unwrap();
+    tch::set_num_threads(before);
+    assert_eq!(max_abs_diff(&a, &b), 0.0);
+    assert!(max_abs_diff(&a, &dense_of(n, n, &r, &col, &v).mm(&h)) < 1e-4);
+}

@@ -77,6 +77,8 @@ fn data_source_of(dir: &Path) -> Result<String> {
 }
 
 fn main() {
+    // Large tensors are freed and reallocated every step: reuse their pages (flypipe_nn::memory).
+    flypipe_nn::memory::keep_freed_memory();
     flypipe_stage::run(|job| {
         let p: Params = job.params()?;
         let name: String = job.matrix_value("model")?;

@@ -1,0 +1,75 @@
+//! A linear layer fused with its bias and activation, `Y = act(X W^T + bias)`, as one libtorch
+//! custom autograd function (the C++ shim, `csrc/csr_matmul.cpp`): per block of 2,048 rows one
+//! GEMM, then bias and activation while the block is in cache; the backward likewise per block
+//! (`dPre = dY * act'(Y)`, `dX = dPre W`, `dW += dPre^T X`, `dbias` = row sums of `dPre`).
+//! Compared with `linear` followed by `relu` / `tanh` (what autograd builds), no
+//! pre-activation or `dPre` tensor is ever materialised at full size and no pass over the rows
+//! is added for the bias or the activation. The bias may be one row per group of consecutive
+//! rows: FlyGM's per-neuron descriptor term, broadcast over the environments of its neuron.
+
+use anyhow::{bail, ensure, Result};
+use std::ffi::{c_char, CStr};
+use tch::Tensor;
+use torch_sys::C_tensor;
+
+extern "C" {
+    fn flypipe_linear_act(
+        x: *const C_tensor,
+        w: *const C_tensor,
+        bias: *const C_tensor,
+        group: i64,
+        act: i64,
+        err: *mut *mut c_char,
+    ) -> *mut C_tensor;
+    fn flypipe_free_error(err: *mut c_char);
+}
+
+/// The activation after the fused linear layer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Act {
+    /// None.
+    Identity,
+    /// `max(0, x)`.
+    Relu,
+    /// `tanh(x)`.
+    Tanh,
+}
+
+/// Takes ownership of a tensor the shim returned, or turns its error message into an error.
+///
+/// # Safety
+/// `out` and `err` must come from one shim call: `out` a fresh `torch::Tensor*` or null, and
+/// then `err` null or a malloc'd C string.
+pub(crate) unsafe fn from_shim(out: *mut C_tensor, err: *mut c_char, what: &str) -> Result<Tensor> {
+    if out.is_null() {
+        let msg = if err.is_null() {
+            "unknown error".to_owned()
+        } else {
+            let m = CStr::from_ptr(err).to_string_lossy().into_owned();
+            flypipe_free_error(err);
+            m
+        };
+        bail!("{what} failed: {msg}");
+    }
+    Ok(Tensor::from_ptr(out))
+}
+
+/// `act(x w^T + bias)` for `x` `[R, I]` and `w` `[O, I]` (any strides, e.g. a column block of a
+/// wider weight); `bias` is `[O]` for every row, or `[R / group, O]` with row `r` using row
+/// `r / group`. Differentiable with respect to `x`, `w` and `bias`; CPU `f32` / `f64`.
+pub fn linear_act(x: &Tensor, w: &Tensor, bias: &Tensor, group: usize, act: Act) -> Result<Tensor> {
+    ensure!(group > 0, "linear_act: group must be positive");
+    ensure!(x.device() == tch::Device::Cpu, "linear_act runs on the CPU");
+    let act = match act {
+        Act::Identity => 0,
+        Act::Relu => 1,
+        Act::Tanh => 2,
+    };
+    let mut err: *mut c_char = std::ptr::null_mut();
+    // SAFETY: the three pointers are live tch tensors borrowed for the call; `from_shim` takes
+    // ownership of what the shim returns.
+    unsafe {
+        let out = flypipe_linear_act(x.as_ptr(), w.as_ptr(), bias.as_ptr(), group as i64, act, &mut err);
+        from_shim(out, err, "linear_act")
+    }
+}

@@ -1,0 +1,71 @@
+//! The fused linear + bias + activation layer against the same computation in plain libtorch
+//! ops (forward and every gradient), for each activation, a shared and a per-group bias, and
+//! row counts below, at and across the 2,048-row block.
+
+use flypipe_nn::fused::{linear_act, Act};
+use tch::{Device, Kind, Tensor};
+
+fn max_abs_diff(a: &Tensor, b: &Tensor) -> f64 {
+    (a - b).abs().max().double_value(&[])
+}
+
+fn reference(x: &Tensor, w: &Tensor, bias: &Tensor, group: i64, act: Act) -> Tensor {
+    let r = x.size()[0];
+    let b = if bias.dim() == 2 { bias.unsqueeze(1).expand([r / group, group, bias.size()[1]], false).reshape([r, -1]) } else { bias.shallow_clone() };
+    let pre = x.matmul(&w.tr()) + b;
+    match act {
+        Act::Identity => pre,
+        Act::Relu => pre.relu(),
+        Act::Tanh => pre.tanh(),
+    }
+}
+
+#[test]
+fn fused_layer_equals_linear_then_activation_with_gradients() {
+    tch::manual_seed(2);
+    for kind in [Kind::Float, Kind::Double] {
+        let tol = if kind == Kind::Float { 2e-4 } else { 1e-10 };
+        for (rows, group) in [(5i64, 1i64), (24, 8), (2048, 1), (2048, 4), (5000, 8), (4100, 1)] {
+            for act in [Act::Identity, Act::Relu, Act::Tanh] {
+                for per_group in [false, true] {
+                    let (i, o) = (12i64, 7i64);
+                    let x0 = Tensor::randn([rows, i], (kind, Device::Cpu));
+                    // A column block of a wider weight, as FlyGM passes it (non-contiguous).
+                    let wide = Tensor::randn([o, i + 3], (kind, Device::Cpu)).set_requires_grad(true);
+                    let b0 = if per_group { Tensor::randn([rows / group, o], (kind, Device::Cpu)) } else { Tensor::randn([o], (kind, Device::Cpu)) };
+                    let probe = Tensor::randn([rows, o], (kind, Device::Cpu));
+                    let run = |fused: bool| {
+                        let x = x0.copy().set_requires_grad(true);
+                        let b = b0.copy().set_requires_grad(true);
+                        let w = wide.narrow(1, 0, i);
+                        let g = if per_group { group } else { 1 };
+                        let y = if fused { linear_act(&x, &w, &b, g as usize, act).unwrap() } else { reference(&x, &w, &b, g, act) };
+                        let _ = wide.grad().defined().then(|| wide.grad().zero_());
+                        (&y * &probe).sum(kind).backward();
+                        (y.detach(), x.grad(), wide.grad().copy(), b.grad())
+                    };
+                    let (yf, gxf, gwf, gbf) = run(true);
+                    let (yr, gxr, gwr, gbr) = run(false);
+                    let what = format!("{kind:?} rows {rows} group {group} {act:?} per_group {per_group}");
+                    let scale = |t: &Tensor| 1.0 + t.abs().max().double_value(&[]);
+                    assert!(max_abs_diff(&yf, &yr) < tol * scale(&yr), "{what}: forward");
+                    assert!(max_abs_diff(&gxf, &gxr) < tol * scale(&gxr), "{what}: dX");
+                    assert!(max_abs_diff(&gwf, &gwr) < tol * scale(&gwr), "{what}: dW");
+                    assert!(max_abs_diff(&gbf, &gbr) < tol * scale(&gbr), "{what}: dbias");
+                    assert_eq!(gwf.narrow(1, i, 3).abs().max().double_value(&[]), 0.0, "{what}: gradient outside the block");
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn fused_layer_rejects_shapes_that_do_not_fit() {
+    let x = Tensor::zeros([6, 4], (Kind::Float, Device::Cpu));
+    let w = Tensor::zeros([3, 4], (Kind::Float, Device::Cpu));
+    assert!(linear_act(&x, &w, &Tensor::zeros([3], (Kind::Float, Device::Cpu)), 1, Act::Relu).is_ok());
+    assert!(linear_act(&x, &w, &Tensor::zeros([2], (Kind::Float, Device::Cpu)), 1, Act::Relu).is_err(), "bias width");
+    assert!(linear_act(&x, &w, &Tensor::zeros([4, 3], (Kind::Float, Device::Cpu)), 2, Act::Relu).is_err(), "groups do not cover the rows");
+    assert!(linear_act(&x, &Tensor::zeros([3, 5], (Kind::Float, Device::Cpu)), &Tensor::zeros([3], (Kind::Float, Device::Cpu)), 1, Act::Relu).is_err(), "W's width");
+    assert!(linear_act(&x, &w, &Tensor::zeros([3], (Kind::Float, Device::Cpu)), 0, Act::Relu).is_err(), "group 0");
+}
