@@ -196,6 +196,7 @@ stages:
         split_seed: 0          # our choice: one split for every model and seed
         max_sequences_per_epoch: 0  # our choice: 0 = every training sequence each epoch
         max_val_sequences: 0   # our choice: 0 = every validation sequence; else a fixed subset drawn with split_seed
+        select_by: kl          # our choice: the kept (best) epoch is the one with the lowest validation KL, what the paper's validation curves report (Fig. 3); also loss (KL + the annealed lambda MSE term, which favours later epochs while lambda decays)
 
 profiles:
   toy:                         # CI: minutes on 2 cores

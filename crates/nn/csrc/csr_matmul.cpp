@@ -13,6 +13,8 @@
 //    Other devices use at::mm.
 // 2. Y = act(X W^T + bias) (LinearAct): a linear layer fused with its bias (optionally one
 //    row per group of rows) and activation, blockwise, forward and backward.
+// 3. AdamW's update with caller-owned state (libtorch's own optimizer keeps its state out of
+//    tch's reach, and a resumable run has to save it).
 //
 // The kernels are compiled in clones for AVX-512, FMA (AVX2-class) and baseline x86-64, picked
 // at load time. Everything is called through a C ABI with the torch::Tensor pointers
@@ -21,6 +23,7 @@
 #include <ATen/ATen.h>
 #include <ATen/Parallel.h>
 
+#include <cmath>
 #include <cstdint>
 #include <cstdlib>
 #include <cstring>
@@ -386,6 +389,49 @@ at::Tensor* flypipe_linear_act(const at::Tensor* x, const at::Tensor* w, const a
     *err = dup_message("unknown C++ exception");
   }
   return nullptr;
+}
+
+// One AdamW update of params[0..n) with their moment estimates and per-parameter step counts,
+// with exactly the operations of libtorch's torch::optim::AdamW::step (amsgrad off): a
+// parameter without a gradient is skipped and keeps its count. Returns 0, or -1 with *err set.
+int flypipe_adamw_step(at::Tensor* const* params, at::Tensor* const* exp_avg, at::Tensor* const* exp_avg_sq,
+                       int64_t* steps, int64_t n, double lr, double beta1, double beta2, double eps,
+                       double weight_decay, char** err) {
+  *err = nullptr;
+  try {
+    at::NoGradGuard no_grad;
+    for (int64_t i = 0; i < n; ++i) {
+      at::Tensor& p = *params[i];
+      const at::Tensor& grad = p.grad();
+      if (!grad.defined()) continue;
+      if (weight_decay != 0) p.mul_(1 - lr * weight_decay);
+      steps[i] += 1;
+      const double bias_correction1 = 1 - std::pow(beta1, static_cast<double>(steps[i]));
+      const double bias_correction2 = 1 - std::pow(beta2, static_cast<double>(steps[i]));
+      exp_avg[i]->mul_(beta1).add_(grad, 1 - beta1);
+      exp_avg_sq[i]->mul_(beta2).addcmul_(grad, grad, 1 - beta2);
+      at::Tensor denom = (exp_avg_sq[i]->sqrt() / std::sqrt(bias_correction2)).add_(eps);
+      const double step_size = lr / bias_correction1;
+      p.addcdiv_(*exp_avg[i], denom, -step_size);
+    }
+    return 0;
+  } catch (const std::exception& e) {
+    *err = dup_message(e.what());
+  } catch (...) {
+    *err = dup_message("unknown C++ exception");
+  }
+  return -1;
+}
+
+// Drops the gradients of params[0..n) (libtorch's Optimizer::zero_grad with set_to_none).
+void flypipe_zero_grad(at::Tensor* const* params, int64_t n) {
+  for (int64_t i = 0; i < n; ++i) {
+    at::Tensor& g = params[i]->mutable_grad();
+    if (g.defined()) {
+      g.detach_();
+      g.reset();
+    }
+  }
 }
 
 void flypipe_free_error(char* err) { std::free(err); }

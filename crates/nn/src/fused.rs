@@ -54,6 +54,24 @@ pub(crate) unsafe fn from_shim(out: *mut C_tensor, err: *mut c_char, what: &str)
     Ok(Tensor::from_ptr(out))
 }
 
+/// Turns a shim status (0 = success) and its error message into a result.
+///
+/// # Safety
+/// `rc` and `err` must come from one shim call: `err` null or a malloc'd C string.
+pub(crate) unsafe fn from_shim_status(rc: i32, err: *mut c_char, what: &str) -> Result<()> {
+    if rc == 0 {
+        return Ok(());
+    }
+    let msg = if err.is_null() {
+        "unknown error".to_owned()
+    } else {
+        let m = CStr::from_ptr(err).to_string_lossy().into_owned();
+        flypipe_free_error(err);
+        m
+    };
+    bail!("{what} failed: {msg}")
+}
+
 /// `act(x w^T + bias)` for `x` `[R, I]` and `w` `[O, I]` (any strides, e.g. a column block of a
 /// wider weight); `bias` is `[O]` for every row, or `[R / group, O]` with row `r` using row
 /// `r / group`. Differentiable with respect to `x`, `w` and `bias`; CPU `f32` / `f64`.

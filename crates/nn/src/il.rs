@@ -20,17 +20,20 @@
 //!
 //! Deterministic on CPU for a fixed seed: parameters come from libtorch's generator seeded
 //! once, the data order from a seeded SplitMix64, and every reduction runs in a fixed order.
+//! The kept weights are those of the epoch with the best validation score (`select_by`: the
+//! KL, or the whole loss). A run can resume after a kill from a snapshot written at the end of
+//! every epoch ([`train_with`], [`resume`]) and ends with the same bits as an uninterrupted one.
 
 use crate::checkpoint;
+use crate::optim::AdamW;
 use crate::policy::{Gaussian, Policy};
-use anyhow::{ensure, Context, Result};
+use anyhow::{bail, ensure, Context, Result};
 use arrow_array::{ArrayRef, BooleanArray, Float64Array, Int64Array, RecordBatch};
 use arrow_schema::{Field, Schema};
 use flypipe_dataset::Dataset;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use std::sync::Arc;
-use tch::nn::OptimizerConfig;
 use tch::{Kind, Tensor};
 
 /// The IL stage's training parameters (defaults and provenance: `pipeline.yaml`).
@@ -73,6 +76,30 @@ pub struct IlParams {
     pub max_sequences_per_epoch: usize,
     /// Cap on validation sequences (0 = all): a fixed subset, drawn once with `split_seed`.
     pub max_val_sequences: usize,
+    /// Which validation quantity picks the epoch whose weights are kept.
+    pub select_by: SelectBy,
+}
+
+/// The validation quantity that picks the best epoch (the one whose weights training returns).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SelectBy {
+    /// `KL(teacher || student)`: what the paper's validation curves report; independent of
+    /// the annealed `lambda`.
+    Kl,
+    /// The training objective `KL + lambda (MSE terms)`, with `lambda` of the epoch's last
+    /// update (so early epochs, with a large `lambda`, score higher).
+    Loss,
+}
+
+impl SelectBy {
+    /// The selection score of validation parts (lower is better).
+    pub fn score(self, val: &Parts) -> f64 {
+        match self {
+            SelectBy::Kl => val.kl,
+            SelectBy::Loss => val.loss,
+        }
+    }
 }
 
 /// `lambda(step) = max(0, lambda0 (1 - step / lambda_steps))`.
@@ -296,7 +323,8 @@ pub struct EpochLog {
     pub train: Parts,
     /// Validation loss parts (lambda of the last update).
     pub val: Parts,
-    /// Whether this epoch's validation loss is the best so far (its weights are kept).
+    /// Whether this epoch's validation score ([`IlParams::select_by`]) is the best so far
+    /// (its weights are kept).
     pub best: bool,
 }
 
@@ -307,10 +335,27 @@ pub struct Report {
     pub steps: Vec<StepLog>,
     /// Per-epoch log.
     pub epochs: Vec<EpochLog>,
-    /// Epoch whose weights the policy holds at the end (best validation loss).
+    /// Epoch whose weights the policy holds at the end (best validation score).
     pub best_epoch: usize,
     /// Training and validation windows.
     pub windows: (usize, usize),
+    /// The epoch a resume snapshot had reached, when training continued from one.
+    pub resumed_from: Option<usize>,
+}
+
+/// Options of [`train_with`] beyond the training parameters: resuming across killed runs.
+#[derive(Debug, Default, Clone)]
+pub struct TrainOptions<'a> {
+    /// Folder for the resume snapshot, written (atomically) at the end of every epoch and read
+    /// at the start; `None`: no snapshot.
+    pub resume_dir: Option<&'a Path>,
+    /// What else identifies the run (e.g. its inputs' content hashes). The snapshot's key
+    /// hashes this with the training parameters, the policy's config and graph, the seed, the
+    /// dataset and libtorch's thread count; a snapshot with another key is ignored.
+    pub resume_key: String,
+    /// Return an error right after the snapshot of this epoch is written, as a killed run
+    /// would stop (for testing the resume).
+    pub stop_after_epoch: Option<usize>,
 }
 
 fn grad_norm_and_clip(vars: &[Tensor], max: f64) -> f64 {
@@ -337,9 +382,44 @@ fn grad_norm_and_clip(vars: &[Tensor], max: f64) -> f64 {
 }
 
 /// Trains `policy` on `data`; at the end the policy holds the weights (and normaliser) of the
-/// epoch with the lowest validation loss. `seed` orders the data (the parameters were drawn
-/// when the policy was built). `on_epoch` sees each epoch's row as it is made (for logging).
-pub fn train(policy: &mut dyn Policy, data: &Dataset, p: &IlParams, seed: u64, mut on_epoch: impl FnMut(&EpochLog)) -> Result<Report> {
+/// epoch with the best validation score ([`IlParams::select_by`]). `seed` orders the data (the
+/// parameters were drawn when the policy was built). `on_epoch` sees each epoch's row as it is
+/// made (for logging). No resume snapshot: see [`train_with`].
+pub fn train(policy: &mut dyn Policy, data: &Dataset, p: &IlParams, seed: u64, on_epoch: impl FnMut(&EpochLog)) -> Result<Report> {
+    train_with(policy, data, p, seed, &TrainOptions::default(), on_epoch, |_| {})
+}
+
+/// The state of the loop between epochs: everything a resumed run needs besides the policy's
+/// current weights and the optimizer's moments.
+struct LoopState {
+    /// Last completed epoch.
+    epoch: usize,
+    update: usize,
+    lr: f64,
+    sched: Plateau,
+    rng: Rng,
+    steps: Vec<StepLog>,
+    epochs: Vec<EpochLog>,
+    best_score: f64,
+    best_epoch: usize,
+    best: Vec<(String, Tensor)>,
+}
+
+/// [`train`] with options: with `opts.resume_dir`, a snapshot of the whole loop (weights with
+/// the normaliser, AdamW's moments, the scheduler, the data-order generator, the best epoch's
+/// weights and the logs) is written at the end of every epoch, and a run that finds a valid
+/// snapshot of the same key continues after its epoch; the result is bit-identical to an
+/// uninterrupted run. A snapshot that is unreadable, corrupt or of another key is ignored;
+/// `note` is told why (and when a run resumes).
+pub fn train_with(
+    policy: &mut dyn Policy,
+    data: &Dataset,
+    p: &IlParams,
+    seed: u64,
+    opts: &TrainOptions,
+    mut on_epoch: impl FnMut(&EpochLog),
+    mut note: impl FnMut(&str),
+) -> Result<Report> {
     ensure!(p.seq_len > 0 && p.batch_size > 0, "seq_len and batch_size must be positive");
     ensure!(policy.config().obs_dim == data.summary.obs_dim && policy.config().act_dim == data.summary.act_dim,
         "the policy is {} -> {}, the dataset {} -> {}", policy.config().obs_dim, policy.config().act_dim, data.summary.obs_dim, data.summary.act_dim);
@@ -353,25 +433,55 @@ pub fn train(policy: &mut dyn Policy, data: &Dataset, p: &IlParams, seed: u64, m
     }
     ensure!(!train_w.is_empty() && !val_w.is_empty(), "no sequence of {} steps fits in the training or validation episodes", p.burn_in + p.seq_len);
 
-    let mut opt = tch::nn::AdamW { wd: p.weight_decay, ..Default::default() }.build(policy.var_store(), p.lr)?;
+    let mut opt = AdamW::new(policy.var_store(), p.lr, p.weight_decay);
     let vars = policy.var_store().trainable_variables();
-    let mut sched = Plateau::new(p.plateau_factor, p.plateau_patience, p.plateau_threshold, p.min_lr);
-    let mut rng = Rng::new(seed ^ 0x5eed_da7a);
-    let (mut lr, mut update) = (p.lr, 0usize);
-    let mut steps = Vec::new();
-    let mut epochs = Vec::new();
+    let key = match opts.resume_dir {
+        Some(_) => resume::key(&opts.resume_key, policy, data, p, seed)?,
+        None => String::new(),
+    };
+    let restored = match opts.resume_dir {
+        Some(dir) => match resume::load(dir, &key, p, policy, &mut opt) {
+            Ok(Some(st)) => {
+                note(&format!("resuming after epoch {} (update {}) from the snapshot in {}", st.epoch, st.update, dir.display()));
+                Some(st)
+            }
+            Ok(None) => None,
+            Err(e) => {
+                note(&format!("ignoring the resume snapshot in {}: {e:#}", dir.display()));
+                None
+            }
+        },
+        None => None,
+    };
+    let resumed_from = restored.as_ref().map(|s| s.epoch);
+    let mut st = match restored {
+        Some(st) => {
+            opt.set_lr(st.lr);
+            st
+        }
+        None => {
+            let val0 = evaluate(policy, data, &val_w, p, lambda(p, 0));
+            let nan = Parts { loss: f64::NAN, kl: f64::NAN, mu_mse: f64::NAN, log_std_mse: f64::NAN };
+            let e0 = EpochLog { epoch: 0, updates: 0, lr: p.lr, train: nan, val: val0, best: true };
+            on_epoch(&e0);
+            LoopState {
+                epoch: 0,
+                update: 0,
+                lr: p.lr,
+                sched: Plateau::new(p.plateau_factor, p.plateau_patience, p.plateau_threshold, p.min_lr),
+                rng: Rng::new(seed ^ 0x5eed_da7a),
+                steps: Vec::new(),
+                epochs: vec![e0],
+                best_score: p.select_by.score(&val0),
+                best_epoch: 0,
+                best: snapshot(policy),
+            }
+        }
+    };
 
-    let val0 = evaluate(policy, data, &val_w, p, lambda(p, 0));
-    let nan = Parts { loss: f64::NAN, kl: f64::NAN, mu_mse: f64::NAN, log_std_mse: f64::NAN };
-    let e0 = EpochLog { epoch: 0, updates: 0, lr, train: nan, val: val0, best: true };
-    on_epoch(&e0);
-    epochs.push(e0);
-    let (mut best_val, mut best_epoch) = (val0.loss, 0usize);
-    let mut best = snapshot(policy);
-
-    for epoch in 1..=p.epochs {
+    for epoch in st.epoch + 1..=p.epochs {
         let mut order = train_w.clone();
-        rng.shuffle(&mut order);
+        st.rng.shuffle(&mut order);
         if p.max_sequences_per_epoch > 0 {
             order.truncate(p.max_sequences_per_epoch);
         }
@@ -386,36 +496,44 @@ pub fn train(policy: &mut dyn Policy, data: &Dataset, p: &IlParams, seed: u64, m
                 seen.extend_from_slice(&data.steps.obs[s * od..(s + rows) * od]);
             }
             policy.obs_norm_mut().update(&seen)?;
-            let lam = lambda(p, update);
+            let lam = lambda(p, st.update);
             let (loss, parts) = sequence_loss(policy, data, batch, p, lam);
             opt.zero_grad();
             loss.backward();
             let gn = grad_norm_and_clip(&vars, p.grad_clip);
-            opt.step();
-            update += 1;
-            steps.push(StepLog { update, epoch, lr, lambda: lam, parts, grad_norm: gn });
+            opt.step()?;
+            st.update += 1;
+            st.steps.push(StepLog { update: st.update, epoch, lr: st.lr, lambda: lam, parts, grad_norm: gn });
             train_sum.add(parts, 1.0);
             n_batches += 1;
         }
         policy.reset();
         let mut train_mean = Parts::default();
         train_mean.add(train_sum, 1.0 / n_batches.max(1) as f64);
-        let val = evaluate(policy, data, &val_w, p, lambda(p, update));
+        let val = evaluate(policy, data, &val_w, p, lambda(p, st.update));
         ensure!(val.loss.is_finite(), "epoch {epoch}: validation loss is {}", val.loss);
-        lr = sched.step(val.loss, lr);
-        opt.set_lr(lr);
-        let is_best = val.loss < best_val;
+        st.lr = st.sched.step(val.loss, st.lr);
+        opt.set_lr(st.lr);
+        let score = p.select_by.score(&val);
+        let is_best = score < st.best_score;
         if is_best {
-            best_val = val.loss;
-            best_epoch = epoch;
-            best = snapshot(policy);
+            st.best_score = score;
+            st.best_epoch = epoch;
+            st.best = snapshot(policy);
         }
-        let e = EpochLog { epoch, updates: update, lr, train: train_mean, val, best: is_best };
+        let e = EpochLog { epoch, updates: st.update, lr: st.lr, train: train_mean, val, best: is_best };
         on_epoch(&e);
-        epochs.push(e);
+        st.epochs.push(e);
+        st.epoch = epoch;
+        if let Some(dir) = opts.resume_dir {
+            resume::save(dir, &key, &st, policy, &opt).with_context(|| format!("writing the resume snapshot in {}", dir.display()))?;
+        }
+        if opts.stop_after_epoch == Some(epoch) {
+            bail!("stopped after epoch {epoch} as asked (stop_after_epoch)");
+        }
     }
-    restore(policy, &best)?;
-    Ok(Report { steps, epochs, best_epoch, windows: (train_w.len(), val_w.len()) })
+    restore(policy, &st.best)?;
+    Ok(Report { steps: st.steps, epochs: st.epochs, best_epoch: st.best_epoch, windows: (train_w.len(), val_w.len()), resumed_from })
 }
 
 /// A deep copy of every tensor of the policy (parameters and normaliser).
@@ -498,6 +616,205 @@ pub fn write_logs(dir: &Path, r: &Report) -> Result<()> {
     )
 }
 
+/// The resume snapshot of [`train_with`], in its `resume_dir`:
+///
+/// | file | content |
+/// | --- | --- |
+/// | `il_resume.json` | format, key, the loop's scalars (epoch, update, learning rate, scheduler, data-order generator, best epoch and score; floats as their bit patterns), the tensor file's name, length and FNV-1a hash |
+/// | `il_resume_e{epoch}.safetensors` | `policy/{name}` (current weights and normaliser), `best/{name}` (the best epoch's), `adamw/...` ([`AdamW::state_tensors`]), `log/steps` and `log/epochs` (`f64` rows of the logs) |
+///
+/// Written as: tensors to a temporary file, renamed; the JSON likewise; then older tensor files
+/// are removed. A kill at any point leaves either the previous or the new snapshot whole; a
+/// damaged or foreign one fails [`load`]'s checks and is not used.
+pub mod resume {
+    use super::{checkpoint, EpochLog, LoopState, Parts, Plateau, Rng, StepLog};
+    use crate::optim::AdamW;
+    use crate::policy::Policy;
+    use anyhow::{ensure, Context, Result};
+    use flypipe_dataset::Dataset;
+    use serde_json::{json, Value};
+    use std::collections::BTreeMap;
+    use std::path::Path;
+    use tch::{Kind, Tensor};
+
+    /// Format tag of `il_resume.json`.
+    pub const FORMAT: &str = "flypipe-il-resume/1";
+    /// The JSON file's name.
+    pub const JSON: &str = "il_resume.json";
+
+    fn fnv(h: &mut u64, bytes: &[u8]) {
+        for &b in bytes {
+            *h ^= b as u64;
+            *h = h.wrapping_mul(0x100000001b3);
+        }
+    }
+
+    fn fnv_f32(h: &mut u64, v: &[f32]) {
+        for x in v {
+            fnv(h, &x.to_le_bytes());
+        }
+    }
+
+    /// The snapshot key: a hash of `extra`, the training parameters, the policy's config and
+    /// graph, the seed, libtorch's intra-op thread count, and the dataset's arrays.
+    pub fn key(extra: &str, policy: &dyn Policy, data: &Dataset, p: &super::IlParams, seed: u64) -> Result<String> {
+        let mut h = 0xcbf29ce484222325u64;
+        let head = json!({
+            "format": FORMAT, "extra": extra, "params": p, "config": policy.config(),
+            "graph": policy.graph_fingerprint(), "seed": seed, "torch_threads": tch::get_num_threads(),
+            "obs_dim": data.summary.obs_dim, "act_dim": data.summary.act_dim, "steps": data.steps.len(),
+        });
+        fnv(&mut h, serde_json::to_string(&head)?.as_bytes());
+        for e in &data.steps.episode {
+            fnv(&mut h, &e.to_le_bytes());
+        }
+        fnv_f32(&mut h, &data.steps.obs);
+        fnv_f32(&mut h, &data.steps.expert_mean);
+        fnv_f32(&mut h, &data.steps.expert_std);
+        Ok(format!("{h:016x}"))
+    }
+
+    fn bits(x: f64) -> String {
+        format!("{:016x}", x.to_bits())
+    }
+
+    fn unbits(v: &Value, what: &str) -> Result<f64> {
+        let s = v.as_str().with_context(|| format!("{what} is not a string"))?;
+        Ok(f64::from_bits(u64::from_str_radix(s, 16).with_context(|| format!("{what}: {s}"))?))
+    }
+
+    fn steps_tensor(s: &[StepLog]) -> Tensor {
+        let mut v = Vec::with_capacity(s.len() * 9);
+        for x in s {
+            v.extend([x.update as f64, x.epoch as f64, x.lr, x.lambda, x.parts.loss, x.parts.kl, x.parts.mu_mse, x.parts.log_std_mse, x.grad_norm]);
+        }
+        Tensor::from_slice(&v).view([s.len() as i64, 9])
+    }
+
+    fn epochs_tensor(e: &[EpochLog]) -> Tensor {
+        let mut v = Vec::with_capacity(e.len() * 12);
+        for x in e {
+            v.extend([x.epoch as f64, x.updates as f64, x.lr, x.train.loss, x.train.kl, x.train.mu_mse, x.train.log_std_mse]);
+            v.extend([x.val.loss, x.val.kl, x.val.mu_mse, x.val.log_std_mse, if x.best { 1.0 } else { 0.0 }]);
+        }
+        Tensor::from_slice(&v).view([e.len() as i64, 12])
+    }
+
+    fn rows(t: &Tensor, width: i64, what: &str) -> Result<Vec<Vec<f64>>> {
+        ensure!(t.kind() == Kind::Double && t.dim() == 2 && t.size()[1] == width, "{what}: {:?} {:?}, expected [n, {width}] f64", t.kind(), t.size());
+        let v = Vec::<f64>::try_from(t.flatten(0, -1))?;
+        Ok(v.chunks(width as usize).map(|c| c.to_vec()).collect())
+    }
+
+    fn parts(r: &[f64]) -> Parts {
+        Parts { loss: r[0], kl: r[1], mu_mse: r[2], log_std_mse: r[3] }
+    }
+
+    fn write_atomically(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+        let tmp = path.with_extension("tmp");
+        write(&tmp)?;
+        std::fs::File::open(&tmp)?.sync_all()?;
+        std::fs::rename(&tmp, path).with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))
+    }
+
+    /// Writes the snapshot of the loop after `st.epoch` (see the module doc).
+    pub(super) fn save(dir: &Path, key: &str, st: &LoopState, policy: &dyn Policy, opt: &AdamW) -> Result<()> {
+        std::fs::create_dir_all(dir)?;
+        let mut tensors: Vec<(String, Tensor)> = Vec::new();
+        tensors.extend(checkpoint::named_tensors(policy).into_iter().map(|(k, t)| (format!("policy/{k}"), t)));
+        tensors.extend(st.best.iter().map(|(k, t)| (format!("best/{k}"), t.shallow_clone())));
+        tensors.extend(opt.state_tensors("adamw/"));
+        tensors.push(("log/steps".into(), steps_tensor(&st.steps)));
+        tensors.push(("log/epochs".into(), epochs_tensor(&st.epochs)));
+        let name = format!("il_resume_e{:05}.safetensors", st.epoch);
+        let tp = dir.join(&name);
+        write_atomically(&tp, |tmp| Ok(Tensor::write_safetensors(&tensors, tmp)?))?;
+        let bytes = std::fs::read(&tp)?;
+        let mut h = 0xcbf29ce484222325u64;
+        fnv(&mut h, &bytes);
+        let meta = json!({
+            "format": FORMAT, "key": key, "epoch": st.epoch, "update": st.update, "lr": bits(st.lr),
+            "plateau": {"best": bits(st.sched.best), "bad": st.sched.bad},
+            "rng": format!("{:016x}", st.rng.0), "best_epoch": st.best_epoch, "best_score": bits(st.best_score),
+            "tensors": name, "tensors_len": bytes.len(), "tensors_fnv": format!("{h:016x}"),
+        });
+        write_atomically(&dir.join(JSON), |tmp| Ok(std::fs::write(tmp, serde_json::to_string_pretty(&meta)? + "\n")?))?;
+        for entry in std::fs::read_dir(dir)? {
+            let f = entry?.file_name().to_string_lossy().into_owned();
+            if f.starts_with("il_resume_e") && f.ends_with(".safetensors") && f != name {
+                let _ = std::fs::remove_file(dir.join(f));
+            }
+        }
+        Ok(())
+    }
+
+    /// Reads the snapshot in `dir`: `Ok(None)` if there is none; an error (and no change to
+    /// `policy` or `opt`) if it is damaged, incomplete or of another key; else restores the
+    /// policy's weights and normaliser and `opt`'s state and returns the loop state.
+    pub(super) fn load(dir: &Path, key: &str, p: &super::IlParams, policy: &mut dyn Policy, opt: &mut AdamW) -> Result<Option<LoopState>> {
+        let jp = dir.join(JSON);
+        if !jp.exists() {
+            return Ok(None);
+        }
+        let meta: Value = serde_json::from_str(&std::fs::read_to_string(&jp)?).with_context(|| format!("{} is not JSON", jp.display()))?;
+        ensure!(meta["format"] == FORMAT, "format {} is not {FORMAT}", meta["format"]);
+        let got_key = meta["key"].as_str().unwrap_or("");
+        ensure!(got_key == key, "it belongs to another run or configuration (key {got_key}, this run's {key})");
+        let name = meta["tensors"].as_str().context("no tensor file named")?;
+        ensure!(!name.contains('/') && !name.contains(".."), "bad tensor file name {name}");
+        let tp = dir.join(name);
+        let bytes = std::fs::read(&tp).with_context(|| format!("reading {}", tp.display()))?;
+        let mut h = 0xcbf29ce484222325u64;
+        fnv(&mut h, &bytes);
+        ensure!(
+            meta["tensors_len"].as_u64() == Some(bytes.len() as u64) && meta["tensors_fnv"].as_str() == Some(format!("{h:016x}").as_str()),
+            "{} is damaged (length or hash differs from {})",
+            tp.display(),
+            JSON
+        );
+        let stored: BTreeMap<String, Tensor> = Tensor::read_safetensors(&tp)?.into_iter().collect();
+        let int = |k: &str| meta[k].as_u64().map(|x| x as usize).with_context(|| format!("no {k}"));
+        let epoch = int("epoch")?;
+        let update = int("update")?;
+        let best_epoch = int("best_epoch")?;
+
+        // Check everything before changing anything.
+        let current = checkpoint::named_tensors(policy);
+        for prefix in ["policy/", "best/"] {
+            for (k, t) in &current {
+                let s = stored.get(&format!("{prefix}{k}")).with_context(|| format!("no tensor {prefix}{k}"))?;
+                ensure!(s.size() == t.size() && s.kind() == t.kind(), "{prefix}{k}: {:?} {:?}, the policy's {:?} {:?}", s.size(), s.kind(), t.size(), t.kind());
+            }
+        }
+        let step_rows = rows(stored.get("log/steps").context("no log/steps")?, 9, "log/steps")?;
+        let epoch_rows = rows(stored.get("log/epochs").context("no log/epochs")?, 12, "log/epochs")?;
+        ensure!(epoch_rows.len() == epoch + 1 && step_rows.len() == update, "the logs ({} epochs, {} updates) do not match epoch {epoch}, update {update}", epoch_rows.len(), step_rows.len());
+        ensure!(best_epoch <= epoch, "best epoch {best_epoch} after epoch {epoch}");
+        let sched_best = unbits(&meta["plateau"]["best"], "plateau.best")?;
+        let sched_bad = meta["plateau"]["bad"].as_u64().context("no plateau.bad")? as usize;
+        let rng = u64::from_str_radix(meta["rng"].as_str().context("no rng")?, 16)?;
+        let lr = unbits(&meta["lr"], "lr")?;
+        let best_score = unbits(&meta["best_score"], "best_score")?;
+        opt.load_state("adamw/", &|k| stored.get(k).map(|t| t.shallow_clone()))?;
+
+        let pick = |prefix: &str| -> Vec<(String, Tensor)> { current.iter().map(|(k, _)| (k.clone(), stored[&format!("{prefix}{k}")].shallow_clone())).collect() };
+        super::restore(policy, &pick("policy/"))?;
+        let best = pick("best/");
+        let steps = step_rows
+            .iter()
+            .map(|r| StepLog { update: r[0] as usize, epoch: r[1] as usize, lr: r[2], lambda: r[3], parts: parts(&r[4..8]), grad_norm: r[8] })
+            .collect();
+        let epochs = epoch_rows
+            .iter()
+            .map(|r| EpochLog { epoch: r[0] as usize, updates: r[1] as usize, lr: r[2], train: parts(&r[3..7]), val: parts(&r[7..11]), best: r[11] != 0.0 })
+            .collect();
+        let mut sched = Plateau::new(p.plateau_factor, p.plateau_patience, p.plateau_threshold, p.min_lr);
+        sched.best = sched_best;
+        sched.bad = sched_bad;
+        Ok(Some(LoopState { epoch, update, lr, sched, rng: Rng(rng), steps, epochs, best_score, best_epoch, best }))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -507,7 +824,8 @@ mod tests {
         let p: IlParams = serde_json::from_value(serde_json::json!({
             "epochs": 1, "batch_size": 1, "seq_len": 1, "burn_in": 0, "lr": 1e-4, "weight_decay": 0.01, "grad_clip": 1.0,
             "alpha": 1.0, "lambda0": 10.0, "lambda_steps": 100.0, "plateau_factor": 0.5, "plateau_patience": 5,
-            "plateau_threshold": 1e-4, "min_lr": 0.0, "val_fraction": 0.2, "split_seed": 0, "max_sequences_per_epoch": 0, "max_val_sequences": 0
+            "plateau_threshold": 1e-4, "min_lr": 0.0, "val_fraction": 0.2, "split_seed": 0, "max_sequences_per_epoch": 0, "max_val_sequences": 0,
+            "select_by": "kl"
         }))
         .unwrap();
         assert_eq!(lambda(&p, 0), 10.0);

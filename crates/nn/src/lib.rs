@@ -9,7 +9,8 @@
 //! - [`mlp`], [`snn`]: the baselines (paper Sec. 4.1, App. E);
 //! - [`policy`]: the one interface all of them expose, their configs and the study's variants;
 //! - [`checkpoint`]: safetensors weights + JSON config;
-//! - [`il`]: the imitation-learning loss and training loop (paper Sec. 3.2, App. A, E).
+//! - [`optim`]: AdamW with saveable state;
+//! - [`il`]: the imitation-learning loss and training loop (paper Sec. 3.2, App. A, E), resumable.
 //!
 //! ```no_run
 //! use flypipe_nn::{checkpoint, policy::{self, Policy}};
@@ -29,6 +30,7 @@ pub mod il;
 pub mod layers;
 pub mod memory;
 pub mod mlp;
+pub mod optim;
 pub mod policy;
 pub mod running_norm;
 pub mod snn;

@@ -7,6 +7,11 @@
 //! Outputs: `policy.safetensors` + `policy.json` (the best-validation weights and the config to
 //! rebuild them, `flypipe_nn::checkpoint`), `il_steps.parquet` and `il_epochs.parquet` (the
 //! training curves of the paper's Figure 3), `il.json` (what was trained on what).
+//!
+//! Resumable: at the end of every epoch the loop's whole state is written (atomically) to the
+//! job's scratch folder, and a rerun of the same instance after a kill continues from it, with
+//! byte-identical outputs (`flypipe_nn::il::train_with`). For tests,
+//! `FLYPIPE_IL_STOP_AFTER_EPOCH=k` makes the run stop right after epoch k's snapshot.
 
 use anyhow::{Context, Result};
 use flypipe_dataset::Dataset;
@@ -21,6 +26,10 @@ use serde::Deserialize;
 use serde_json::json;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+
+/// Environment variable for testing the resume: stop (exit non-zero, as a killed run) right
+/// after the snapshot of this epoch.
+const STOP_ENV: &str = "FLYPIPE_IL_STOP_AFTER_EPOCH";
 
 /// FlyGM's architecture; the variant adds topology, weights and descriptors.
 #[derive(Debug, Deserialize)]
@@ -134,13 +143,30 @@ fn main() {
         let n_params: i64 = pol.var_store().trainable_variables().iter().map(|t| t.numel() as i64).sum();
         eprintln!("il[{name}, seed {seed}]: {n_params} parameters, {} steps of {} episodes", data.steps.len(), data.episodes.len());
 
+        // Resume: a snapshot in the scratch folder (kept by the runner across a killed run of
+        // the same cache key) whose key also covers everything the job names.
+        let inputs: Vec<(&String, Vec<&str>)> = job.inputs.iter().map(|(k, v)| (k, v.iter().map(|i| i.hash.as_str()).collect())).collect();
+        let resume_key = serde_json::to_string(&json!({"params": job.params, "matrix": job.matrix, "inputs": inputs, "env": job.env}))?;
+        let stop_after_epoch = match std::env::var(STOP_ENV) {
+            Ok(v) => Some(v.parse::<usize>().with_context(|| format!("{STOP_ENV}={v}: not an epoch number"))?),
+            Err(_) => None,
+        };
+        let opts = il::TrainOptions { resume_dir: Some(&job.scratch_dir), resume_key, stop_after_epoch };
         let t0 = Instant::now();
-        let report = il::train(pol.as_mut(), &data, &p.train, seed, |e| {
-            eprintln!(
-                "epoch {:3}  updates {:6}  lr {:.2e}  train loss {:9.4}  val loss {:9.4}  val KL {:8.4}  val mu MSE {:8.5}",
-                e.epoch, e.updates, e.lr, e.train.loss, e.val.loss, e.val.kl, e.val.mu_mse
-            );
-        })?;
+        let report = il::train_with(
+            pol.as_mut(),
+            &data,
+            &p.train,
+            seed,
+            &opts,
+            |e| {
+                eprintln!(
+                    "epoch {:3}  updates {:6}  lr {:.2e}  train loss {:9.4}  val loss {:9.4}  val KL {:8.4}  val mu MSE {:8.5}{}",
+                    e.epoch, e.updates, e.lr, e.train.loss, e.val.loss, e.val.kl, e.val.mu_mse, if e.best { "  best" } else { "" }
+                );
+            },
+            |msg| eprintln!("il[{name}, seed {seed}]: {msg}"),
+        )?;
         let wall = t0.elapsed().as_secs_f64();
 
         let out = job.out_dir();
@@ -163,7 +189,7 @@ fn main() {
             // The lambda-free part: mu MSE + alpha log-sigma MSE (the total changes with lambda(step) by definition).
             "val_mse_initial": first.mu_mse + p.train.alpha * first.log_std_mse,
             "val_mse_best": best.mu_mse + p.train.alpha * best.log_std_mse,
-            "final_lr": last.lr, "train_wall_s": wall,
+            "final_lr": last.lr, "train_wall_s": wall, "resumed_from_epoch": report.resumed_from,
             "updates_per_s": last.updates as f64 / wall.max(1e-9),
         }))
     })

@@ -79,6 +79,11 @@ fn run(fx: &Fixture, model: &str, seed: u64, threads: usize, tag: &str) -> (Path
 }
 
 fn start(fx: &Fixture, model: &str, seed: u64, threads: usize, tag: &str, params: BTreeMap<String, Value>) -> (std::process::Output, PathBuf, PathBuf) {
+    start_env(fx, model, seed, threads, tag, params, &[])
+}
+
+/// [`start`] with extra environment variables for the stage process.
+fn start_env(fx: &Fixture, model: &str, seed: u64, threads: usize, tag: &str, params: BTreeMap<String, Value>, env: &[(&str, &str)]) -> (std::process::Output, PathBuf, PathBuf) {
     let run_dir = fx.root.join(format!("run-{model}-{seed}-{tag}"));
     let out = run_dir.join("out");
     std::fs::create_dir_all(&out).unwrap();
@@ -100,7 +105,7 @@ fn start(fx: &Fixture, model: &str, seed: u64, threads: usize, tag: &str, params
     };
     let jp = run_dir.join("job.json");
     std::fs::write(&jp, serde_json::to_string(&job).unwrap()).unwrap();
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_il")).env(JOB_ENV, &jp).output().unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_il")).env(JOB_ENV, &jp).envs(env.iter().copied()).output().unwrap();
     (o, run_dir, out)
 }
 
@@ -177,4 +182,52 @@ fn every_model_trains_on_its_graph_and_checkpoints_reproduce() {
     assert!(bytes(&b, "il_epochs.parquet") == bytes(first, "il_epochs.parquet"), "flygm: the same run twice gave different logs");
     assert!(bytes(&c, "policy.safetensors") != bytes(first, "policy.safetensors"), "flygm: the seed does not matter");
     assert!(bytes(&d, "policy.safetensors") == bytes(&results[4].0, "policy.safetensors"), "mlp: job.threads changed the checkpoint");
+}
+
+#[test]
+fn a_killed_instance_resumes_from_its_scratch_folder_to_the_same_bytes() {
+    let fx = fixture();
+    let outputs = ["policy.safetensors", "policy.json", "il_steps.parquet", "il_epochs.parquet", "il.json"];
+    let (want, m) = run(&fx, "flygm", 0, 1, "whole");
+    assert!(m["resumed_from_epoch"].is_null());
+    let bytes = |d: &Path| outputs.iter().map(|f| std::fs::read(d.join(f)).unwrap()).collect::<Vec<_>>();
+    let stop = [("FLYPIPE_IL_STOP_AFTER_EPOCH", "3")];
+    // Killed after epoch 3 (the stage exits non-zero, as a killed run ends), then rerun by the
+    // runner: same job file, same scratch folder, a fresh output folder.
+    let (o, _, out) = start_env(&fx, "flygm", 0, 1, "killed", toy_params(), &stop);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("stopped after epoch 3"), "{}", String::from_utf8_lossy(&o.stderr));
+    std::fs::remove_dir_all(&out).unwrap();
+    let (o, run_dir, out) = start(&fx, "flygm", 0, 1, "killed", toy_params());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success() && err.contains("resuming after epoch 3"), "{err}");
+    assert!(!err.contains("epoch   2"), "epochs 1-3 were trained again:\n{err}");
+    let m: Value = serde_json::from_str(&std::fs::read_to_string(run_dir.join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(m["resumed_from_epoch"], json!(3));
+    assert!(bytes(&out) == bytes(&want), "the resumed instance's outputs differ from the uninterrupted one's");
+
+    // A damaged snapshot is ignored with a log line; the rerun starts over, same bytes.
+    let (o, run_dir, out) = start_env(&fx, "flygm", 0, 1, "damaged", toy_params(), &stop);
+    assert!(!o.status.success());
+    let scratch = run_dir.join("scratch");
+    let f = std::fs::read_dir(&scratch).unwrap().map(|e| e.unwrap().path()).find(|p| p.extension().is_some_and(|e| e == "safetensors")).unwrap();
+    let mut b = std::fs::read(&f).unwrap();
+    let at = b.len() / 2;
+    b[at] ^= 1;
+    std::fs::write(&f, b).unwrap();
+    std::fs::remove_dir_all(&out).unwrap();
+    let (o, _, out) = start(&fx, "flygm", 0, 1, "damaged", toy_params());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success() && err.contains("ignoring the resume snapshot") && err.contains("damaged"), "{err}");
+    assert!(bytes(&out) == bytes(&want), "the rerun after a damaged snapshot differs from the uninterrupted one");
+
+    // A snapshot of another configuration (same scratch folder, another learning rate) is
+    // ignored: a stale folder can never leak into a different run.
+    let mut other = toy_params();
+    other.get_mut("train").unwrap()["lr"] = json!(1.0e-3);
+    let (o, _, out) = start_env(&fx, "flygm", 0, 1, "damaged", other.clone(), &stop);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("ignoring the resume snapshot"));
+    std::fs::remove_dir_all(&out).unwrap();
+    let (o, _, _) = start(&fx, "flygm", 0, 1, "damaged", toy_params());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success() && err.contains("another run or configuration"), "{err}");
 }

@@ -7,7 +7,7 @@ use flypipe_connectome::tables::Flow;
 use flypipe_dataset::{Dataset, Demonstrations};
 use flypipe_nn::flygm::{FlyGmConfig, Inject, LayerInit, PsiOutput, Update};
 use flypipe_nn::graph::{ModelGraph, Weights};
-use flypipe_nn::il::{IlParams, Rng};
+use flypipe_nn::il::{IlParams, Rng, SelectBy};
 use flypipe_nn::mlp::MlpConfig;
 use flypipe_nn::policy::{Descriptors, ModelConfig, PolicyConfig, Topology};
 use flypipe_nn::snn::SnnConfig;
@@ -129,5 +129,6 @@ pub fn il_params(epochs: usize, lr: f64) -> IlParams {
         split_seed: 0,
         max_sequences_per_epoch: 0,
         max_val_sequences: 0,
+        select_by: SelectBy::Kl,
     }
 }

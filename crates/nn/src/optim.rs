@@ -1,0 +1,122 @@
+//! AdamW with its state in plain tensors, so that a training run can save and restore it
+//! (libtorch's optimizer, which `tch::nn::AdamW` wraps, keeps its state out of reach). The
+//! update itself runs in the C++ shim with exactly the operations of libtorch's
+//! `torch::optim::AdamW` (amsgrad off): the same bits as `tch::nn::AdamW` (tested).
+
+use crate::fused::from_shim_status;
+use anyhow::{ensure, Context, Result};
+use std::ffi::c_char;
+use tch::nn::VarStore;
+use tch::{Kind, Tensor};
+use torch_sys::C_tensor;
+
+extern "C" {
+    fn flypipe_adamw_step(
+        params: *const *mut C_tensor,
+        exp_avg: *const *mut C_tensor,
+        exp_avg_sq: *const *mut C_tensor,
+        steps: *mut i64,
+        n: i64,
+        lr: f64,
+        beta1: f64,
+        beta2: f64,
+        eps: f64,
+        weight_decay: f64,
+        err: *mut *mut c_char,
+    ) -> i32;
+    fn flypipe_zero_grad(params: *const *mut C_tensor, n: i64);
+}
+
+/// AdamW over the trainable variables of a [`VarStore`] (PyTorch's defaults: betas 0.9 and
+/// 0.999, eps 1e-8).
+pub struct AdamW {
+    lr: f64,
+    weight_decay: f64,
+    beta1: f64,
+    beta2: f64,
+    eps: f64,
+    names: Vec<String>,
+    params: Vec<Tensor>,
+    exp_avg: Vec<Tensor>,
+    exp_avg_sq: Vec<Tensor>,
+    steps: Vec<i64>,
+}
+
+impl AdamW {
+    /// A fresh optimizer (zero moments, zero steps) for every trainable variable of `vs`.
+    pub fn new(vs: &VarStore, lr: f64, weight_decay: f64) -> Self {
+        let mut named: Vec<(String, Tensor)> = vs.variables().into_iter().filter(|(_, t)| t.requires_grad()).collect();
+        named.sort_by(|a, b| a.0.cmp(&b.0));
+        let zeros = |t: &Tensor| t.zeros_like();
+        AdamW {
+            lr,
+            weight_decay,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            exp_avg: named.iter().map(|(_, t)| zeros(t)).collect(),
+            exp_avg_sq: named.iter().map(|(_, t)| zeros(t)).collect(),
+            steps: vec![0; named.len()],
+            names: named.iter().map(|(n, _)| n.clone()).collect(),
+            params: named.into_iter().map(|(_, t)| t).collect(),
+        }
+    }
+
+    /// Sets the learning rate for the following steps.
+    pub fn set_lr(&mut self, lr: f64) {
+        self.lr = lr;
+    }
+
+    /// Drops every gradient (as libtorch's `zero_grad(set_to_none = true)`).
+    pub fn zero_grad(&mut self) {
+        let p: Vec<*mut C_tensor> = self.params.iter_mut().map(|t| t.as_mut_ptr()).collect();
+        // SAFETY: live tensors owned by self for the duration of the call.
+        unsafe { flypipe_zero_grad(p.as_ptr(), p.len() as i64) }
+    }
+
+    /// One update from the current gradients.
+    pub fn step(&mut self) -> Result<()> {
+        let ptrs = |v: &mut [Tensor]| v.iter_mut().map(|t| t.as_mut_ptr()).collect::<Vec<_>>();
+        let (p, m, v) = (ptrs(&mut self.params), ptrs(&mut self.exp_avg), ptrs(&mut self.exp_avg_sq));
+        let mut err: *mut c_char = std::ptr::null_mut();
+        // SAFETY: three arrays of live tensors and one of counts, all of length n, owned by self.
+        let rc = unsafe {
+            flypipe_adamw_step(p.as_ptr(), m.as_ptr(), v.as_ptr(), self.steps.as_mut_ptr(), p.len() as i64, self.lr, self.beta1, self.beta2, self.eps, self.weight_decay, &mut err)
+        };
+        // SAFETY: rc and err come from that call.
+        unsafe { from_shim_status(rc, err, "AdamW step") }
+    }
+
+    /// The state as named tensors: `{prefix}exp_avg/{var}`, `{prefix}exp_avg_sq/{var}` and
+    /// `{prefix}steps` (`i64`, one per variable in name order).
+    pub fn state_tensors(&self, prefix: &str) -> Vec<(String, Tensor)> {
+        let mut v = Vec::with_capacity(2 * self.names.len() + 1);
+        for (i, n) in self.names.iter().enumerate() {
+            v.push((format!("{prefix}exp_avg/{n}"), self.exp_avg[i].copy()));
+            v.push((format!("{prefix}exp_avg_sq/{n}"), self.exp_avg_sq[i].copy()));
+        }
+        v.push((format!("{prefix}steps"), Tensor::from_slice(&self.steps)));
+        v
+    }
+
+    /// Restores the state written by [`AdamW::state_tensors`] (every entry must be present
+    /// with the variable's shape).
+    pub fn load_state(&mut self, prefix: &str, get: &dyn Fn(&str) -> Option<Tensor>) -> Result<()> {
+        let steps = get(&format!("{prefix}steps")).context("no AdamW step counts")?;
+        let steps = Vec::<i64>::try_from(steps.to_kind(Kind::Int64).flatten(0, -1))?;
+        ensure!(steps.len() == self.names.len(), "{} AdamW step counts for {} variables", steps.len(), self.names.len());
+        let mut m = Vec::with_capacity(self.names.len());
+        let mut v = Vec::with_capacity(self.names.len());
+        for (i, n) in self.names.iter().enumerate() {
+            for (key, out) in [("exp_avg", &mut m), ("exp_avg_sq", &mut v)] {
+                let t = get(&format!("{prefix}{key}/{n}")).with_context(|| format!("no AdamW {key} for {n}"))?;
+                ensure!(t.size() == self.params[i].size() && t.kind() == self.params[i].kind(), "AdamW {key} for {n}: shape {:?} {:?}, the variable {:?} {:?}", t.size(), t.kind(), self.params[i].size(), self.params[i].kind());
+                out.push(t.copy());
+            }
+        }
+        self.exp_avg = m;
+        self.exp_avg_sq = v;
+        self.steps = steps;
+        Ok(())
+    }
+}
