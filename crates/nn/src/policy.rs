@@ -83,8 +83,25 @@ pub struct PolicyCore {
 impl PolicyCore {
     /// A core with an empty CPU parameter store.
     pub fn new(cfg: PolicyConfig, norm: RunningNorm) -> Self {
+        warm_up_kernels();
         PolicyCore { cfg, norm, vs: VarStore::new(tch::Device::Cpu) }
     }
+}
+
+/// Runs the libtorch operations the models use once per process, single-threaded, before the
+/// first model exists. libtorch's CPU kernels (MKL's GEMM and vector-math dispatch) set
+/// themselves up on first use, and concurrent first uses are not safe: measured, two threads
+/// building and stepping FlyGM models at the same time got outputs differing by ~1e-5 in
+/// about 3 runs in 100 of the model tests (before this warm-up; none in 120 after).
+fn warm_up_kernels() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        for kind in [tch::Kind::Float, tch::Kind::Double] {
+            let a = Tensor::ones([16, 16], (kind, tch::Device::Cpu)) * 0.3;
+            let b = a.mm(&a).tanh().softplus().log().exp().sigmoid().atan().relu().elu();
+            let _ = b.layer_norm([16], None::<Tensor>, None::<Tensor>, 1e-5, false).clamp(-1.0, 1.0).sum(kind).double_value(&[]);
+        }
+    });
 }
 
 /// Which model, with its architecture parameters.
