@@ -216,23 +216,26 @@ profiles:
     il.snn: {widths: [16, 64, 64, 64, 64]}
     il.train: {epochs: 8, batch_size: 8, lr: 3.0e-3, max_sequences_per_epoch: 64}   # our choice: a larger lr so ~60 updates show learning
   # Demo sizing (measured with `FLYPIPE_BENCH_THREADS=1 cargo bench -p flypipe-nn --bench flygm_step`
-  # on the 2-core machine, load average ~4 from other builds; synthetic 2,000-neuron demo graph,
-  # 36,790 edges, C = 32, K = 4, obs 224, act 48):
-  #   FlyGM training (forward + loss + backward) 61-88 ms per 8-step sequence at B = 1 and
-  #   445-521 ms at B = 8: linear in B (no batching gain at this size; f_psi, not W H, dominates);
-  #   inference 2.3-3.3 ms per step (B = 1), 19-25 ms (B = 8). MLP 4 x 512: 19-34 ms per 8-step
-  #   sequence (B = 1), 30-38 ms (B = 8); SNN 39-46 ms. At 2 threads FlyGM was 5-10x SLOWER under
-  #   that load (idle-waiting OpenMP threads), hence torch_threads: 1 and -j 2.
+  # on the 2-core machine, load average ~1.1; synthetic 2,000-neuron demo graph, 36,790 edges,
+  # C = 32, K = 4, obs 224, act 48; medians of 3 runs):
+  #   FlyGM training (forward + loss + backward) 32 ms per 8-step sequence at B = 1 and 203 ms at
+  #   B = 8 (4.0 and 25 ms per step; the same model in PyTorch with torch.sparse: 6.1 and 39 ms);
+  #   inference 1.0 ms per step (B = 1), 7.6 ms (B = 8); AdamW 1.6-1.8 ms per update. MLP 4 x 512:
+  #   11.5 ms per 8-step sequence (B = 1), 14 ms (B = 8); SNN 18 and 23 ms. At 2 threads FlyGM was
+  #   5-10x SLOWER under load (idle-waiting OpenMP threads; measured before flypipe's CSR kernel),
+  #   hence torch_threads: 1 and -j 2.
   # The demo dataset (rollouts defaults: 6 commands x 2 starts x 4 episodes x 500 steps, ~24k
-  # steps) holds ~2,400 training sequences of 8 steps: one full epoch is ~160 s per FlyGM instance.
+  # steps) holds ~2,400 training sequences of 8 steps: one full epoch is ~60 s per FlyGM instance.
   # Budget: IL for every variant and seed should take ~1/4 of the study's hour on 2 cores, leaving
   # the rest to rollouts, PPO and evaluation. With 2 seeds x 10 models:
-  #   FlyGM-like instance: 10 epochs x 120 sequences x ~65 ms = 78 s + validation 11 x 64 sequences
-  #   (8 batches x 8 steps x ~22 ms = 1.4 s) = 15 s -> ~95 s; 16 of them = ~1,520 core-s;
-  #   MLP/SNN: 4 x ~10 s; total ~1,560 core-s = ~13 min wall at -j 2 (one libtorch thread each).
-  # Checked end to end (release `il` binary, demo profile, one thread, load ~2.5, demo graph and a
+  #   FlyGM-like instance: 10 epochs x 15 batches of 8 sequences x ~205 ms = 31 s + validation
+  #   11 x 64 sequences (8 batches x 8 steps x ~7.6 ms = 0.5 s) = 5.4 s -> ~37 s; 16 of them =
+  #   ~600 core-s; MLP/SNN: 4 x ~6 s; total ~620 core-s = ~5 min wall at -j 2 (one libtorch thread each).
+  # Checked end to end (release `il` binary, demo profile, one thread, load ~1.4, demo graph and a
   # TEST dataset of the real shape from `cargo run --release -p stage-il --example demo_inputs`):
-  # flygm 70 s, mlp 5.7 s, snn 8.1 s per instance -> 16 x 70 + 4 x 7 = ~1,150 core-s = ~10 min at -j 2.
+  # flygm 40 s, mlp 4.9 s, snn 7.6 s per instance -> 16 x 40 + 2 x 4.9 + 2 x 7.6 = ~665 core-s =
+  # ~5.5 min at -j 2. (Before the CSR kernel and fused layers: flygm 70 s, ~10 min at -j 2; the
+  # budget has room for more data per epoch.)
   # 150 updates = 100 with the annealed MSE (lambda0 = 10 -> 0 over 100, App. E) + 50 KL-only;
   # lr 10x the paper's so the curves move within that many updates.
   demo:                        # the default: offline, a laptop-class 2-core machine, real physics, synthetic connectome
@@ -240,7 +243,7 @@ profiles:
     synthetic.mean_degree: 108.4 # v783's per-neuron partner count (~19 edges per neuron at >= 5)
     il.matrix.seed: [0, 1]
     il.train: {epochs: 10, batch_size: 8, lr: 1.0e-3, max_sequences_per_epoch: 120, max_val_sequences: 64}
-  paper:                       # real FlyWire v783 at the paper's sizes; a CUDA GPU for training (il: the defaults; the full graph costs ~1.6 s per training step at B = 1 on this CPU)
+  paper:                       # real FlyWire v783 at the paper's sizes; a CUDA GPU for training (il: the defaults; the full v783-size graph costs ~0.5 s per training step at B = 1 on this CPU: forward + backward 0.37 s, AdamW 0.11 s)
     fetch.enabled: true
     synthetic.enabled: false
     connectome.deps: [fetch]     # real FlyWire v783 tables

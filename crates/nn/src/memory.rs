@@ -7,7 +7,10 @@
 //! with fresh pages and 28 ms with reused ones. [`keep_freed_memory`] turns mmap off for
 //! `malloc` (large blocks come from the heap too) and never trims the heap, so freed blocks
 //! are reused as they are. The price: memory freed by the process is not given back to the
-//! system until it exits (peak RSS is unchanged; a stage process is short-lived).
+//! system until it exits (a stage process is short-lived), and freed blocks of different sizes
+//! fragment the heap. Measured (`flygm_step` bench, 1 thread): FlyGM at v783 size, B = 8, one
+//! training step 4.08 s -> 2.75 s, peak RSS 2.5 GB -> 3.4 GB; at demo size (2,000 neurons) the
+//! peak is unchanged (381 vs 387 MiB at B = 8) and a step at B = 1 is 5.2 -> 4.0 ms.
 
 /// Makes glibc's `malloc` serve large blocks from the heap and keep freed memory (see the
 /// module doc). Process-wide; call it once at the start of `main`. Returns whether both
