@@ -625,7 +625,7 @@ pub fn write_logs(dir: &Path, r: &Report) -> Result<()> {
 ///
 /// Written as: tensors to a temporary file, renamed; the JSON likewise; then older tensor files
 /// are removed. A kill at any point leaves either the previous or the new snapshot whole; a
-/// damaged or foreign one fails [`load`]'s checks and is not used.
+/// damaged or foreign one fails the reader's checks and is not used.
 pub mod resume {
     use super::{checkpoint, EpochLog, LoopState, Parts, Plateau, Rng, StepLog};
     use crate::optim::AdamW;
