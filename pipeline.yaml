@@ -243,7 +243,7 @@ profiles:
     synthetic.mean_degree: 108.4 # v783's per-neuron partner count (~19 edges per neuron at >= 5)
     il.matrix.seed: [0, 1]
     il.train: {epochs: 10, batch_size: 8, lr: 1.0e-3, max_sequences_per_epoch: 120, max_val_sequences: 64}
-  paper:                       # real FlyWire v783 at the paper's sizes; a CUDA GPU for training (il: the defaults; the full v783-size graph costs ~0.5 s per training step at B = 1 on this CPU: forward + backward 0.37 s, AdamW 0.11 s)
+  paper:                       # real FlyWire v783 at the paper's sizes, meant for a CUDA GPU machine; il itself still trains on the CPU (no device parameter yet): the full v783-size graph costs ~0.5 s per training step at B = 1 on the 2-core dev machine (forward + backward 0.37 s, AdamW 0.11 s)
     fetch.enabled: true
     synthetic.enabled: false
     connectome.deps: [fetch]     # real FlyWire v783 tables
