@@ -131,7 +131,7 @@ pub fn il_loss(s: &Gaussian, mu_t: &Tensor, std_t: &Tensor, lambda: f64, alpha: 
     Loss { total, kl, mu_mse, log_std_mse }
 }
 
-/// SplitMix64: the data-order generator.
+/// SplitMix64 (the connectome crate's step): the data-order generator.
 #[derive(Debug, Clone)]
 pub struct Rng(u64);
 
@@ -142,11 +142,7 @@ impl Rng {
     }
     /// The next 64 random bits.
     pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e3779b97f4a7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58476d1ce4e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d049bb133111eb);
-        z ^ (z >> 31)
+        flypipe_connectome::rng::splitmix64(&mut self.0)
     }
     /// Fisher-Yates shuffle.
     pub fn shuffle<T>(&mut self, v: &mut [T]) {
