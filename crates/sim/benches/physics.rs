@@ -1,7 +1,10 @@
 //! Benchmarks of issue 4 (prints figures; `cargo bench -p flypipe-sim`):
 //! 1. physics steps/s on one core: a plain `mj_step` loop on the NeuroMechFly model vs the
 //!    walking task driven by the expert (observation, expert, action mapping included);
-//! 2. rollout throughput (expert episodes) on 2 threads vs 1.
+//!    and, when `FLYPIPE_FLYGYM_PYTHON` names a Python with flygym 1.2.1, flygym's own step rate
+//!    measured in the same run (`benches/flygym_step.py`);
+//! 2. rollout throughput (expert episodes) on 2 threads vs 1, next to bare `mj_step` loops on 2
+//!    threads vs 1 (what the machine gives).
 use flypipe_sim::calibrate::{drive_of, CalibPoint, DriveMap, TrackingGains};
 use flypipe_sim::expert::{ExpertConfig, HybridTurningController};
 use flypipe_sim::rng::Rng;
@@ -11,12 +14,35 @@ use flypipe_sim::walk::{Command, WalkConfig, WalkEnv};
 use flypipe_sim::{Body, FlyConfig, NeuroMechFly, Physics};
 use std::time::Instant;
 
-/// CPU seconds used by this process so far (utime + stime from /proc/self/stat, 100 Hz ticks).
-fn cpu_s() -> f64 {
-    let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
-    let f: Vec<&str> = s.rsplit(')').next().unwrap_or("").split_whitespace().collect();
-    let t = |i: usize| f.get(i).and_then(|x| x.parse::<f64>().ok()).unwrap_or(0.0);
-    (t(11) + t(12)) / 100.0
+#[path = "common/cpu_time.rs"]
+mod cpu_time;
+use cpu_time::{cpu_s, steal_ticks};
+
+/// flygym 1.2.1's own step rates (standing, walking) from `benches/flygym_step.py`, run by the
+/// Python named in `FLYPIPE_FLYGYM_PYTHON` (a throwaway venv with `flygym==1.2.1` installed with
+/// its dependencies); measured once per bench run, at its first use; `None` when unset or when
+/// it fails (the failure is printed).
+fn flygym_rate() -> Option<(f64, f64)> {
+    static RATE: std::sync::OnceLock<Option<(f64, f64)>> = std::sync::OnceLock::new();
+    *RATE.get_or_init(measure_flygym)
+}
+
+fn measure_flygym() -> Option<(f64, f64)> {
+    let py = std::env::var_os("FLYPIPE_FLYGYM_PYTHON")?;
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/flygym_step.py");
+    let out = std::process::Command::new(py).arg(&script).arg("5000").env("MUJOCO_GL", "egl").current_dir(std::env::temp_dir()).output();
+    let parsed = out.as_ref().ok().and_then(|o| {
+        let line = String::from_utf8_lossy(&o.stdout).lines().last()?.to_string();
+        let v: serde_json::Value = serde_json::from_str(&line).ok()?;
+        Some((v["standing"].as_f64()?, v["walking"].as_f64()?))
+    });
+    if parsed.is_none() {
+        match out {
+            Ok(o) => eprintln!("flygym bench failed: {}", String::from_utf8_lossy(&o.stderr).lines().last().unwrap_or("")),
+            Err(e) => eprintln!("flygym bench could not start: {e}"),
+        }
+    }
+    parsed
 }
 
 fn main() {
@@ -85,22 +111,73 @@ fn bench(name: &str, fly: &NeuroMechFly, steps: &PreprogrammedSteps) {
         task_sps = task_sps.max((n_ctrl * env.n_substeps) as f64 / t_task);
         plain_sps = plain_sps.max((n_ctrl * env.n_substeps) as f64 / t_plain);
     }
-    println!("[{name}] physics steps/s, one core: plain mj_step loop {plain_sps:.0}; walking task + expert {task_sps:.0} ({:.1}% of plain; flygym 1.2.1 Simulation.step ~765/s per notes: {:.2}x)", 100.0 * task_sps / plain_sps, task_sps / 765.0);
-    // 2. Rollout throughput.
+    println!("[{name}] physics steps/s, one core: plain mj_step loop {plain_sps:.0}; walking task + expert {task_sps:.0} ({:.1}% of plain)", 100.0 * task_sps / plain_sps);
+    match flygym_rate() {
+        Some((standing, walking)) => println!(
+            "[{name}] flygym 1.2.1 on this machine in this run (its own stack, mujoco 3.2.7, its default physics = the file settings): HybridTurningController.step walking {walking:.0}/s, Simulation.step standing {standing:.0}/s; flypipe's task + expert is {:.2}x its walking rate ({:.2}x the notes' ~765/s)",
+            task_sps / walking, task_sps / 765.0
+        ),
+        None => println!("[{name}] flygym not measured (set FLYPIPE_FLYGYM_PYTHON); against the notes' ~765/s: {:.2}x", task_sps / 765.0),
+    }
+    // 2. Rollout throughput, 1 thread against 2. Rounds alternate 1, 2, 1, 2, ... so a load
+    // change on the shared machine hits both alike; each round's 2-thread rate is compared with
+    // the mean of the 1-thread rounds around it, and the median ratio is reported. Next to it:
+    // the work done per CPU-second (what the threading itself costs), the share of the machine's
+    // CPU time the hypervisor stole (what the shared host took away: a 2-thread round that loses
+    // a quarter of the machine cannot reach 1.8x), and the same comparison for bare `mj_step`
+    // loops, one `Data` per thread (what the machine gives two independent MuJoCo loops).
     let w = WalkConfig { episode_steps: 100, max_distance: f64::INFINITY, ..WalkConfig::default() };
     let ep = EpisodeConfig { settle_s: 0.02, warmup_s: 0.0, action_noise: 0.0 };
-    let n_eps = 4;
-    let mut rate = [0.0; 2];
-    for (k, threads) in [1usize, 2].iter().enumerate() {
+    let n_eps = 6;
+    let rounds = 5;
+    let rollouts = |threads: usize| {
         let t = Instant::now();
-        let c0 = cpu_s();
-        let recs = flypipe_sim::par::par_map(n_eps, *threads, |i| {
+        let (c0, s0) = (cpu_s(), steal_ticks());
+        let recs = flypipe_sim::par::par_map(n_eps, threads, |i| {
             run_episode(fly, steps, &w, &ExpertConfig::default(), &ep, Command { v: 10.0, psi: 0.0 }, drive, StartKind::Rest, i as u64)
         });
         let ctrl: usize = recs.iter().map(|r| r.metrics.length).sum();
-        rate[k] = ctrl as f64 / t.elapsed().as_secs_f64();
-        let per_cpu = ctrl as f64 / (cpu_s() - c0).max(1e-9);
-        println!("[{name}] rollouts, {threads} thread(s): {n_eps} episodes, {ctrl} control steps, {:.1} control steps/s wall, {per_cpu:.1} per CPU-second", rate[k]);
+        let wall = t.elapsed().as_secs_f64();
+        (ctrl as f64 / wall, ctrl as f64 / (cpu_s() - c0).max(1e-9), stolen(s0))
+    };
+    let ceiling = |threads: usize| {
+        let n_phys = 1500;
+        let t = Instant::now();
+        let (c0, s0) = (cpu_s(), steal_ticks());
+        flypipe_sim::par::par_map(2 * threads, threads, |_| {
+            let mut d = flypipe_sim::Data::new(fly.model().clone());
+            d.copy_state_from_data(&env.data, integration).expect("copy state");
+            for _ in 0..n_phys {
+                d.step();
+            }
+        });
+        let n = (2 * threads * n_phys) as f64;
+        (n / t.elapsed().as_secs_f64(), n / (cpu_s() - c0).max(1e-9), stolen(s0))
+    };
+    type Measure<'a> = &'a dyn Fn(usize) -> (f64, f64, f64);
+    for (what, unit, f) in [("bare mj_step loops", "physics steps/s", &ceiling as Measure), ("expert rollouts", "control steps/s", &rollouts as Measure)] {
+        let mut one = vec![f(1)];
+        let (mut two, mut ratios) = (Vec::new(), Vec::new());
+        for r in 0..rounds {
+            two.push(f(2));
+            one.push(f(1));
+            ratios.push(two[r].0 / (0.5 * (one[r].0 + one[r + 1].0)));
+        }
+        let mut sorted = ratios.clone();
+        sorted.sort_by(|a, b| a.total_cmp(b));
+        let wall = |x: &[(f64, f64, f64)]| x.iter().map(|v| format!("{:.1}", v.0)).collect::<Vec<_>>().join(", ");
+        let per_cpu = |x: &[(f64, f64, f64)]| x.iter().map(|v| v.1).sum::<f64>() / x.len() as f64;
+        let steal = |x: &[(f64, f64, f64)]| x.iter().map(|v| format!("{:.0}%", 100.0 * v.2)).collect::<Vec<_>>().join(", ");
+        println!(
+            "[{name}] {what}, {unit} wall: 1 thread {}; 2 threads {}; per CPU-second (mean) 1 thread {:.1}, 2 threads {:.1} ({:.1}%); share of the machine's CPU time stolen by the hypervisor: 1-thread rounds {}, 2-thread rounds {}; speed-up 2 vs 1 by round {} (median {:.2}x)",
+            wall(&one), wall(&two), per_cpu(&one), per_cpu(&two), 100.0 * per_cpu(&two) / per_cpu(&one), steal(&one), steal(&two),
+            ratios.iter().map(|r| format!("{r:.2}x")).collect::<Vec<_>>().join(", "), sorted[sorted.len() / 2]
+        );
     }
-    println!("[{name}] rollout speed-up 2 threads vs 1: {:.2}x", rate[1] / rate[0]);
+}
+
+/// Share of the machine's CPU time stolen by the hypervisor since the reading `s0`.
+fn stolen(s0: (u64, u64)) -> f64 {
+    let s1 = steal_ticks();
+    (s1.0 - s0.0) as f64 / ((s1.1 - s0.1) as f64).max(1.0)
 }
