@@ -1,7 +1,8 @@
 """flygym 1.2.1's own step rate on this machine, for the physics bench (`benches/physics.rs`).
 
 Run with a Python that has `flygym==1.2.1` installed with its dependencies (a throwaway venv:
-`python3.11 -m venv /tmp/fg && /tmp/fg/bin/pip install flygym==1.2.1`); the bench calls it when
+`python3.11 -m venv /tmp/fg && /tmp/fg/bin/pip install flygym==1.2.1 networkx`: flygym
+imports networkx without declaring it); the bench calls it when
 `FLYPIPE_FLYGYM_PYTHON` names that Python. Prints one JSON line:
 - `standing`: `SingleFlySimulation.step()` with flygym's default `Fly()` (adhesion off) holding
   the initial pose (the workload of the notes' ~765/s);

@@ -4,7 +4,8 @@
 //!    and, when `FLYPIPE_FLYGYM_PYTHON` names a Python with flygym 1.2.1, flygym's own step rate
 //!    measured in the same run (`benches/flygym_step.py`);
 //! 2. rollout throughput (expert episodes) on 2 threads vs 1, next to bare `mj_step` loops on 2
-//!    threads vs 1 (what the machine gives).
+//!    threads vs 1 (what the machine gives), with the work done per CPU-second and the share of
+//!    CPU time the hypervisor stole in each round.
 use flypipe_sim::calibrate::{drive_of, CalibPoint, DriveMap, TrackingGains};
 use flypipe_sim::expert::{ExpertConfig, HybridTurningController};
 use flypipe_sim::rng::Rng;
