@@ -136,7 +136,7 @@ pub fn show(project: &Project, selector: &str) -> Result<Vec<String>> {
                 out.push(format!("{}  (fresh, key {})", x.instance, &m.key[..16]));
                 out.push(format!("  outputs  {}", dir.join("out").display()));
                 out.push(format!("  log      {}", dir.join(&m.log).display()));
-                out.push(format!("  ran      {:.1} s wall, peak RSS {:.0} MiB", m.wall_s, m.peak_rss_bytes as f64 / 1048576.0));
+                out.push(format!("  ran      {}", m.run_summary()));
                 for f in &m.files {
                     out.push(format!("  {:>12}  {}  {}", f.size, &f.hash[..12], f.path));
                 }

@@ -1,6 +1,7 @@
 //! Starting one stage process: its job file in the environment, stdout and stderr into the
-//! entry's log, a working folder of its own, death with the runner, and its wall time and peak
-//! RSS from `wait4(2)`.
+//! entry's log, a working folder of its own, death with the runner, and its wall time, CPU time
+//! and peak RSS from `wait4(2)`, with the share of the machine's CPU time the hypervisor stole
+//! meanwhile (so a slow run on a shared virtual machine can be told from slow code).
 
 use std::fs::File;
 use std::io;
@@ -20,6 +21,11 @@ pub struct Outcome {
     pub wall_s: f64,
     /// Peak resident set size in bytes.
     pub peak_rss_bytes: u64,
+    /// User + system CPU time of the process and its children, in seconds.
+    pub cpu_s: f64,
+    /// Share of the whole machine's CPU time stolen by the hypervisor during the run, from
+    /// `/proc/stat` (`None` where that is unavailable, or the run was shorter than a clock tick).
+    pub steal_share: Option<f64>,
 }
 
 impl Outcome {
@@ -69,6 +75,7 @@ pub fn run_stage(argv: &[String], job: &Path, cwd: &Path, log: &Path, threads: u
         });
     }
     let start = Instant::now();
+    let steal0 = steal_ticks();
     let child = cmd.spawn().map_err(|e| io::Error::other(format!("cannot start `{prog}`: {e}")))?;
     let pid = child.id() as libc::pid_t;
     let mut status: libc::c_int = 0;
@@ -86,6 +93,12 @@ pub fn run_stage(argv: &[String], job: &Path, cwd: &Path, log: &Path, threads: u
         }
     }
     let wall_s = start.elapsed().as_secs_f64();
+    let steal_share = match (steal0, steal_ticks()) {
+        (Some((s0, t0)), Some((s1, t1))) if t1 > t0 => Some((s1 - s0) as f64 / (t1 - t0) as f64),
+        _ => None,
+    };
+    let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    let cpu_s = tv(usage.ru_utime) + tv(usage.ru_stime);
     let (code, signal) = if libc::WIFEXITED(status) {
         (Some(libc::WEXITSTATUS(status)), None)
     } else if libc::WIFSIGNALED(status) {
@@ -95,7 +108,15 @@ pub fn run_stage(argv: &[String], job: &Path, cwd: &Path, log: &Path, threads: u
     };
     // The child is reaped; std's handle must not wait on it again.
     std::mem::forget(child);
-    Ok(Outcome { code, signal, wall_s, peak_rss_bytes: usage.ru_maxrss as u64 * 1024 })
+    Ok(Outcome { code, signal, wall_s, peak_rss_bytes: usage.ru_maxrss as u64 * 1024, cpu_s, steal_share })
+}
+
+/// Whole-machine CPU ticks from `/proc/stat`: (stolen, all states together).
+fn steal_ticks() -> Option<(u64, u64)> {
+    let s = std::fs::read_to_string("/proc/stat").ok()?;
+    let v: Vec<u64> = s.lines().find(|l| l.starts_with("cpu "))?.split_whitespace().skip(1).map(|x| x.parse().ok()).collect::<Option<_>>()?;
+    // user nice system idle iowait irq softirq steal (guest time is already in user and nice)
+    (v.len() >= 8).then(|| (v[7], v[..8].iter().sum()))
 }
 
 #[cfg(test)]
@@ -114,5 +135,14 @@ mod tests {
         assert_eq!(std::fs::read_to_string(&log).unwrap(), "out\nerr\n/x/job.json\n");
         let argv: Vec<String> = ["sh", "-c", "kill -9 $$"].iter().map(|s| s.to_string()).collect();
         assert_eq!(run_stage(&argv, Path::new("j"), d.path(), &log, 1).unwrap().signal, Some(9));
+        // CPU time is the child's: a busy loop of ~0.3 s counts, a sleep does not.
+        let busy: Vec<String> = ["sh", "-c", "end=$(($(date +%s%N) + 300000000)); while [ $(date +%s%N) -lt $end ]; do :; done"].iter().map(|s| s.to_string()).collect();
+        let o = run_stage(&busy, Path::new("j"), d.path(), &log, 1).unwrap();
+        assert!(o.cpu_s > 0.1 && o.cpu_s <= o.wall_s + 0.05, "cpu {} wall {}", o.cpu_s, o.wall_s);
+        // 0.3 s is some 30 clock ticks per CPU: enough for /proc/stat to give a share.
+        assert!(o.steal_share.is_some_and(|s| (0.0..=1.0).contains(&s)), "{:?}", o.steal_share);
+        let idle: Vec<String> = ["sleep", "0.3"].iter().map(|s| s.to_string()).collect();
+        let o = run_stage(&idle, Path::new("j"), d.path(), &log, 1).unwrap();
+        assert!(o.cpu_s < 0.1 && o.wall_s >= 0.3, "cpu {} wall {}", o.cpu_s, o.wall_s);
     }
 }

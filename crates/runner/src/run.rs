@@ -12,7 +12,7 @@ use crate::lock::{holder, InstanceLock};
 use crate::lockfile::{LockFile, LockedInstance};
 use crate::project::Project;
 use crate::publish::publish;
-use crate::store::{remove_tree, Lookup, Manifest};
+use crate::store::{remove_tree, Lookup, Manifest, Resources, RunTiming};
 use crate::ui::{tail, Ui};
 use anyhow::{bail, Context, Result};
 use flypipe_stage::{Input, Job, JOB_FORMAT};
@@ -105,10 +105,6 @@ enum State {
 
 fn now_unix() -> f64 {
     SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0)
-}
-
-fn mib(b: u64) -> String {
-    format!("{:.0} MiB", b as f64 / (1024.0 * 1024.0))
 }
 
 /// Runs the plan. Returns the report; failures are in it (the caller sets the exit status).
@@ -350,16 +346,20 @@ fn build(project: &Project, i: usize, record: &crate::key::KeyRecord, inputs: BT
     let result = run_stage(&argv, &abs(&tmp.job), &tmp.work, &tmp.log, threads);
     let finished = now_unix();
     match result {
-        Ok(o) if o.success() => match store.commit(tmp, &inst.name, record, (started, finished, o.wall_s, o.peak_rss_bytes)) {
-            Ok(m) => {
-                shown.done(ui, &format!("done    {} ({:.1} s, peak {})", inst.name, o.wall_s, mib(o.peak_rss_bytes)));
-                Ok((m, true))
+        Ok(o) if o.success() => {
+            let resources = Resources { threads, cpu_s: o.cpu_s, steal_share: o.steal_share };
+            let timing = RunTiming { started_unix: started, finished_unix: finished, wall_s: o.wall_s, peak_rss_bytes: o.peak_rss_bytes, resources };
+            match store.commit(tmp, &inst.name, record, timing) {
+                Ok(m) => {
+                    shown.done(ui, &format!("done    {} ({})", inst.name, m.run_summary()));
+                    Ok((m, true))
+                }
+                Err(e) => {
+                    shown.clear();
+                    Err(e)
+                }
             }
-            Err(e) => {
-                shown.clear();
-                Err(e)
-            }
-        },
+        }
         Ok(o) => {
             let log_tail = tail(&tmp.log, 15);
             let kept = store.keep_failed(tmp, &inst.name)?;

@@ -65,10 +65,54 @@ pub struct Manifest {
     pub wall_s: f64,
     /// Peak resident set size of the stage process in bytes.
     pub peak_rss_bytes: u64,
+    /// How the run went on the machine: threads granted, CPU time, hypervisor steal (absent in
+    /// entries written before these were recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub resources: Option<Resources>,
     /// The stage's metrics record (`{}` if it wrote none).
     pub metrics: serde_json::Value,
     /// The stage's log, relative to the entry folder.
     pub log: String,
+}
+
+impl Manifest {
+    /// "116.2 s, peak 463 MiB, 2 threads, CPU 205.9 s, 7% stolen by the hypervisor": how the
+    /// run went (the steal only where it was at least 1%).
+    pub fn run_summary(&self) -> String {
+        let mut s = format!("{:.1} s, peak {:.0} MiB", self.wall_s, self.peak_rss_bytes as f64 / 1048576.0);
+        if let Some(r) = &self.resources {
+            s.push_str(&format!(", {} thread{}, CPU {:.1} s", r.threads, if r.threads == 1 { "" } else { "s" }, r.cpu_s));
+            if let Some(x) = r.steal_share.filter(|&x| x >= 0.01) {
+                s.push_str(&format!(", {:.0}% stolen by the hypervisor", 100.0 * x));
+            }
+        }
+        s
+    }
+}
+
+/// What a stage run used, for reading its timings: none of it enters a key.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Resources {
+    /// Worker threads the runner granted (`FLYPIPE_THREADS`).
+    pub threads: usize,
+    /// User + system CPU seconds of the stage process and its children.
+    pub cpu_s: f64,
+    /// Share of the machine's CPU time stolen by the hypervisor during the run, if known.
+    pub steal_share: Option<f64>,
+}
+
+/// When and how a stage ran, as [`Store::commit`] records it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunTiming {
+    /// Start and end, seconds since the epoch (UTC).
+    pub started_unix: f64,
+    pub finished_unix: f64,
+    /// Wall time of the stage process in seconds.
+    pub wall_s: f64,
+    /// Peak resident set size in bytes.
+    pub peak_rss_bytes: u64,
+    /// Threads, CPU time, steal.
+    pub resources: Resources,
 }
 
 /// What a lookup found.
@@ -247,7 +291,7 @@ impl Store {
     /// Turns a finished temporary folder into the entry for `record`: hashes and fsyncs the
     /// outputs, makes them read-only, writes the manifest and renames the folder into place
     /// (replacing an existing entry, for `--force`). Call with the instance lock held.
-    pub fn commit(&self, tmp: TmpEntry, instance: &str, record: &KeyRecord, timing: (f64, f64, f64, u64)) -> Result<Manifest> {
+    pub fn commit(&self, tmp: TmpEntry, instance: &str, record: &KeyRecord, timing: RunTiming) -> Result<Manifest> {
         let key = record.key();
         let _ = fs::remove_dir_all(&tmp.work);
         let files: Vec<FileHash> = hash::hash_tree(&tmp.out).with_context(|| format!("hashing outputs of {instance}"))?;
@@ -273,7 +317,7 @@ impl Store {
             Ok(b) => serde_json::from_slice(&b).with_context(|| format!("{instance}: metrics.json is not valid JSON"))?,
             Err(_) => serde_json::json!({}),
         };
-        let (started_unix, finished_unix, wall_s, peak_rss_bytes) = timing;
+        let RunTiming { started_unix, finished_unix, wall_s, peak_rss_bytes, resources } = timing;
         let manifest = Manifest {
             format: MANIFEST_FORMAT,
             instance: instance.to_string(),
@@ -285,6 +329,7 @@ impl Store {
             finished_unix,
             wall_s,
             peak_rss_bytes,
+            resources: Some(resources),
             metrics,
             log: "log.txt".into(),
         };

@@ -320,6 +320,18 @@ fn publish_and_show() {
     assert!(manifest["peak_rss_bytes"].as_u64().unwrap() > 1_000_000);
     assert!(manifest["wall_s"].as_f64().unwrap() > 0.0);
     assert_eq!(manifest["record"]["params"]["value"], "c");
+    // How it ran: the threads the runner granted (all cores for one job), its CPU time.
+    let cores = std::thread::available_parallelism().unwrap().get() as u64;
+    assert_eq!(manifest["resources"]["threads"].as_u64(), Some(cores), "{manifest}");
+    assert!(manifest["resources"]["cpu_s"].as_f64().unwrap() >= 0.0);
+    assert!(show.contains(&format!("thread{}, CPU ", if cores == 1 { "" } else { "s" })), "{show}");
+    // An entry written before `resources` existed still reads and shows.
+    let path = p.path().join("cache/entries").join(p.lock()["instances"]["c"]["key"].as_str().unwrap()).join("manifest.json");
+    let mut old = manifest.clone();
+    old.as_object_mut().unwrap().remove("resources");
+    std::fs::write(&path, serde_json::to_vec_pretty(&old).unwrap()).unwrap();
+    let show = p.ok(&["show", "c"]);
+    assert!(show.contains("(fresh, key") && show.contains("  ran      ") && !show.contains("CPU "), "{show}");
 }
 
 #[test]
