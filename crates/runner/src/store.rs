@@ -2,7 +2,8 @@
 //!
 //! ```text
 //! cache/entries/KEY/            one complete instance result, immutable once there
-//!     manifest.json             files (size, hash, mtime), key record, times, peak RSS, metrics
+//!     manifest.json             files (size, hash, mtime), key record, times, peak RSS, threads,
+//!                               CPU time, hypervisor steal, metrics
 //!     out/...                   the stage's output files (read-only)
 //!     log.txt                   the stage's stdout and stderr
 //! cache/tmp/KEY.PID.N/          an instance being built; becomes entries/KEY by one rename
