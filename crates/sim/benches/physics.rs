@@ -17,7 +17,7 @@ use std::time::Instant;
 
 #[path = "common/cpu_time.rs"]
 mod cpu_time;
-use cpu_time::{cpu_s, steal_ticks};
+use cpu_time::{cpu_s, steal_ticks, stolen_since};
 
 /// flygym 1.2.1's own step rates (standing, walking) from `benches/flygym_step.py`, run by the
 /// Python named in `FLYPIPE_FLYGYM_PYTHON` (a throwaway venv with `flygym==1.2.1` installed with
@@ -139,7 +139,7 @@ fn bench(name: &str, fly: &NeuroMechFly, steps: &PreprogrammedSteps) {
         });
         let ctrl: usize = recs.iter().map(|r| r.metrics.length).sum();
         let wall = t.elapsed().as_secs_f64();
-        (ctrl as f64 / wall, ctrl as f64 / (cpu_s() - c0).max(1e-9), stolen(s0))
+        (ctrl as f64 / wall, ctrl as f64 / (cpu_s() - c0).max(1e-9), stolen_since(s0))
     };
     let ceiling = |threads: usize| {
         let n_phys = 1500;
@@ -153,7 +153,7 @@ fn bench(name: &str, fly: &NeuroMechFly, steps: &PreprogrammedSteps) {
             }
         });
         let n = (2 * threads * n_phys) as f64;
-        (n / t.elapsed().as_secs_f64(), n / (cpu_s() - c0).max(1e-9), stolen(s0))
+        (n / t.elapsed().as_secs_f64(), n / (cpu_s() - c0).max(1e-9), stolen_since(s0))
     };
     type Measure<'a> = &'a dyn Fn(usize) -> (f64, f64, f64);
     for (what, unit, f) in [("bare mj_step loops", "physics steps/s", &ceiling as Measure), ("expert rollouts", "control steps/s", &rollouts as Measure)] {
@@ -175,10 +175,4 @@ fn bench(name: &str, fly: &NeuroMechFly, steps: &PreprogrammedSteps) {
             ratios.iter().map(|r| format!("{r:.2}x")).collect::<Vec<_>>().join(", "), sorted[sorted.len() / 2]
         );
     }
-}
-
-/// Share of the machine's CPU time stolen by the hypervisor since the reading `s0`.
-fn stolen(s0: (u64, u64)) -> f64 {
-    let s1 = steal_ticks();
-    (s1.0 - s0.0) as f64 / ((s1.1 - s0.1) as f64).max(1.0)
 }

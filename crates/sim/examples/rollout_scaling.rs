@@ -38,8 +38,7 @@ fn main() {
         run_episode(&fly, &steps, &walk, &ExpertConfig::default(), &ep, cmd, Drive::Fixed([1.0, 1.0]), StartKind::Walking, i as u64)
     });
     let ctrl: usize = recs.iter().map(|r| r.metrics.length).sum();
-    let (wall, cpu, s1) = (t.elapsed().as_secs_f64(), cpu_time::cpu_s() - c0, cpu_time::steal_ticks());
-    let stolen = (s1.0 - s0.0) as f64 / ((s1.1 - s0.1) as f64).max(1.0);
+    let (wall, cpu, stolen) = (t.elapsed().as_secs_f64(), cpu_time::cpu_s() - c0, cpu_time::stolen_since(s0));
     println!(
         "threads {threads}, episodes {n}, control steps {ctrl}: wall {wall:.2} s, CPU {cpu:.2} s; {:.1} control steps/s wall, {:.1} per CPU-second; {:.1}% of the machine's CPU time stolen meanwhile",
         ctrl as f64 / wall,

@@ -1,4 +1,4 @@
-//! Process CPU time, shared by the physics bench and the `rollout_scaling` example.
+//! Process CPU time and hypervisor steal, shared by the physics bench and the `rollout_scaling` example.
 
 /// CPU seconds used by this process so far (utime + stime from /proc/self/stat, 100 Hz ticks;
 /// time the hypervisor steals is in neither).
@@ -17,4 +17,10 @@ pub fn steal_ticks() -> (u64, u64) {
     let v: Vec<u64> = line.split_whitespace().skip(1).filter_map(|x| x.parse().ok()).collect();
     // user nice system idle iowait irq softirq steal [guest guest_nice, already in user/nice]
     (v.get(7).copied().unwrap_or(0), v.iter().take(8).sum())
+}
+
+/// Share of the machine's CPU time stolen by the hypervisor since the reading `s0`.
+pub fn stolen_since(s0: (u64, u64)) -> f64 {
+    let s1 = steal_ticks();
+    (s1.0 - s0.0) as f64 / ((s1.1 - s0.1) as f64).max(1.0)
 }
