@@ -8,6 +8,7 @@
 //! here: [`Weights::Unweighted`] keeps the sparsity pattern and sets every stored entry to 1
 //! (paper App. F, "sets all edges to unit strength").
 
+use crate::fnv;
 use crate::sparse::SparseMatrix;
 use anyhow::{ensure, Context, Result};
 use flypipe_connectome::csr::Csr;
@@ -44,13 +45,6 @@ pub struct ModelGraph {
     pub fingerprint: String,
 }
 
-fn fnv(h: &mut u64, bytes: &[u8]) {
-    for &b in bytes {
-        *h ^= b as u64;
-        *h = h.wrapping_mul(0x100000001b3);
-    }
-}
-
 impl ModelGraph {
     /// Reads `dir/w.csr.safetensors` and `dir/nodes.parquet`.
     pub fn read(dir: &Path, weights: Weights) -> Result<Self> {
@@ -82,19 +76,19 @@ impl ModelGraph {
             s.dedup();
             s.into_iter().enumerate().map(|(i, l)| (l, i as i64)).collect()
         };
-        let mut h = 0xcbf29ce484222325u64;
-        fnv(&mut h, &(n as u64).to_le_bytes());
+        let mut h = fnv::OFFSET;
+        fnv::update(&mut h, &(n as u64).to_le_bytes());
         for p in &row_ptr {
-            fnv(&mut h, &p.to_le_bytes());
+            fnv::update(&mut h, &p.to_le_bytes());
         }
         for c in &w.indices {
-            fnv(&mut h, &c.to_le_bytes());
+            fnv::update(&mut h, &c.to_le_bytes());
         }
         for v in &values {
-            fnv(&mut h, &v.to_le_bytes());
+            fnv::update(&mut h, &v.to_le_bytes());
         }
         for f in flow {
-            fnv(&mut h, &[*f as u8]);
+            fnv::update(&mut h, &[*f as u8]);
         }
         Ok(ModelGraph {
             w: SparseMatrix::from_csr(n, n, &row_ptr, &w.indices, &values)?,

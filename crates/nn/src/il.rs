@@ -624,6 +624,7 @@ pub fn write_logs(dir: &Path, r: &Report) -> Result<()> {
 /// damaged or foreign one fails the reader's checks and is not used.
 pub mod resume {
     use super::{checkpoint, EpochLog, LoopState, Parts, Plateau, Rng, StepLog};
+    use crate::fnv;
     use crate::optim::AdamW;
     use crate::policy::Policy;
     use anyhow::{ensure, Context, Result};
@@ -638,31 +639,24 @@ pub mod resume {
     /// The JSON file's name.
     pub const JSON: &str = "il_resume.json";
 
-    fn fnv(h: &mut u64, bytes: &[u8]) {
-        for &b in bytes {
-            *h ^= b as u64;
-            *h = h.wrapping_mul(0x100000001b3);
-        }
-    }
-
     fn fnv_f32(h: &mut u64, v: &[f32]) {
         for x in v {
-            fnv(h, &x.to_le_bytes());
+            fnv::update(h, &x.to_le_bytes());
         }
     }
 
     /// The snapshot key: a hash of `extra`, the training parameters, the policy's config and
     /// graph, the seed, libtorch's intra-op thread count, and the dataset's arrays.
     pub fn key(extra: &str, policy: &dyn Policy, data: &Dataset, p: &super::IlParams, seed: u64) -> Result<String> {
-        let mut h = 0xcbf29ce484222325u64;
+        let mut h = fnv::OFFSET;
         let head = json!({
             "format": FORMAT, "extra": extra, "params": p, "config": policy.config(),
             "graph": policy.graph_fingerprint(), "seed": seed, "torch_threads": tch::get_num_threads(),
             "obs_dim": data.summary.obs_dim, "act_dim": data.summary.act_dim, "steps": data.steps.len(),
         });
-        fnv(&mut h, serde_json::to_string(&head)?.as_bytes());
+        fnv::update(&mut h, serde_json::to_string(&head)?.as_bytes());
         for e in &data.steps.episode {
-            fnv(&mut h, &e.to_le_bytes());
+            fnv::update(&mut h, &e.to_le_bytes());
         }
         fnv_f32(&mut h, &data.steps.obs);
         fnv_f32(&mut h, &data.steps.expert_mean);
@@ -726,8 +720,7 @@ pub mod resume {
         let tp = dir.join(&name);
         write_atomically(&tp, |tmp| Ok(Tensor::write_safetensors(&tensors, tmp)?))?;
         let bytes = std::fs::read(&tp)?;
-        let mut h = 0xcbf29ce484222325u64;
-        fnv(&mut h, &bytes);
+        let h = fnv::of(&bytes);
         let meta = json!({
             "format": FORMAT, "key": key, "epoch": st.epoch, "update": st.update, "lr": bits(st.lr),
             "plateau": {"best": bits(st.sched.best), "bad": st.sched.bad},
@@ -760,8 +753,7 @@ pub mod resume {
         ensure!(!name.contains('/') && !name.contains(".."), "bad tensor file name {name}");
         let tp = dir.join(name);
         let bytes = std::fs::read(&tp).with_context(|| format!("reading {}", tp.display()))?;
-        let mut h = 0xcbf29ce484222325u64;
-        fnv(&mut h, &bytes);
+        let h = fnv::of(&bytes);
         ensure!(
             meta["tensors_len"].as_u64() == Some(bytes.len() as u64) && meta["tensors_fnv"].as_str() == Some(format!("{h:016x}").as_str()),
             "{} is damaged (length or hash differs from {})",

@@ -23,6 +23,7 @@
 //! ```
 
 pub mod checkpoint;
+mod fnv;
 pub mod flygm;
 pub mod fused;
 pub mod graph;
