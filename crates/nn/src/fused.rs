@@ -7,8 +7,9 @@
 //! is added for the bias or the activation. The bias may be one row per group of consecutive
 //! rows: FlyGM's per-neuron descriptor term, broadcast over the environments of its neuron.
 
-use anyhow::{bail, ensure, Result};
-use std::ffi::{c_char, CStr};
+use crate::shim::from_shim;
+use anyhow::{ensure, Result};
+use std::ffi::c_char;
 use tch::Tensor;
 use torch_sys::C_tensor;
 
@@ -21,7 +22,6 @@ extern "C" {
         act: i64,
         err: *mut *mut c_char,
     ) -> *mut C_tensor;
-    fn flypipe_free_error(err: *mut c_char);
 }
 
 /// The activation after the fused linear layer.
@@ -33,43 +33,6 @@ pub enum Act {
     Relu,
     /// `tanh(x)`.
     Tanh,
-}
-
-/// Takes ownership of a tensor the shim returned, or turns its error message into an error.
-///
-/// # Safety
-/// `out` and `err` must come from one shim call: `out` a fresh `torch::Tensor*` or null, and
-/// then `err` null or a malloc'd C string.
-pub(crate) unsafe fn from_shim(out: *mut C_tensor, err: *mut c_char, what: &str) -> Result<Tensor> {
-    if out.is_null() {
-        let msg = if err.is_null() {
-            "unknown error".to_owned()
-        } else {
-            let m = CStr::from_ptr(err).to_string_lossy().into_owned();
-            flypipe_free_error(err);
-            m
-        };
-        bail!("{what} failed: {msg}");
-    }
-    Ok(Tensor::from_ptr(out))
-}
-
-/// Turns a shim status (0 = success) and its error message into a result.
-///
-/// # Safety
-/// `rc` and `err` must come from one shim call: `err` null or a malloc'd C string.
-pub(crate) unsafe fn from_shim_status(rc: i32, err: *mut c_char, what: &str) -> Result<()> {
-    if rc == 0 {
-        return Ok(());
-    }
-    let msg = if err.is_null() {
-        "unknown error".to_owned()
-    } else {
-        let m = CStr::from_ptr(err).to_string_lossy().into_owned();
-        flypipe_free_error(err);
-        m
-    };
-    bail!("{what} failed: {msg}")
 }
 
 /// `act(x w^T + bias)` for `x` `[R, I]` and `w` `[O, I]` (any strides, e.g. a column block of a

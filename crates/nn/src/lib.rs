@@ -34,6 +34,7 @@ pub mod mlp;
 pub mod optim;
 pub mod policy;
 pub mod running_norm;
+mod shim;
 pub mod snn;
 pub mod sparse;
 

@@ -3,7 +3,7 @@
 //! update itself runs in the C++ shim with exactly the operations of libtorch's
 //! `torch::optim::AdamW` (amsgrad off): the same bits as `tch::nn::AdamW` (tested).
 
-use crate::fused::from_shim_status;
+use crate::shim::from_shim_status;
 use anyhow::{ensure, Context, Result};
 use std::ffi::c_char;
 use tch::nn::VarStore;

@@ -217,7 +217,7 @@ impl SparseMatrix {
         // call; `from_shim` takes ownership of what the shim returns.
         unsafe {
             let out = flypipe_csr_matmul(h.as_ptr(), self.w.as_ptr(), self.wt.as_ptr(), &mut err);
-            crate::fused::from_shim(out, err, "sparse matmul")
+            crate::shim::from_shim(out, err, "sparse matmul")
         }
     }
 
