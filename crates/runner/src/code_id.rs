@@ -2,9 +2,11 @@
 //!
 //! For a `bin` stage it is derived from the cargo workspace: the package that owns the binary,
 //! every workspace package it depends on (through `Cargo.lock`, transitively) with the content
-//! of its `Cargo.toml`, `build.rs` and `src/`, and the locked name, version and checksum of every
-//! registry crate in that closure. Editing a library only the model uses reruns the model's
-//! stages and nothing else; editing a test does not rerun anything. For a `cmd` stage it is the
+//! of its sources (every file of its folder but `tests/`, `benches/`, `examples/`: `Cargo.toml`,
+//! `build.rs`, `src/`, and e.g. the C++ a build script compiles), and the locked name, version
+//! and checksum of every registry crate in that closure. Editing a library only the model uses
+//! reruns the model's stages and nothing else; editing a test, a bench or an example does not
+//! rerun anything. For a `cmd` stage it is the
 //! content of the files listed in `code`.
 
 use crate::hash::hash_file;
@@ -215,19 +217,30 @@ impl Workspace {
     }
 }
 
-/// Hashes a package's `Cargo.toml`, `build.rs` and everything under `src/`.
+/// Folders of a package that no binary is built from: editing them reruns nothing.
+const NOT_BUILT_FROM: [&str; 4] = ["tests", "benches", "examples", "target"];
+
+/// Hashes a package's sources: every file in its folder (`Cargo.toml`, `build.rs`, `src/`, and
+/// whatever else a build script compiles or embeds, e.g. `csrc/`), except hidden entries and
+/// [`NOT_BUILT_FROM`].
 fn hash_package_sources(dir: &Path) -> Result<(String, Option<SystemTime>)> {
     let mut files = Vec::new();
-    for f in ["Cargo.toml", "build.rs"] {
-        if dir.join(f).exists() {
-            files.push((f.to_string(), dir.join(f)));
+    for e in std::fs::read_dir(dir).with_context(|| format!("listing {}", dir.display()))? {
+        let e = e?;
+        let name = e.file_name().to_string_lossy().into_owned();
+        if name.starts_with('.') || NOT_BUILT_FROM.contains(&name.as_str()) {
+            continue;
+        }
+        let p = e.path();
+        if p.is_dir() {
+            for (rel, f) in crate::hash::list_files(&p).with_context(|| format!("listing {}", p.display()))? {
+                files.push((format!("{name}/{rel}"), f));
+            }
+        } else {
+            files.push((name, p));
         }
     }
-    if dir.join("src").exists() {
-        for (rel, p) in crate::hash::list_files(&dir.join("src")).with_context(|| format!("listing {}", dir.display()))? {
-            files.push((format!("src/{rel}"), p));
-        }
-    }
+    files.sort();
     hash_listed(&files)
 }
 

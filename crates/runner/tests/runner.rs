@@ -449,6 +449,17 @@ fn workspace_code_identity_follows_cargo_lock() {
     assert!(text.contains("is older than its sources: rebuild"), "{text}");
     build_bins(&p);
     assert_eq!(ran_in(&run(&["run", "all"]).1), ["x"]);
+    // Sources outside src/ that a build script compiles count too; benches and examples not.
+    std::fs::create_dir_all(p.path().join("crates/liba/csrc")).unwrap();
+    std::fs::write(p.path().join("crates/liba/csrc/k.cpp"), "int k() { return 1; }\n").unwrap();
+    assert_eq!(run(&["why", "x"]).1.trim(), "x: will run because\n  code changed (pkg:liba)");
+    build_bins(&p);
+    assert_eq!(ran_in(&run(&["run", "all"]).1), ["x"]);
+    for f in ["crates/liba/benches/b.rs", "crates/liba/examples/e.rs"] {
+        std::fs::create_dir_all(p.path().join(f).parent().unwrap()).unwrap();
+        std::fs::write(p.path().join(f), "fn main() {}\n").unwrap();
+    }
+    assert!(ran_in(&run(&["run", "all"]).1).is_empty());
     // A dependency upgrade in Cargo.lock.
     std::fs::write(p.path().join("Cargo.lock"), lock_text("1.0.1")).unwrap();
     assert_eq!(run(&["why", "x"]).1.trim(), "x: will run because\n  code changed (registry)");
