@@ -359,6 +359,21 @@ char* dup_message(const char* msg) {
   return out;
 }
 
+// Runs f() for an extern "C" entry point: its result, or `failed` with *err set to a malloc'd
+// message when it throws (no exception crosses into Rust).
+template <class R, class F>
+R guarded(char** err, R failed, F f) {
+  *err = nullptr;
+  try {
+    return f();
+  } catch (const std::exception& e) {
+    *err = dup_message(e.what());
+  } catch (...) {
+    *err = dup_message("unknown C++ exception");
+  }
+  return failed;
+}
+
 }  // namespace
 
 extern "C" {
@@ -366,29 +381,13 @@ extern "C" {
 // Returns a new tensor (owned by the caller) or nullptr with *err set to a malloc'd message.
 at::Tensor* flypipe_csr_matmul(const at::Tensor* h, const at::Tensor* w, const at::Tensor* wt,
                                char** err) {
-  *err = nullptr;
-  try {
-    return new at::Tensor(CsrMatmul::apply(*h, *w, *wt));
-  } catch (const std::exception& e) {
-    *err = dup_message(e.what());
-  } catch (...) {
-    *err = dup_message("unknown C++ exception");
-  }
-  return nullptr;
+  return guarded<at::Tensor*>(err, nullptr, [&] { return new at::Tensor(CsrMatmul::apply(*h, *w, *wt)); });
 }
 
 // The fused linear layer above; same ownership and error convention.
 at::Tensor* flypipe_linear_act(const at::Tensor* x, const at::Tensor* w, const at::Tensor* bias, int64_t group,
                                int64_t act, char** err) {
-  *err = nullptr;
-  try {
-    return new at::Tensor(LinearAct::apply(*x, *w, *bias, group, act));
-  } catch (const std::exception& e) {
-    *err = dup_message(e.what());
-  } catch (...) {
-    *err = dup_message("unknown C++ exception");
-  }
-  return nullptr;
+  return guarded<at::Tensor*>(err, nullptr, [&] { return new at::Tensor(LinearAct::apply(*x, *w, *bias, group, act)); });
 }
 
 // One AdamW update of params[0..n) with their moment estimates and per-parameter step counts,
@@ -397,8 +396,7 @@ at::Tensor* flypipe_linear_act(const at::Tensor* x, const at::Tensor* w, const a
 int flypipe_adamw_step(at::Tensor* const* params, at::Tensor* const* exp_avg, at::Tensor* const* exp_avg_sq,
                        int64_t* steps, int64_t n, double lr, double beta1, double beta2, double eps,
                        double weight_decay, char** err) {
-  *err = nullptr;
-  try {
+  return guarded(err, -1, [&] {
     at::NoGradGuard no_grad;
     for (int64_t i = 0; i < n; ++i) {
       at::Tensor& p = *params[i];
@@ -415,12 +413,7 @@ int flypipe_adamw_step(at::Tensor* const* params, at::Tensor* const* exp_avg, at
       p.addcdiv_(*exp_avg[i], denom, -step_size);
     }
     return 0;
-  } catch (const std::exception& e) {
-    *err = dup_message(e.what());
-  } catch (...) {
-    *err = dup_message("unknown C++ exception");
-  }
-  return -1;
+  });
 }
 
 // Drops the gradients of params[0..n) (libtorch's Optimizer::zero_grad with set_to_none).
