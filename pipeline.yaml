@@ -198,6 +198,86 @@ stages:
         max_val_sequences: 0   # our choice: 0 = every validation sequence; else a fixed subset drawn with split_seed
         select_by: kl          # our choice: the kept (best) epoch is the one with the lowest validation KL, what the paper's validation curves report (Fig. 3); also loss (KL + the annealed lambda MSE term, which favours later epochs while lambda decays)
 
+  # ---------------------------------------------------------------- PPO after imitation (paper Sec. 3.2, App. A)
+  ppo:
+    desc: PPO fine-tuning of each IL instance in closed loop (the policy drives the body; MLP critic); per-update and per-episode logs, checkpoints, closed-loop returns before and after
+    bin: ppo
+    deps: [il, connectome, controls, calibrate]   # one instance per il instance (same matrix values)
+    env: [flygym]
+    matrix:
+      model: [flygm, flygm_unweighted, flygm_shared_desc, flygm_shared_desc_unweighted, flygm_no_desc, flygm_no_desc_unweighted, rewired, erdos_renyi, mlp, snn]   # = il.matrix.model
+      seed: [0, 1, 2]          # = il.matrix.seed
+    params:
+      torch_threads: 1         # our choice: as il.torch_threads (results depend on it); the environments use the runner's threads
+      physics:                 # must equal rollouts.physics (the body the policy imitated)
+        timestep: 0.0001
+        integrator: euler
+        solver: newton
+        iterations: 1000
+        tolerance: 1.0e-12
+        noslip_iterations: 0
+        multiccd: true
+      walk:                    # must equal rollouts.walk (the observation the policy was trained on); the RL reward is the task's DeepMimic-style product (crates/sim walk.rs)
+        control_dt: 0.002
+        episode_steps: 500
+        n_ref: 16
+        ref_stride: 4
+        sigma_pos: 0.785
+        sigma_heading: 0.5
+        min_height: 0.3
+        max_distance: 3.0
+      episode:                 # as rollouts.episode: settle, then (walking starts) the expert's warm-up; taken once into the start bank
+        settle_s: 0.1
+        warmup_s: 0.2
+        action_noise: 0.0
+      tracking:                # as rollouts.tracking: the expert teacher inside the environment (logged distance to the expert)
+        k_heading: 4.0
+        k_lateral: 1.0
+        k_forward: 0.5
+      action_std: 0.05         # as rollouts.action_std
+      starts: [rest, walking]  # paper App. B: gait initiation and walking; tasks = calibrated grid (x mirrored turns) x starts, drawn uniformly at every reset
+      mirror_turns: true       # as rollouts.mirror_turns
+      bank:                    # our choice: walking starts from a bank of expert states (no 0.2 s warm-up per reset)
+        per_command: 8         # states per command, ...
+        spacing: 10            # ... 10 control steps (20 ms, ~1/4 gait cycle at 12 Hz) apart
+        seed: 0
+      value:                   # paper Sec. 3.2: "a simple MLP as the value network"; flybody's critic: 512-512-256 with LayerNorm
+        hidden: [512, 512, 256]
+        layer_norm: true
+      eval:                    # closed-loop check before and after PPO (the IL start vs the result): deterministic mean action
+        episodes_per_task: 1   # our choice: one episode per (command, start)
+        seed: 1000             # our choice: start-bank picks and rest phases, disjoint from training seeds
+      train:                   # flypipe_rl::ppo::PpoParams
+        num_envs: 8            # our choice (CleanRL 1, flybody's PPO 32 actors): what 2 cores step at ~90% of 2x
+        rollout_steps: 64      # our choice: 8 x 64 = 512 steps per update (CleanRL 2048)
+        seq_len: 16            # our choice: recurrent re-run chunk (32 ms); the state is stored at chunk starts
+        iterations: 24         # demo sizing below
+        segment_iterations: 8  # our choice: envs reset + checkpoint + resume snapshot every 8 iterations (4,096 steps per env, > one 500-step episode)
+        epochs: 4              # flybody PPO / CleanRL LSTM: 4 (CleanRL continuous: 10)
+        minibatches: 4         # CleanRL LSTM / flybody PPO: 4
+        gamma: 0.99            # CleanRL, flybody
+        gae_lambda: 0.95       # CleanRL, flybody
+        clip: 0.2              # CleanRL, flybody
+        value_clip: 0.0        # our choice: off (CleanRL: on at 0.2; only sensible with normalised rewards, rl.md)
+        vf_coef: 0.5           # CleanRL, flybody
+        ent_coef: 0.0          # CleanRL continuous (flybody PPO: 0.01)
+        norm_adv: true         # CleanRL
+        max_grad_norm: 0.5     # CleanRL, flybody
+        actor_lr: 1.0e-4       # paper App. A: AdamW 1e-4 (walking)
+        critic_lr: 1.0e-3      # DPPO's Gaussian fine-tuning: critic 1e-3
+        weight_decay: 0.0      # our choice: no decay in fine-tuning (AdamW as plain Adam + decoupled 0)
+        lr_schedule: linear    # CleanRL: linear anneal to 0; also constant, plateau (paper App. A: ReduceLROnPlateau, here on the iteration's mean episode return)
+        plateau_factor: 0.5    # paper App. E's ReduceLROnPlateau factor (used with lr_schedule: plateau)
+        plateau_patience: 5    # as IL (iterations here)
+        plateau_threshold: 1.0e-4  # PyTorch default
+        min_lr: 0.0            # PyTorch default
+        target_kl: 0.0         # CleanRL default: off (e.g. 0.02 stops an iteration's epochs early)
+        critic_warmup: 2       # DPPO: 2 critic-only iterations (PIRLNav: 50 updates); the actor is frozen meanwhile
+        kl_to_il: 0.0          # our choice: off, the paper has no KL term; > 0 adds c KL(pi || pi_IL) (kickstarting)
+        norm_reward: true      # CleanRL: NormalizeReward(gamma)
+        reward_clip: 10.0      # CleanRL
+        update_obs_norm: true  # paper App. A: RunningNorm "operates online and is updated during training" (between iterations here); false freezes IL's statistics
+
 profiles:
   toy:                         # CI: minutes on 2 cores
     synthetic.neurons: 300       # a few hundred neurons
@@ -215,6 +295,13 @@ profiles:
     il.mlp: {hidden: [64, 64, 64, 64]}
     il.snn: {widths: [16, 64, 64, 64, 64]}
     il.train: {epochs: 8, batch_size: 8, lr: 3.0e-3, max_sequences_per_epoch: 64}   # our choice: a larger lr so ~60 updates show learning
+    ppo.matrix.seed: [0]
+    ppo.walk: {episode_steps: 120}   # = rollouts.walk
+    ppo.starts: [walking]            # = rollouts.starts
+    ppo.mirror_turns: false          # = rollouts.mirror_turns
+    ppo.bank: {per_command: 2}
+    ppo.value: {hidden: [64, 64]}
+    ppo.train: {num_envs: 4, rollout_steps: 32, seq_len: 8, iterations: 6, segment_iterations: 3, critic_warmup: 1, actor_lr: 3.0e-4}   # CI: 768 environment steps per instance
   # Demo sizing (measured with `FLYPIPE_BENCH_THREADS=1 cargo bench -p flypipe-nn --bench flygm_step`
   # on the 2-core machine, load average ~1.1; synthetic 2,000-neuron demo graph, 36,790 edges,
   # C = 32, K = 4, obs 224, act 48; medians of 3 runs):
@@ -243,6 +330,7 @@ profiles:
     synthetic.mean_degree: 108.4 # v783's per-neuron partner count (~19 edges per neuron at >= 5)
     il.matrix.seed: [0, 1]
     il.train: {epochs: 10, batch_size: 8, lr: 1.0e-3, max_sequences_per_epoch: 120, max_val_sequences: 64}
+    ppo.matrix.seed: [0, 1]
   paper:                       # real FlyWire v783 at the paper's sizes, meant for a CUDA GPU machine; il itself still trains on the CPU (no device parameter yet): the full v783-size graph costs ~0.5 s per training step at B = 1 on the 2-core dev machine (forward + backward 0.37 s, AdamW 0.11 s)
     fetch.enabled: true
     synthetic.enabled: false

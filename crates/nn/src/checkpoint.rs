@@ -83,3 +83,24 @@ pub fn load(dir: &Path, stem: &str, graph: Option<ModelGraph>) -> Result<Box<dyn
     ensure!(stored.len() == vars.len() + 3, "{}: {} tensors, the model has {}", wp.display(), stored.len(), vars.len() + 3);
     Ok(p)
 }
+
+/// A deep copy of every tensor of the policy (parameters and normaliser), by name: what
+/// [`restore`] puts back.
+pub fn copy_tensors(p: &dyn Policy) -> Vec<(String, Tensor)> {
+    named_tensors(p).into_iter().map(|(k, t)| (k, t.copy())).collect()
+}
+
+/// Puts tensors named as [`named_tensors`] names them back into the policy's parameters and
+/// normaliser (every name must be present).
+pub fn restore(p: &mut dyn Policy, tensors: &[(String, Tensor)]) -> Result<()> {
+    let vars = p.var_store().variables();
+    let get = |k: &str| tensors.iter().find(|(n, _)| n == k).map(|(_, t)| t).with_context(|| format!("no tensor {k}"));
+    tch::no_grad(|| -> Result<()> {
+        for (k, v) in &vars {
+            v.shallow_clone().copy_(get(k)?);
+        }
+        Ok(())
+    })?;
+    let (m, v, c) = (get("obs_norm.mean")?.shallow_clone(), get("obs_norm.var")?.shallow_clone(), get("obs_norm.count")?.shallow_clone());
+    p.obs_norm_mut().load(&m, &v, &c)
+}

@@ -321,9 +321,9 @@ impl Policy for FlyGm {
     fn reset_where(&mut self, done: &[bool]) {
         if let Some(h) = &self.h {
             assert_eq!(done.len() as i64, h.size()[1], "reset_where: one flag per environment");
-            let keep: Vec<f32> = done.iter().map(|&d| if d { 0.0 } else { 1.0 }).collect();
-            let keep = Tensor::from_slice(&keep).to_kind(h.kind()).view([1, -1, 1]);
-            self.h = Some(h * keep);
+            // Filled, not multiplied by 0: exact zeros even where a state went non-finite.
+            let done = Tensor::from_slice(done).view([1, -1, 1]);
+            self.h = Some(h.masked_fill(&done, 0.0));
         }
     }
 
@@ -337,6 +337,15 @@ impl Policy for FlyGm {
 
     fn set_state(&mut self, s: Vec<Tensor>) {
         self.h = s.into_iter().next();
+    }
+
+    fn initial_state(&self, b: usize) -> Vec<Tensor> {
+        let (n, c) = (self.graph.n() as i64, self.g.channels as i64);
+        vec![Tensor::zeros([n, b as i64, c], (self.enc.ws.kind(), Device::Cpu))]
+    }
+
+    fn state_batch_dims(&self) -> Vec<i64> {
+        vec![1]
     }
 
     fn core(&self) -> &PolicyCore {

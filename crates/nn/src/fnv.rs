@@ -1,5 +1,6 @@
-//! FNV-1a (64-bit), the crate's cheap fingerprints: the model graph's and the IL resume
-//! snapshot's (their key and the tensor file's check). The runner's cache keys use blake3.
+//! FNV-1a (64-bit), the crate's cheap fingerprints: the model graph's, the IL resume key, and
+//! every resume snapshot's tensor-file check ([`crate::snapshot`]). The runner's cache keys use
+//! blake3.
 
 /// The FNV-1a offset basis: the state before any byte.
 pub(crate) const OFFSET: u64 = 0xcbf29ce484222325;

@@ -105,3 +105,21 @@ impl ModelGraph {
         self.w.n_rows()
     }
 }
+
+/// The graph folder a topology's model runs on, given the `connectome` and `controls` stages'
+/// output folders: the connectome itself, `controls/rewired/` or `controls/erdos_renyi/`.
+pub fn folder(t: crate::policy::Topology, connectome: &Path, controls: &Path) -> std::path::PathBuf {
+    use crate::policy::Topology;
+    match t {
+        Topology::Connectome => connectome.to_path_buf(),
+        Topology::Rewired => controls.join("rewired"),
+        Topology::ErdosRenyi => controls.join("erdos_renyi"),
+    }
+}
+
+/// The `data_source` recorded in a graph folder's `stats.json` (`synthetic ...` or FlyWire).
+pub fn data_source(dir: &Path) -> Result<String> {
+    let p = dir.join("stats.json");
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?).with_context(|| format!("parsing {}", p.display()))?;
+    Ok(v["data_source"].as_str().unwrap_or("unknown").to_string())
+}

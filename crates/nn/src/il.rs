@@ -19,22 +19,30 @@
 //! ignores the sequence structure.
 //!
 //! Deterministic on CPU for a fixed seed: parameters come from libtorch's generator seeded
-//! once, the data order from a seeded SplitMix64, and every reduction runs in a fixed order.
-//! The kept weights are those of the epoch with the best validation score (`select_by`: the
-//! KL, or the whole loss). A run can resume after a kill from a snapshot written at the end of
-//! every epoch ([`train_with`], [`resume`]) and ends with the same bits as an uninterrupted one.
+//! once, the data order from a seeded SplitMix64 ([`Rng`]), and every reduction runs in a fixed
+//! order. The kept weights are those of the epoch with the best validation score (`select_by`:
+//! the KL, or the whole loss). A run can resume after a kill from a snapshot written at the end
+//! of every epoch ([`train_with`], [`resume`]) and ends with the same bits as an uninterrupted
+//! one.
+//!
+//! The machinery PPO shares lives in its own modules: the generator ([`crate::rng`]), the
+//! plateau schedule ([`crate::schedule`]), the gradient clip ([`crate::optim::clip_grad_norm`]),
+//! the Parquet writer ([`crate::logs`]) and the atomic snapshot files ([`crate::snapshot`]).
 
 use crate::checkpoint;
-use crate::optim::AdamW;
+use crate::logs::{bools, f64s, i64s, write_parquet};
+use crate::optim::{clip_grad_norm, AdamW};
 use crate::policy::{Gaussian, Policy};
 use anyhow::{bail, ensure, Context, Result};
-use arrow_array::{ArrayRef, BooleanArray, Float64Array, Int64Array, RecordBatch};
-use arrow_schema::{Field, Schema};
 use flypipe_dataset::Dataset;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
-use std::sync::Arc;
 use tch::{Kind, Tensor};
+
+/// The data-order generator (SplitMix64), shared with PPO: [`crate::rng::Rng`].
+pub use crate::rng::Rng;
+/// The learning-rate scheduler (`ReduceLROnPlateau`): [`crate::schedule::Plateau`].
+pub use crate::schedule::Plateau;
 
 /// The IL stage's training parameters (defaults and provenance: `pipeline.yaml`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -129,28 +137,6 @@ pub fn il_loss(s: &Gaussian, mu_t: &Tensor, std_t: &Tensor, lambda: f64, alpha: 
     let log_std_mse = (&ls - &lt).square().sum_dim_intlist(-1, false, Kind::Float).mean(Kind::Float);
     let total = &kl + (&mu_mse + &log_std_mse * alpha) * lambda;
     Loss { total, kl, mu_mse, log_std_mse }
-}
-
-/// SplitMix64 (the connectome crate's step): the data-order generator.
-#[derive(Debug, Clone)]
-pub struct Rng(u64);
-
-impl Rng {
-    /// A generator from a seed.
-    pub fn new(seed: u64) -> Self {
-        Rng(seed)
-    }
-    /// The next 64 random bits.
-    pub fn next_u64(&mut self) -> u64 {
-        flypipe_connectome::rng::splitmix64(&mut self.0)
-    }
-    /// Fisher-Yates shuffle.
-    pub fn shuffle<T>(&mut self, v: &mut [T]) {
-        for i in (1..v.len()).rev() {
-            let j = (self.next_u64() % (i as u64 + 1)) as usize;
-            v.swap(i, j);
-        }
-    }
 }
 
 /// Episode-wise split: `(train, validation)` lists of `(first row, length)` spans.
@@ -257,38 +243,6 @@ pub fn evaluate(policy: &mut dyn Policy, data: &Dataset, wins: &[usize], p: &IlP
     sum
 }
 
-/// PyTorch's `ReduceLROnPlateau(mode="min", threshold_mode="rel", cooldown=0)`.
-#[derive(Debug, Clone)]
-pub struct Plateau {
-    factor: f64,
-    patience: usize,
-    threshold: f64,
-    min_lr: f64,
-    best: f64,
-    bad: usize,
-}
-
-impl Plateau {
-    /// A scheduler.
-    pub fn new(factor: f64, patience: usize, threshold: f64, min_lr: f64) -> Self {
-        Plateau { factor, patience, threshold, min_lr, best: f64::INFINITY, bad: 0 }
-    }
-    /// Feeds one epoch's validation loss; returns the (possibly reduced) learning rate.
-    pub fn step(&mut self, val: f64, lr: f64) -> f64 {
-        if val < self.best * (1.0 - self.threshold) {
-            self.best = val;
-            self.bad = 0;
-        } else {
-            self.bad += 1;
-        }
-        if self.bad > self.patience {
-            self.bad = 0;
-            return (lr * self.factor).max(self.min_lr);
-        }
-        lr
-    }
-}
-
 /// One row of the per-update log.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StepLog {
@@ -352,29 +306,6 @@ pub struct TrainOptions<'a> {
     /// Return an error right after the snapshot of this epoch is written, as a killed run
     /// would stop (for testing the resume).
     pub stop_after_epoch: Option<usize>,
-}
-
-fn grad_norm_and_clip(vars: &[Tensor], max: f64) -> f64 {
-    let mut sq = 0.0;
-    for v in vars {
-        let g = v.grad();
-        if g.defined() {
-            sq += g.square().sum(Kind::Double).double_value(&[]);
-        }
-    }
-    let norm = sq.sqrt();
-    if norm > max {
-        let c = max / (norm + 1e-6);
-        tch::no_grad(|| {
-            for v in vars {
-                let mut g = v.grad();
-                if g.defined() {
-                    let _ = g.g_mul_scalar_(c);
-                }
-            }
-        });
-    }
-    norm
 }
 
 /// Trains `policy` on `data`; at the end the policy holds the weights (and normaliser) of the
@@ -470,7 +401,7 @@ pub fn train_with(
                 epochs: vec![e0],
                 best_score: p.select_by.score(&val0),
                 best_epoch: 0,
-                best: snapshot(policy),
+                best: checkpoint::copy_tensors(policy),
             }
         }
     };
@@ -496,7 +427,7 @@ pub fn train_with(
             let (loss, parts) = sequence_loss(policy, data, batch, p, lam);
             opt.zero_grad();
             loss.backward();
-            let gn = grad_norm_and_clip(&vars, p.grad_clip);
+            let gn = clip_grad_norm(&vars, p.grad_clip);
             opt.step()?;
             st.update += 1;
             st.steps.push(StepLog { update: st.update, epoch, lr: st.lr, lambda: lam, parts, grad_norm: gn });
@@ -515,7 +446,7 @@ pub fn train_with(
         if is_best {
             st.best_score = score;
             st.best_epoch = epoch;
-            st.best = snapshot(policy);
+            st.best = checkpoint::copy_tensors(policy);
         }
         let e = EpochLog { epoch, updates: st.update, lr: st.lr, train: train_mean, val, best: is_best };
         on_epoch(&e);
@@ -528,49 +459,8 @@ pub fn train_with(
             bail!("stopped after epoch {epoch} as asked (stop_after_epoch)");
         }
     }
-    restore(policy, &st.best)?;
+    checkpoint::restore(policy, &st.best)?;
     Ok(Report { steps: st.steps, epochs: st.epochs, best_epoch: st.best_epoch, windows: (train_w.len(), val_w.len()), resumed_from })
-}
-
-/// A deep copy of every tensor of the policy (parameters and normaliser).
-fn snapshot(p: &dyn Policy) -> Vec<(String, Tensor)> {
-    checkpoint::named_tensors(p).into_iter().map(|(k, t)| (k, t.copy())).collect()
-}
-
-fn restore(p: &mut dyn Policy, snap: &[(String, Tensor)]) -> Result<()> {
-    let vars = p.var_store().variables();
-    let get = |k: &str| snap.iter().find(|(n, _)| n == k).map(|(_, t)| t).with_context(|| format!("snapshot lacks {k}"));
-    tch::no_grad(|| -> Result<()> {
-        for (k, v) in &vars {
-            v.shallow_clone().copy_(get(k)?);
-        }
-        Ok(())
-    })?;
-    let (m, v, c) = (get("obs_norm.mean")?.shallow_clone(), get("obs_norm.var")?.shallow_clone(), get("obs_norm.count")?.shallow_clone());
-    p.obs_norm_mut().load(&m, &v, &c)
-}
-
-fn write_table(path: &Path, cols: Vec<(&str, ArrayRef)>) -> Result<()> {
-    use parquet::arrow::ArrowWriter;
-    use parquet::basic::{Compression, ZstdLevel};
-    use parquet::file::properties::WriterProperties;
-    let fields: Vec<Field> = cols.iter().map(|(n, a)| Field::new(*n, a.data_type().clone(), false)).collect();
-    let schema = Arc::new(Schema::new(fields));
-    let batch = RecordBatch::try_new(schema.clone(), cols.into_iter().map(|(_, a)| a).collect())?;
-    let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
-    let props = WriterProperties::builder().set_compression(Compression::ZSTD(ZstdLevel::try_new(1)?)).build();
-    let mut w = ArrowWriter::try_new(f, schema, Some(props))?;
-    w.write(&batch)?;
-    w.close()?;
-    Ok(())
-}
-
-fn f64s(v: impl Iterator<Item = f64>) -> ArrayRef {
-    Arc::new(Float64Array::from(v.collect::<Vec<_>>()))
-}
-
-fn i64s(v: impl Iterator<Item = usize>) -> ArrayRef {
-    Arc::new(Int64Array::from(v.map(|x| x as i64).collect::<Vec<_>>()))
 }
 
 /// Writes `il_steps.parquet` (update, epoch, lr, lambda, loss, kl, mu_mse, log_std_mse,
@@ -578,7 +468,7 @@ fn i64s(v: impl Iterator<Item = usize>) -> ArrayRef {
 /// into `dir`: the data of the paper's Figure 3.
 pub fn write_logs(dir: &Path, r: &Report) -> Result<()> {
     let s = &r.steps;
-    write_table(
+    write_parquet(
         &dir.join("il_steps.parquet"),
         vec![
             ("update", i64s(s.iter().map(|x| x.update))),
@@ -593,7 +483,7 @@ pub fn write_logs(dir: &Path, r: &Report) -> Result<()> {
         ],
     )?;
     let e = &r.epochs;
-    write_table(
+    write_parquet(
         &dir.join("il_epochs.parquet"),
         vec![
             ("epoch", i64s(e.iter().map(|x| x.epoch))),
@@ -607,35 +497,37 @@ pub fn write_logs(dir: &Path, r: &Report) -> Result<()> {
             ("val_kl", f64s(e.iter().map(|x| x.val.kl))),
             ("val_mu_mse", f64s(e.iter().map(|x| x.val.mu_mse))),
             ("val_log_std_mse", f64s(e.iter().map(|x| x.val.log_std_mse))),
-            ("best", Arc::new(BooleanArray::from(e.iter().map(|x| x.best).collect::<Vec<_>>()))),
+            ("best", bools(e.iter().map(|x| x.best))),
         ],
     )
 }
 
-/// The resume snapshot of [`train_with`], in its `resume_dir`:
+/// The resume snapshot of [`train_with`], in its `resume_dir`: a [`crate::snapshot`] named
+/// `il_resume`:
 ///
 /// | file | content |
 /// | --- | --- |
-/// | `il_resume.json` | format, key, the loop's scalars (epoch, update, learning rate, scheduler, data-order generator, best epoch and score; floats as their bit patterns), the tensor file's name, length and FNV-1a hash |
-/// | `il_resume_e{epoch}.safetensors` | `policy/{name}` (current weights and normaliser), `best/{name}` (the best epoch's), `adamw/...` ([`AdamW::state_tensors`]), `log/steps` and `log/epochs` (`f64` rows of the logs) |
+/// | `il_resume.json` | format, key; `meta`: the loop's scalars (epoch, update, learning rate, scheduler, data-order generator, best epoch and score; floats as their bit patterns); the tensor file's name, length and FNV-1a hash |
+/// | `il_resume_e{epoch:05}.safetensors` | `policy/{name}` (current weights and normaliser), `best/{name}` (the best epoch's), `adamw/...` ([`AdamW::state_tensors`]), `log/steps` and `log/epochs` (`f64` rows of the logs) |
 ///
-/// Written as: tensors to a temporary file, renamed; the JSON likewise; then older tensor files
-/// are removed. A kill at any point leaves either the previous or the new snapshot whole; a
-/// damaged or foreign one fails the reader's checks and is not used.
+/// [`crate::snapshot::save`] writes it atomically; a damaged or foreign one fails
+/// [`crate::snapshot::load`]'s checks or this module's and is not used (nothing is restored).
 pub mod resume {
     use super::{checkpoint, EpochLog, LoopState, Parts, Plateau, Rng, StepLog};
     use crate::fnv;
     use crate::optim::AdamW;
     use crate::policy::Policy;
+    use crate::snapshot::{self, f64_bits, from_bits};
     use anyhow::{ensure, Context, Result};
     use flypipe_dataset::Dataset;
-    use serde_json::{json, Value};
-    use std::collections::BTreeMap;
+    use serde_json::json;
     use std::path::Path;
     use tch::{Kind, Tensor};
 
     /// Format tag of `il_resume.json`.
-    pub const FORMAT: &str = "flypipe-il-resume/1";
+    pub const FORMAT: &str = "flypipe-il-resume/2";
+    /// The snapshot's name (its files' stem).
+    pub const NAME: &str = "il_resume";
     /// The JSON file's name.
     pub const JSON: &str = "il_resume.json";
 
@@ -662,15 +554,6 @@ pub mod resume {
         fnv_f32(&mut h, &data.steps.expert_mean);
         fnv_f32(&mut h, &data.steps.expert_std);
         Ok(format!("{h:016x}"))
-    }
-
-    fn bits(x: f64) -> String {
-        format!("{:016x}", x.to_bits())
-    }
-
-    fn unbits(v: &Value, what: &str) -> Result<f64> {
-        let s = v.as_str().with_context(|| format!("{what} is not a string"))?;
-        Ok(f64::from_bits(u64::from_str_radix(s, 16).with_context(|| format!("{what}: {s}"))?))
     }
 
     fn steps_tensor(s: &[StepLog]) -> Tensor {
@@ -700,67 +583,27 @@ pub mod resume {
         Parts { loss: r[0], kl: r[1], mu_mse: r[2], log_std_mse: r[3] }
     }
 
-    fn write_atomically(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
-        let tmp = path.with_extension("tmp");
-        write(&tmp)?;
-        std::fs::File::open(&tmp)?.sync_all()?;
-        std::fs::rename(&tmp, path).with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))
-    }
-
     /// Writes the snapshot of the loop after `st.epoch` (see the module doc).
     pub(super) fn save(dir: &Path, key: &str, st: &LoopState, policy: &dyn Policy, opt: &AdamW) -> Result<()> {
-        std::fs::create_dir_all(dir)?;
         let mut tensors: Vec<(String, Tensor)> = Vec::new();
         tensors.extend(checkpoint::named_tensors(policy).into_iter().map(|(k, t)| (format!("policy/{k}"), t)));
         tensors.extend(st.best.iter().map(|(k, t)| (format!("best/{k}"), t.shallow_clone())));
         tensors.extend(opt.state_tensors("adamw/"));
         tensors.push(("log/steps".into(), steps_tensor(&st.steps)));
         tensors.push(("log/epochs".into(), epochs_tensor(&st.epochs)));
-        let name = format!("il_resume_e{:05}.safetensors", st.epoch);
-        let tp = dir.join(&name);
-        write_atomically(&tp, |tmp| Ok(Tensor::write_safetensors(&tensors, tmp)?))?;
-        let bytes = std::fs::read(&tp)?;
-        let h = fnv::of(&bytes);
         let meta = json!({
-            "format": FORMAT, "key": key, "epoch": st.epoch, "update": st.update, "lr": bits(st.lr),
-            "plateau": {"best": bits(st.sched.best), "bad": st.sched.bad},
-            "rng": format!("{:016x}", st.rng.0), "best_epoch": st.best_epoch, "best_score": bits(st.best_score),
-            "tensors": name, "tensors_len": bytes.len(), "tensors_fnv": format!("{h:016x}"),
+            "epoch": st.epoch, "update": st.update, "lr": f64_bits(st.lr),
+            "plateau": {"best": f64_bits(st.sched.state().0), "bad": st.sched.state().1},
+            "rng": format!("{:016x}", st.rng.state()), "best_epoch": st.best_epoch, "best_score": f64_bits(st.best_score),
         });
-        write_atomically(&dir.join(JSON), |tmp| Ok(std::fs::write(tmp, serde_json::to_string_pretty(&meta)? + "\n")?))?;
-        for entry in std::fs::read_dir(dir)? {
-            let f = entry?.file_name().to_string_lossy().into_owned();
-            if f.starts_with("il_resume_e") && f.ends_with(".safetensors") && f != name {
-                let _ = std::fs::remove_file(dir.join(f));
-            }
-        }
-        Ok(())
+        snapshot::save(dir, NAME, FORMAT, key, meta, tensors, st.epoch)
     }
 
     /// Reads the snapshot in `dir`: `Ok(None)` if there is none; an error (and no change to
     /// `policy` or `opt`) if it is damaged, incomplete or of another key; else restores the
     /// policy's weights and normaliser and `opt`'s state and returns the loop state.
     pub(super) fn load(dir: &Path, key: &str, p: &super::IlParams, policy: &mut dyn Policy, opt: &mut AdamW) -> Result<Option<LoopState>> {
-        let jp = dir.join(JSON);
-        if !jp.exists() {
-            return Ok(None);
-        }
-        let meta: Value = serde_json::from_str(&std::fs::read_to_string(&jp)?).with_context(|| format!("{} is not JSON", jp.display()))?;
-        ensure!(meta["format"] == FORMAT, "format {} is not {FORMAT}", meta["format"]);
-        let got_key = meta["key"].as_str().unwrap_or("");
-        ensure!(got_key == key, "it belongs to another run or configuration (key {got_key}, this run's {key})");
-        let name = meta["tensors"].as_str().context("no tensor file named")?;
-        ensure!(!name.contains('/') && !name.contains(".."), "bad tensor file name {name}");
-        let tp = dir.join(name);
-        let bytes = std::fs::read(&tp).with_context(|| format!("reading {}", tp.display()))?;
-        let h = fnv::of(&bytes);
-        ensure!(
-            meta["tensors_len"].as_u64() == Some(bytes.len() as u64) && meta["tensors_fnv"].as_str() == Some(format!("{h:016x}").as_str()),
-            "{} is damaged (length or hash differs from {})",
-            tp.display(),
-            JSON
-        );
-        let stored: BTreeMap<String, Tensor> = Tensor::read_safetensors(&tp)?.into_iter().collect();
+        let Some((meta, stored)) = snapshot::load(dir, NAME, FORMAT, key)? else { return Ok(None) };
         let int = |k: &str| meta[k].as_u64().map(|x| x as usize).with_context(|| format!("no {k}"));
         let epoch = int("epoch")?;
         let update = int("update")?;
@@ -778,15 +621,15 @@ pub mod resume {
         let epoch_rows = rows(stored.get("log/epochs").context("no log/epochs")?, 12, "log/epochs")?;
         ensure!(epoch_rows.len() == epoch + 1 && step_rows.len() == update, "the logs ({} epochs, {} updates) do not match epoch {epoch}, update {update}", epoch_rows.len(), step_rows.len());
         ensure!(best_epoch <= epoch, "best epoch {best_epoch} after epoch {epoch}");
-        let sched_best = unbits(&meta["plateau"]["best"], "plateau.best")?;
+        let sched_best = from_bits(&meta["plateau"]["best"], "plateau.best")?;
         let sched_bad = meta["plateau"]["bad"].as_u64().context("no plateau.bad")? as usize;
-        let rng = u64::from_str_radix(meta["rng"].as_str().context("no rng")?, 16)?;
-        let lr = unbits(&meta["lr"], "lr")?;
-        let best_score = unbits(&meta["best_score"], "best_score")?;
+        let rng = u64::from_str_radix(meta["rng"].as_str().context("no rng")?, 16).context("rng")?;
+        let lr = from_bits(&meta["lr"], "lr")?;
+        let best_score = from_bits(&meta["best_score"], "best_score")?;
         opt.load_state("adamw/", &|k| stored.get(k).map(|t| t.shallow_clone()))?;
 
         let pick = |prefix: &str| -> Vec<(String, Tensor)> { current.iter().map(|(k, _)| (k.clone(), stored[&format!("{prefix}{k}")].shallow_clone())).collect() };
-        super::restore(policy, &pick("policy/"))?;
+        checkpoint::restore(policy, &pick("policy/"))?;
         let best = pick("best/");
         let steps = step_rows
             .iter()
@@ -796,10 +639,8 @@ pub mod resume {
             .iter()
             .map(|r| EpochLog { epoch: r[0] as usize, updates: r[1] as usize, lr: r[2], train: parts(&r[3..7]), val: parts(&r[7..11]), best: r[11] != 0.0 })
             .collect();
-        let mut sched = Plateau::new(p.plateau_factor, p.plateau_patience, p.plateau_threshold, p.min_lr);
-        sched.best = sched_best;
-        sched.bad = sched_bad;
-        Ok(Some(LoopState { epoch, update, lr, sched, rng: Rng(rng), steps, epochs, best_score, best_epoch, best }))
+        let sched = Plateau::from_state(Plateau::new(p.plateau_factor, p.plateau_patience, p.plateau_threshold, p.min_lr), sched_best, sched_bad);
+        Ok(Some(LoopState { epoch, update, lr, sched, rng: Rng::from_state(rng), steps, epochs, best_score, best_epoch, best }))
     }
 }
 
@@ -836,18 +677,6 @@ mod tests {
         assert!((l.total.double_value(&[]) - (want + 2.0 * (mse + 0.5 * lmse))).abs() < 1e-5);
         let same = Gaussian { mean: mu_t.copy(), std: sd_t.copy() };
         assert!(il_loss(&same, &mu_t, &sd_t, 1.0, 1.0).total.double_value(&[]).abs() < 1e-7);
-    }
-
-    #[test]
-    fn plateau_halves_after_patience_bad_epochs() {
-        let mut s = Plateau::new(0.5, 2, 1e-4, 1e-6);
-        let mut lr = 1.0;
-        for v in [1.0, 0.9, 0.9, 0.9] {
-            lr = s.step(v, lr);
-        }
-        assert_eq!(lr, 1.0);
-        lr = s.step(0.95, lr);
-        assert_eq!(lr, 0.5);
     }
 
     #[test]

@@ -8,8 +8,13 @@
 //! - [`flygm`]: the connectome graph model (paper Sec. 3.1, Alg. 1);
 //! - [`mlp`], [`snn`]: the baselines (paper Sec. 4.1, App. E);
 //! - [`policy`]: the one interface all of them expose, their configs and the study's variants;
+//! - [`gaussian`]: the policies' output distribution (log-density, entropy, seeded sampling);
+//! - [`state`]: selecting and joining recurrent states by environment (replaying sequences);
+//! - [`critic`]: PPO's value network;
 //! - [`checkpoint`]: safetensors weights + JSON config;
-//! - [`optim`]: AdamW with saveable state;
+//! - [`optim`]: AdamW with saveable state, gradient-norm clipping;
+//! - [`rng`], [`schedule`], [`logs`], [`snapshot`]: what the training loops share: the seeded
+//!   generator, learning-rate schedules, Parquet logs, atomic resume snapshots;
 //! - [`il`]: the imitation-learning loss and training loop (paper Sec. 3.2, App. A, E), resumable.
 //!
 //! ```no_run
@@ -23,20 +28,27 @@
 //! ```
 
 pub mod checkpoint;
+pub mod critic;
 mod fnv;
 pub mod flygm;
 pub mod fused;
+pub mod gaussian;
 pub mod graph;
 pub mod il;
 pub mod layers;
+pub mod logs;
 pub mod memory;
 pub mod mlp;
 pub mod optim;
 pub mod policy;
+pub mod rng;
 pub mod running_norm;
+pub mod schedule;
 mod shim;
+pub mod snapshot;
 pub mod snn;
 pub mod sparse;
+pub mod state;
 
 pub use policy::{Gaussian, Policy, PolicyConfig};
 pub use sparse::SparseMatrix;

@@ -62,6 +62,12 @@ impl Policy for Mlp {
         Vec::new()
     }
     fn set_state(&mut self, _s: Vec<Tensor>) {}
+    fn initial_state(&self, _b: usize) -> Vec<Tensor> {
+        Vec::new()
+    }
+    fn state_batch_dims(&self) -> Vec<i64> {
+        Vec::new()
+    }
     fn core(&self) -> &PolicyCore {
         &self.core
     }

@@ -1,7 +1,8 @@
 //! AdamW with its state in plain tensors, so that a training run can save and restore it
 //! (libtorch's optimizer, which `tch::nn::AdamW` wraps, keeps its state out of reach). The
 //! update itself runs in the C++ shim with exactly the operations of libtorch's
-//! `torch::optim::AdamW` (amsgrad off): the same bits as `tch::nn::AdamW` (tested).
+//! `torch::optim::AdamW` (amsgrad off): the same bits as `tch::nn::AdamW` (tested). Also the
+//! global gradient-norm clip both training loops apply before a step ([`clip_grad_norm`]).
 
 use crate::shim::from_shim_status;
 use anyhow::{ensure, Context, Result};
@@ -119,4 +120,31 @@ impl AdamW {
         self.steps = steps;
         Ok(())
     }
+}
+
+/// Clips the global L2 norm of the gradients of `vars` to `max` (PyTorch's
+/// `clip_grad_norm_`: every gradient scaled by `max / (norm + 1e-6)` when `norm > max`) and
+/// returns the norm before clipping. The squares are summed in `f64`, variable by variable in
+/// the given order, so the result is deterministic. Variables without a gradient count as 0.
+pub fn clip_grad_norm(vars: &[Tensor], max: f64) -> f64 {
+    let mut sq = 0.0;
+    for v in vars {
+        let g = v.grad();
+        if g.defined() {
+            sq += g.square().sum(Kind::Double).double_value(&[]);
+        }
+    }
+    let norm = sq.sqrt();
+    if norm > max {
+        let c = max / (norm + 1e-6);
+        tch::no_grad(|| {
+            for v in vars {
+                let mut g = v.grad();
+                if g.defined() {
+                    let _ = g.g_mul_scalar_(c);
+                }
+            }
+        });
+    }
+    norm
 }

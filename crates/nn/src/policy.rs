@@ -8,6 +8,13 @@
 //! training sequence), [`Policy::reset_where`] only those whose episode ended. A step with a
 //! different `B` than the state's starts from a cleared state.
 //!
+//! For replaying stored sequences (PPO), the state can be taken out and put back:
+//! [`Policy::state`] after a step is the whole state of the current batch,
+//! [`Policy::initial_state`] is the cleared state of `b` environments made explicit
+//! (`set_state(initial_state(b))` then behaves exactly as `reset()`), and
+//! [`Policy::state_batch_dims`] says along which dimension each state tensor holds the
+//! environments, which is all [`crate::state::select`] and [`crate::state::cat`] need.
+//!
 //! [`PolicyConfig`] says what to build; [`build`] builds it. The same config, written as JSON
 //! next to the weights, is how a checkpoint is reloaded ([`crate::checkpoint`]).
 
@@ -20,14 +27,8 @@ use anyhow::{bail, Result};
 use serde::{Deserialize, Serialize};
 use tch::{nn::VarStore, Tensor};
 
-/// A diagonal Gaussian, `[B, act_dim]` each.
-#[derive(Debug)]
-pub struct Gaussian {
-    /// Means.
-    pub mean: Tensor,
-    /// Standard deviations (positive).
-    pub std: Tensor,
-}
+/// What every policy step returns: [`crate::gaussian::Gaussian`].
+pub use crate::gaussian::Gaussian;
 
 /// Observation in, Gaussian out, recurrent state inside.
 pub trait Policy {
@@ -39,10 +40,19 @@ pub trait Policy {
     fn reset_where(&mut self, done: &[bool]);
     /// Cuts the autograd history of the state (truncated backpropagation through time).
     fn detach_state(&mut self);
-    /// The recurrent state (empty for a feed-forward model), e.g. to store with a rollout.
+    /// The recurrent state (empty for a feed-forward model, and after a reset before the first
+    /// step), e.g. to store with a rollout; after a step, the whole state of that step's batch.
     fn state(&self) -> Vec<Tensor>;
-    /// Restores a state from [`Policy::state`].
+    /// Restores a state from [`Policy::state`] (or [`Policy::initial_state`], or one built
+    /// with [`crate::state`]).
     fn set_state(&mut self, s: Vec<Tensor>);
+    /// The cleared state of `b` environments, explicit: FlyGM zeros `[N, b, C]`, the SNN one
+    /// `[b, w]` tensor per layer filled with `v_reset`, the MLP none. `set_state` of it gives
+    /// exactly the outputs of [`Policy::reset`].
+    fn initial_state(&self, b: usize) -> Vec<Tensor>;
+    /// For each tensor of [`Policy::state`], the dimension that indexes environments (FlyGM
+    /// `[1]`, the SNN `[0; layers]`, the MLP `[]`).
+    fn state_batch_dims(&self) -> Vec<i64>;
     /// The parts every model has: config, normaliser, parameters.
     fn core(&self) -> &PolicyCore;
     /// Mutable access to [`Policy::core`].
@@ -93,7 +103,7 @@ impl PolicyCore {
 /// themselves up on first use, and concurrent first uses are not safe: measured, two threads
 /// building and stepping FlyGM models at the same time got outputs differing by ~1e-5 in
 /// about 3 runs in 100 of the model tests (before this warm-up; none in 120 after).
-fn warm_up_kernels() {
+pub(crate) fn warm_up_kernels() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
         for kind in [tch::Kind::Float, tch::Kind::Double] {

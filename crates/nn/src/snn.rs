@@ -105,6 +105,13 @@ impl Policy for Snn {
     fn set_state(&mut self, s: Vec<Tensor>) {
         self.v = s;
     }
+    fn initial_state(&self, b: usize) -> Vec<Tensor> {
+        let kind = self.layers[0].ws.kind();
+        self.s.widths.iter().map(|&w| Tensor::full([b as i64, w as i64], self.s.v_reset, (kind, Device::Cpu))).collect()
+    }
+    fn state_batch_dims(&self) -> Vec<i64> {
+        vec![0; self.layers.len()]
+    }
     fn core(&self) -> &PolicyCore {
         &self.core
     }

@@ -1,8 +1,18 @@
 //! MuJoCo physics for flypipe, through `mujoco-rs` (MuJoCo 3.17.0).
 //!
-//! For now: load an MJCF model from a file or a string ([`Sim`]) and step it. Every entry point
-//! first calls [`init`], which stops MuJoCo from writing `MUJOCO_LOG.TXT` into the working
-//! directory (warnings still go to the console).
+//! - the body: [`body`] (the [`Body`] trait, [`Physics`] settings), [`neuromechfly`] (flygym's
+//!   NeuroMechFly), [`pickle`] (flygym's data files), [`steps`] (preprogrammed steps);
+//! - the expert: [`cpg`], [`expert`] (the hybrid turning controller), [`calibrate`] (drive map
+//!   and tracking loop), [`rollout`] (expert episodes for the dataset);
+//! - the task: [`walk`] (one walking episode: observation, reward, terminations, metrics),
+//!   [`start_bank`] (start states captured once, so a reset simulates nothing), [`vec_env`]
+//!   (N episodes stepped together in parallel, with the expert as an optional teacher and
+//!   auto-reset: what a learned policy and PPO drive);
+//! - plumbing: [`par`] (deterministic parallel map), [`rng`] (seeded SplitMix64), and [`Sim`],
+//!   a bare MJCF model plus state.
+//!
+//! Every entry point first calls [`init`], which stops MuJoCo from writing `MUJOCO_LOG.TXT` into
+//! the working directory (warnings still go to the console).
 
 use anyhow::{Context, Result};
 use mujoco_rs::prelude::*;
@@ -20,7 +30,9 @@ pub mod par;
 pub mod pickle;
 pub mod rng;
 pub mod rollout;
+pub mod start_bank;
 pub mod steps;
+pub mod vec_env;
 pub mod walk;
 
 pub use body::{Body, BodyLayout, Data, Physics, LEGS};

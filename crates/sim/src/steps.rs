@@ -19,7 +19,7 @@ use std::path::Path;
 pub const SINGLE_STEPS_PKL: &str = "behavior/single_steps_untethered.pkl";
 
 /// A periodic cubic spline on [0, 2*pi) with uniform knots.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct PeriodicSpline {
     y: Vec<f64>,
     m: Vec<f64>,
@@ -94,7 +94,7 @@ fn solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Vec<f64> {
 }
 
 /// The preprogrammed steps of the six legs.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct PreprogrammedSteps {
     /// Splines per leg ([`LEGS`] order) and DoF ([`LEG_DOFS`] order).
     psi: Vec<Vec<PeriodicSpline>>,

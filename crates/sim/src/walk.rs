@@ -309,9 +309,26 @@ impl<'a> WalkEnv<'a> {
         o.into_iter().map(|x| x as f32).collect()
     }
 
+    /// Last applied adhesion level per leg, [0, 1] (the observation's adhesion block).
+    pub fn adhesion(&self) -> &[f64] {
+        &self.adhesion
+    }
+
     /// Applies a normalised action for one control step; returns the reward. After the
     /// episode ended, [`WalkEnv::done`] holds the reason.
     pub fn step(&mut self, action: &[f64]) -> f64 {
+        self.step_impl(action, None)
+    }
+
+    /// [`WalkEnv::step`], also writing into `pre` the `spec` state (`mj_getState`) as it was
+    /// just before the control step's last physics step (what [`crate::start_bank`] stores so
+    /// that a restore can replay that physics step and recover the derived quantities exactly).
+    pub(crate) fn step_capturing(&mut self, action: &[f64], spec: u32, pre: &mut Vec<f64>) -> f64 {
+        pre.resize(self.body.model().state_size(spec), 0.0);
+        self.step_impl(action, Some((spec, pre)))
+    }
+
+    fn step_impl(&mut self, action: &[f64], mut pre: Option<(u32, &mut Vec<f64>)>) -> f64 {
         assert!(self.done.is_none(), "step after the episode ended");
         let l = self.body.layout();
         let nj = l.n_joints();
@@ -329,7 +346,12 @@ impl<'a> WalkEnv<'a> {
                 self.adhesion[i] = c[a];
             }
         }
-        for _ in 0..self.n_substeps {
+        for k in 0..self.n_substeps {
+            if k + 1 == self.n_substeps {
+                if let Some((spec, buf)) = pre.as_mut() {
+                    self.data.read_state_into(*spec, buf);
+                }
+            }
             self.data.step();
         }
         self.step_i += 1;

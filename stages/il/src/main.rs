@@ -13,18 +13,17 @@
 //! byte-identical outputs (`flypipe_nn::il::train_with`). For tests,
 //! `FLYPIPE_IL_STOP_AFTER_EPOCH=k` makes the run stop right after epoch k's snapshot.
 
-use anyhow::{Context, Result};
+use anyhow::Context;
 use flypipe_dataset::Dataset;
 use flypipe_nn::flygm::{FlyGmConfig, Inject, LayerInit, PsiOutput, Update};
 use flypipe_nn::graph::ModelGraph;
 use flypipe_nn::il::{self, IlParams};
 use flypipe_nn::mlp::MlpConfig;
-use flypipe_nn::policy::{self, ModelConfig, PolicyConfig, Topology, Variant};
+use flypipe_nn::policy::{self, ModelConfig, PolicyConfig, Variant};
 use flypipe_nn::checkpoint;
 use flypipe_nn::snn::SnnConfig;
 use serde::Deserialize;
 use serde_json::json;
-use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// Environment variable for testing the resume: stop (exit non-zero, as a killed run) right
@@ -70,21 +69,6 @@ struct Params {
     train: IlParams,
 }
 
-/// The graph folder of a topology.
-fn graph_dir(t: Topology, connectome: &Path, controls: &Path) -> PathBuf {
-    match t {
-        Topology::Connectome => connectome.to_path_buf(),
-        Topology::Rewired => controls.join("rewired"),
-        Topology::ErdosRenyi => controls.join("erdos_renyi"),
-    }
-}
-
-fn data_source_of(dir: &Path) -> Result<String> {
-    let p = dir.join("stats.json");
-    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?)?;
-    Ok(v["data_source"].as_str().unwrap_or("unknown").to_string())
-}
-
 fn main() {
     // Large tensors are freed and reallocated every step: reuse their pages (flypipe_nn::memory).
     flypipe_nn::memory::keep_freed_memory();
@@ -126,9 +110,9 @@ fn main() {
         };
         let (graph, graph_info, data_source) = match variant {
             Variant::Graph { topology, weights, .. } => {
-                let dir = graph_dir(topology, job.input("connectome")?, job.input("controls")?);
+                let dir = flypipe_nn::graph::folder(topology, job.input("connectome")?, job.input("controls")?);
                 let g = ModelGraph::read(&dir, weights)?;
-                let src = data_source_of(&dir)?;
+                let src = flypipe_nn::graph::data_source(&dir)?;
                 let info = json!({
                     "topology": topology, "weights": weights, "neurons": g.n(), "edges": g.w.nnz(),
                     "afferent": g.afferent.len(), "efferent": g.efferent.len(), "super_classes": g.super_classes.len(),

@@ -1,0 +1,58 @@
+//! Recurrent state across batches of environments, for re-running stored sequences (PPO keeps
+//! each rollout chunk's starting state and replays minibatches of environments from it).
+//!
+//! A model's state ([`Policy::state`]) is a list of tensors, each with one environment
+//! dimension ([`Policy::state_batch_dims`]: FlyGM's `H` is `[N, B, C]`, dimension 1; the SNN's
+//! membranes are `[B, w]`, dimension 0; the MLP has none). [`select`] picks environments out of
+//! a state, [`cat`] joins states of disjoint environment sets back together; both work on any
+//! model through those dimensions alone. An empty state means "cleared" (as after
+//! [`Policy::reset`]); [`Policy::initial_state`] makes the cleared state of `b` environments
+//! explicit, so that it can be selected and joined like any other.
+//!
+//! [`Policy::state`]: crate::policy::Policy::state
+//! [`Policy::state_batch_dims`]: crate::policy::Policy::state_batch_dims
+//! [`Policy::reset`]: crate::policy::Policy::reset
+//! [`Policy::initial_state`]: crate::policy::Policy::initial_state
+
+use tch::Tensor;
+
+/// The state of environments `envs` (indices into the batch, in the given order; repeats
+/// allowed): each tensor index-selected along its environment dimension `dims[i]`, as a
+/// detached copy (no autograd history, no storage shared with `state`). An empty `state` (the
+/// cleared state) gives an empty result.
+///
+/// # Panics
+/// If `state` is not empty and does not have one tensor per entry of `dims`.
+pub fn select(state: &[Tensor], dims: &[i64], envs: &[i64]) -> Vec<Tensor> {
+    if state.is_empty() {
+        return Vec::new();
+    }
+    assert_eq!(state.len(), dims.len(), "state::select: {} state tensors, {} environment dimensions", state.len(), dims.len());
+    state
+        .iter()
+        .zip(dims)
+        .map(|(t, &d)| {
+            let idx = Tensor::from_slice(envs).to_device(t.device());
+            t.detach().index_select(d, &idx)
+        })
+        .collect()
+}
+
+/// The states `parts` (each as from [`select`], of disjoint environment sets) joined along
+/// each tensor's environment dimension, in the order of `parts`: environment `j` of the result
+/// is the `j`-th environment of the parts read one after another. With `dims` empty (a
+/// feed-forward model) the result is empty.
+///
+/// # Panics
+/// If `parts` is empty while `dims` is not, or a part does not have one tensor per entry of
+/// `dims` (an empty, cleared part must first be made explicit with `initial_state`).
+pub fn cat(parts: &[Vec<Tensor>], dims: &[i64]) -> Vec<Tensor> {
+    if dims.is_empty() {
+        return Vec::new();
+    }
+    assert!(!parts.is_empty(), "state::cat: no parts");
+    for (k, p) in parts.iter().enumerate() {
+        assert_eq!(p.len(), dims.len(), "state::cat: part {k} has {} tensors, {} environment dimensions", p.len(), dims.len());
+    }
+    dims.iter().enumerate().map(|(i, &d)| Tensor::cat(&parts.iter().map(|p| &p[i]).collect::<Vec<_>>(), d)).collect()
+}

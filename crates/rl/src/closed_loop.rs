@@ -1,0 +1,165 @@
+//! The one place where a policy meets the body outside training: run a policy (its
+//! deterministic mean action) or the expert over a list of episodes (task + episode seed) on a
+//! [`VecEnv`], `num_envs` episodes at a time, and return each episode's metrics, optionally
+//! with per-step records. PPO's before/after checks and the evaluation stage use it.
+//!
+//! The `VecEnv` must run with [`flypipe_sim::vec_env::AutoReset::Off`] (an ended env waits);
+//! the policy sees all `N` rows every step (rows of ended envs are ignored), its state cleared
+//! at each batch's start.
+//!
+//! Besides the task's own metrics ([`EpisodeMetrics`], means over the steps survived), each
+//! episode reports `horizon_angle_error_deg`: the heading error averaged over the whole
+//! episode horizon (`episode_steps`), every step after a termination counted at the maximal
+//! 180 degrees, so that no failure scores better than walking.
+
+use anyhow::{bail, ensure, Result};
+use flypipe_nn::Policy;
+use flypipe_sim::vec_env::{Task, VecEnv};
+use flypipe_sim::walk::{heading, EpisodeMetrics};
+use serde::Serialize;
+use tch::Tensor;
+
+/// Who acts.
+pub enum Driver<'p> {
+    /// A policy's mean action.
+    Policy(&'p mut dyn Policy),
+    /// The expert inside the environment (its teacher labels applied as the actions).
+    Expert,
+}
+
+/// One episode's outcome.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EpisodeResult {
+    /// What was asked.
+    pub task: Task,
+    /// Its episode seed (start-bank pick, rest phases).
+    pub seed: u64,
+    /// Sum of the task's rewards.
+    pub ret: f64,
+    /// The task's metrics over the steps survived.
+    pub metrics: EpisodeMetrics,
+    /// Heading error over the whole horizon, 180 degrees after a termination (module docs).
+    pub horizon_angle_error_deg: f64,
+    /// Mean squared distance of the actions to the expert's labels (summed over action
+    /// dimensions; NaN without a teacher).
+    pub expert_mse: f64,
+}
+
+/// One control step of one episode.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StepRecord {
+    /// Index into the episode list.
+    pub episode: usize,
+    /// Control step, from 0.
+    pub t: usize,
+    /// Reward of the step.
+    pub reward: f32,
+    /// Thorax position after the step (mm).
+    pub thorax: [f64; 3],
+    /// Heading after the step (rad).
+    pub heading: f64,
+    /// Reference position and heading at that time.
+    pub reference: [f64; 3],
+    /// Actuated joint angles after the step (rad).
+    pub joint_angles: Vec<f64>,
+    /// The normalised action applied (clipped to [-1, 1]).
+    pub action: Vec<f32>,
+}
+
+/// Runs `driver` over `episodes` on `env` (module docs); `record` keeps per-step records.
+pub fn run(mut driver: Driver, env: &mut VecEnv, episodes: &[(Task, u64)], record: bool) -> Result<(Vec<EpisodeResult>, Vec<StepRecord>)> {
+    let (n, od, ad) = (env.num_envs(), env.obs_dim(), env.act_dim());
+    if let Driver::Policy(p) = &driver {
+        ensure!(p.config().obs_dim == od && p.config().act_dim == ad, "the policy is {} -> {}, the body {od} -> {ad}", p.config().obs_dim, p.config().act_dim);
+    }
+    if matches!(driver, Driver::Expert) {
+        ensure!(env.teacher(), "the expert drives through the environment's teacher: build the VecEnv with teacher on");
+    }
+    let mut results: Vec<Option<EpisodeResult>> = vec![None; episodes.len()];
+    let mut steps = Vec::new();
+    for (b, batch) in episodes.chunks(n).enumerate() {
+        let base = b * n;
+        for (i, &(task, seed)) in batch.iter().enumerate() {
+            env.reset(i, task, seed)?;
+        }
+        if let Driver::Policy(p) = &mut driver {
+            p.reset();
+        }
+        let mut ret = vec![0f64; batch.len()];
+        let mut sq = vec![0f64; batch.len()];
+        let mut t = vec![0usize; batch.len()];
+        while (0..batch.len()).any(|i| env.active(i)) {
+            let stepped: Vec<bool> = (0..batch.len()).map(|i| env.active(i)).collect();
+            let actions: Vec<f32> = match &mut driver {
+                Driver::Policy(p) => {
+                    let obs = Tensor::from_slice(&env.observe_all()).view([n as i64, od as i64]);
+                    let g = tch::no_grad(|| p.step(&obs));
+                    Vec::<f32>::try_from(g.mean.flatten(0, -1))?
+                }
+                Driver::Expert => env.teacher_actions()?,
+            };
+            let o = env.step(&actions)?;
+            for i in 0..batch.len() {
+                if !stepped[i] {
+                    continue;
+                }
+                ret[i] += o.reward[i] as f64;
+                if let Some(teacher) = &o.teacher {
+                    sq[i] += (0..ad).map(|k| ((actions[i * ad + k].clamp(-1.0, 1.0) - teacher[i * ad + k]) as f64).powi(2)).sum::<f64>();
+                }
+                if record {
+                    let w = env.env(i);
+                    let l = w.body.layout();
+                    let p = w.data.site_xpos()[l.thorax_site];
+                    let (rp, rh) = w.reference.at(w.time());
+                    steps.push(StepRecord {
+                        episode: base + i,
+                        t: t[i],
+                        reward: o.reward[i],
+                        thorax: [p[0], p[1], p[2]],
+                        heading: heading(&w.data, w.body),
+                        reference: [rp[0], rp[1], rh],
+                        joint_angles: l.joint_qpos.iter().map(|&q| w.data.qpos()[q]).collect(),
+                        action: actions[i * ad..(i + 1) * ad].iter().map(|a| a.clamp(-1.0, 1.0)).collect(),
+                    });
+                }
+                t[i] += 1;
+                if let Some(e) = &o.ended[i] {
+                    if env.active(i) {
+                        bail!("closed_loop::run needs a VecEnv with AutoReset::Off (env {i} was reset after its episode ended)");
+                    }
+                    let m = e.metrics.clone();
+                    let horizon = env.env(i).cfg.episode_steps.max(m.length) as f64;
+                    let survived = m.angle_error_deg * m.length as f64;
+                    let lost = 180.0 * (horizon - m.length as f64);
+                    results[base + i] = Some(EpisodeResult {
+                        task: e.task,
+                        seed: e.seed,
+                        ret: ret[i],
+                        horizon_angle_error_deg: (survived + lost) / horizon,
+                        expert_mse: if o.teacher.is_some() { sq[i] / m.length.max(1) as f64 } else { f64::NAN },
+                        metrics: m,
+                    });
+                }
+            }
+        }
+    }
+    Ok((results.into_iter().map(|r| r.expect("every episode ends")).collect(), steps))
+}
+
+/// Means over episodes: `(return, success rate, horizon angle error, angle error over the
+/// steps survived, length)`.
+pub fn summary(r: &[EpisodeResult]) -> serde_json::Value {
+    let n = r.len().max(1) as f64;
+    let mean = |f: &dyn Fn(&EpisodeResult) -> f64| r.iter().map(f).sum::<f64>() / n;
+    serde_json::json!({
+        "episodes": r.len(),
+        "mean_return": mean(&|e| e.ret),
+        "survival_rate": mean(&|e| if e.metrics.success { 1.0 } else { 0.0 }),
+        "horizon_angle_error_deg": mean(&|e| e.horizon_angle_error_deg),
+        "survived_angle_error_deg": mean(&|e| e.metrics.angle_error_deg),
+        "mean_length": mean(&|e| e.metrics.length as f64),
+        "forward_speed_cm_s": mean(&|e| e.metrics.forward_speed_cm_s),
+        "expert_mse": mean(&|e| e.expert_mse),
+    })
+}

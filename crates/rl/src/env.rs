@@ -1,0 +1,54 @@
+//! What the PPO loop needs from a world: `N` environments stepped together, each resetting
+//! itself when its episode ends. The walking body ([`flypipe_sim::vec_env::VecEnv`]) is one;
+//! the memory task of the tests is another.
+
+use anyhow::Result;
+
+/// How one episode ended, as the loop logs it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeEnd {
+    /// Control steps taken.
+    pub length: usize,
+    /// Whether it reached the time limit.
+    pub success: bool,
+    /// Why it ended (`time_limit`, `flip`, `too_far`, ...).
+    pub reason: String,
+    /// The task's mean heading error in degrees over the steps it survived (NaN where a task
+    /// has no heading).
+    pub angle_error_deg: f64,
+}
+
+/// One step of every environment.
+#[derive(Debug, Clone)]
+pub struct Transition {
+    /// `[N * obs_dim]`: observations after the step; where an episode ended, the first
+    /// observation of the environment's next episode.
+    pub obs: Vec<f32>,
+    /// Rewards of the step.
+    pub reward: Vec<f32>,
+    /// The episode ended by a failure (no bootstrap).
+    pub terminated: Vec<bool>,
+    /// The episode ended by its time limit (bootstrap from `final_obs`).
+    pub truncated: Vec<bool>,
+    /// The last observation of each episode that ended at this step.
+    pub final_obs: Vec<Option<Vec<f32>>>,
+    /// How each episode that ended at this step went.
+    pub ended: Vec<Option<EpisodeEnd>>,
+    /// `[N * act_dim]`: the expert's mean action in the state each action was applied in,
+    /// where the environment has a teacher.
+    pub teacher: Option<Vec<f32>>,
+}
+
+/// `N` environments stepped together with automatic reset.
+pub trait VecEnvironment {
+    /// `N`.
+    fn num_envs(&self) -> usize;
+    /// Observation length.
+    fn obs_dim(&self) -> usize;
+    /// Action length.
+    fn act_dim(&self) -> usize;
+    /// The current observations, `[N * obs_dim]`.
+    fn observe(&self) -> Vec<f32>;
+    /// Applies `actions` (`[N * act_dim]`; the environment clips them to its bounds).
+    fn step(&mut self, actions: &[f32]) -> Result<Transition>;
+}

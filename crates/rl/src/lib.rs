@@ -1,0 +1,25 @@
+//! Closed-loop control: where a trained policy drives the body, and the paper's second
+//! training stage (Sec. 3.2: PPO after imitation, "a simple MLP as the value network").
+//!
+//! - [`env`]: what the PPO loop needs from a world (`N` environments, automatic reset);
+//! - [`walking`]: that interface over the walking body ([`flypipe_sim::vec_env::VecEnv`]);
+//! - [`closed_loop`]: one function runs a policy (or the expert) over tasks and episodes and
+//!   returns per-episode metrics and optionally per-step records: the single place where a
+//!   policy meets the body for evaluation;
+//! - [`gae`]: advantages with terminations and truncations apart;
+//! - [`reward_norm`]: reward scaling by the running std of the discounted return;
+//! - [`loss`]: the clipped surrogate, value, entropy and KL terms;
+//! - [`logs`]: the per-update and per-episode logs (Parquet);
+//! - [`ppo`]: the resumable PPO loop with recurrent re-runs from chunk-start states.
+
+pub mod closed_loop;
+pub mod env;
+pub mod gae;
+pub mod logs;
+pub mod loss;
+pub mod ppo;
+pub mod reward_norm;
+pub mod walking;
+
+pub use env::{Transition, VecEnvironment};
+pub use ppo::{train, Models, PpoParams, Report, TrainOptions};

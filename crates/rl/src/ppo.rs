@@ -1,0 +1,770 @@
+//! PPO after imitation (paper Sec. 3.2): the loop that fine-tunes a policy from its IL
+//! checkpoint with a separate MLP critic. Read top to bottom: the parameters, the rollout
+//! (collection with the policy in the loop), the update (recurrent re-run of stored sequences,
+//! the loss of [`crate::loss`]), the segment loop with its checkpoints and resume snapshot.
+//!
+//! **Rollout.** `num_envs` environments x `rollout_steps` control steps per iteration, the
+//! policy's recurrent state carried from step to step (cleared per environment where an
+//! episode ends) and across iterations. The environments receive the clipped action; the
+//! buffer stores the unclipped Gaussian sample and its log-probability (as CleanRL does). The
+//! observation normaliser is frozen during an iteration; with `update_obs_norm` it takes the
+//! iteration's observations after the update (so the first minibatch's ratio is exactly the
+//! collection's: 1).
+//!
+//! **Recurrent re-run.** The rollout is cut into chunks of `seq_len` steps and the policy's
+//! state is stored at each chunk's start only (at v783 size FlyGM's state is ~18 MB per
+//! environment). A minibatch is a set of (environment, chunk) sequences: their start states are
+//! gathered ([`flypipe_nn::state`]), the sequence is re-run with the same per-environment
+//! resets as in the rollout, and backpropagation runs through the chunk (CleanRL's LSTM PPO
+//! re-runs whole rollouts; sb3-contrib stores every step's state; chunk starts sit between).
+//!
+//! **Update.** GAE with terminations and truncations apart ([`crate::gae`]) on rewards scaled
+//! by the running std of the discounted return ([`crate::reward_norm`]); `epochs` passes over
+//! the sequences in `minibatches` shuffled groups; the clipped surrogate, value and entropy
+//! terms and the optional KL penalty toward the IL policy; separate AdamW optimisers and
+//! learning rates for actor and critic, each with its gradient clipped; an optional target-KL
+//! stop after an epoch; the first `critic_warmup` iterations train the critic alone (the actor
+//! frozen, so a random critic's advantages cannot damage the imitation prior).
+//!
+//! **Segments, checkpoints, resume.** Every `segment_iterations` iterations the environments
+//! are rebuilt and reset (tasks drawn from the segment's seed), a checkpoint of policy and
+//! critic is written, and so is a snapshot of the whole training state (weights and
+//! normaliser, both optimisers, the sampling generator, the reward normaliser, the schedules,
+//! the logs). A killed run resumes from the last snapshot and ends with the same bytes as an
+//! uninterrupted one, because nothing crosses a segment boundary but what the snapshot holds.
+//!
+//! **Guards.** A non-finite observation, loss, gradient norm or parameter stops the run with
+//! a message naming the update and the last good checkpoint; a checkpoint is written only
+//! after its parameters were checked finite.
+
+use crate::env::VecEnvironment;
+use crate::gae::{gae, Trajectory};
+use crate::logs::{self, EpisodeLog, UpdateLog};
+use crate::loss::{explained_variance, gaussian_kl, ppo_loss, value_loss, Batch, LossCoefs};
+use crate::reward_norm::RewardNorm;
+use anyhow::{bail, ensure, Context, Result};
+use flypipe_nn::critic::ValueNet;
+use flypipe_nn::optim::{clip_grad_norm, AdamW};
+use flypipe_nn::rng::Rng;
+use flypipe_nn::schedule::{LinearAnneal, LrSchedule, Plateau};
+use flypipe_nn::{checkpoint, snapshot, state, Policy};
+use serde::{Deserialize, Serialize};
+use serde_json::json;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use tch::{Kind, Tensor};
+
+/// The PPO stage's loop parameters (defaults and provenance: `pipeline.yaml`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PpoParams {
+    /// Environments stepped together.
+    pub num_envs: usize,
+    /// Control steps per environment per iteration.
+    pub rollout_steps: usize,
+    /// Chunk length of the recurrent re-run (divides `rollout_steps`).
+    pub seq_len: usize,
+    /// Iterations (= updates) in all.
+    pub iterations: usize,
+    /// Iterations per environment segment (checkpoint and resume granularity).
+    pub segment_iterations: usize,
+    /// Passes over the rollout per iteration.
+    pub epochs: usize,
+    /// Minibatches per epoch (groups of sequences).
+    pub minibatches: usize,
+    /// Discount.
+    pub gamma: f64,
+    /// GAE lambda.
+    pub gae_lambda: f64,
+    /// Surrogate clip.
+    pub clip: f64,
+    /// Value clip (0: off).
+    pub value_clip: f64,
+    /// Value-loss weight.
+    pub vf_coef: f64,
+    /// Entropy bonus.
+    pub ent_coef: f64,
+    /// Normalise advantages per minibatch.
+    pub norm_adv: bool,
+    /// Gradient-norm clip, per network.
+    pub max_grad_norm: f64,
+    /// Actor learning rate.
+    pub actor_lr: f64,
+    /// Critic learning rate.
+    pub critic_lr: f64,
+    /// AdamW decoupled weight decay (both networks).
+    pub weight_decay: f64,
+    /// Learning-rate schedule of both networks.
+    pub lr_schedule: LrSchedule,
+    /// ReduceLROnPlateau on the iteration's mean episode return: factor, patience
+    /// (iterations), relative threshold, floor.
+    pub plateau_factor: f64,
+    /// See `plateau_factor`.
+    pub plateau_patience: usize,
+    /// See `plateau_factor`.
+    pub plateau_threshold: f64,
+    /// See `plateau_factor`.
+    pub min_lr: f64,
+    /// Stop an iteration's epochs once an epoch's mean approximate KL exceeds this (0: off).
+    pub target_kl: f64,
+    /// Iterations at the start that train the critic alone.
+    pub critic_warmup: usize,
+    /// Weight of the KL(pi || pi_IL) penalty (0: off).
+    pub kl_to_il: f64,
+    /// Scale rewards by the running std of the discounted return.
+    pub norm_reward: bool,
+    /// Clip of the scaled reward.
+    pub reward_clip: f64,
+    /// Keep updating the observation normaliser during PPO.
+    pub update_obs_norm: bool,
+}
+
+impl PpoParams {
+    fn check(&self) -> Result<()> {
+        ensure!(self.num_envs > 0 && self.rollout_steps > 0 && self.seq_len > 0, "num_envs, rollout_steps and seq_len must be positive");
+        ensure!(self.rollout_steps % self.seq_len == 0, "seq_len {} must divide rollout_steps {}", self.seq_len, self.rollout_steps);
+        ensure!(self.segment_iterations > 0 && self.epochs > 0 && self.minibatches > 0, "segment_iterations, epochs and minibatches must be positive");
+        let seqs = self.num_envs * self.rollout_steps / self.seq_len;
+        ensure!(self.minibatches <= seqs, "{} minibatches but only {seqs} sequences per rollout", self.minibatches);
+        Ok(())
+    }
+    fn coefs(&self) -> LossCoefs {
+        LossCoefs {
+            clip: self.clip,
+            value_clip: (self.value_clip > 0.0).then_some(self.value_clip),
+            vf: self.vf_coef,
+            ent: self.ent_coef,
+            kl_to_ref: self.kl_to_il,
+            norm_adv: self.norm_adv,
+        }
+    }
+}
+
+/// The networks PPO trains: the policy (from its IL checkpoint), the critic, and the frozen IL
+/// policy when the KL penalty is on.
+pub struct Models<'a> {
+    /// The actor.
+    pub policy: &'a mut dyn Policy,
+    /// The critic, over the policy's normalised observation.
+    pub value: &'a mut ValueNet,
+    /// The IL policy for `kl_to_il` (frozen; `None` when the penalty is off).
+    pub reference: Option<&'a mut dyn Policy>,
+}
+
+/// Options beyond the parameters: checkpoints, resume, testing a kill.
+#[derive(Debug, Default, Clone)]
+pub struct TrainOptions<'a> {
+    /// Folder of the per-segment checkpoints (`it{iteration:05}/policy.*`, `value.safetensors`).
+    pub checkpoint_dir: Option<&'a Path>,
+    /// Folder of the resume snapshot.
+    pub resume_dir: Option<&'a Path>,
+    /// What else identifies the run (its inputs' hashes, parameters); part of the snapshot key.
+    pub resume_key: String,
+    /// Return an error right after the snapshot of this segment (as a killed run would stop).
+    pub stop_after_segment: Option<usize>,
+}
+
+/// What training produced.
+#[derive(Debug, Clone)]
+pub struct Report {
+    /// One row per iteration.
+    pub updates: Vec<UpdateLog>,
+    /// Every episode that ended during the rollouts.
+    pub episodes: Vec<EpisodeLog>,
+    /// The segment a resume started after.
+    pub resumed_from: Option<usize>,
+    /// Checkpoints written, by iteration.
+    pub checkpoints: Vec<(usize, PathBuf)>,
+}
+
+/// One iteration's rollout.
+struct Rollout {
+    n: usize,
+    t_len: usize,
+    obs: Vec<f32>,
+    actions: Vec<f32>,
+    logp: Vec<f32>,
+    values: Vec<f32>,
+    rewards: Vec<f32>,
+    terminated: Vec<bool>,
+    truncated: Vec<bool>,
+    final_values: Vec<f32>,
+    last_values: Vec<f32>,
+    /// Policy state at each chunk's start (`[chunk][tensor]`, all environments).
+    states: Vec<Vec<Tensor>>,
+    /// The reference policy's, likewise.
+    ref_states: Vec<Vec<Tensor>>,
+}
+
+impl Rollout {
+    fn done(&self, t: usize, i: usize) -> bool {
+        self.terminated[t * self.n + i] || self.truncated[t * self.n + i]
+    }
+}
+
+/// The loop's state between iterations (what the snapshot holds besides the networks).
+struct LoopState {
+    segment: usize,
+    iteration: usize,
+    env_steps: usize,
+    rng: Rng,
+    reward_norm: RewardNorm,
+    plateau: Plateau,
+    plateau_lr: f64,
+    updates: Vec<UpdateLog>,
+    episodes: Vec<EpisodeLog>,
+    checkpoints: Vec<(usize, PathBuf)>,
+}
+
+/// The explicit state of `policy` for `n` environments (the cleared one when it has none yet).
+fn current_state(policy: &dyn Policy, n: usize) -> Vec<Tensor> {
+    let s = policy.state();
+    if s.is_empty() { policy.initial_state(n) } else { s.iter().map(|t| t.detach().copy()).collect() }
+}
+
+fn to_vec(t: &Tensor) -> Result<Vec<f32>> {
+    Ok(Vec::<f32>::try_from(t.to_kind(Kind::Float).flatten(0, -1))?)
+}
+
+fn obs_tensor(obs: &[f32], n: usize, od: usize) -> Tensor {
+    Tensor::from_slice(obs).view([n as i64, od as i64])
+}
+
+fn all_finite(vars: &[Tensor]) -> bool {
+    tch::no_grad(|| vars.iter().all(|v| v.isfinite().all().int64_value(&[]) != 0))
+}
+
+/// Trains `m.policy` and `m.value` with PPO. `make_env(segment)` builds the environments of a
+/// segment, already reset (its tasks and seeds must be a function of the segment). `on_update`
+/// sees every iteration's row; `note` is told about resumes and ignored snapshots.
+pub fn train<'e>(
+    m: Models,
+    p: &PpoParams,
+    seed: u64,
+    make_env: &mut dyn FnMut(usize) -> Result<Box<dyn VecEnvironment + 'e>>,
+    opts: &TrainOptions,
+    on_update: &mut dyn FnMut(&UpdateLog),
+    note: &mut dyn FnMut(&str),
+) -> Result<Report> {
+    p.check()?;
+    let Models { policy, value, mut reference } = m;
+    ensure!(p.kl_to_il == 0.0 || reference.is_some(), "kl_to_il > 0 needs the IL policy as the reference");
+    let mut actor_opt = AdamW::new(policy.var_store(), p.actor_lr, p.weight_decay);
+    let mut critic_opt = AdamW::new(value.var_store(), p.critic_lr, p.weight_decay);
+    let actor_vars = policy.var_store().trainable_variables();
+    let critic_vars = value.var_store().trainable_variables();
+    let n_segments = p.iterations.div_ceil(p.segment_iterations);
+
+    let key = resume_key(&opts.resume_key, policy, p, seed);
+    let mut st = LoopState {
+        segment: 0,
+        iteration: 0,
+        env_steps: 0,
+        rng: Rng::new(seed ^ 0x9e37_79b9_7f4a_7c15),
+        reward_norm: RewardNorm::new(p.num_envs, p.gamma, p.reward_clip),
+        plateau: Plateau::new(p.plateau_factor, p.plateau_patience, p.plateau_threshold, p.min_lr),
+        plateau_lr: 1.0,
+        updates: Vec::new(),
+        episodes: Vec::new(),
+        checkpoints: Vec::new(),
+    };
+    let mut resumed_from = None;
+    if let Some(dir) = opts.resume_dir {
+        match load_snapshot(dir, &key, &mut st, policy, value, &mut actor_opt, &mut critic_opt) {
+            Ok(true) => {
+                note(&format!("resuming after segment {} (iteration {}) from the snapshot in {}", st.segment, st.iteration, dir.display()));
+                resumed_from = Some(st.segment);
+            }
+            Ok(false) => {}
+            Err(e) => note(&format!("ignoring the resume snapshot in {}: {e:#}", dir.display())),
+        }
+    }
+    let coefs = p.coefs();
+    let anneal = |lr0: f64, it: usize| match p.lr_schedule {
+        LrSchedule::Linear => LinearAnneal { lr0, total_updates: p.iterations }.lr(it),
+        _ => lr0,
+    };
+
+    for seg in st.segment..n_segments {
+        let mut env = make_env(seg).with_context(|| format!("building the environments of segment {seg}"))?;
+        ensure!(env.num_envs() == p.num_envs, "the environments are {}, num_envs is {}", env.num_envs(), p.num_envs);
+        let (od, ad) = (env.obs_dim(), env.act_dim());
+        ensure!(od == policy.config().obs_dim && ad == policy.config().act_dim, "the environment is {od} -> {ad}, the policy {} -> {}", policy.config().obs_dim, policy.config().act_dim);
+        policy.reset();
+        if let Some(r) = reference.as_deref_mut() {
+            r.reset();
+        }
+        st.reward_norm.restart_returns();
+        let mut obs = env.observe();
+        let mut ep_ret = vec![0f64; p.num_envs];
+        let last_good = |st: &LoopState| match st.checkpoints.last() {
+            Some((it, path)) => format!("{} (iteration {it})", path.display()),
+            None => "the IL checkpoint (no PPO checkpoint yet)".to_string(),
+        };
+
+        for it in seg * p.segment_iterations..((seg + 1) * p.segment_iterations).min(p.iterations) {
+            let t_iter = Instant::now();
+            let update_no = it + 1;
+            // ---- collection
+            let (n, t_len) = (p.num_envs, p.rollout_steps);
+            let mut ro = Rollout {
+                n,
+                t_len,
+                obs: Vec::with_capacity(t_len * n * od),
+                actions: Vec::with_capacity(t_len * n * ad),
+                logp: Vec::with_capacity(t_len * n),
+                values: Vec::with_capacity(t_len * n),
+                rewards: Vec::with_capacity(t_len * n),
+                terminated: Vec::with_capacity(t_len * n),
+                truncated: Vec::with_capacity(t_len * n),
+                final_values: vec![0.0; t_len * n],
+                last_values: Vec::new(),
+                states: Vec::new(),
+                ref_states: Vec::new(),
+            };
+            let (mut t_phys, mut t_inf) = (0f64, 0f64);
+            let (mut ended_rows, mut expert_sq, mut expert_n, mut raw_sum) = (Vec::new(), 0f64, 0usize, 0f64);
+            for t in 0..t_len {
+                if t % p.seq_len == 0 {
+                    ro.states.push(current_state(policy, n));
+                    if let Some(r) = reference.as_deref() {
+                        ro.ref_states.push(current_state(r, n));
+                    }
+                }
+                if let Some(k) = obs.iter().position(|x| !x.is_finite()) {
+                    bail!("update {update_no}: observation {} of environment {} is not finite; the last good checkpoint is {}", k % od, k / od, last_good(&st));
+                }
+                let t0 = Instant::now();
+                let x = obs_tensor(&obs, n, od);
+                let (a, logp, v, mean) = tch::no_grad(|| -> Result<_> {
+                    let g = policy.step(&x);
+                    if let Some(r) = reference.as_deref_mut() {
+                        r.step(&x);
+                    }
+                    let v = value.forward(&policy.obs_norm().normalize(&x));
+                    let a = g.sample(&mut st.rng);
+                    let logp = g.log_prob(&a);
+                    Ok((to_vec(&a)?, to_vec(&logp)?, to_vec(&v)?, to_vec(&g.mean)?))
+                })?;
+                t_inf += t0.elapsed().as_secs_f64();
+                let t1 = Instant::now();
+                let tr = env.step(&a)?;
+                t_phys += t1.elapsed().as_secs_f64();
+                if let Some(teacher) = &tr.teacher {
+                    expert_sq += mean.iter().zip(teacher).map(|(m, e)| ((m - e) as f64).powi(2)).sum::<f64>();
+                    expert_n += n;
+                }
+                let done: Vec<bool> = tr.terminated.iter().zip(&tr.truncated).map(|(a, b)| *a || *b).collect();
+                for i in 0..n {
+                    ep_ret[i] += tr.reward[i] as f64;
+                    raw_sum += tr.reward[i] as f64;
+                    if let Some(e) = &tr.ended[i] {
+                        ended_rows.push(EpisodeLog { iteration: update_no, env: i, ret: ep_ret[i], length: e.length, success: e.success, angle_error_deg: e.angle_error_deg, reason: e.reason.clone() });
+                        ep_ret[i] = 0.0;
+                    }
+                    if tr.truncated[i] {
+                        let f = tr.final_obs[i].as_ref().context("a truncated episode without its final observation")?;
+                        let t2 = Instant::now();
+                        let fv = tch::no_grad(|| value.forward(&policy.obs_norm().normalize(&obs_tensor(f, 1, od))).double_value(&[0]));
+                        t_inf += t2.elapsed().as_secs_f64();
+                        ro.final_values[t * n + i] = fv as f32;
+                    }
+                }
+                let mut r = tr.reward.clone();
+                if p.norm_reward {
+                    st.reward_norm.scale(&mut r, &done);
+                }
+                ro.obs.extend_from_slice(&obs);
+                ro.actions.extend_from_slice(&a);
+                ro.logp.extend_from_slice(&logp);
+                ro.values.extend_from_slice(&v);
+                ro.rewards.extend_from_slice(&r);
+                ro.terminated.extend_from_slice(&tr.terminated);
+                ro.truncated.extend_from_slice(&tr.truncated);
+                if done.iter().any(|&d| d) {
+                    policy.reset_where(&done);
+                    if let Some(r) = reference.as_deref_mut() {
+                        r.reset_where(&done);
+                    }
+                }
+                obs = tr.obs;
+            }
+            ro.last_values = tch::no_grad(|| to_vec(&value.forward(&policy.obs_norm().normalize(&obs_tensor(&obs, n, od)))))?;
+            // The re-runs below overwrite the recurrent state: keep the live one for the next rollout.
+            let live = current_state(policy, n);
+            let live_ref = reference.as_deref().map(|r| current_state(r, n));
+            st.env_steps += n * t_len;
+
+            // ---- update
+            let t_up = Instant::now();
+            let (adv, ret) = advantages(&ro, p);
+            let frozen = it < p.critic_warmup;
+            let lr_scale = if p.lr_schedule == LrSchedule::Plateau { st.plateau_lr } else { 1.0 };
+            let (actor_lr, critic_lr) = (anneal(p.actor_lr, it) * lr_scale, anneal(p.critic_lr, it) * lr_scale);
+            actor_opt.set_lr(actor_lr);
+            critic_opt.set_lr(critic_lr);
+            let seqs: Vec<(usize, usize)> = (0..t_len / p.seq_len).flat_map(|c| (0..n).map(move |i| (i, c))).collect();
+            let mut sums = Sums::default();
+            let mut epochs_run = 0;
+            let mut first_dev = f64::NAN;
+            for _epoch in 0..p.epochs {
+                let mut order = seqs.clone();
+                st.rng.shuffle(&mut order);
+                let mut epoch_kl = 0f64;
+                let groups = split(&order, p.minibatches);
+                for mb in &groups {
+                    let mb_sums = minibatch(policy, value, reference.as_deref_mut(), &ro, &adv, &ret, mb, p, &coefs, frozen, od, ad)?;
+                    let check = [mb_sums.policy, mb_sums.value, mb_sums.actor_grad, mb_sums.critic_grad];
+                    if check.iter().any(|x| !x.is_finite()) {
+                        bail!("update {update_no}: a non-finite loss or gradient (policy {}, value {}, grad norms {} / {}); the last good checkpoint is {}", mb_sums.policy, mb_sums.value, mb_sums.actor_grad, mb_sums.critic_grad, last_good(&st));
+                    }
+                    if first_dev.is_nan() {
+                        first_dev = mb_sums.ratio_dev;
+                    }
+                    if !frozen {
+                        actor_opt.step()?;
+                    }
+                    critic_opt.step()?;
+                    actor_opt.zero_grad();
+                    critic_opt.zero_grad();
+                    epoch_kl += mb_sums.approx_kl / groups.len() as f64;
+                    sums.add(&mb_sums);
+                }
+                epochs_run += 1;
+                if p.target_kl > 0.0 && !frozen && epoch_kl > p.target_kl {
+                    break;
+                }
+            }
+            policy.set_state(live);
+            if let (Some(r), Some(s)) = (reference.as_deref_mut(), live_ref) {
+                r.set_state(s);
+            }
+            if !all_finite(&actor_vars) || !all_finite(&critic_vars) {
+                bail!("update {update_no}: a parameter became non-finite; the last good checkpoint is {}", last_good(&st));
+            }
+            if p.update_obs_norm {
+                policy.obs_norm_mut().update(&ro.obs)?;
+            }
+            let t_update = t_up.elapsed().as_secs_f64();
+
+            // ---- log
+            let k = sums.count.max(1) as f64;
+            let ne = ended_rows.len() as f64;
+            let mean_of = |f: &dyn Fn(&EpisodeLog) -> f64| if ended_rows.is_empty() { f64::NAN } else { ended_rows.iter().map(f).sum::<f64>() / ne };
+            let row = UpdateLog {
+                iteration: update_no as f64,
+                segment: seg as f64,
+                env_steps: st.env_steps as f64,
+                episodes: ne,
+                mean_return: mean_of(&|e| e.ret),
+                mean_length: mean_of(&|e| e.length as f64),
+                success_rate: mean_of(&|e| if e.success { 1.0 } else { 0.0 }),
+                angle_error_deg: mean_of(&|e| e.angle_error_deg),
+                mean_step_reward: raw_sum / (n * t_len) as f64,
+                expert_mse: if expert_n > 0 { expert_sq / expert_n as f64 } else { f64::NAN },
+                policy_loss: if frozen { f64::NAN } else { sums.policy / k },
+                value_loss: sums.value / k,
+                entropy: if frozen { f64::NAN } else { sums.entropy / k },
+                approx_kl: if frozen { f64::NAN } else { sums.approx_kl / k },
+                clipfrac: if frozen { f64::NAN } else { sums.clipfrac / k },
+                kl_to_il: if p.kl_to_il > 0.0 && !frozen { sums.kl_ref / k } else { f64::NAN },
+                first_ratio_max_dev: first_dev,
+                explained_variance: explained_variance(&ro.values, &ret),
+                actor_lr: if frozen { 0.0 } else { actor_lr },
+                critic_lr,
+                actor_grad_norm: if frozen { f64::NAN } else { sums.actor_grad / k },
+                critic_grad_norm: sums.critic_grad / k,
+                epochs: epochs_run as f64,
+                reward_std: st.reward_norm.std(),
+                steps_per_s: (n * t_len) as f64 / t_iter.elapsed().as_secs_f64(),
+                t_physics_s: t_phys,
+                t_inference_s: t_inf,
+                t_update_s: t_update,
+            };
+            if p.lr_schedule == LrSchedule::Plateau && !row.mean_return.is_nan() {
+                // ReduceLROnPlateau in "min" mode on the negated return.
+                st.plateau_lr = st.plateau.step(-row.mean_return, st.plateau_lr);
+            }
+            on_update(&row);
+            st.updates.push(row);
+            st.episodes.extend(ended_rows);
+            st.iteration = update_no;
+        }
+
+        // ---- segment end: checkpoint, snapshot
+        st.segment = seg + 1;
+        if !all_finite(&actor_vars) || !all_finite(&critic_vars) {
+            bail!("segment {seg}: non-finite parameters; no checkpoint written");
+        }
+        if let Some(dir) = opts.checkpoint_dir {
+            let d = dir.join(format!("it{:05}", st.iteration));
+            std::fs::create_dir_all(&d)?;
+            checkpoint::save(&*policy, &d, "policy")?;
+            value.save(&d.join("value.safetensors"))?;
+            st.checkpoints.push((st.iteration, d));
+        }
+        if let Some(dir) = opts.resume_dir {
+            save_snapshot(dir, &key, &st, policy, value, &actor_opt, &critic_opt).with_context(|| format!("writing the resume snapshot in {}", dir.display()))?;
+        }
+        if opts.stop_after_segment == Some(seg) {
+            bail!("stopped after segment {seg} as asked (stop_after_segment)");
+        }
+    }
+    Ok(Report { updates: st.updates, episodes: st.episodes, resumed_from, checkpoints: st.checkpoints })
+}
+
+/// Sums over an iteration's minibatches.
+#[derive(Default)]
+struct Sums {
+    count: usize,
+    policy: f64,
+    value: f64,
+    entropy: f64,
+    approx_kl: f64,
+    clipfrac: f64,
+    kl_ref: f64,
+    actor_grad: f64,
+    critic_grad: f64,
+    ratio_dev: f64,
+}
+
+impl Sums {
+    fn add(&mut self, o: &Sums) {
+        self.count += 1;
+        self.policy += o.policy;
+        self.value += o.value;
+        self.entropy += o.entropy;
+        self.approx_kl += o.approx_kl;
+        self.clipfrac += o.clipfrac;
+        self.kl_ref += o.kl_ref;
+        self.actor_grad += o.actor_grad;
+        self.critic_grad += o.critic_grad;
+    }
+}
+
+/// `items` in `k` contiguous groups of near-equal size.
+fn split<T: Clone>(items: &[T], k: usize) -> Vec<Vec<T>> {
+    let (q, r) = (items.len() / k, items.len() % k);
+    let mut out = Vec::with_capacity(k);
+    let mut at = 0;
+    for g in 0..k {
+        let len = q + usize::from(g < r);
+        out.push(items[at..at + len].to_vec());
+        at += len;
+    }
+    out
+}
+
+/// GAE per environment; flat `[t * n + i]` advantages and returns.
+fn advantages(ro: &Rollout, p: &PpoParams) -> (Vec<f32>, Vec<f32>) {
+    let (n, t_len) = (ro.n, ro.t_len);
+    let mut adv = vec![0f32; n * t_len];
+    let mut ret = vec![0f32; n * t_len];
+    for i in 0..n {
+        let col = |v: &[f32]| (0..t_len).map(|t| v[t * n + i]).collect::<Vec<_>>();
+        let colb = |v: &[bool]| (0..t_len).map(|t| v[t * n + i]).collect::<Vec<_>>();
+        let (r, v, fv) = (col(&ro.rewards), col(&ro.values), col(&ro.final_values));
+        let (te, tr) = (colb(&ro.terminated), colb(&ro.truncated));
+        let (a, g) = gae(&Trajectory { rewards: &r, values: &v, terminated: &te, truncated: &tr, final_values: &fv, last_value: ro.last_values[i] }, p.gamma, p.gae_lambda);
+        for t in 0..t_len {
+            adv[t * n + i] = a[t];
+            ret[t * n + i] = g[t];
+        }
+    }
+    (adv, ret)
+}
+
+/// Rows `(t, i)` of a flat `[t * n + i] x width` buffer as a `[len, width]` tensor.
+fn gather(buf: &[f32], width: usize, n: usize, rows: &[(usize, usize)]) -> Tensor {
+    let mut out = Vec::with_capacity(rows.len() * width);
+    for &(t, i) in rows {
+        out.extend_from_slice(&buf[(t * n + i) * width..(t * n + i + 1) * width]);
+    }
+    Tensor::from_slice(&out).view([rows.len() as i64, width as i64])
+}
+
+/// The start states of sequences `mb` (`(env, chunk)`), concatenated along each tensor's
+/// environment dimension.
+fn start_state(pol: &dyn Policy, states: &[Vec<Tensor>], mb: &[(usize, usize)]) -> Vec<Tensor> {
+    let dims = pol.state_batch_dims();
+    if dims.is_empty() {
+        return Vec::new();
+    }
+    let parts: Vec<Vec<Tensor>> = mb.iter().map(|&(i, c)| state::select(&states[c], &dims, &[i as i64])).collect();
+    state::cat(&parts, &dims)
+}
+
+/// Re-runs the sequences `mb` (with gradient), computes the loss and the gradients (the caller
+/// steps the optimisers). The rows are step-major: `k * M + j` is step `k` of sequence `j`.
+#[allow(clippy::too_many_arguments)]
+fn minibatch(
+    policy: &mut dyn Policy,
+    value: &ValueNet,
+    mut reference: Option<&mut (dyn Policy + '_)>,
+    ro: &Rollout,
+    adv: &[f32],
+    ret: &[f32],
+    mb: &[(usize, usize)],
+    p: &PpoParams,
+    c: &LossCoefs,
+    frozen: bool,
+    od: usize,
+    ad: usize,
+) -> Result<Sums> {
+    let n = ro.n;
+    let rows: Vec<(usize, usize)> = (0..p.seq_len).flat_map(|k| mb.iter().map(move |&(i, ch)| (ch * p.seq_len + k, i))).collect();
+    let pick = |v: &[f32]| Tensor::from_slice(&rows.iter().map(|&(t, i)| v[t * n + i]).collect::<Vec<f32>>());
+    let (old_logp, adv_t, ret_t, old_v) = (pick(&ro.logp), pick(adv), pick(ret), pick(&ro.values));
+    let obs_all = gather(&ro.obs, od, n, &rows);
+    let v_new = value.forward(&policy.obs_norm().normalize(&obs_all));
+    let mut out = Sums { count: 1, ..Default::default() };
+    if frozen {
+        let vl = value_loss(&v_new, &old_v, &ret_t, c.value_clip);
+        out.value = vl.double_value(&[]);
+        (vl * c.vf).backward();
+        out.critic_grad = clip_grad_norm(&value.var_store().trainable_variables(), p.max_grad_norm);
+        out.ratio_dev = f64::NAN;
+        return Ok(out);
+    }
+    let m = mb.len() as i64;
+    policy.set_state(start_state(policy, &ro.states, mb));
+    if let Some(r) = reference.as_deref_mut() {
+        r.set_state(start_state(r, &ro.ref_states, mb));
+    }
+    let (mut logps, mut ents, mut kls) = (Vec::new(), Vec::new(), Vec::new());
+    for k in 0..p.seq_len {
+        if k > 0 {
+            let done: Vec<bool> = mb.iter().map(|&(i, ch)| ro.done(ch * p.seq_len + k - 1, i)).collect();
+            if done.iter().any(|&d| d) {
+                policy.reset_where(&done);
+                if let Some(r) = reference.as_deref_mut() {
+                    r.reset_where(&done);
+                }
+            }
+        }
+        let x = obs_all.narrow(0, k as i64 * m, m);
+        let g = policy.step(&x);
+        let a = gather(&ro.actions, ad, n, &rows[k * mb.len()..(k + 1) * mb.len()]);
+        logps.push(g.log_prob(&a));
+        ents.push(g.entropy());
+        if let Some(r) = reference.as_deref_mut() {
+            let gr = tch::no_grad(|| r.step(&x));
+            kls.push(gaussian_kl(&g.mean, &g.std, &gr.mean, &gr.std));
+        }
+    }
+    policy.reset();
+    if let Some(r) = reference.as_deref_mut() {
+        r.reset();
+    }
+    let logp = Tensor::cat(&logps, 0);
+    let ent = Tensor::cat(&ents, 0);
+    let kl = (!kls.is_empty()).then(|| Tensor::cat(&kls, 0));
+    let l = ppo_loss(&Batch { logp: &logp, old_logp: &old_logp, adv: &adv_t, entropy: &ent, value: &v_new, old_value: &old_v, returns: &ret_t, kl_ref: kl.as_ref() }, c);
+    (&l.policy_total + &l.value_total).backward();
+    out.actor_grad = clip_grad_norm(&policy.var_store().trainable_variables(), p.max_grad_norm);
+    out.critic_grad = clip_grad_norm(&value.var_store().trainable_variables(), p.max_grad_norm);
+    out.policy = l.policy;
+    out.value = l.value;
+    out.entropy = l.entropy;
+    out.approx_kl = l.approx_kl;
+    out.clipfrac = l.clipfrac;
+    out.kl_ref = l.kl_ref;
+    out.ratio_dev = l.ratio_max_dev;
+    Ok(out)
+}
+
+// ---------------------------------------------------------------- resume snapshot
+
+/// Name and format of the snapshot files ([`flypipe_nn::snapshot`]).
+pub const SNAPSHOT: &str = "ppo_resume";
+/// Format tag of the snapshot.
+pub const SNAPSHOT_FORMAT: &str = "flypipe-ppo-resume/1";
+
+fn resume_key(extra: &str, policy: &dyn Policy, p: &PpoParams, seed: u64) -> String {
+    let head = json!({"format": SNAPSHOT_FORMAT, "extra": extra, "params": p, "config": policy.config(), "graph": policy.graph_fingerprint(), "seed": seed, "torch_threads": tch::get_num_threads()});
+    digest(head.to_string().as_bytes())
+}
+
+/// FNV-1a of `b` as hex: a stable digest of the run's identity (not a security hash).
+fn digest(b: &[u8]) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &x in b {
+        h ^= x as u64;
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    format!("{h:016x}")
+}
+
+fn f64_tensor(v: &[f64]) -> Tensor {
+    Tensor::from_slice(v)
+}
+
+fn save_snapshot(dir: &Path, key: &str, st: &LoopState, policy: &dyn Policy, value: &ValueNet, a: &AdamW, c: &AdamW) -> Result<()> {
+    let mut tensors: Vec<(String, Tensor)> = checkpoint::named_tensors(policy).into_iter().map(|(k, t)| (format!("policy/{k}"), t)).collect();
+    tensors.extend(value.named_tensors());
+    tensors.extend(a.state_tensors("actor_adamw/"));
+    tensors.extend(c.state_tensors("critic_adamw/"));
+    tensors.push(("reward_norm".into(), f64_tensor(&st.reward_norm.to_vec())));
+    let (um, _) = logs::updates_matrix(&st.updates);
+    tensors.push(("log/updates".into(), f64_tensor(&um)));
+    let (em, reasons) = logs::episodes_matrix(&st.episodes);
+    tensors.push(("log/episodes".into(), f64_tensor(&em)));
+    let (best, bad) = st.plateau.state();
+    let meta = json!({
+        "segment": st.segment, "iteration": st.iteration, "env_steps": st.env_steps,
+        "rng": format!("{:016x}", st.rng.state()), "plateau_best": snapshot::f64_bits(best), "plateau_bad": bad,
+        "plateau_lr": snapshot::f64_bits(st.plateau_lr), "reasons": reasons,
+        "checkpoints": st.checkpoints.iter().map(|(i, p)| json!([i, p.to_string_lossy()])).collect::<Vec<_>>(),
+    });
+    snapshot::save(dir, SNAPSHOT, SNAPSHOT_FORMAT, key, meta, tensors, st.segment)
+}
+
+/// Restores the snapshot in `dir` into `st` and the networks; `Ok(false)` when there is none.
+/// Everything is checked before anything is changed.
+fn load_snapshot(dir: &Path, key: &str, st: &mut LoopState, policy: &mut dyn Policy, value: &mut ValueNet, a: &mut AdamW, c: &mut AdamW) -> Result<bool> {
+    let Some((meta, t)) = snapshot::load(dir, SNAPSHOT, SNAPSHOT_FORMAT, key)? else { return Ok(false) };
+    let get = |k: &str| t.get(k).map(|x| x.shallow_clone());
+    let f64s = |k: &str| -> Result<Vec<f64>> { Ok(Vec::<f64>::try_from(t.get(k).with_context(|| format!("no {k}"))?.to_kind(Kind::Double))?) };
+    let current = checkpoint::named_tensors(policy);
+    for (k, cur) in &current {
+        let s = t.get(&format!("policy/{k}")).with_context(|| format!("no policy/{k}"))?;
+        ensure!(s.size() == cur.size(), "policy/{k}: shape {:?}, the policy's {:?}", s.size(), cur.size());
+    }
+    let mut rn = st.reward_norm.clone();
+    rn.load_vec(&f64s("reward_norm")?)?;
+    let updates = logs::updates_from_matrix(&f64s("log/updates")?)?;
+    let reasons: Vec<String> = serde_json::from_value(meta["reasons"].clone()).context("reasons")?;
+    let episodes = logs::episodes_from_matrix(&f64s("log/episodes")?, &reasons)?;
+    let int = |k: &str| meta[k].as_u64().map(|x| x as usize).with_context(|| format!("no {k}"));
+    let (segment, iteration, env_steps) = (int("segment")?, int("iteration")?, int("env_steps")?);
+    ensure!(updates.len() == iteration, "the log has {} updates, the snapshot is at iteration {iteration}", updates.len());
+    let rng = u64::from_str_radix(meta["rng"].as_str().context("no rng")?, 16)?;
+    let plateau_best = snapshot::from_bits(&meta["plateau_best"], "plateau_best")?;
+    let plateau_bad = int("plateau_bad")?;
+    let plateau_lr = snapshot::from_bits(&meta["plateau_lr"], "plateau_lr")?;
+    let checkpoints: Vec<(usize, PathBuf)> = meta["checkpoints"]
+        .as_array()
+        .context("no checkpoints")?
+        .iter()
+        .map(|x| Ok((x[0].as_u64().context("checkpoint iteration")? as usize, PathBuf::from(x[1].as_str().context("checkpoint path")?))))
+        .collect::<Result<_>>()?;
+    // Optimiser state and the critic are checked by their loaders before they change anything.
+    a.load_state("actor_adamw/", &get)?;
+    c.load_state("critic_adamw/", &get)?;
+    value.load_named(&get)?;
+    let pick: Vec<(String, Tensor)> = current.iter().map(|(k, _)| (k.clone(), t[&format!("policy/{k}")].shallow_clone())).collect();
+    checkpoint::restore(policy, &pick)?;
+    *st = LoopState {
+        segment,
+        iteration,
+        env_steps,
+        rng: Rng::from_state(rng),
+        reward_norm: rn,
+        plateau: Plateau::from_state(st.plateau.clone(), plateau_best, plateau_bad),
+        plateau_lr,
+        updates,
+        episodes,
+        checkpoints,
+    };
+    Ok(true)
+}

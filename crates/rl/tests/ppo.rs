@@ -1,0 +1,184 @@
+//! The PPO loop on the memory task (tests/common): the re-run reproduces the rollout, a
+//! killed run resumes to the same result, non-finite input stops it, and the recurrent FlyGM
+//! beats a feed-forward MLP where memory is needed.
+
+mod common;
+
+use common::*;
+use flypipe_nn::critic::ValueNet;
+use flypipe_nn::{checkpoint, policy, Policy};
+use flypipe_rl::env::VecEnvironment;
+use flypipe_rl::logs::UpdateLog;
+use flypipe_rl::{train, Models, PpoParams, Report, TrainOptions};
+use tch::Tensor;
+
+fn build(flygm: bool, seed: u64) -> (Box<dyn Policy>, ValueNet) {
+    let cfg = if flygm { flygm_cfg(MEM_OBS, 1) } else { mlp_cfg(MEM_OBS, 1) };
+    let g = flygm.then(|| graph(40, 3));
+    (policy::build(&cfg, g, seed).unwrap(), ValueNet::new(MEM_OBS, &value_cfg(), seed).unwrap())
+}
+
+fn run(pol: &mut dyn Policy, value: &mut ValueNet, p: &PpoParams, seed: u64, opts: &TrainOptions) -> anyhow::Result<Report> {
+    let n = p.num_envs;
+    let mut make = |seg: usize| -> anyhow::Result<Box<dyn VecEnvironment>> { Ok(Box::new(MemoryEnv::new(n, 4, seed * 1000 + seg as u64))) };
+    train(Models { policy: pol, value, reference: None }, p, seed, &mut make, opts, &mut |_| {}, &mut |_| {})
+}
+
+/// Mean reward per step of the deterministic policy over 64 fresh episodes.
+fn evaluate(pol: &mut dyn Policy) -> f64 {
+    let mut env = MemoryEnv::new(64, 4, 99);
+    pol.reset();
+    let mut sum = 0.0;
+    tch::no_grad(|| {
+        for _ in 0..4 {
+            let obs = Tensor::from_slice(&env.observe()).view([64, MEM_OBS as i64]);
+            let g = pol.step(&obs);
+            let a = Vec::<f32>::try_from(g.mean.flatten(0, -1)).unwrap();
+            let tr = env.step(&a).unwrap();
+            sum += tr.reward.iter().map(|&r| r as f64).sum::<f64>();
+        }
+    });
+    pol.reset();
+    sum / (64.0 * 4.0)
+}
+
+fn timing_free(u: &UpdateLog) -> Vec<f64> {
+    let mut r = u.to_row();
+    let cols = UpdateLog::COLUMNS;
+    for (k, c) in cols.iter().enumerate() {
+        if matches!(*c, "steps_per_s" | "t_physics_s" | "t_inference_s" | "t_update_s") {
+            r[k] = 0.0;
+        }
+    }
+    r
+}
+
+/// Every iteration's first minibatch re-runs stored sequences (from stored chunk-start states,
+/// with resets inside the chunks: episodes of 4 steps, chunks of 8 and 16 steps) before any
+/// update of that iteration: the ratio must be 1 up to float rounding. The normaliser keeps
+/// updating between iterations (update_obs_norm), so drift would show here.
+#[test]
+fn the_first_minibatch_reproduces_the_rollout() {
+    for (flygm, seq_len) in [(true, 8), (true, 16), (false, 8)] {
+        let (mut pol, mut value) = build(flygm, 0);
+        let p = PpoParams { iterations: 4, seq_len, ..ppo_params(4) };
+        let r = run(pol.as_mut(), &mut value, &p, 0, &TrainOptions::default()).unwrap();
+        for u in &r.updates {
+            assert!(u.first_ratio_max_dev < 1e-5, "flygm {flygm}, seq_len {seq_len}, iteration {}: |ratio - 1| up to {}", u.iteration, u.first_ratio_max_dev);
+        }
+    }
+    // One minibatch over one chunk: the re-run batch is the rollout's batch reordered, and the
+    // ratio is 1 to the last bit or nearly.
+    let (mut pol, mut value) = build(true, 1);
+    let p = PpoParams { iterations: 2, rollout_steps: 8, seq_len: 8, minibatches: 1, ..ppo_params(2) };
+    let r = run(pol.as_mut(), &mut value, &p, 1, &TrainOptions::default()).unwrap();
+    assert!(r.updates[0].first_ratio_max_dev < 1e-6, "{}", r.updates[0].first_ratio_max_dev);
+}
+
+/// Killed after its first segment and rerun, the run ends where an uninterrupted one does:
+/// the same logs (timings aside) and the same weights.
+#[test]
+fn resume_after_a_stop_equals_the_straight_run() {
+    let p = PpoParams { iterations: 6, segment_iterations: 3, ..ppo_params(6) };
+    let (mut a, mut va) = build(true, 5);
+    let straight = run(a.as_mut(), &mut va, &p, 5, &TrainOptions::default()).unwrap();
+
+    let dir = tempfile::tempdir().unwrap();
+    let (mut b, mut vb) = build(true, 5);
+    let opts = TrainOptions { resume_dir: Some(dir.path()), resume_key: "test".into(), stop_after_segment: Some(0), ..Default::default() };
+    let err = run(b.as_mut(), &mut vb, &p, 5, &opts).unwrap_err();
+    assert!(format!("{err:#}").contains("stopped after segment 0"));
+    // A fresh process: new models from the same seed, then the resume.
+    let (mut c, mut vc) = build(true, 5);
+    let opts = TrainOptions { stop_after_segment: None, ..opts };
+    let resumed = run(c.as_mut(), &mut vc, &p, 5, &opts).unwrap();
+    assert_eq!(resumed.resumed_from, Some(1));
+    assert_eq!(resumed.updates.len(), straight.updates.len());
+    for (x, y) in straight.updates.iter().zip(&resumed.updates) {
+        let (x, y) = (timing_free(x), timing_free(y));
+        for k in 0..x.len() {
+            assert!(x[k] == y[k] || (x[k].is_nan() && y[k].is_nan()), "column {}: {} vs {}", UpdateLog::COLUMNS[k], x[k], y[k]);
+        }
+    }
+    // (NaN angle errors: this task has no heading, so compare bit patterns.)
+    let bits = |r: &Report| r.episodes.iter().map(|e| (e.iteration, e.env, e.ret.to_bits(), e.length, e.angle_error_deg.to_bits(), e.reason.clone())).collect::<Vec<_>>();
+    assert_eq!(bits(&straight), bits(&resumed));
+    let (ta, tc) = (checkpoint::named_tensors(a.as_ref()), checkpoint::named_tensors(c.as_ref()));
+    for ((ka, xa), (_, xc)) in ta.iter().zip(&tc) {
+        assert!(xa.equal(xc), "{ka} differs after the resume");
+    }
+    let (wa, wc) = (va.named_tensors(), vc.named_tensors());
+    for ((k, x), (_, y)) in wa.iter().zip(&wc) {
+        assert!(x.equal(y), "{k} differs after the resume");
+    }
+    // A foreign snapshot (another key) is ignored, not used.
+    let (mut d, mut vd) = build(true, 5);
+    let mut notes = vec![];
+    let n = p.num_envs;
+    let mut make = |seg: usize| -> anyhow::Result<Box<dyn VecEnvironment>> { Ok(Box::new(MemoryEnv::new(n, 4, 5 * 1000 + seg as u64))) };
+    let opts = TrainOptions { resume_dir: Some(dir.path()), resume_key: "other".into(), ..Default::default() };
+    let r = train(Models { policy: d.as_mut(), value: &mut vd, reference: None }, &PpoParams { iterations: 1, ..p.clone() }, 5, &mut make, &opts, &mut |_| {}, &mut |m| notes.push(m.to_string())).unwrap();
+    assert_eq!(r.resumed_from, None);
+    assert!(notes.iter().any(|m| m.contains("ignoring")), "{notes:?}");
+}
+
+/// An environment that returns a NaN observation stops the run with the update and the last
+/// good checkpoint named.
+#[test]
+fn a_non_finite_observation_stops_the_run() {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    static STEPS: AtomicUsize = AtomicUsize::new(0);
+    struct Bad(MemoryEnv);
+    impl VecEnvironment for Bad {
+        fn num_envs(&self) -> usize {
+            self.0.num_envs()
+        }
+        fn obs_dim(&self) -> usize {
+            self.0.obs_dim()
+        }
+        fn act_dim(&self) -> usize {
+            1
+        }
+        fn observe(&self) -> Vec<f32> {
+            self.0.observe()
+        }
+        fn step(&mut self, a: &[f32]) -> anyhow::Result<flypipe_rl::Transition> {
+            let k = STEPS.fetch_add(1, Ordering::SeqCst) + 1;
+            let mut t = self.0.step(a)?;
+            if k == 40 {
+                t.obs[4] = f32::NAN;
+            }
+            Ok(t)
+        }
+    }
+    let (mut pol, mut value) = build(false, 0);
+    let p = PpoParams { segment_iterations: 1, ..ppo_params(4) };
+    let dir = tempfile::tempdir().unwrap();
+    let mut make = |_seg: usize| -> anyhow::Result<Box<dyn VecEnvironment>> { Ok(Box::new(Bad(MemoryEnv::new(16, 4, 0)))) };
+    let opts = TrainOptions { checkpoint_dir: Some(dir.path()), ..Default::default() };
+    // 16 steps per iteration, one iteration per segment (a checkpoint after each): the 40th
+    // step overall is in iteration 3, after the checkpoint of iteration 2.
+    let err = train(Models { policy: pol.as_mut(), value: &mut value, reference: None }, &p, 0, &mut make, &opts, &mut |_| {}, &mut |_| {}).unwrap_err();
+    let msg = format!("{err:#}");
+    assert!(msg.contains("update 3") && msg.contains("not finite") && msg.contains("it00002"), "{msg}");
+}
+
+/// sb3-contrib's memory test, here: after the same PPO budget the recurrent FlyGM scores
+/// clearly above a feed-forward MLP, which cannot beat "always 0" (reward -1 per step).
+#[test]
+fn recurrent_flygm_beats_a_feed_forward_model_on_the_memory_task() {
+    let p = ppo_params(60);
+    let mut scores = vec![];
+    for flygm in [true, false] {
+        let (mut pol, mut value) = build(flygm, 0);
+        let before = evaluate(pol.as_mut());
+        run(pol.as_mut(), &mut value, &p, 0, &TrainOptions::default()).unwrap();
+        let after = evaluate(pol.as_mut());
+        eprintln!("flygm {flygm}: mean reward per step {before:.3} -> {after:.3}");
+        scores.push(after);
+    }
+    let (flygm, mlp) = (scores[0], scores[1]);
+    // The best a feed-forward policy can do is -0.75 per step (0 at t = 0, then -1 x 3).
+    assert!(mlp < -0.7, "the MLP cannot remember, yet scored {mlp}");
+    assert!(flygm > mlp + 0.3, "FlyGM {flygm} vs MLP {mlp}");
+}

@@ -1,0 +1,352 @@
+//! A bank of episode start states, so that resetting a walking environment costs no expert
+//! simulation.
+//!
+//! **What is stored.** The rest state (after `settle_s` standing in the neutral pose with
+//! adhesion on, exactly as [`crate::rollout::run_episode`] settles; deterministic, stored once)
+//! and, per command, `per_command` walking states taken from ONE expert episode under that
+//! command: settle, `warmup_s` of walking under [`Drive::Tracking`] (run_episode's warm-up),
+//! then continued, one capture every `spacing` control steps, so the captures lie at different
+//! gait phases. Capture 0 is the state right after the warm-up: the state run_episode starts a
+//! `walking` episode from. Command i's expert draws its CPG phases from `Rng::new(seed + i)`
+//! (run_episode's rule for an episode seeded `seed + i`), so capture 0 of command i is
+//! run_episode's walking start at that seed, bit for bit.
+//!
+//! **Physics state.** Not a `Data` clone: MuJoCo sizes this model's arena at ~0.9 GB (virtual)
+//! per `MjData`, so a bank of clones would reserve that much per entry. A [`PhysicsSnapshot`]
+//! holds the `mjSTATE_INTEGRATION` state (qpos, qvel, act, warm start, ctrl, applied forces,
+//! time, ...: 764 numbers for NeuroMechFly) taken just BEFORE the last physics step that led to
+//! the captured moment; restoring writes it into an existing `Data` (`mj_setState`) and replays
+//! that one physics step (`mj_step`, ~0.1 ms). After `mj_step` MuJoCo's derived quantities
+//! (positions, contacts, `cfrc_ext`, actuator forces, which the observation and the expert read)
+//! belong to the state before the integration; replaying the last step therefore reproduces the
+//! captured `Data` bit for bit, derived quantities included, where `mj_setState` + `mj_forward`
+//! would give slightly different (current-state) ones. A state that was not reached by a physics
+//! step (a zero settle: the spawn state, made by `mj_forward`) is restored with `mj_forward`.
+//!
+//! **Expert state.** Each walking capture keeps a clone of the expert (CPG phases and
+//! magnitudes, rule corrections) at that moment, so a teacher continues in phase with the body.
+//! A rest pick gets a fresh expert whose CPG phases come from `Rng::new(seed)`, as
+//! run_episode's: rest starts stay as the dataset has them.
+//!
+//! **Picking a walking start.** The bank command nearest to the requested one, distance
+//! |dv| in cm/s + |dpsi| in rad/s (1 cm/s weighs as 1 rad/s, as in the drive map's inverse;
+//! the first on ties), and one of its captures, index `Rng::new(seed).next_u64() % per_command`.
+//!
+//! Commands are rolled out in parallel ([`crate::par::par_map`]); each command's episode depends
+//! only on its own inputs, so the bank does not depend on the thread count.
+
+use crate::body::{Body, Data};
+use crate::calibrate::{DriveInverse, TrackingGains};
+use crate::expert::{ExpertConfig, HybridTurningController};
+use crate::rng::Rng;
+use crate::rollout::{Drive, EpisodeConfig, StartKind};
+use crate::steps::PreprogrammedSteps;
+use crate::walk::{Command, WalkConfig, WalkEnv};
+use anyhow::{bail, Result};
+use mujoco_rs::prelude::*;
+use std::sync::Arc;
+
+/// The MuJoCo state components a snapshot holds: `mjSTATE_INTEGRATION` (everything
+/// `mj_step` reads).
+pub const SNAPSHOT_SPEC: u32 = MjtState::mjSTATE_INTEGRATION as u32;
+
+/// A MuJoCo state that can be restored into any `Data` of the same model (see the module docs).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PhysicsSnapshot {
+    /// The [`SNAPSHOT_SPEC`] state: one physics step before the captured moment when
+    /// `replay_last_step`, else the captured moment itself.
+    pub state: Vec<f64>,
+    /// Whether restoring replays one physics step (`mj_step`) after writing `state`; otherwise
+    /// it recomputes the derived quantities with `mj_forward`.
+    pub replay_last_step: bool,
+    /// Simulation time at the captured moment (s).
+    pub time: f64,
+}
+
+impl PhysicsSnapshot {
+    /// The state of `data` as it is (derived quantities from `mj_forward`, e.g. a fresh spawn).
+    pub fn current(data: &Data) -> Self {
+        PhysicsSnapshot { state: data.state(SNAPSHOT_SPEC).into_vec(), replay_last_step: false, time: data.time() }
+    }
+
+    /// Writes the captured state into `data` (a `Data` of the same model; its previous content
+    /// does not matter) with no expert and at most one physics step.
+    pub fn restore(&self, data: &mut Data) -> Result<()> {
+        data.set_state(&self.state, SNAPSHOT_SPEC).map_err(|e| anyhow::anyhow!("restoring a start state: {e:?}"))?;
+        if self.replay_last_step {
+            data.step();
+        } else {
+            data.forward();
+        }
+        if data.time() != self.time {
+            bail!("restored state at t = {} s, captured at {} s (different model?)", data.time(), self.time);
+        }
+        Ok(())
+    }
+}
+
+/// One episode start: body state, last applied adhesion and the expert's state.
+#[derive(Debug, Clone)]
+pub struct StartState {
+    /// For a walking start, the command the expert walked under when it was captured; for a
+    /// rest start, the requested command.
+    pub cmd: Command,
+    pub kind: StartKind,
+    /// The MuJoCo state.
+    pub physics: PhysicsSnapshot,
+    /// Last applied adhesion level per leg (the observation's adhesion block; equal to the
+    /// adhesion actuators' `ctrl` in `physics`).
+    pub adhesion: Vec<f64>,
+    /// The expert at that moment (CPG phases and magnitudes, rule corrections).
+    pub expert: HybridTurningController,
+}
+
+/// Rest state and walking captures per command (see the module docs).
+pub struct StartBank {
+    model: Arc<MjModel>,
+    expert_cfg: ExpertConfig,
+    steps: PreprogrammedSteps,
+    control_dt: f64,
+    rest: PhysicsSnapshot,
+    rest_adhesion: Vec<f64>,
+    commands: Vec<Command>,
+    per_command: usize,
+    /// `entries[c][k]`: capture k of command c.
+    entries: Vec<Vec<StartState>>,
+}
+
+/// Spawn, then hold the neutral pose with adhesion on for `settle_s` (run_episode's settle).
+/// Returns the settled data and its snapshot.
+fn settle(body: &dyn Body, steps: &PreprogrammedSteps, settle_s: f64) -> (Data, PhysicsSnapshot) {
+    let mut data = body.spawn();
+    let l = body.layout();
+    let neutral = steps.neutral_pose();
+    {
+        let c = data.ctrl_mut();
+        for (i, &a) in l.joint_actuator.iter().enumerate() {
+            c[a] = neutral[i];
+        }
+        for &a in &l.adhesion_actuator {
+            c[a] = 1.0;
+        }
+    }
+    let n = (settle_s / body.model().opt().timestep).round() as usize;
+    if n == 0 {
+        // The spawn state itself, made by mj_forward; a restore recomputes it with the
+        // settle's controls (run_episode keeps spawn's actuator forces until its first step).
+        let snap = PhysicsSnapshot::current(&data);
+        return (data, snap);
+    }
+    for _ in 0..n - 1 {
+        data.step();
+    }
+    let state = data.state(SNAPSHOT_SPEC).into_vec();
+    data.step();
+    let time = data.time();
+    (data, PhysicsSnapshot { state, replay_last_step: true, time })
+}
+
+fn adhesion_of(body: &dyn Body, data: &Data) -> Vec<f64> {
+    body.layout().adhesion_actuator.iter().map(|&a| data.ctrl()[a]).collect()
+}
+
+impl StartBank {
+    /// Builds the bank: the rest state, then one expert episode per command (in parallel over
+    /// `threads`) captured `per_command` times, `spacing` control steps apart, after the
+    /// warm-up. Command i's expert phases come from `Rng::new(seed + i)`. An error names the
+    /// command whose episode terminated before its last capture.
+    #[allow(clippy::too_many_arguments)]
+    pub fn build(
+        body: &dyn Body,
+        steps: &PreprogrammedSteps,
+        expert: &ExpertConfig,
+        ep: &EpisodeConfig,
+        walk: &WalkConfig,
+        inverse: &DriveInverse,
+        gains: &TrackingGains,
+        commands: &[Command],
+        per_command: usize,
+        spacing: usize,
+        seed: u64,
+        threads: usize,
+    ) -> Result<StartBank> {
+        if commands.is_empty() {
+            bail!("a start bank needs at least one command");
+        }
+        if per_command == 0 {
+            bail!("a start bank needs at least one capture per command");
+        }
+        if spacing == 0 && per_command > 1 {
+            bail!("captures of one command must be at least 1 control step apart (spacing 0)");
+        }
+        let (rest_data, rest) = settle(body, steps, ep.settle_s);
+        let rest_adhesion = adhesion_of(body, &rest_data);
+        drop(rest_data);
+        let l = body.layout();
+        let drive = Drive::Tracking(inverse, gains);
+        let results = crate::par::par_map(commands.len(), threads, |ci| -> Result<Vec<StartState>> {
+            let cmd = commands[ci];
+            let mut rng = Rng::new(seed.wrapping_add(ci as u64));
+            let mut data = body.spawn();
+            rest.restore(&mut data)?;
+            let mut ex = HybridTurningController::new(expert.clone(), steps.clone(), &mut rng);
+            let mut warm = WalkEnv::new(body, WalkConfig { episode_steps: usize::MAX, ..walk.clone() }, data, cmd);
+            let dt = warm.control_dt();
+            let n_warm = (ep.warmup_s / dt).round() as usize;
+            let capture_at = |k: usize| n_warm + k * spacing;
+            let mut out = Vec::with_capacity(per_command);
+            let mut pre = Vec::new();
+            let mut k = 0;
+            if capture_at(0) == 0 {
+                // No warm-up: capture 0 is the rest state itself.
+                out.push(StartState { cmd, kind: StartKind::Walking, physics: rest.clone(), adhesion: rest_adhesion.clone(), expert: ex.clone() });
+                k = 1;
+            }
+            let mut done = 0usize;
+            while k < per_command {
+                let dr = drive.drive(&warm);
+                let a = ex.step(&warm.data, l, dr, dt);
+                let act = warm.normalise(&a.joints, &a.adhesion);
+                let capture = done + 1 == capture_at(k);
+                if capture {
+                    warm.step_capturing(&act, SNAPSHOT_SPEC, &mut pre);
+                } else {
+                    warm.step(&act);
+                }
+                done += 1;
+                if let Some(r) = warm.done {
+                    let phase = if done <= n_warm { "warm-up" } else { "capture walk" };
+                    bail!(
+                        "start bank: the expert's {phase} under command v {} mm/s psi {} rad/s ended with {} after {done} control steps",
+                        cmd.v,
+                        cmd.psi,
+                        r.as_str()
+                    );
+                }
+                if capture {
+                    out.push(StartState {
+                        cmd,
+                        kind: StartKind::Walking,
+                        physics: PhysicsSnapshot { state: pre.clone(), replay_last_step: true, time: warm.data.time() },
+                        adhesion: warm.adhesion().to_vec(),
+                        expert: ex.clone(),
+                    });
+                    k += 1;
+                }
+            }
+            Ok(out)
+        });
+        let mut entries = Vec::with_capacity(commands.len());
+        for r in results {
+            entries.push(r?);
+        }
+        let ts = body.model().opt().timestep;
+        let n_sub = ((walk.control_dt / ts).round() as usize).max(1);
+        Ok(StartBank {
+            model: body.model().clone(),
+            expert_cfg: expert.clone(),
+            steps: steps.clone(),
+            control_dt: n_sub as f64 * ts,
+            rest,
+            rest_adhesion,
+            commands: commands.to_vec(),
+            per_command,
+            entries,
+        })
+    }
+
+    /// A start state for `cmd`: the rest state with a fresh expert seeded `seed`, or a walking
+    /// capture of the nearest bank command chosen by `seed` (module docs).
+    pub fn pick(&self, cmd: Command, kind: StartKind, seed: u64) -> StartState {
+        match kind {
+            StartKind::Rest => {
+                let mut rng = Rng::new(seed);
+                StartState {
+                    cmd,
+                    kind,
+                    physics: self.rest.clone(),
+                    adhesion: self.rest_adhesion.clone(),
+                    expert: HybridTurningController::new(self.expert_cfg.clone(), self.steps.clone(), &mut rng),
+                }
+            }
+            StartKind::Walking => {
+                let c = self.nearest(cmd);
+                let k = (Rng::new(seed).next_u64() % self.per_command as u64) as usize;
+                self.entries[c][k].clone()
+            }
+        }
+    }
+
+    /// Index of the bank command nearest to `cmd`: least |dv| (cm/s) + |dpsi| (rad/s), the
+    /// first on ties.
+    pub fn nearest(&self, cmd: Command) -> usize {
+        let d = |c: &Command| 0.1 * (c.v - cmd.v).abs() + (c.psi - cmd.psi).abs();
+        let mut best = (f64::INFINITY, 0);
+        for (i, c) in self.commands.iter().enumerate() {
+            if d(c) < best.0 {
+                best = (d(c), i);
+            }
+        }
+        best.1
+    }
+
+    /// Capture `k` of bank command `command`.
+    pub fn entry(&self, command: usize, k: usize) -> &StartState {
+        &self.entries[command][k]
+    }
+
+    /// The rest state's physics snapshot.
+    pub fn rest(&self) -> &PhysicsSnapshot {
+        &self.rest
+    }
+
+    /// Number of walking start states (commands x captures per command).
+    pub fn len(&self) -> usize {
+        self.commands.len() * self.per_command
+    }
+
+    /// Whether the bank holds no walking start (never, for a built bank).
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The bank's commands, in build order.
+    pub fn commands(&self) -> &[Command] {
+        &self.commands
+    }
+
+    /// Captures per command.
+    pub fn per_command(&self) -> usize {
+        self.per_command
+    }
+
+    /// The control step the captures were taken at (s).
+    pub fn control_dt(&self) -> f64 {
+        self.control_dt
+    }
+
+    /// The expert configuration the bank's experts run.
+    pub fn expert_config(&self) -> &ExpertConfig {
+        &self.expert_cfg
+    }
+
+    /// Errors unless the bank's states can start episodes on `body` (the very model it was
+    /// built on) with these expert settings, steps and control step.
+    pub fn check_compatible(&self, body: &dyn Body, expert: &ExpertConfig, steps: &PreprogrammedSteps, walk: &WalkConfig) -> Result<()> {
+        if !Arc::ptr_eq(&self.model, body.model()) {
+            bail!("the start bank was built on a different model than this body's");
+        }
+        if *expert != self.expert_cfg {
+            bail!("the start bank's expert configuration differs: {:?} vs {:?}", self.expert_cfg, expert);
+        }
+        if *steps != self.steps {
+            bail!("the start bank was built with different preprogrammed steps");
+        }
+        let ts = body.model().opt().timestep;
+        let dt = ((walk.control_dt / ts).round() as usize).max(1) as f64 * ts;
+        if dt != self.control_dt {
+            bail!("control step {dt} s, but the start bank was captured at {} s", self.control_dt);
+        }
+        Ok(())
+    }
+}

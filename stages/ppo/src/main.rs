@@ -1,0 +1,247 @@
+//! Stage `ppo`: PPO after imitation (paper Sec. 3.2) for one IL instance (same `model` and
+//! `seed` matrix values), in closed loop on the walking body.
+//!
+//! Inputs: `il` (the instance's `policy.safetensors` + `policy.json`), `connectome` and
+//! `controls` (the graph a FlyGM variant runs on), `calibrate` (the command grid and the drive
+//! map the expert teacher inside the environment uses).
+//!
+//! What it does: builds the body and a bank of expert start states (walking starts cost no
+//! warm-up per reset), evaluates the IL policy in closed loop (deterministic mean action, every
+//! training task once: `eval_before.json`), trains with `flypipe_rl::ppo` (tasks = the
+//! calibrated grid with mirrored turns x the starts, drawn at every reset), and evaluates the
+//! result the same way (`eval_after.json`).
+//!
+//! Outputs: `policy.safetensors` + `policy.json` (the final weights), `value.safetensors`,
+//! `ppo_updates.parquet` (one row per update: returns, losses, KL, clip fraction, explained
+//! variance, learning rates, steps per second, the physics / inference / update split),
+//! `ppo_episodes.parquet`, `checkpoints/itNNNNN/` (every segment), `eval_before.json`,
+//! `eval_after.json`, `ppo.json`.
+//!
+//! Resumable: the snapshot and the checkpoints live in the job's scratch folder, which the
+//! runner keeps across a killed run of the same key; a rerun continues after the last segment
+//! with byte-identical outputs. For tests, `FLYPIPE_PPO_STOP_AFTER_SEGMENT=k` stops the run
+//! right after segment k's snapshot.
+
+use anyhow::{Context, Result};
+use flypipe_nn::critic::{ValueConfig, ValueNet};
+use flypipe_nn::graph::ModelGraph;
+use flypipe_nn::policy::ModelConfig;
+use flypipe_nn::{checkpoint, Policy};
+use flypipe_rl::closed_loop::{self, Driver, EpisodeResult};
+use flypipe_rl::env::VecEnvironment;
+use flypipe_rl::ppo::{self, Models, PpoParams, TrainOptions};
+use flypipe_sim::calibrate::{Calibration, TrackingGains};
+use flypipe_sim::expert::ExpertConfig;
+use flypipe_sim::rollout::{EpisodeConfig, StartKind};
+use flypipe_sim::start_bank::StartBank;
+use flypipe_sim::steps::PreprogrammedSteps;
+use flypipe_sim::vec_env::{sample_task, AutoReset, Task, VecEnv};
+use flypipe_sim::walk::{Command, WalkConfig};
+use flypipe_sim::{Body, FlyConfig, NeuroMechFly, Physics};
+use serde::Deserialize;
+use serde_json::json;
+use std::path::Path;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Test hook: stop (non-zero exit, as a killed run) right after this segment's snapshot.
+const STOP_ENV: &str = "FLYPIPE_PPO_STOP_AFTER_SEGMENT";
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Bank {
+    per_command: usize,
+    spacing: usize,
+    seed: u64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Eval {
+    episodes_per_task: usize,
+    seed: u64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Params {
+    torch_threads: usize,
+    physics: Physics,
+    walk: WalkConfig,
+    episode: EpisodeConfig,
+    tracking: TrackingGains,
+    action_std: f64,
+    starts: Vec<StartKind>,
+    mirror_turns: bool,
+    bank: Bank,
+    value: ValueConfig,
+    eval: Eval,
+    train: PpoParams,
+}
+
+/// The training tasks: the calibrated grid (cm/s -> mm/s), mirrored turns, times the starts.
+fn tasks(cal: &Calibration, p: &Params) -> (Vec<Command>, Vec<Task>) {
+    let mut cmds: Vec<Command> = cal.grid.iter().map(|c| Command { v: c[0] * 10.0, psi: c[1] }).collect();
+    if p.mirror_turns {
+        for c in &cal.grid {
+            if c[1] != 0.0 {
+                cmds.push(Command { v: c[0] * 10.0, psi: -c[1] });
+            }
+        }
+    }
+    let tasks = cmds.iter().flat_map(|&cmd| p.starts.iter().map(move |&start| Task { cmd, start })).collect();
+    (cmds, tasks)
+}
+
+fn write_json(path: &Path, v: &serde_json::Value) -> Result<()> {
+    std::fs::write(path, serde_json::to_string_pretty(v)? + "\n").with_context(|| format!("writing {}", path.display()))
+}
+
+fn eval_record(r: &[EpisodeResult]) -> serde_json::Value {
+    json!({"summary": closed_loop::summary(r), "episodes": r})
+}
+
+fn copy_dir(from: &Path, to: &Path) -> Result<()> {
+    std::fs::create_dir_all(to)?;
+    for e in std::fs::read_dir(from)? {
+        let e = e?;
+        let (src, dst) = (e.path(), to.join(e.file_name()));
+        if e.file_type()?.is_dir() {
+            copy_dir(&src, &dst)?;
+        } else {
+            std::fs::copy(&src, &dst).with_context(|| format!("copying {}", src.display()))?;
+        }
+    }
+    Ok(())
+}
+
+fn main() {
+    flypipe_nn::memory::keep_freed_memory();
+    flypipe_stage::run(|job| {
+        let p: Params = job.params()?;
+        let name: String = job.matrix_value("model")?;
+        let seed: u64 = job.matrix_value("seed")?;
+        tch::set_num_threads(p.torch_threads.max(1) as i32);
+
+        // The IL policy, on its graph.
+        let il_dir = job.input("il")?;
+        let cfg = checkpoint::read_config(il_dir, "policy")?;
+        let graph_dir = match &cfg.model {
+            ModelConfig::Flygm(g) => Some((flypipe_nn::graph::folder(g.topology, job.input("connectome")?, job.input("controls")?), g.weights)),
+            _ => None,
+        };
+        let data_source = match &graph_dir {
+            Some((dir, _)) => format!("{} connectome; neuromechfly body, closed loop", flypipe_nn::graph::data_source(dir)?),
+            None => "no connectome; neuromechfly body, closed loop".to_string(),
+        };
+        let graph = || -> Result<Option<ModelGraph>> { graph_dir.as_ref().map(|(d, w)| ModelGraph::read(d, *w)).transpose() };
+        let mut pol = checkpoint::load(il_dir, "policy", graph()?).with_context(|| format!("loading the IL checkpoint in {}", il_dir.display()))?;
+        let mut reference: Option<Box<dyn Policy>> = if p.train.kl_to_il > 0.0 { Some(checkpoint::load(il_dir, "policy", graph()?)?) } else { None };
+        let mut value = ValueNet::new(cfg.obs_dim, &p.value, seed)?;
+
+        // The body, the teacher and the start bank.
+        let flygym = flypipe_sim::flygym_data_dir(&job.project_dir)?;
+        let fly = NeuroMechFly::build(&flygym, &FlyConfig::default(), &p.physics)?;
+        let steps = PreprogrammedSteps::load(&flygym)?;
+        let cal = Calibration::read(job.input("calibrate")?)?;
+        let inverse = cal.map().inverse();
+        let expert = ExpertConfig { cpg_freq: cal.cpg_freq, action_std: p.action_std, ..ExpertConfig::default() };
+        let (cmds, tasks) = tasks(&cal, &p);
+        let threads = job.threads.max(1);
+        let t0 = Instant::now();
+        let bank = Arc::new(StartBank::build(&fly, &steps, &expert, &p.episode, &p.walk, &inverse, &p.tracking, &cmds, p.bank.per_command, p.bank.spacing, p.bank.seed, threads)?);
+        let bank_s = t0.elapsed().as_secs_f64();
+        let l = fly.layout();
+        anyhow::ensure!(
+            cfg.obs_dim == flypipe_sim::walk::obs_layout(&p.walk, l.n_joints(), l.n_adhesion()).iter().map(|b| b.1).sum::<usize>() && cfg.act_dim == l.n_action(),
+            "the IL policy ({} -> {}) does not fit this body and walk config: ppo.walk must equal rollouts.walk",
+            cfg.obs_dim,
+            cfg.act_dim
+        );
+        let new_env = |n: usize, auto: AutoReset| {
+            VecEnv::new(&fly, steps.clone(), expert.clone(), inverse.clone(), p.tracking.clone(), bank.clone(), p.walk.clone(), n, threads, true, auto)
+        };
+
+        // Closed-loop check of a policy: every task `episodes_per_task` times, fixed seeds.
+        let mut eval_list: Vec<(Task, u64)> = Vec::new();
+        for k in 0..p.eval.episodes_per_task {
+            for (i, &t) in tasks.iter().enumerate() {
+                eval_list.push((t, p.eval.seed.wrapping_mul(1_000_003).wrapping_add((k * tasks.len() + i) as u64)));
+            }
+        }
+        let evaluate = |pol: &mut dyn Policy| -> Result<Vec<EpisodeResult>> {
+            let mut env = new_env(p.train.num_envs.min(eval_list.len()).max(1), AutoReset::Off)?;
+            Ok(closed_loop::run(Driver::Policy(pol), &mut env, &eval_list, false)?.0)
+        };
+        let before = evaluate(pol.as_mut())?;
+        eprintln!("ppo[{name}, seed {seed}]: IL policy in closed loop: {}", closed_loop::summary(&before));
+
+        // Training.
+        let scratch = &job.scratch_dir;
+        let ckpt_dir = scratch.join("checkpoints");
+        let inputs: Vec<(&String, Vec<&str>)> = job.inputs.iter().map(|(k, v)| (k, v.iter().map(|i| i.hash.as_str()).collect())).collect();
+        let resume_key = serde_json::to_string(&json!({"params": job.params, "matrix": job.matrix, "inputs": inputs, "env": job.env}))?;
+        let stop_after_segment = match std::env::var(STOP_ENV) {
+            Ok(v) => Some(v.parse::<usize>().with_context(|| format!("{STOP_ENV}={v}: not a segment number"))?),
+            Err(_) => None,
+        };
+        let opts = TrainOptions { checkpoint_dir: Some(&ckpt_dir), resume_dir: Some(scratch), resume_key, stop_after_segment };
+        let n = p.train.num_envs;
+        let train_seed = seed.wrapping_mul(0x9e37_79b9).wrapping_add(17);
+        let mut make_env = |segment: usize| -> Result<Box<dyn VecEnvironment + '_>> {
+            // A segment's tasks: env i's first episode is draw 0 of its stream, later ones follow.
+            let seg_seed = train_seed ^ (segment as u64).wrapping_mul(0xd1b5_4a32_d192_ed03);
+            let mut env = new_env(n, AutoReset::Sample { tasks: tasks.clone(), seed: seg_seed })?;
+            let first: Vec<(Task, u64)> = (0..n).map(|i| sample_task(&tasks, seg_seed ^ 0xa5a5, i, 0)).collect();
+            env.reset_all(&first.iter().map(|f| f.0).collect::<Vec<_>>(), &first.iter().map(|f| f.1).collect::<Vec<_>>())?;
+            Ok(Box::new(env))
+        };
+        let t1 = Instant::now();
+        let report = ppo::train(
+            Models { policy: pol.as_mut(), value: &mut value, reference: reference.as_mut().map(|b| b.as_mut() as &mut dyn Policy) },
+            &p.train,
+            seed,
+            &mut make_env,
+            &opts,
+            &mut |u| {
+                eprintln!(
+                    "update {:4}  steps {:7}  episodes {:3}  return {:8.3}  length {:6.1}  angle {:6.2}  pi {:8.4}  v {:8.4}  kl {:.4}  clip {:.3}  ev {:6.3}  {:5.0} steps/s (physics {:.1} s, inference {:.1} s, update {:.1} s)",
+                    u.iteration, u.env_steps, u.episodes, u.mean_return, u.mean_length, u.angle_error_deg, u.policy_loss, u.value_loss, u.approx_kl, u.clipfrac, u.explained_variance, u.steps_per_s, u.t_physics_s, u.t_inference_s, u.t_update_s
+                )
+            },
+            &mut |m| eprintln!("ppo[{name}, seed {seed}]: {m}"),
+        )?;
+        let train_s = t1.elapsed().as_secs_f64();
+        let after = evaluate(pol.as_mut())?;
+        eprintln!("ppo[{name}, seed {seed}]: after PPO in closed loop: {}", closed_loop::summary(&after));
+
+        let out = job.out_dir();
+        checkpoint::save(pol.as_ref(), out, "policy")?;
+        value.save(&out.join("value.safetensors"))?;
+        flypipe_rl::logs::write(out, &report.updates, &report.episodes)?;
+        if ckpt_dir.exists() {
+            copy_dir(&ckpt_dir, &out.join("checkpoints"))?;
+        }
+        write_json(&out.join("eval_before.json"), &eval_record(&before))?;
+        write_json(&out.join("eval_after.json"), &eval_record(&after))?;
+        let (sb, sa) = (closed_loop::summary(&before), closed_loop::summary(&after));
+        let env_steps = report.updates.last().map(|u| u.env_steps).unwrap_or(0.0);
+        let sum = |f: fn(&flypipe_rl::logs::UpdateLog) -> f64| report.updates.iter().map(f).sum::<f64>();
+        let record = json!({
+            "model": name, "seed": seed, "data_source": data_source, "body": fly.name(),
+            "tasks": tasks, "train": p.train, "value": p.value, "env_steps": env_steps,
+            "start_bank": {"states": bank.len(), "build_s": bank_s},
+            "eval_before": sb, "eval_after": sa,
+        });
+        write_json(&out.join("ppo.json"), &record)?;
+        job.write_metrics(&json!({
+            "data_source": data_source, "model": name, "seed": seed, "env_steps": env_steps,
+            "updates": report.updates.len(), "resumed_from_segment": report.resumed_from,
+            "return_before": sb["mean_return"], "return_after": sa["mean_return"],
+            "survival_before": sb["survival_rate"], "survival_after": sa["survival_rate"],
+            "horizon_angle_error_before_deg": sb["horizon_angle_error_deg"], "horizon_angle_error_after_deg": sa["horizon_angle_error_deg"],
+            "train_wall_s": train_s, "steps_per_s": env_steps / train_s.max(1e-9),
+            "t_physics_s": sum(|u| u.t_physics_s), "t_inference_s": sum(|u| u.t_inference_s), "t_update_s": sum(|u| u.t_update_s),
+        }))
+    })
+}
