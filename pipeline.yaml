@@ -251,7 +251,7 @@ stages:
         num_envs: 8            # our choice (CleanRL 1, flybody's PPO 32 actors): what 2 cores step at ~90% of 2x
         rollout_steps: 64      # our choice: 8 x 64 = 512 steps per update (CleanRL 2048)
         seq_len: 16            # our choice: recurrent re-run chunk (32 ms); the state is stored at chunk starts
-        iterations: 24         # demo sizing below
+        iterations: 24         # demo: 24 x 512 = 12,288 environment steps per instance (~25 episodes of 500 steps). Measured on the demo FlyGM (2,000 neurons, one libtorch thread, -j 2 start): ~65 steps/s = physics 1.6 s + inference 0.6 s + update 5.6 s per 512-step iteration, so ~190 s per FlyGM-like instance; 20 instances ~1 h of core time = ~30-35 min at -j 2, which with IL (~5.5 min), rollouts and calibration keeps the demo study under 60 min
         segment_iterations: 8  # our choice: envs reset + checkpoint + resume snapshot every 8 iterations (4,096 steps per env, > one 500-step episode)
         epochs: 4              # flybody PPO / CleanRL LSTM: 4 (CleanRL continuous: 10)
         minibatches: 4         # CleanRL LSTM / flybody PPO: 4
@@ -271,7 +271,7 @@ stages:
         plateau_patience: 5    # as IL (iterations here)
         plateau_threshold: 1.0e-4  # PyTorch default
         min_lr: 0.0            # PyTorch default
-        target_kl: 0.0         # CleanRL default: off (e.g. 0.02 stops an iteration's epochs early)
+        target_kl: 0.05        # our choice (CleanRL: off): stop an iteration's epochs once an epoch's mean approximate KL exceeds it; measured on the demo FlyGM without it: the first actor iteration reached KL 4.5 and clip fraction 0.92 (IL's std ~0.05 makes the ratio very sensitive to the mean)
         critic_warmup: 2       # DPPO: 2 critic-only iterations (PIRLNav: 50 updates); the actor is frozen meanwhile
         kl_to_il: 0.0          # our choice: off, the paper has no KL term; > 0 adds c KL(pi || pi_IL) (kickstarting)
         norm_reward: true      # CleanRL: NormalizeReward(gamma)

@@ -94,6 +94,22 @@ pub struct EpisodeRecord {
     pub metrics: EpisodeMetrics,
 }
 
+/// A fresh state at spawn whose controls hold the neutral pose with adhesion on: what an
+/// episode settles in before it starts.
+pub fn spawn_holding_neutral(body: &dyn Body, steps: &PreprogrammedSteps) -> crate::body::Data {
+    let mut data = body.spawn();
+    let l = body.layout();
+    let neutral = steps.neutral_pose();
+    let c = data.ctrl_mut();
+    for (i, &a) in l.joint_actuator.iter().enumerate() {
+        c[a] = neutral[i];
+    }
+    for &a in &l.adhesion_actuator {
+        c[a] = 1.0;
+    }
+    data
+}
+
 /// Rolls one expert episode out. `drive` gives the descending drive (d_L, d_R) per control step.
 #[allow(clippy::too_many_arguments)]
 pub fn run_episode(
@@ -108,19 +124,8 @@ pub fn run_episode(
     seed: u64,
 ) -> EpisodeRecord {
     let mut rng = Rng::new(seed);
-    let mut data = body.spawn();
+    let mut data = spawn_holding_neutral(body, steps);
     let l = body.layout();
-    // Settle holding the neutral pose, adhesion on.
-    let neutral = steps.neutral_pose();
-    {
-        let c = data.ctrl_mut();
-        for (i, &a) in l.joint_actuator.iter().enumerate() {
-            c[a] = neutral[i];
-        }
-        for &a in &l.adhesion_actuator {
-            c[a] = 1.0;
-        }
-    }
     let ts = body.model().opt().timestep;
     for _ in 0..(ep.settle_s / ts).round() as usize {
         data.step();

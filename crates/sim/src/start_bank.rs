@@ -118,18 +118,7 @@ pub struct StartBank {
 /// Spawn, then hold the neutral pose with adhesion on for `settle_s` (run_episode's settle).
 /// Returns the settled data and its snapshot.
 fn settle(body: &dyn Body, steps: &PreprogrammedSteps, settle_s: f64) -> (Data, PhysicsSnapshot) {
-    let mut data = body.spawn();
-    let l = body.layout();
-    let neutral = steps.neutral_pose();
-    {
-        let c = data.ctrl_mut();
-        for (i, &a) in l.joint_actuator.iter().enumerate() {
-            c[a] = neutral[i];
-        }
-        for &a in &l.adhesion_actuator {
-            c[a] = 1.0;
-        }
-    }
+    let mut data = crate::rollout::spawn_holding_neutral(body, steps);
     let n = (settle_s / body.model().opt().timestep).round() as usize;
     if n == 0 {
         // The spawn state itself, made by mj_forward; a restore recomputes it with the
