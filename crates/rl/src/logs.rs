@@ -112,11 +112,28 @@ fn f64_col(v: impl Iterator<Item = f64>) -> ArrayRef {
     flypipe_nn::logs::f64s(v)
 }
 
-/// Writes `ppo_updates.parquet` and `ppo_episodes.parquet` into `dir`.
+/// The wall-clock columns of [`UpdateLog`]: they differ from run to run, so they stay out of the
+/// Parquet outputs (whose bytes a seed and a config determine) and go to the stage's metrics.
+pub const TIMING_COLUMNS: [&str; 4] = ["steps_per_s", "t_physics_s", "t_inference_s", "t_update_s"];
+
+/// The timing columns per update, as JSON arrays by column name (for the stage's metrics).
+pub fn timing_json(updates: &[UpdateLog]) -> serde_json::Value {
+    let mut m = serde_json::Map::new();
+    for (k, &name) in UpdateLog::COLUMNS.iter().enumerate() {
+        if TIMING_COLUMNS.contains(&name) {
+            m.insert(name.to_string(), serde_json::json!(updates.iter().map(|u| u.to_row()[k]).collect::<Vec<_>>()));
+        }
+    }
+    serde_json::Value::Object(m)
+}
+
+/// Writes `ppo_updates.parquet` (every [`UpdateLog`] column but [`TIMING_COLUMNS`]) and
+/// `ppo_episodes.parquet` into `dir`.
 pub fn write(dir: &Path, updates: &[UpdateLog], episodes: &[EpisodeLog]) -> Result<()> {
     let cols: Vec<(&str, ArrayRef)> = UpdateLog::COLUMNS
         .iter()
         .enumerate()
+        .filter(|(_, name)| !TIMING_COLUMNS.contains(name))
         .map(|(k, &name)| {
             let col: ArrayRef = if matches!(name, "iteration" | "segment" | "env_steps" | "episodes" | "epochs") {
                 flypipe_nn::logs::i64s(updates.iter().map(|u| u.to_row()[k] as usize))

@@ -13,7 +13,9 @@
 //!
 //! Outputs: `policy.safetensors` + `policy.json` (the final weights), `value.safetensors`,
 //! `ppo_updates.parquet` (one row per update: returns, losses, KL, clip fraction, explained
-//! variance, learning rates, steps per second, the physics / inference / update split),
+//! variance, learning rates; the wall-clock columns, steps per second and the physics /
+//! inference / update split, go to the metrics' `timing_per_update`, since they differ
+//! from run to run),
 //! `ppo_episodes.parquet`, `checkpoints/itNNNNN/` (every segment), `eval_before.json`,
 //! `eval_after.json`, `ppo.json`.
 //!
@@ -230,7 +232,7 @@ fn main() {
         let record = json!({
             "model": name, "seed": seed, "data_source": data_source, "body": fly.name(),
             "tasks": tasks, "train": p.train, "value": p.value, "env_steps": env_steps,
-            "start_bank": {"states": bank.len(), "build_s": bank_s},
+            "start_bank": {"states": bank.len(), "per_command": p.bank.per_command, "spacing": p.bank.spacing},
             "eval_before": sb, "eval_after": sa,
         });
         write_json(&out.join("ppo.json"), &record)?;
@@ -240,8 +242,10 @@ fn main() {
             "return_before": sb["mean_return"], "return_after": sa["mean_return"],
             "survival_before": sb["survival_rate"], "survival_after": sa["survival_rate"],
             "horizon_angle_error_before_deg": sb["horizon_angle_error_deg"], "horizon_angle_error_after_deg": sa["horizon_angle_error_deg"],
-            "train_wall_s": train_s, "steps_per_s": env_steps / train_s.max(1e-9),
+            "train_wall_s": train_s, "start_bank_s": bank_s, "steps_per_s": env_steps / train_s.max(1e-9),
             "t_physics_s": sum(|u| u.t_physics_s), "t_inference_s": sum(|u| u.t_inference_s), "t_update_s": sum(|u| u.t_update_s),
+            // Per update; kept out of ppo_updates.parquet so that its bytes are reproducible.
+            "timing_per_update": flypipe_rl::logs::timing_json(&report.updates),
         }))
     })
 }
