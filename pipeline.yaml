@@ -71,7 +71,7 @@ stages:
       seed: 0                  # our choice
       swaps_per_edge: 10       # our choice (paper: "randomly shuffled edges preserving in/out-degree", count not stated): 10 x |E| double-edge swaps
 
-  # ---------------------------------------------------------------- body and expert (paper Sec. 3.3, App. B)
+  # ---------------------------------------------------------------- body and expert (paper Sec. 4 opening, App. B)
   calibrate:
     desc: the expert's drive -> (forward speed, yaw rate) map per CPG frequency, its envelope, and the command grid nearest to the paper's (calibration.json)
     bin: calibrate
@@ -131,7 +131,7 @@ stages:
       episodes_per_command: 4  # our choice
       starts: [rest, walking]  # paper App. B: gait initiation (from rest) and walking
       mirror_turns: true       # our choice: right turns (psi -> -psi) too, so the data set is left/right balanced
-      min_length: 100          # paper Sec. 3.3: keep successful episodes exceeding 100 steps
+      min_length: 100          # paper Sec. 4 (opening): keep only successful episodes exceeding 100 steps
       seed: 0                  # our choice
 
   # ---------------------------------------------------------------- imitation learning (paper Sec. 3.2, App. A, E, F)
@@ -142,15 +142,15 @@ stages:
     matrix:
       model:                   # flypipe_nn::policy::VARIANTS
         - flygm                          # paper Sec. 3.1: connectome, signed weights, per-neuron descriptors
-        - flygm_unweighted               # App. F: unit edge weights
-        - flygm_shared_desc              # App. F: descriptors shared per super_class
-        - flygm_shared_desc_unweighted   # App. F
-        - flygm_no_desc                  # App. F: no descriptors
-        - flygm_no_desc_unweighted       # App. F
+        - flygm_unweighted               # App. G: unit edge weights
+        - flygm_shared_desc              # App. G: descriptors shared per super_class
+        - flygm_shared_desc_unweighted   # App. G
+        - flygm_no_desc                  # App. G: no descriptors
+        - flygm_no_desc_unweighted       # App. G
         - rewired                        # Sec. 4.1: degree-preserving rewiring, unit weights, per-neuron descriptors
         - erdos_renyi                    # Sec. 4.1: matched node and edge counts, unit weights, per-neuron descriptors
         - mlp                            # Sec. 4.1: 4 x 512
-        - snn                            # App. E
+        - snn                            # App. F
       seed: [0, 1, 2]          # our choice: the paper reports mean +- std over "multiple runs" (count not stated)
     params:
       torch_threads: 1         # our choice: libtorch intra-op threads per instance; a parameter because results depend on it (dense-product reduction order; measured: MLP checkpoints differ at 1 vs 2), and 1 is also the fastest at demo sizes on a loaded 2-core machine (run instances in parallel with -j instead)
@@ -169,27 +169,31 @@ stages:
         inject: once           # paper Alg. 1: the afferent gate once per control step before the K rounds, its "previous state" = H[V_a] left by the previous step (zeros at an episode's start); also every_round
         dec_hidden: [256]      # our choice (paper: "a multi-layer perceptron with ReLU", widths not stated)
         init: he               # our choice: He-uniform, zero bias (measured: PyTorch's default init shrinks the signal ~3x per layer and learns several times slower on the test teacher); also torch
+        operator:              # our choice (paper silent): the connectome stage's rule for every graph a FlyGM variant runs on (weighted, unweighted, rewired, Erdos-Renyi), so the comparison is of wiring, not of gain (unit-weight graphs have raw spectral radius ~100); the radius before and after is in il.json; also {rule: as_stored}
+          rule: spectral_radius
+          target: 0.99         # = connectome.spectral_radius
+          iterations: 200      # = connectome.power_iterations
       mlp:
         hidden: [512, 512, 512, 512]  # paper Sec. 4.1; layer pattern of the flybody expert (App. A): Linear -> LayerNorm -> tanh, then Linear -> ELU
-      snn:                     # paper App. E (SpikingJelly LIFNode, surrogate.ATan)
-        widths: [32, 512, 512, 512, 512]  # paper App. E: Linear(obs->32) -> LIF -> Linear(32->512) -> LIF -> [Linear(512->512) -> LIF] x 3
-        tau: 2.0               # paper App. E
+      snn:                     # paper App. F (SpikingJelly LIFNode, surrogate.ATan)
+        widths: [32, 512, 512, 512, 512]  # paper App. F: Linear(obs->32) -> LIF -> Linear(32->512) -> LIF -> [Linear(512->512) -> LIF] x 3
+        tau: 2.0               # paper App. F
         v_threshold: 1.0       # SpikingJelly default
         v_reset: 0.0           # SpikingJelly default (hard reset)
         surrogate_alpha: 2.0   # SpikingJelly ATan default
       train:                   # the IL loop (flypipe_nn::il)
         epochs: 100            # our choice (paper: "trained to convergence"); the best-validation epoch is kept
         batch_size: 16         # our choice: sequences per update (= environments batched along FlyGM's channels)
-        seq_len: 8             # our choice (paper: not stated): truncated-BPTT length; the state is reset at each sequence's start (App. E: reset_net per sequence)
+        seq_len: 8             # our choice (paper: not stated): truncated-BPTT length; the state is reset at each sequence's start (App. F: reset_net per sequence)
         burn_in: 0             # our choice: no state warm-up before a sequence
         lr: 1.0e-4             # paper App. A/E: AdamW, 1e-4 (walking)
         weight_decay: 0.01     # our choice: PyTorch's AdamW default
         grad_clip: 1.0         # our choice (paper App. A: "gradient clipping", norm not stated)
         alpha: 1.0             # our choice (paper Sec. 3.2: "a constant balancing the scale of mu and log sigma", value not stated)
-        lambda0: 10.0          # paper App. E: lambda = max(0, 10 (1 - step/100))
-        lambda_steps: 100.0    # paper App. E (step = optimizer update)
-        plateau_factor: 0.5    # paper App. E: ReduceLROnPlateau factor 0.5
-        plateau_patience: 5    # paper App. E: patience 5 (epochs), on validation loss
+        lambda0: 10.0          # paper App. F: lambda = max(0, 10 (1 - step/100))
+        lambda_steps: 100.0    # paper App. F (step = optimizer update)
+        plateau_factor: 0.5    # paper App. F: ReduceLROnPlateau factor 0.5
+        plateau_patience: 5    # paper App. F: patience 5 (epochs), on validation loss
         plateau_threshold: 1.0e-4  # PyTorch default (relative)
         min_lr: 0.0            # PyTorch default
         val_fraction: 0.2      # our choice: episodes held out for validation (split by episode)
@@ -197,6 +201,7 @@ stages:
         max_sequences_per_epoch: 0  # our choice: 0 = every training sequence each epoch
         max_val_sequences: 0   # our choice: 0 = every validation sequence; else a fixed subset drawn with split_seed
         select_by: kl          # our choice: the kept (best) epoch is the one with the lowest validation KL, what the paper's validation curves report (Fig. 3); also loss (KL + the annealed lambda MSE term, which favours later epochs while lambda decays)
+        kl_direction: policy_expert  # paper Sec. 3.2: KL(N(mu_t, sigma_t) || N(mu_s, sigma_s)) with (mu_t, sigma_t) the policy and (mu_s, sigma_s) the expert ("source"), i.e. KL(policy || expert), mode-seeking; also expert_policy, KL(expert || policy), mass-covering (what il.rs computed before 2026-12-15)
 
   # ---------------------------------------------------------------- PPO after imitation (paper Sec. 3.2, App. A)
   ppo:
@@ -267,7 +272,7 @@ stages:
         critic_lr: 1.0e-3      # DPPO's Gaussian fine-tuning: critic 1e-3
         weight_decay: 0.0      # our choice: no decay in fine-tuning (AdamW as plain Adam + decoupled 0)
         lr_schedule: linear    # CleanRL: linear anneal to 0; also constant, plateau (paper App. A: ReduceLROnPlateau, here on the iteration's mean episode return)
-        plateau_factor: 0.5    # paper App. E's ReduceLROnPlateau factor (used with lr_schedule: plateau)
+        plateau_factor: 0.5    # paper App. F's ReduceLROnPlateau factor (used with lr_schedule: plateau)
         plateau_patience: 5    # as IL (iterations here)
         plateau_threshold: 1.0e-4  # PyTorch default
         min_lr: 0.0            # PyTorch default
@@ -323,7 +328,7 @@ profiles:
   # flygm 40 s, mlp 4.9 s, snn 7.6 s per instance -> 16 x 40 + 2 x 4.9 + 2 x 7.6 = ~665 core-s =
   # ~5.5 min at -j 2. (Before the CSR kernel and fused layers: flygm 70 s, ~10 min at -j 2; the
   # budget has room for more data per epoch.)
-  # 150 updates = 100 with the annealed MSE (lambda0 = 10 -> 0 over 100, App. E) + 50 KL-only;
+  # 150 updates = 100 with the annealed MSE (lambda0 = 10 -> 0 over 100, App. F) + 50 KL-only;
   # lr 10x the paper's so the curves move within that many updates.
   demo:                        # the default: offline, a laptop-class 2-core machine, real physics, synthetic connectome
     synthetic.neurons: 2000      # a few thousand neurons: trains on 2 cores in minutes

@@ -66,6 +66,7 @@ fn cfg(model: &str) -> PolicyConfig {
             init: LayerInit::He,
             weights: Weights::Weighted,
             topology: Topology::Connectome,
+            operator: flypipe_nn::graph::OperatorScale::AsStored,
         }),
         "mlp" => ModelConfig::Mlp(MlpConfig { hidden: vec![512; 4] }),
         "snn" => ModelConfig::Snn(SnnConfig { widths: vec![32, 512, 512, 512, 512], tau: 2.0, v_threshold: 1.0, v_reset: 0.0, surrogate_alpha: 2.0 }),
@@ -100,7 +101,7 @@ fn child(dir: PathBuf, model: &str, b: usize, reps: usize, seq: usize) -> anyhow
         let mut loss = Tensor::zeros([], (Kind::Float, tch::Device::Cpu));
         for o in &obs {
             let g = p.step(o);
-            loss = loss + il_loss(&g, &mu, &sd, 1.0, 1.0).total;
+            loss = loss + il_loss(&g, &mu, &sd, 1.0, 1.0, flypipe_nn::il::KlDirection::PolicyExpert).total;
         }
         opt.zero_grad();
         loss.backward();

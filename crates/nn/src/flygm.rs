@@ -34,7 +34,7 @@
 use crate::fused::{linear_act, Act};
 use crate::graph::ModelGraph;
 use crate::layers::{GaussianHead, Linear};
-use crate::graph::Weights;
+use crate::graph::{OperatorScale, Weights};
 use crate::policy::{Descriptors, Gaussian, ModelConfig, Policy, PolicyConfig, PolicyCore, Topology};
 use crate::running_norm::RunningNorm;
 use anyhow::{bail, ensure, Result};
@@ -97,7 +97,7 @@ pub struct FlyGmConfig {
     pub rounds: usize,
     /// Encoder width `d_enc` (paper Sec. 3.1: 32).
     pub enc_dim: usize,
-    /// Descriptor variant (paper App. F).
+    /// Descriptor variant (paper App. G).
     pub descriptors: Descriptors,
     /// Descriptor size `D` (ignored for `descriptors: none`).
     pub descriptor_dim: usize,
@@ -117,6 +117,10 @@ pub struct FlyGmConfig {
     pub weights: Weights,
     /// Which graph (recorded here; the stage picks the folder).
     pub topology: Topology,
+    /// How `W` is scaled when the graph is loaded (recorded here so a checkpoint reloads onto
+    /// the same operator; absent in older checkpoints = as stored).
+    #[serde(default)]
+    pub operator: OperatorScale,
 }
 
 /// A FlyGM policy on one graph.

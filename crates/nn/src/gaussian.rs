@@ -54,3 +54,10 @@ impl Gaussian {
         (self.mean.detach() + self.std.detach() * eps).detach()
     }
 }
+
+/// `KL(N(mu_a, sd_a^2) || N(mu_b, sd_b^2))` between diagonal Gaussians, summed over the last
+/// dimension: `[B]` for `[B, dim]` inputs.
+pub fn kl(mu_a: &Tensor, sd_a: &Tensor, mu_b: &Tensor, sd_b: &Tensor) -> Tensor {
+    let d = mu_a - mu_b;
+    (sd_b.log() - sd_a.log() + (sd_a.square() + d.square()) / (sd_b.square() * 2.0) - 0.5).sum_dim_intlist(-1, false, Kind::Float)
+}

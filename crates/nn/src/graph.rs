@@ -6,7 +6,7 @@
 //! `controls` stage writes for `rewired/` and `erdos_renyi/`): `w.csr.safetensors` and
 //! `nodes.parquet` (see `flypipe_connectome::output`). The edge-weight variant is applied
 //! here: [`Weights::Unweighted`] keeps the sparsity pattern and sets every stored entry to 1
-//! (paper App. F, "sets all edges to unit strength").
+//! (paper App. G, "sets all edges to unit strength").
 
 use crate::fnv;
 use crate::sparse::SparseMatrix;
@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
 
-/// Edge weights of `W` (paper App. F).
+/// Edge weights of `W` (paper App. G).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Weights {
@@ -25,6 +25,25 @@ pub enum Weights {
     Weighted,
     /// Every stored entry set to 1, the pattern unchanged.
     Unweighted,
+}
+
+/// How the operator `W` is scaled before a model runs on it (after the weight variant).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(tag = "rule", rename_all = "snake_case", deny_unknown_fields)]
+pub enum OperatorScale {
+    /// The values as the graph folder stores them (unit weights for the controls and the
+    /// unweighted variants).
+    #[default]
+    AsStored,
+    /// `W <- W * target / rho(W)`, `rho` estimated by `iterations` power-iteration steps
+    /// (`flypipe_connectome::scaling::spectral_radius`): the connectome stage's rule, applied to
+    /// every graph so that wiring, not gain, differs between variants.
+    SpectralRadius {
+        /// The spectral radius after scaling.
+        target: f64,
+        /// Power-iteration steps of the estimate.
+        iterations: usize,
+    },
 }
 
 /// A graph ready for the model.
@@ -43,29 +62,53 @@ pub struct ModelGraph {
     /// A fingerprint of `W` as used (pattern and values after the weight variant) and of the
     /// partition; a checkpoint records it so that it is never loaded onto another graph.
     pub fingerprint: String,
+    /// Spectral radius of `W` after the weight variant, before [`OperatorScale`] (estimated;
+    /// NaN where the rule did not need it).
+    pub radius_before: f64,
+    /// Spectral radius of `W` as the model uses it (estimated; NaN where not measured).
+    pub radius_after: f64,
 }
 
 impl ModelGraph {
-    /// Reads `dir/w.csr.safetensors` and `dir/nodes.parquet`.
+    /// Reads `dir/w.csr.safetensors` and `dir/nodes.parquet`, values as stored.
     pub fn read(dir: &Path, weights: Weights) -> Result<Self> {
+        Self::read_with(dir, weights, &OperatorScale::AsStored)
+    }
+
+    /// [`ModelGraph::read`], then scales `W` by `scale`.
+    pub fn read_with(dir: &Path, weights: Weights, scale: &OperatorScale) -> Result<Self> {
         let wp = dir.join("w.csr.safetensors");
         let (w, _) = Csr::read_safetensors(&wp).with_context(|| format!("reading {}", wp.display()))?;
         let np = dir.join("nodes.parquet");
         let nodes = flypipe_connectome::output::read_nodes(&np).with_context(|| format!("reading {}", np.display()))?;
         ensure!(nodes.len() == w.nrows && w.nrows == w.ncols, "{}: {} nodes but W is {} x {}", dir.display(), nodes.len(), w.nrows, w.ncols);
-        Self::from_parts(&w, &nodes.flow, &nodes.super_class, weights)
+        Self::from_parts_with(&w, &nodes.flow, &nodes.super_class, weights, scale).with_context(|| format!("graph {}", dir.display()))
     }
 
-    /// Builds from a square CSR matrix and the node partition.
+    /// Builds from a square CSR matrix and the node partition, values as stored.
     pub fn from_parts(w: &Csr, flow: &[Flow], super_class: &[String], weights: Weights) -> Result<Self> {
+        Self::from_parts_with(w, flow, super_class, weights, &OperatorScale::AsStored)
+    }
+
+    /// [`ModelGraph::from_parts`], then scales `W` by `scale`.
+    pub fn from_parts_with(w: &Csr, flow: &[Flow], super_class: &[String], weights: Weights, scale: &OperatorScale) -> Result<Self> {
         let n = w.nrows;
         ensure!(w.ncols == n && flow.len() == n && super_class.len() == n, "graph parts disagree in size");
         ensure!(w.nnz() < i32::MAX as usize, "W has too many entries for i32 row pointers");
         let row_ptr: Vec<i32> = w.indptr.iter().map(|&p| p as i32).collect();
-        let values: Vec<f32> = match weights {
+        let mut values: Vec<f32> = match weights {
             Weights::Weighted => w.values.clone(),
             Weights::Unweighted => vec![1.0; w.nnz()],
         };
+        let (mut radius_before, mut radius_after) = (f64::NAN, f64::NAN);
+        if let OperatorScale::SpectralRadius { target, iterations } = *scale {
+            let with = |v: &[f32]| Csr { values: v.to_vec(), ..w.clone() };
+            radius_before = flypipe_connectome::scaling::spectral_radius(&with(&values), iterations);
+            ensure!(radius_before.is_finite() && radius_before > 0.0, "W's spectral radius is {radius_before}: it cannot be scaled to {target}");
+            let f = (target / radius_before) as f32;
+            values.iter_mut().for_each(|v| *v *= f);
+            radius_after = flypipe_connectome::scaling::spectral_radius(&with(&values), iterations);
+        }
         let idx = |f: Flow| (0..n).filter(|&i| flow[i] == f).map(|i| i as i64).collect::<Vec<_>>();
         let (afferent, efferent) = (idx(Flow::Afferent), idx(Flow::Efferent));
         ensure!(!afferent.is_empty(), "the graph has no afferent neurons: observations could not enter");
@@ -97,6 +140,8 @@ impl ModelGraph {
             super_class: super_class.iter().map(|s| labels[s.as_str()]).collect(),
             super_classes: labels.keys().map(|s| s.to_string()).collect(),
             fingerprint: format!("{h:016x}"),
+            radius_before,
+            radius_after,
         })
     }
 

@@ -2,18 +2,21 @@
 //! (paper Sec. 3.2, App. A and E). Read top to bottom: the parameters, the loss, the data
 //! (episode-wise split, sequences), the learning-rate schedule, the training loop, the logs.
 //!
-//! The loss per control step (paper Eq. in Sec. 3.2; `t` = teacher/expert, `s` = student):
+//! The loss per control step (paper Eq. in Sec. 3.2). The paper writes `(mu_t, sigma_t)` for
+//! the policy being trained and `(mu_s, sigma_s)` for the expert ("source"); here `p` is the
+//! policy (student) and `e` the expert:
 //!
 //! ```text
-//! L = KL(N(mu_t, sigma_t^2) || N(mu_s, sigma_s^2))
-//!     + lambda(step) (||mu_s - mu_t||^2 + alpha ||log sigma_s - log sigma_t||^2)
-//! lambda(step) = max(0, lambda0 (1 - step / lambda_steps))     (App. E: lambda0 = 10, lambda_steps = 100)
+//! L = KL(N(mu_p, sigma_p^2) || N(mu_e, sigma_e^2))           (kl_direction = policy_expert, the paper's)
+//!  or KL(N(mu_e, sigma_e^2) || N(mu_p, sigma_p^2))           (kl_direction = expert_policy: forward KL, mass-covering)
+//!     + lambda(step) (||mu_p - mu_e||^2 + alpha ||log sigma_p - log sigma_e||^2)
+//! lambda(step) = max(0, lambda0 (1 - step / lambda_steps))     (App. F: lambda0 = 10, lambda_steps = 100)
 //! ```
 //!
 //! KL and the squared norms are summed over action dimensions and averaged over the steps of a
 //! batch; `step` counts optimizer updates. Every model trains through the same loop: batches of
 //! sequences of `seq_len` control steps cut from within episodes, the state cleared at each
-//! sequence's start (App. E: "reset_net clears all LIF states at the start of each sequence"),
+//! sequence's start (App. F: "reset_net clears all LIF states at the start of each sequence"),
 //! optionally warmed up for `burn_in` steps without loss or gradient, then unrolled with
 //! backpropagation through the whole sequence (truncated BPTT). A feed-forward model simply
 //! ignores the sequence structure.
@@ -86,14 +89,26 @@ pub struct IlParams {
     pub max_val_sequences: usize,
     /// Which validation quantity picks the epoch whose weights are kept.
     pub select_by: SelectBy,
+    /// The direction of the KL term.
+    pub kl_direction: KlDirection,
+}
+
+/// Which KL the IL loss minimises (module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum KlDirection {
+    /// `KL(policy || expert)`, as the paper writes it (reverse KL: mode-seeking).
+    PolicyExpert,
+    /// `KL(expert || policy)` (forward KL: the policy covers the expert's spread).
+    ExpertPolicy,
 }
 
 /// The validation quantity that picks the best epoch (the one whose weights training returns).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SelectBy {
-    /// `KL(teacher || student)`: what the paper's validation curves report; independent of
-    /// the annealed `lambda`.
+    /// The KL term (in the configured direction): what the paper's validation curves report;
+    /// independent of the annealed `lambda`.
     Kl,
     /// The training objective `KL + lambda (MSE terms)`, with `lambda` of the epoch's last
     /// update (so early epochs, with a large `lambda`, score higher).
@@ -119,7 +134,7 @@ pub fn lambda(p: &IlParams, step: usize) -> f64 {
 pub struct Loss {
     /// `kl + lambda (mu_mse + alpha log_std_mse)`.
     pub total: Tensor,
-    /// `KL(teacher || student)`, summed over action dimensions.
+    /// The KL term in the configured direction, summed over action dimensions.
     pub kl: Tensor,
     /// `||mu_s - mu_t||^2`.
     pub mu_mse: Tensor,
@@ -128,10 +143,13 @@ pub struct Loss {
 }
 
 /// The IL loss for a student Gaussian against the teacher's `mu_t`, `std_t` (`[B, act_dim]`).
-pub fn il_loss(s: &Gaussian, mu_t: &Tensor, std_t: &Tensor, lambda: f64, alpha: f64) -> Loss {
+pub fn il_loss(s: &Gaussian, mu_t: &Tensor, std_t: &Tensor, lambda: f64, alpha: f64, dir: KlDirection) -> Loss {
     let (ls, lt) = (s.std.log(), std_t.log());
     let d = mu_t - &s.mean;
-    let kl = (&ls - &lt + (std_t.square() + d.square()) / (s.std.square() * 2.0) - 0.5).sum_dim_intlist(-1, false, Kind::Float);
+    let kl = match dir {
+        KlDirection::ExpertPolicy => (&ls - &lt + (std_t.square() + d.square()) / (s.std.square() * 2.0) - 0.5).sum_dim_intlist(-1, false, Kind::Float),
+        KlDirection::PolicyExpert => crate::gaussian::kl(&s.mean, &s.std, mu_t, std_t),
+    };
     let kl = kl.mean(Kind::Float);
     let mu_mse = d.square().sum_dim_intlist(-1, false, Kind::Float).mean(Kind::Float);
     let log_std_mse = (&ls - &lt).square().sum_dim_intlist(-1, false, Kind::Float).mean(Kind::Float);
@@ -220,7 +238,7 @@ fn sequence_loss(policy: &mut dyn Policy, data: &Dataset, starts: &[usize], p: &
     let mut parts = Parts::default();
     for t in p.burn_in..rows {
         let g = policy.step(&obs.get(t as i64));
-        let l = il_loss(&g, &mu.get(t as i64), &sd.get(t as i64), lam, p.alpha);
+        let l = il_loss(&g, &mu.get(t as i64), &sd.get(t as i64), lam, p.alpha, p.kl_direction);
         parts.add(
             Parts { loss: l.total.double_value(&[]), kl: l.kl.double_value(&[]), mu_mse: l.mu_mse.double_value(&[]), log_std_mse: l.log_std_mse.double_value(&[]) },
             1.0 / p.seq_len as f64,
@@ -654,7 +672,7 @@ mod tests {
             "epochs": 1, "batch_size": 1, "seq_len": 1, "burn_in": 0, "lr": 1e-4, "weight_decay": 0.01, "grad_clip": 1.0,
             "alpha": 1.0, "lambda0": 10.0, "lambda_steps": 100.0, "plateau_factor": 0.5, "plateau_patience": 5,
             "plateau_threshold": 1e-4, "min_lr": 0.0, "val_fraction": 0.2, "split_seed": 0, "max_sequences_per_epoch": 0, "max_val_sequences": 0,
-            "select_by": "kl"
+            "select_by": "kl", "kl_direction": "policy_expert"
         }))
         .unwrap();
         assert_eq!(lambda(&p, 0), 10.0);
@@ -668,15 +686,23 @@ mod tests {
         let mu_t = Tensor::from_slice(&[0.3f32, -1.0]).view([1, 2]);
         let sd_t = Tensor::from_slice(&[0.5f32, 2.0]).view([1, 2]);
         let s = Gaussian { mean: Tensor::from_slice(&[0.1f32, 0.0]).view([1, 2]), std: Tensor::from_slice(&[1.0f32, 1.0]).view([1, 2]) };
-        let l = il_loss(&s, &mu_t, &sd_t, 2.0, 0.5);
-        let kl = |mt: f64, st: f64, ms: f64, ss: f64| (ss / st).ln() + (st * st + (mt - ms) * (mt - ms)) / (2.0 * ss * ss) - 0.5;
+        let l = il_loss(&s, &mu_t, &sd_t, 2.0, 0.5, KlDirection::ExpertPolicy);
+        // KL(N(ma, sa^2) || N(mb, sb^2)) in closed form.
+        let kl = |ma: f64, sa: f64, mb: f64, sb: f64| (sb / sa).ln() + (sa * sa + (ma - mb) * (ma - mb)) / (2.0 * sb * sb) - 0.5;
         let want = kl(0.3, 0.5, 0.1, 1.0) + kl(-1.0, 2.0, 0.0, 1.0);
         assert!((l.kl.double_value(&[]) - want).abs() < 1e-6);
+        // The paper's direction: KL(policy || expert); the two differ here.
+        let rev = il_loss(&s, &mu_t, &sd_t, 2.0, 0.5, KlDirection::PolicyExpert);
+        let want_rev = kl(0.1, 1.0, 0.3, 0.5) + kl(0.0, 1.0, -1.0, 2.0);
+        assert!((rev.kl.double_value(&[]) - want_rev).abs() < 1e-6, "{} vs {want_rev}", rev.kl.double_value(&[]));
+        assert!((want - want_rev).abs() > 0.25, "{want} vs {want_rev}: the directions must differ here");
         let mse = 0.2f64 * 0.2 + 1.0;
         let lmse = 0.5f64.ln().powi(2) + 2.0f64.ln().powi(2);
         assert!((l.total.double_value(&[]) - (want + 2.0 * (mse + 0.5 * lmse))).abs() < 1e-5);
         let same = Gaussian { mean: mu_t.copy(), std: sd_t.copy() };
-        assert!(il_loss(&same, &mu_t, &sd_t, 1.0, 1.0).total.double_value(&[]).abs() < 1e-7);
+        for dir in [KlDirection::PolicyExpert, KlDirection::ExpertPolicy] {
+            assert!(il_loss(&same, &mu_t, &sd_t, 1.0, 1.0, dir).total.double_value(&[]).abs() < 1e-7);
+        }
     }
 
     #[test]

@@ -6,7 +6,7 @@
 //! - [`graph`]: a graph folder (from the `connectome` or `controls` stage) made ready for the model;
 //! - [`running_norm`], [`layers`]: observation normalisation; linear layers and the Gaussian head;
 //! - [`flygm`]: the connectome graph model (paper Sec. 3.1, Alg. 1);
-//! - [`mlp`], [`snn`]: the baselines (paper Sec. 4.1, App. E);
+//! - [`mlp`], [`snn`]: the baselines (paper Sec. 4.1, App. F);
 //! - [`policy`]: the one interface all of them expose, their configs and the study's variants;
 //! - [`gaussian`]: the policies' output distribution (log-density, entropy, seeded sampling);
 //! - [`state`]: selecting and joining recurrent states by environment (replaying sequences);

@@ -122,7 +122,7 @@ pub enum ModelConfig {
     Flygm(FlyGmConfig),
     /// The MLP baseline (paper Sec. 4.1, App. A expert architecture).
     Mlp(MlpConfig),
-    /// The spiking baseline (paper App. E).
+    /// The spiking baseline (paper App. F).
     Snn(SnnConfig),
 }
 
@@ -179,7 +179,7 @@ pub enum Topology {
     ErdosRenyi,
 }
 
-/// Descriptor variant (paper App. F).
+/// Descriptor variant (paper App. G).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Descriptors {
@@ -203,7 +203,7 @@ pub enum Variant {
 }
 
 /// `(name, variant)` for every model the study trains: paper Table 1 (FlyGM, DP rewiring,
-/// Erdos-Renyi, MLP), App. E (SNN) and App. F (the weight x descriptor ablations). The graph
+/// Erdos-Renyi, MLP), App. F (SNN) and App. G (the weight x descriptor ablations). The graph
 /// controls are unit-weighted with per-neuron descriptors (paper Sec. 4.1).
 pub const VARIANTS: [(&str, Variant); 10] = [
     ("flygm", graph(Topology::Connectome, Weights::Weighted, Descriptors::PerNeuron)),

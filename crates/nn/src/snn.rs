@@ -1,4 +1,4 @@
-//! The spiking baseline (paper App. E): the network of SpikingJelly's `activation_based`
+//! The spiking baseline (paper App. F): the network of SpikingJelly's `activation_based`
 //! module the paper describes, `Linear(obs -> 32) -> LIF -> Linear(32 -> 512) -> LIF ->
 //! [Linear(512 -> 512) -> LIF] x 3`, then non-spiking linear heads (mean; softplus std), behind
 //! the same RunningNorm.
@@ -23,9 +23,9 @@ use tch::{Device, Tensor};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SnnConfig {
-    /// Widths of the spiking layers (paper App. E: [32, 512, 512, 512, 512]).
+    /// Widths of the spiking layers (paper App. F: [32, 512, 512, 512, 512]).
     pub widths: Vec<usize>,
-    /// Membrane time constant (paper App. E: 2.0).
+    /// Membrane time constant (paper App. F: 2.0).
     pub tau: f64,
     /// Firing threshold (SpikingJelly default 1.0).
     pub v_threshold: f64,

@@ -139,3 +139,35 @@ fn batched_environments_equal_separate_runs_and_reset_where_clears_one() {
         assert!((after.narrow(0, 0, 1) - outs[0].narrow(0, 0, 1)).abs().max().double_value(&[]) > 1e-6, "{d:?}: env 0 was reset too");
     }
 }
+
+/// Every graph variant scaled by `OperatorScale::SpectralRadius` runs on that radius: checked
+/// by power iteration through the model's own sparse product, for weighted and unit weights
+/// (whose raw radii differ by an order of magnitude).
+#[test]
+fn every_graph_is_scaled_to_the_configured_spectral_radius() {
+    use flypipe_nn::graph::{ModelGraph, OperatorScale, Weights};
+    let (w, f, s) = common::tiny_graph(60, 0.15, 7);
+    let op = OperatorScale::SpectralRadius { target: 0.99, iterations: 300 };
+    let mut raw = vec![];
+    for weights in [Weights::Weighted, Weights::Unweighted] {
+        let g = ModelGraph::from_parts_with(&w, &f, &s, weights, &op).unwrap();
+        assert!((g.radius_after - 0.99).abs() < 1e-3, "{weights:?}: recorded radius {}", g.radius_after);
+        // Independent estimate: ||W^k x|| growth through the product the model uses.
+        let mut x = tch::Tensor::ones([60, 1], (tch::Kind::Float, tch::Device::Cpu));
+        let mut logs = 0.0;
+        for k in 0..400 {
+            let y = g.w.matmul(&x).unwrap();
+            let ny = y.norm().double_value(&[]);
+            if k >= 200 {
+                logs += ny.ln();
+            }
+            x = y / ny;
+        }
+        let rho = (logs / 200.0).exp();
+        assert!((rho - 0.99).abs() < 1e-2, "{weights:?}: the model's W has spectral radius {rho}");
+        raw.push(g.radius_before);
+        let unscaled = ModelGraph::from_parts(&w, &f, &s, weights).unwrap();
+        assert_ne!(unscaled.fingerprint, g.fingerprint, "scaling must change the operator's fingerprint");
+    }
+    assert!(raw[1] > 5.0 * raw[0], "unit weights should have a much larger raw radius: {raw:?}");
+}

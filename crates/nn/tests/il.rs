@@ -170,7 +170,9 @@ fn the_kept_epoch_is_the_best_by_the_chosen_validation_score() {
     let mut best = Vec::new();
     for by in [il::SelectBy::Kl, il::SelectBy::Loss] {
         tch::set_num_threads(1);
-        let p = il::IlParams { select_by: by, ..il_params(EPOCHS, LR) };
+        // (The forward KL: in this setting its minimum and the loss's fall on different epochs,
+        // which is what makes the check below non-vacuous; the selection code is the same.)
+        let p = il::IlParams { select_by: by, kl_direction: il::KlDirection::ExpertPolicy, ..il_params(EPOCHS, LR) };
         let mut pol = policy::build(&cfg, Some(graph(40, Weights::Weighted)), 6).unwrap();
         let r = il::train(pol.as_mut(), &data, &p, 6, |_| {}).unwrap();
         eprintln!("{by:?}: best {} KL {:?}", r.best_epoch, r.epochs.iter().map(|e| (e.val.kl * 100.0).round() / 100.0).collect::<Vec<_>>());

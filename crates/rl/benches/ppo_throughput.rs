@@ -57,6 +57,7 @@ fn policy_cfg(model: &str, obs: usize, act: usize) -> PolicyConfig {
             init: LayerInit::He,
             weights: Weights::Weighted,
             topology: Topology::Connectome,
+            operator: flypipe_nn::graph::OperatorScale::AsStored,
         }),
         _ => ModelConfig::Mlp(MlpConfig { hidden: vec![512; 4] }),
     };

@@ -130,12 +130,6 @@ pub fn ppo_loss(b: &Batch, c: &LossCoefs) -> Loss {
     }
 }
 
-/// `KL(p || q)` between diagonal Gaussians, summed over the last dimension: `[B]`.
-pub fn gaussian_kl(mu_p: &Tensor, sd_p: &Tensor, mu_q: &Tensor, sd_q: &Tensor) -> Tensor {
-    let d = mu_p - mu_q;
-    (sd_q.log() - sd_p.log() + (sd_p.square() + d.square()) / (sd_q.square() * 2.0) - 0.5).sum_dim_intlist(-1, false, Kind::Float)
-}
-
 /// `1 - Var(R - V) / Var(R)` (CleanRL's explained variance; NaN when `Var(R)` is 0).
 pub fn explained_variance(values: &[f32], returns: &[f32]) -> f64 {
     let n = returns.len() as f64;
@@ -185,14 +179,6 @@ mod tests {
         // unclipped 0.25; clipped 0.2 - 1 -> 0.64; max 0.64
         assert!((value_loss(&v, &old, &ret, Some(0.2)).double_value(&[]) - 0.32).abs() < 1e-7);
         assert!((value_loss(&v, &old, &ret, None).double_value(&[]) - 0.125).abs() < 1e-7);
-    }
-
-    #[test]
-    fn gaussian_kl_closed_form() {
-        let kl = gaussian_kl(&t(&[0.0, 1.0]).view([1, 2]), &t(&[1.0, 0.5]).view([1, 2]), &t(&[0.5, 1.0]).view([1, 2]), &t(&[2.0, 0.5]).view([1, 2]));
-        let one = |mp: f64, sp: f64, mq: f64, sq: f64| (sq / sp).ln() + (sp * sp + (mp - mq).powi(2)) / (2.0 * sq * sq) - 0.5;
-        let want = one(0.0, 1.0, 0.5, 2.0) + one(1.0, 0.5, 1.0, 0.5);
-        assert!((kl.double_value(&[0]) - want).abs() < 1e-6);
     }
 
     #[test]

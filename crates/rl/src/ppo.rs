@@ -40,7 +40,7 @@
 use crate::env::VecEnvironment;
 use crate::gae::{gae, Trajectory};
 use crate::logs::{self, EpisodeLog, UpdateLog};
-use crate::loss::{explained_variance, gaussian_kl, ppo_loss, value_loss, Batch, LossCoefs};
+use crate::loss::{explained_variance, ppo_loss, value_loss, Batch, LossCoefs};
 use crate::reward_norm::RewardNorm;
 use anyhow::{bail, ensure, Context, Result};
 use flypipe_nn::critic::ValueNet;
@@ -649,7 +649,7 @@ fn minibatch(
         ents.push(g.entropy());
         if let Some(r) = reference.as_deref_mut() {
             let gr = tch::no_grad(|| r.step(&x));
-            kls.push(gaussian_kl(&g.mean, &g.std, &gr.mean, &gr.std));
+            kls.push(flypipe_nn::gaussian::kl(&g.mean, &g.std, &gr.mean, &gr.std));
         }
     }
     policy.reset();

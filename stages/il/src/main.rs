@@ -16,7 +16,7 @@
 use anyhow::Context;
 use flypipe_dataset::Dataset;
 use flypipe_nn::flygm::{FlyGmConfig, Inject, LayerInit, PsiOutput, Update};
-use flypipe_nn::graph::ModelGraph;
+use flypipe_nn::graph::{ModelGraph, OperatorScale};
 use flypipe_nn::il::{self, IlParams};
 use flypipe_nn::mlp::MlpConfig;
 use flypipe_nn::policy::{self, ModelConfig, PolicyConfig, Variant};
@@ -44,6 +44,7 @@ struct FlyGmParams {
     inject: Inject,
     dec_hidden: Vec<usize>,
     init: LayerInit,
+    operator: OperatorScale,
 }
 
 /// Shared by every model.
@@ -96,6 +97,7 @@ fn main() {
                 init: p.flygm.init,
                 weights,
                 topology,
+                operator: p.flygm.operator.clone(),
             }),
             Variant::Mlp => ModelConfig::Mlp(p.mlp.clone()),
             Variant::Snn => ModelConfig::Snn(p.snn.clone()),
@@ -111,12 +113,12 @@ fn main() {
         let (graph, graph_info, data_source) = match variant {
             Variant::Graph { topology, weights, .. } => {
                 let dir = flypipe_nn::graph::folder(topology, job.input("connectome")?, job.input("controls")?);
-                let g = ModelGraph::read(&dir, weights)?;
+                let g = ModelGraph::read_with(&dir, weights, &p.flygm.operator)?;
                 let src = flypipe_nn::graph::data_source(&dir)?;
                 let info = json!({
                     "topology": topology, "weights": weights, "neurons": g.n(), "edges": g.w.nnz(),
                     "afferent": g.afferent.len(), "efferent": g.efferent.len(), "super_classes": g.super_classes.len(),
-                    "fingerprint": g.fingerprint,
+                    "fingerprint": g.fingerprint, "operator": p.flygm.operator, "radius_before": g.radius_before, "radius_after": g.radius_after,
                 });
                 let ds = format!("{src} connectome ({}); {}", serde_json::to_value(topology)?.as_str().unwrap_or(""), data.summary.data_source);
                 (Some(g), info, ds)

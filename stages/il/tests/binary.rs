@@ -6,7 +6,7 @@
 use flypipe_connectome::pipeline::{self, ConnectomeParams, ControlsParams};
 use flypipe_connectome::synthetic::{FeatherCompression, Format, SyntheticParams};
 use flypipe_dataset::Demonstrations;
-use flypipe_nn::graph::{ModelGraph, Weights};
+use flypipe_nn::graph::{ModelGraph, OperatorScale, Weights};
 use flypipe_stage::{Input, Job, JOB_ENV, JOB_FORMAT};
 use serde_json::{json, Value};
 use std::collections::BTreeMap;
@@ -160,8 +160,16 @@ fn every_model_trains_on_its_graph_and_checkpoints_reproduce() {
             "flygm_shared_desc_unweighted" => (fx.root.join("connectome"), Weights::Unweighted),
             _ => (fx.root.join("connectome"), Weights::Weighted),
         };
-        let want = ModelGraph::read(&dir, w).unwrap().fingerprint;
+        // Every graph is scaled by the same rule (pipeline.yaml il.flygm.operator): the model runs
+        // on the configured spectral radius whatever its raw gain.
+        let op: OperatorScale = serde_json::from_value(toy_params()["flygm"]["operator"].clone()).unwrap();
+        let OperatorScale::SpectralRadius { target, .. } = op else { panic!("pipeline.yaml: il.flygm.operator is not spectral_radius") };
+        let want = ModelGraph::read_with(&dir, w, &op).unwrap().fingerprint;
         assert_eq!(cfg["graph_fingerprint"], json!(want), "{model}: trained on the wrong graph");
+        let info: Value = serde_json::from_str(&std::fs::read_to_string(out.join("il.json")).unwrap()).unwrap();
+        let after = info["graph"]["radius_after"].as_f64().unwrap();
+        assert!((after - target).abs() < 1e-3 * target, "{model}: spectral radius {after}, configured {target}");
+        assert!(info["graph"]["radius_before"].as_f64().unwrap() > 0.0);
         prints.insert(model, want);
     }
     let distinct: std::collections::BTreeSet<&String> = prints.values().collect();

@@ -1,7 +1,7 @@
 //! Stage `rollouts`: rolls the hybrid turning expert out over the training commands (the
 //! calibrated grid, each from rest and from a walking state, `episodes_per_command` seeds each),
 //! in parallel over cores, keeps only successful episodes longer than `min_length` control steps
-//! (paper Sec. 3.3: "only successful episodes exceeding 100 steps") and writes the
+//! (paper Sec. 4, opening: "only successful episodes exceeding 100 steps") and writes the
 //! `flypipe-dataset` folder (steps.parquet, episodes.parquet, summary.json).
 //!
 //! Determinism: episode i's seed is `seed * 1_000_003 + i`; results are collected in episode

@@ -7,7 +7,7 @@ use flypipe_connectome::tables::Flow;
 use flypipe_dataset::{Dataset, Demonstrations};
 use flypipe_nn::flygm::{FlyGmConfig, Inject, LayerInit, PsiOutput, Update};
 use flypipe_nn::graph::{ModelGraph, Weights};
-use flypipe_nn::il::{IlParams, Rng, SelectBy};
+use flypipe_nn::il::{IlParams, KlDirection, Rng, SelectBy};
 use flypipe_nn::mlp::MlpConfig;
 use flypipe_nn::policy::{Descriptors, ModelConfig, PolicyConfig, Topology};
 use flypipe_nn::snn::SnnConfig;
@@ -65,6 +65,7 @@ pub fn flygm_cfg(descriptors: Descriptors, update: Update, weights: Weights) -> 
             init: LayerInit::He,
             weights,
             topology: Topology::Connectome,
+            operator: flypipe_nn::graph::OperatorScale::AsStored,
         }),
     }
 }
@@ -130,5 +131,6 @@ pub fn il_params(epochs: usize, lr: f64) -> IlParams {
         max_sequences_per_epoch: 0,
         max_val_sequences: 0,
         select_by: SelectBy::Kl,
+        kl_direction: KlDirection::PolicyExpert,
     }
 }

@@ -136,6 +136,7 @@ pub fn flygm_cfg(obs: usize, act: usize) -> PolicyConfig {
             init: LayerInit::He,
             weights: Weights::Weighted,
             topology: Topology::Connectome,
+            operator: flypipe_nn::graph::OperatorScale::AsStored,
         }),
     }
 }
