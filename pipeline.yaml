@@ -336,6 +336,7 @@ profiles:
     il.matrix.seed: [0, 1]
     il.train: {epochs: 10, batch_size: 8, lr: 1.0e-3, max_sequences_per_epoch: 120, max_val_sequences: 64}
     ppo.matrix.seed: [0, 1]
+    ppo.train: {actor_lr: 2.0e-5}  # our choice for the demo's 12,288-step budget (paper: 1e-4). Measured on six demo instances (flygm, mlp x seeds 0-1, erdos_renyi seed 1, snn seed 0), closed-loop return after - before PPO: mean -5.7 at 1e-4 (mlp -11.7 and -12.6, erdos_renyi -11.7), -0.3 at 2e-5; the IL policies' sigma ~0.05 makes every step of the mean a large change of the ratio
   paper:                       # real FlyWire v783 at the paper's sizes, meant for a CUDA GPU machine; il itself still trains on the CPU (no device parameter yet): the full v783-size graph costs ~0.5 s per training step at B = 1 on the 2-core dev machine (forward + backward 0.37 s, AdamW 0.11 s)
     fetch.enabled: true
     synthetic.enabled: false
