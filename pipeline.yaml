@@ -256,7 +256,7 @@ stages:
         num_envs: 8            # our choice (CleanRL 1, flybody's PPO 32 actors): what 2 cores step at ~90% of 2x
         rollout_steps: 64      # our choice: 8 x 64 = 512 steps per update (CleanRL 2048)
         seq_len: 16            # our choice: recurrent re-run chunk (32 ms); the state is stored at chunk starts
-        iterations: 24         # demo: 24 x 512 = 12,288 environment steps per instance (~25 episodes of 500 steps). Measured on the demo FlyGM (2,000 neurons, one libtorch thread, -j 2 start): ~65 steps/s = physics 1.6 s + inference 0.6 s + update 5.6 s per 512-step iteration, so ~190 s per FlyGM-like instance; 20 instances ~1 h of core time = ~30-35 min at -j 2, which with IL (~5.5 min), rollouts and calibration keeps the demo study under 60 min
+        iterations: 24         # demo: 24 x 512 = 12,288 environment steps per instance (~25 episodes of 500 steps). Measured (demo, one libtorch thread, -j 2): FlyGM-like instances 170-190 s at the demo's actor_lr 2e-5 (physics ~37 s, inference ~15 s, update ~110 s: all 4 epochs run) and 110-130 s at 1e-4 (the target-KL stop ends most iterations after one epoch); MLP 84-160 s, SNN 180-200 s (physics-bound: their bodies flail). The whole demo study ran in 29 min 10 s at -j 2 (build excluded; at 1e-4), about 37 min at 2e-5
         segment_iterations: 8  # our choice: envs reset + checkpoint + resume snapshot every 8 iterations (4,096 steps per env, > one 500-step episode)
         epochs: 4              # flybody PPO / CleanRL LSTM: 4 (CleanRL continuous: 10)
         minibatches: 4         # CleanRL LSTM / flybody PPO: 4
