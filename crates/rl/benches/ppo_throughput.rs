@@ -127,7 +127,7 @@ fn main() -> anyhow::Result<()> {
         pipeline::synthetic_stage(&groot.join("synthetic"), &p)?;
         pipeline::connectome_stage(&groot.join("synthetic"), &gdir, &ConnectomeParams::default())?;
     }
-    println!("PPO throughput: 8 envs x 64 steps per iteration, 2 iterations per run, libtorch 1 thread; obs {obs}, act {act}");
+    println!("PPO throughput: 8 envs x 64 steps per iteration, 2 iterations per run, libtorch 1 thread; obs {obs}, act {act}; FlyGM on a SYNTHETIC stand-in graph (2,000 neurons, not FlyWire), fresh (untrained) policies");
     for model in ["flygm", "mlp"] {
         for round in 0..rounds {
             for threads in [1usize, 2] {
