@@ -95,6 +95,11 @@ stages:
       paper_grid: [[2, 0], [3, 0], [3, 4], [3, 7]]  # paper Table 1: (v cm/s, psi rad/s); kept for a body that reaches it
       margin: 0.9              # our choice: scaled grid's largest v and psi at 90% of the envelope; grid = paper grid x (speed_scale, yaw_scale), both in calibration.json and every table
       seed: 0                  # our choice
+      action_range:            # the action interface of every later stage (recorded in calibration.json; crates/sim action.rs). flybody maps each actuator's ctrlrange onto [-1, 1]; NeuroMechFly has none (+-1e6) and flygym bounds every joint by [-pi, pi], where the gait spans ~5% of [-1, 1] (median per-joint std of the expert's target 0.052, the teacher's sigma). Our choice: per joint, the preprogrammed step's excursion ...
+        rule: gait             # ... (also: flygym, [-pi, pi] for every joint)
+        magnitude: 1.5         # ... at the largest CPG magnitude (flygym's drive range tops at 1.5) ...
+        margin: 0.25           # ... widened by 25% of its span on each side (room for the rule corrections and exploration) ...
+        min_half_width: 0.1    # ... and to at least +-0.1 rad (joints the step barely moves)
 
   rollouts:
     desc: the hybrid-CPG expert rolled out over the training commands from rest and from walking; successful episodes > 100 control steps as a Parquet dataset (steps, episodes, summary)
@@ -119,6 +124,7 @@ stages:
         sigma_heading: 0.5     # our choice: heading factor sigma (rad)
         min_height: 0.3        # our choice: thorax below 0.3 mm = fallen (stands at ~1.03 mm)
         max_distance: 3.0      # flybody: terminate beyond 0.3 cm from the reference
+        clock_obs: true        # a stated deviation from the paper: the observation ends with the expert's CPG clock (per leg sin theta, cos theta, magnitude; 18 values). The paper's teacher (flybody's MLP) is a function of its observation; ours has hidden state, the CPG, whose phases at a rest start are drawn at random, so without the clock identical observations are followed by different expert actions (a Gaussian fitted to them averages them into standing still). In closed loop the clock is the teacher's CPG, advanced under the command's drive (crates/sim vec_env.rs). false: the paper's observation
       episode:
         settle_s: 0.1          # our choice: stand in the neutral pose before an episode
         warmup_s: 0.2          # our choice: walking before a "walking" start
@@ -133,12 +139,15 @@ stages:
       mirror_turns: true       # our choice: right turns (psi -> -psi) too, so the data set is left/right balanced
       min_length: 100          # paper Sec. 4 (opening): keep only successful episodes exceeding 100 steps
       seed: 0                  # our choice
+      heldout_seeds: 1         # our choice: the last repetition of every (command, start) is held out (episodes.parquet split = val_seed), so validation episodes differ from training ones in more than the CPG's starting phase
+      heldout_commands: true   # our choice: also one episode per start of each command halfway between two grid commands (and mirrored), never trained on (split = val_command)
 
   # ---------------------------------------------------------------- imitation learning (paper Sec. 3.2, App. A, E, F)
   il:
     desc: imitation learning of one model variant and seed from the expert rollouts (KL + annealed MSE, AdamW, ReduceLROnPlateau); training curves = Fig. 3 data
     bin: il
-    deps: [connectome, controls, rollouts]
+    deps: [connectome, controls, rollouts, calibrate]   # calibrate: the teacher's drive map and action interface, for the closed loop
+    env: [flygym]
     matrix:
       model:                   # flypipe_nn::policy::VARIANTS
         - flygm                          # paper Sec. 3.1: connectome, signed weights, per-neuron descriptors
@@ -202,46 +211,40 @@ stages:
         max_val_sequences: 0   # our choice: 0 = every validation sequence; else a fixed subset drawn with split_seed
         select_by: kl          # our choice: the kept (best) epoch is the one with the lowest validation KL, what the paper's validation curves report (Fig. 3); also loss (KL + the annealed lambda MSE term, which favours later epochs while lambda decays)
         kl_direction: policy_expert  # paper Sec. 3.2: KL(N(mu_t, sigma_t) || N(mu_s, sigma_s)) with (mu_t, sigma_t) the policy and (mu_s, sigma_s) the expert ("source"), i.e. KL(policy || expert), mode-seeking; also expert_policy, KL(expert || policy), mass-covering (what il.rs computed before 2026-12-15)
+        balance: blocks        # our choice (the paper: one Gaussian, every dimension summed): each block of the action layout (42 joint targets, 6 adhesion levels) weighs the same in the loss (dimension weights act_dim / (blocks x block size)), so 6 binary adhesion dimensions (variance ~1 each) cannot drown the joint targets; the reported KL stays the plain sum. also sum
+        split: dataset         # our choice: validate on the dataset's held-out episodes (rollouts.heldout_seeds, rollouts.heldout_commands), not on a random fraction (val_fraction, split_seed: used by split: random only)
+        closed_loop_every: 0   # our choice: closed-loop check every N epochs (0: none); select_by: closed_loop needs it
+
+      dagger:                  # flypipe_rl::dagger (Ross et al. 2011): roll the policy out, label the states it visits with the expert, aggregate, retrain; the original data set is round 0
+        rounds: 0              # our choice: off by default
+        episodes_per_task: 1   # roll-outs per (command, start) per round
+        beta: 0.5              # probability per step that the expert acts in round 1 (DAgger's mixing) ...
+        beta_decay: 0.5        # ... times this per round
+        epochs_per_round: 2    # training epochs after each aggregation
+        min_steps: 8           # shortest labelled episode kept (at least one training window)
+        seed: 3000             # episode seeds and mixing draws, apart from the report's and the check's
+      closed_loop:             # the policy in the loop (the walking world of env.json; the expert as the teacher)
+        enabled: true
+        num_envs: 8            # environments stepped together
+        bank: {per_command: 8, spacing: 10, seed: 0}   # = ppo.bank
+        check: {episodes_per_task: 1, seed: 2000}      # the check every train.closed_loop_every epochs
+        report: {episodes_per_task: 2, seed: 1000}     # the final report: the policy and the expert on the same episodes (tasks: grid x mirrored turns x starts)
 
   # ---------------------------------------------------------------- PPO after imitation (paper Sec. 3.2, App. A)
   ppo:
     desc: PPO fine-tuning of each IL instance in closed loop (the policy drives the body; MLP critic); per-update and per-episode logs, checkpoints, closed-loop returns before and after
     bin: ppo
-    deps: [il, connectome, controls, calibrate]   # one instance per il instance (same matrix values)
+    deps: [il, connectome, controls, calibrate, rollouts]   # one instance per il instance (same matrix values); rollouts for env.json
     env: [flygym]
     matrix:
       model: [flygm, flygm_unweighted, flygm_shared_desc, flygm_shared_desc_unweighted, flygm_no_desc, flygm_no_desc_unweighted, rewired, erdos_renyi, mlp, snn]   # = il.matrix.model
       seed: [0, 1, 2]          # = il.matrix.seed
     params:
       torch_threads: 1         # our choice: as il.torch_threads (results depend on it); the environments use the runner's threads
-      physics:                 # must equal rollouts.physics (the body the policy imitated)
-        timestep: 0.0001
-        integrator: euler
-        solver: newton
-        iterations: 1000
-        tolerance: 1.0e-12
-        noslip_iterations: 0
-        multiccd: true
-      walk:                    # must equal rollouts.walk (the observation the policy was trained on); the RL reward is the task's DeepMimic-style product (crates/sim walk.rs)
-        control_dt: 0.002
-        episode_steps: 500
-        n_ref: 16
-        ref_stride: 4
-        sigma_pos: 0.785
-        sigma_heading: 0.5
-        min_height: 0.3
-        max_distance: 3.0
-      episode:                 # as rollouts.episode: settle, then (walking starts) the expert's warm-up; taken once into the start bank
-        settle_s: 0.1
-        warmup_s: 0.2
-        action_noise: 0.0
-      tracking:                # as rollouts.tracking: the expert teacher inside the environment (logged distance to the expert)
-        k_heading: 4.0
-        k_lateral: 1.0
-        k_forward: 0.5
-      action_std: 0.05         # as rollouts.action_std
-      starts: [rest, walking]  # paper App. B: gait initiation and walking; tasks = calibrated grid (x mirrored turns) x starts, drawn uniformly at every reset
-      mirror_turns: true       # as rollouts.mirror_turns
+      # The task set-up (physics, walk, episode starts, the teacher's tracking loop and std,
+      # mirrored turns) is the rollouts' own: read from their env.json, so the policy meets the
+      # observation and body it imitated; tasks = calibrated grid (x mirrored turns) x starts,
+      # drawn uniformly at every reset.
       bank:                    # our choice: walking starts from a bank of expert states (no 0.2 s warm-up per reset)
         per_command: 8         # states per command, ...
         spacing: 10            # ... 10 control steps (20 ms, ~1/4 gait cycle at 12 Hz) apart
@@ -295,15 +298,13 @@ profiles:
     rollouts.episodes_per_command: 1
     rollouts.starts: [walking]
     rollouts.mirror_turns: false
+    rollouts.heldout_seeds: 0    # one repetition per command: validation is the held-out command between the two
     il.matrix.seed: [0]
     il.flygm: {channels: 8, enc_dim: 8, descriptor_dim: 4, psi_hidden: [8], dec_hidden: [32]}
     il.mlp: {hidden: [64, 64, 64, 64]}
     il.snn: {widths: [16, 64, 64, 64, 64]}
     il.train: {epochs: 8, batch_size: 8, lr: 3.0e-3, max_sequences_per_epoch: 64}   # our choice: a larger lr so ~60 updates show learning
     ppo.matrix.seed: [0]
-    ppo.walk: {episode_steps: 120}   # = rollouts.walk
-    ppo.starts: [walking]            # = rollouts.starts
-    ppo.mirror_turns: false          # = rollouts.mirror_turns
     ppo.bank: {per_command: 2}
     ppo.value: {hidden: [64, 64]}
     ppo.train: {num_envs: 4, rollout_steps: 32, seq_len: 8, iterations: 6, segment_iterations: 3, critic_warmup: 1, actor_lr: 3.0e-4}   # CI: 768 environment steps per instance

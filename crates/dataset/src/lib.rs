@@ -5,8 +5,9 @@
 //! | file | content |
 //! | --- | --- |
 //! | `steps.parquet` | one row per control step of a kept episode: `episode` int32, `step` int32, `obs` fixed_size_list<float32>[obs_dim], `expert_mean`, `expert_std`, `action` fixed_size_list<float32>[act_dim], `reward` float32, `cmd_speed` float32 (mm/s), `cmd_yaw_rate` float32 (rad/s), `start` utf8 (`rest` / `walking`) |
-//! | `episodes.parquet` | one row per episode run (kept or not): `episode`, `seed` int64, `cmd_speed`, `cmd_yaw_rate`, `start`, `length` int32 (control steps), `success` bool, `kept` bool, `drop_reason` utf8 (`""` when kept), `angle_error_deg`, `position_error_mm`, `forward_speed_mm_s`, `yaw_rate_rad_s`, `episode_return` float32 |
-//! | `summary.json` | [`Summary`]: dimensions, the observation layout, the control step, counts, data source |
+//! | `episodes.parquet` | one row per episode run (kept or not): `episode`, `seed` int64, `cmd_speed`, `cmd_yaw_rate`, `start`, `length` int32 (control steps), `success` bool, `kept` bool, `drop_reason` utf8 (`""` when kept), `angle_error_deg`, `position_error_mm`, `forward_speed_mm_s`, `yaw_rate_rad_s`, `episode_return` float32, `split` utf8 ([`SPLITS`]: which held-out set the episode belongs to) |
+//! | `summary.json` | [`Summary`]: dimensions, the observation and action layouts, the control step, counts, data source |
+//! | `env.json` | (written by the `rollouts` stage) the task set-up the data were made under: `flypipe_sim::world::EnvSpec` |
 //!
 //! Rows of `steps.parquet` are ordered by (episode, step) and steps are contiguous from 0, so a
 //! reader can cut sequences for truncated backpropagation through time without sorting.
@@ -36,6 +37,11 @@ pub struct ObsField {
     pub doc: String,
 }
 
+/// The values of an episode's `split`: `train`; `val_seed`, a held-out repetition (seed) of a
+/// training command and start; `val_command`, a command between the training ones, never
+/// trained on.
+pub const SPLITS: [&str; 3] = ["train", "val_seed", "val_command"];
+
 /// `summary.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
@@ -45,6 +51,8 @@ pub struct Summary {
     pub act_dim: usize,
     /// The observation vector, in order; sizes add up to `obs_dim`.
     pub obs_layout: Vec<ObsField>,
+    /// The action vector, in order (e.g. `joints`, `adhesion`); sizes add up to `act_dim`.
+    pub act_layout: Vec<ObsField>,
     /// Seconds per control step.
     pub control_dt: f64,
     /// Episodes rolled out.
@@ -140,6 +148,8 @@ pub struct Episode {
     pub yaw_rate_rad_s: f32,
     /// Sum of rewards.
     pub episode_return: f32,
+    /// Held-out set ([`SPLITS`]).
+    pub split: String,
 }
 
 fn props() -> Result<WriterProperties> {
@@ -217,6 +227,7 @@ pub fn write_episodes(path: &Path, eps: &[Episode]) -> Result<()> {
             ("forward_speed_mm_s", f32s(|e| e.forward_speed_mm_s)),
             ("yaw_rate_rad_s", f32s(|e| e.yaw_rate_rad_s)),
             ("episode_return", f32s(|e| e.episode_return)),
+            ("split", Arc::new(StringArray::from_iter_values(eps.iter().map(|e| e.split.as_str())))),
         ],
     )
 }
@@ -226,6 +237,10 @@ pub fn write_summary(path: &Path, s: &Summary) -> Result<()> {
     let total: usize = s.obs_layout.iter().map(|f| f.size).sum();
     if total != s.obs_dim {
         bail!("summary: observation layout adds up to {total}, obs_dim is {}", s.obs_dim);
+    }
+    let total: usize = s.act_layout.iter().map(|f| f.size).sum();
+    if total != s.act_dim {
+        bail!("summary: action layout adds up to {total}, act_dim is {}", s.act_dim);
     }
     std::fs::write(path, serde_json::to_string_pretty(s)?).with_context(|| format!("writing {}", path.display()))
 }
@@ -301,7 +316,12 @@ pub fn read_episodes(path: &Path) -> Result<Vec<Episode>> {
         let (v, psi, start) = (f("cmd_speed")?, f("cmd_yaw_rate")?, col::<StringArray>(path, &b, "start")?);
         let (succ, kept, why) = (col::<BooleanArray>(path, &b, "success")?, col::<BooleanArray>(path, &b, "kept")?, col::<StringArray>(path, &b, "drop_reason")?);
         let (ae, pe, fs, yr, ret) = (f("angle_error_deg")?, f("position_error_mm")?, f("forward_speed_mm_s")?, f("yaw_rate_rad_s")?, f("episode_return")?);
+        let split = col::<StringArray>(path, &b, "split")?;
         for i in 0..b.num_rows() {
+            let sp = split.value(i);
+            if !SPLITS.contains(&sp) {
+                bail!("{}: episode row {i}: split {sp:?} is none of {SPLITS:?}", path.display());
+            }
             out.push(Episode {
                 episode: ep.value(i),
                 seed: seed.value(i),
@@ -317,6 +337,7 @@ pub fn read_episodes(path: &Path) -> Result<Vec<Episode>> {
                 forward_speed_mm_s: fs.value(i),
                 yaw_rate_rad_s: yr.value(i),
                 episode_return: ret.value(i),
+                split: sp.to_string(),
             });
         }
     }
@@ -374,6 +395,8 @@ pub struct Demonstrations<'a> {
     pub data_source: &'a str,
     /// Doc line of the single observation block.
     pub obs_doc: &'a str,
+    /// The last this many episodes are held out (`split = val_seed`), the others `train`.
+    pub heldout: usize,
 }
 
 impl Demonstrations<'_> {
@@ -401,12 +424,14 @@ impl Demonstrations<'_> {
                 episode: e as i32, seed: e as i64, cmd_speed: 0.0, cmd_yaw_rate: 0.0, start: self.start.to_string(), length: self.len as i32,
                 success: true, kept: true, drop_reason: String::new(), angle_error_deg: 0.0, position_error_mm: 0.0,
                 forward_speed_mm_s: 0.0, yaw_rate_rad_s: 0.0, episode_return: 0.0,
+                split: if e + self.heldout >= self.episodes { "val_seed".into() } else { "train".into() },
             });
         }
         let summary = Summary {
             obs_dim: self.obs_dim,
             act_dim: self.act_dim,
             obs_layout: vec![ObsField { name: "sines".into(), size: self.obs_dim, doc: self.obs_doc.into() }],
+            act_layout: vec![ObsField { name: "action".into(), size: self.act_dim, doc: "the test teacher's action".into() }],
             control_dt: self.control_dt,
             episodes_run: self.episodes,
             episodes_kept: self.episodes,
@@ -442,11 +467,12 @@ mod tests {
         let ep = |episode, kept: bool| Episode {
             episode, seed: 7, cmd_speed: 20.0, cmd_yaw_rate: 0.0, start: "rest".into(), length: 3, success: kept, kept,
             drop_reason: if kept { String::new() } else { "flipped".into() }, angle_error_deg: 3.0, position_error_mm: 0.2,
-            forward_speed_mm_s: 19.0, yaw_rate_rad_s: 0.01, episode_return: 3.0,
+            forward_speed_mm_s: 19.0, yaw_rate_rad_s: 0.01, episode_return: 3.0, split: if episode == 2 { "val_seed".into() } else { "train".into() },
         };
         let summary = Summary {
             obs_dim, act_dim,
             obs_layout: vec![ObsField { name: "a".into(), size: 2, doc: "x".into() }, ObsField { name: "b".into(), size: 1, doc: "y".into() }],
+            act_layout: vec![ObsField { name: "joints".into(), size: 1, doc: "x".into() }, ObsField { name: "adhesion".into(), size: 1, doc: "y".into() }],
             control_dt: 0.002, episodes_run: 3, episodes_kept: 2, dropped: [("flipped".to_string(), 1)].into(), steps: 5, data_source: "test".into(),
         };
         Dataset { summary, steps: s, episodes: vec![ep(0, true), ep(1, false), ep(2, true)] }

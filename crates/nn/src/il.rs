@@ -91,6 +91,58 @@ pub struct IlParams {
     pub select_by: SelectBy,
     /// The direction of the KL term.
     pub kl_direction: KlDirection,
+    /// How the action dimensions are weighted in the loss.
+    pub balance: Balance,
+    /// Which episodes are held out for validation.
+    pub split: SplitRule,
+    /// Closed-loop validation every this many epochs (0: never; needs a
+    /// [`TrainOptions::closed_loop`] check).
+    pub closed_loop_every: usize,
+}
+
+/// How the loss weighs the action dimensions (the dataset's `act_layout` names the blocks).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Balance {
+    /// Every dimension weighs 1: the loss is summed over dimensions (the paper's one Gaussian).
+    Sum,
+    /// Every block of the action layout weighs the same in total: dimension d of block b gets
+    /// `act_dim / (n_blocks * size_b)` (the weights still sum to `act_dim`), so 6 adhesion
+    /// dimensions count as much as 42 joint targets, no more.
+    Blocks,
+}
+
+/// Per-dimension loss weights for an action layout of block sizes `blocks` under `balance`.
+pub fn dim_weights(blocks: &[usize], balance: Balance) -> Vec<f32> {
+    let act_dim: usize = blocks.iter().sum();
+    match balance {
+        Balance::Sum => vec![1.0; act_dim],
+        Balance::Blocks => blocks
+            .iter()
+            .flat_map(|&n| std::iter::repeat_n((act_dim as f64 / (blocks.len() * n) as f64) as f32, n))
+            .collect(),
+    }
+}
+
+/// Which episodes validate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SplitRule {
+    /// A random `val_fraction` of the episodes (drawn with `split_seed`).
+    Random,
+    /// The dataset's own held-out episodes: every episode whose `split` is not `train` (held-out
+    /// seeds and held-out commands; `val_fraction` is not used).
+    Dataset,
+}
+
+/// What a closed-loop check of the policy measured (the caller runs it, e.g. the `il` stage
+/// through `flypipe_rl::closed_loop`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ClosedLoopScore {
+    /// Fraction of episodes that reached the time limit.
+    pub survival: f64,
+    /// Heading error over the whole horizon, a step after a termination counting 180 degrees.
+    pub horizon_angle_error_deg: f64,
 }
 
 /// Which KL the IL loss minimises (module docs).
@@ -113,14 +165,18 @@ pub enum SelectBy {
     /// The training objective `KL + lambda (MSE terms)`, with `lambda` of the epoch's last
     /// update (so early epochs, with a large `lambda`, score higher).
     Loss,
+    /// The closed-loop check's horizon angle error (falls count 180 degrees), run every
+    /// `closed_loop_every` epochs; only checked epochs are candidates.
+    ClosedLoop,
 }
 
 impl SelectBy {
-    /// The selection score of validation parts (lower is better).
-    pub fn score(self, val: &Parts) -> f64 {
+    /// The selection score of an epoch (lower is better; `None`: not a candidate).
+    pub fn score(self, val: &Parts, closed_loop: Option<&ClosedLoopScore>) -> Option<f64> {
         match self {
-            SelectBy::Kl => val.kl,
-            SelectBy::Loss => val.loss,
+            SelectBy::Kl => Some(val.kl),
+            SelectBy::Loss => Some(val.loss),
+            SelectBy::ClosedLoop => closed_loop.map(|c| c.horizon_angle_error_deg),
         }
     }
 }
@@ -132,9 +188,11 @@ pub fn lambda(p: &IlParams, step: usize) -> f64 {
 
 /// The loss of one batch of steps and its parts (scalars, means over the batch).
 pub struct Loss {
-    /// `kl + lambda (mu_mse + alpha log_std_mse)`.
+    /// `kl + lambda (mu_mse + alpha log_std_mse)`, each term weighted per dimension
+    /// ([`dim_weights`]).
     pub total: Tensor,
-    /// The KL term in the configured direction, summed over action dimensions.
+    /// The KL term in the configured direction, summed over action dimensions, unweighted
+    /// (the paper's validation quantity, whatever the balance).
     pub kl: Tensor,
     /// `||mu_s - mu_t||^2`.
     pub mu_mse: Tensor,
@@ -142,22 +200,55 @@ pub struct Loss {
     pub log_std_mse: Tensor,
 }
 
-/// The IL loss for a student Gaussian against the teacher's `mu_t`, `std_t` (`[B, act_dim]`).
+/// The IL loss for a student Gaussian against the teacher's `mu_t`, `std_t` (`[B, act_dim]`),
+/// unweighted (every dimension weighs 1).
 pub fn il_loss(s: &Gaussian, mu_t: &Tensor, std_t: &Tensor, lambda: f64, alpha: f64, dir: KlDirection) -> Loss {
+    il_loss_weighted(s, mu_t, std_t, lambda, alpha, dir, None)
+}
+
+/// [`il_loss`] with per-dimension weights `w` (`[act_dim]`, [`dim_weights`]) on every term of
+/// the objective; the reported `kl`, `mu_mse` and `log_std_mse` stay unweighted sums.
+pub fn il_loss_weighted(s: &Gaussian, mu_t: &Tensor, std_t: &Tensor, lambda: f64, alpha: f64, dir: KlDirection, w: Option<&Tensor>) -> Loss {
     let (ls, lt) = (s.std.log(), std_t.log());
     let d = mu_t - &s.mean;
-    let kl = match dir {
-        KlDirection::ExpertPolicy => (&ls - &lt + (std_t.square() + d.square()) / (s.std.square() * 2.0) - 0.5).sum_dim_intlist(-1, false, Kind::Float),
-        KlDirection::PolicyExpert => crate::gaussian::kl(&s.mean, &s.std, mu_t, std_t),
+    // Per dimension, [B, act_dim].
+    let kl_d = match dir {
+        KlDirection::ExpertPolicy => &ls - &lt + (std_t.square() + d.square()) / (s.std.square() * 2.0) - 0.5,
+        KlDirection::PolicyExpert => &lt - &ls + (s.std.square() + d.square()) / (std_t.square() * 2.0) - 0.5,
     };
-    let kl = kl.mean(Kind::Float);
-    let mu_mse = d.square().sum_dim_intlist(-1, false, Kind::Float).mean(Kind::Float);
-    let log_std_mse = (&ls - &lt).square().sum_dim_intlist(-1, false, Kind::Float).mean(Kind::Float);
-    let total = &kl + (&mu_mse + &log_std_mse * alpha) * lambda;
+    let mse_d = d.square();
+    let lse_d = (&ls - &lt).square();
+    let red = |t: &Tensor| t.sum_dim_intlist(-1, false, Kind::Float).mean(Kind::Float);
+    let (kl, mu_mse, log_std_mse) = (red(&kl_d), red(&mse_d), red(&lse_d));
+    let total = match w {
+        None => &kl + (&mu_mse + &log_std_mse * alpha) * lambda,
+        Some(w) => red(&(&kl_d * w)) + (red(&(&mse_d * w)) + red(&(&lse_d * w)) * alpha) * lambda,
+    };
     Loss { total, kl, mu_mse, log_std_mse }
 }
 
-/// Episode-wise split: `(train, validation)` lists of `(first row, length)` spans.
+/// Episode-wise split by `rule`: `(train, validation)` lists of `(first row, length)` spans.
+pub fn split_by(data: &Dataset, rule: SplitRule, val_fraction: f64, seed: u64) -> Result<(Vec<(usize, usize)>, Vec<(usize, usize)>)> {
+    match rule {
+        SplitRule::Random => split_episodes(data, val_fraction, seed),
+        SplitRule::Dataset => {
+            let split: std::collections::HashMap<i32, &str> = data.episodes.iter().map(|e| (e.episode, e.split.as_str())).collect();
+            let (mut train, mut val) = (Vec::new(), Vec::new());
+            for (start, len) in data.steps.episode_spans() {
+                let ep = data.steps.episode[start];
+                match split.get(&ep) {
+                    Some(&"train") => train.push((start, len)),
+                    Some(_) => val.push((start, len)),
+                    None => bail!("steps.parquet: episode {ep} (row {start}) is not in episodes.parquet"),
+                }
+            }
+            ensure!(!train.is_empty() && !val.is_empty(), "split: dataset needs training and held-out episodes; the dataset has {} and {}", train.len(), val.len());
+            Ok((train, val))
+        }
+    }
+}
+
+/// Random episode-wise split: `(train, validation)` lists of `(first row, length)` spans.
 pub fn split_episodes(data: &Dataset, val_fraction: f64, seed: u64) -> Result<(Vec<(usize, usize)>, Vec<(usize, usize)>)> {
     let mut spans = data.steps.episode_spans();
     ensure!(spans.len() >= 2, "IL needs at least 2 episodes (one for validation), the dataset has {}", spans.len());
@@ -219,7 +310,7 @@ impl Parts {
 
 /// Runs one batch of sequences through the policy and returns the mean loss over its
 /// `seq_len` loss steps (with the autograd graph when not under `no_grad`).
-fn sequence_loss(policy: &mut dyn Policy, data: &Dataset, starts: &[usize], p: &IlParams, lam: f64) -> (Tensor, Parts) {
+fn sequence_loss(policy: &mut dyn Policy, data: &Dataset, starts: &[usize], p: &IlParams, lam: f64, w: &Tensor) -> (Tensor, Parts) {
     let (od, ad) = (data.summary.obs_dim, data.summary.act_dim);
     let rows = p.burn_in + p.seq_len;
     let obs = gather(&data.steps.obs, od, starts, rows);
@@ -238,7 +329,7 @@ fn sequence_loss(policy: &mut dyn Policy, data: &Dataset, starts: &[usize], p: &
     let mut parts = Parts::default();
     for t in p.burn_in..rows {
         let g = policy.step(&obs.get(t as i64));
-        let l = il_loss(&g, &mu.get(t as i64), &sd.get(t as i64), lam, p.alpha, p.kl_direction);
+        let l = il_loss_weighted(&g, &mu.get(t as i64), &sd.get(t as i64), lam, p.alpha, p.kl_direction, Some(w));
         parts.add(
             Parts { loss: l.total.double_value(&[]), kl: l.kl.double_value(&[]), mu_mse: l.mu_mse.double_value(&[]), log_std_mse: l.log_std_mse.double_value(&[]) },
             1.0 / p.seq_len as f64,
@@ -248,17 +339,87 @@ fn sequence_loss(policy: &mut dyn Policy, data: &Dataset, starts: &[usize], p: &
     (total / p.seq_len as f64, parts)
 }
 
+/// The per-dimension loss weights of `data`'s action layout under `p.balance`, as a tensor.
+pub fn loss_weights(data: &Dataset, p: &IlParams) -> Result<Tensor> {
+    let blocks: Vec<usize> = data.summary.act_layout.iter().map(|b| b.size).collect();
+    ensure!(blocks.iter().sum::<usize>() == data.summary.act_dim, "the action layout adds up to {}, act_dim is {}", blocks.iter().sum::<usize>(), data.summary.act_dim);
+    Ok(Tensor::from_slice(&dim_weights(&blocks, p.balance)))
+}
+
 /// Mean loss over every validation window, batched like training, without gradient.
-pub fn evaluate(policy: &mut dyn Policy, data: &Dataset, wins: &[usize], p: &IlParams, lam: f64) -> Parts {
+pub fn evaluate(policy: &mut dyn Policy, data: &Dataset, wins: &[usize], p: &IlParams, lam: f64) -> Result<Parts> {
+    let w = loss_weights(data, p)?;
     let mut sum = Parts::default();
     tch::no_grad(|| {
         for chunk in wins.chunks(p.batch_size) {
-            let (_, parts) = sequence_loss(policy, data, chunk, p, lam);
+            let (_, parts) = sequence_loss(policy, data, chunk, p, lam, &w);
             sum.add(parts, chunk.len() as f64 / wins.len() as f64);
         }
     });
     policy.reset();
-    sum
+    Ok(sum)
+}
+
+/// The held-out fit per action block: `(block name, R^2)` of the policy's mean against the
+/// expert's on the windows `wins` (unrolled as in validation, without burn-in loss), where
+/// R^2 = 1 - SSE / SST over the block's dimensions and steps, each dimension scaled by
+/// `scale[d]` (e.g. rad per normalised unit for joint targets, so the block's R^2 is in
+/// radians) and SST taken about each dimension's mean over those steps: the share of the
+/// expert's variation the policy reproduces (0: no better than the mean action).
+pub fn fit_by_block(policy: &mut dyn Policy, data: &Dataset, wins: &[usize], p: &IlParams, scale: &[f64]) -> Result<Vec<(String, f64)>> {
+    let ad = data.summary.act_dim;
+    ensure!(scale.len() == ad, "{} scales for {ad} action dimensions", scale.len());
+    let od = data.summary.obs_dim;
+    let rows = p.burn_in + p.seq_len;
+    let (mut pred, mut target) = (Vec::<f32>::new(), Vec::<f32>::new());
+    tch::no_grad(|| -> Result<()> {
+        for chunk in wins.chunks(p.batch_size) {
+            let obs = gather(&data.steps.obs, od, chunk, rows);
+            let mu = gather(&data.steps.expert_mean, ad, chunk, rows);
+            policy.reset();
+            for t in 0..rows {
+                let g = policy.step(&obs.get(t as i64));
+                if t >= p.burn_in {
+                    pred.extend(Vec::<f32>::try_from(g.mean.flatten(0, -1))?);
+                    target.extend(Vec::<f32>::try_from(mu.get(t as i64).flatten(0, -1))?);
+                }
+            }
+        }
+        Ok(())
+    })?;
+    policy.reset();
+    let n = pred.len() / ad.max(1);
+    ensure!(n > 0, "no step to measure the fit on");
+    let mut out = Vec::new();
+    let mut d0 = 0;
+    for b in &data.summary.act_layout {
+        let (mut sse, mut sst) = (0.0f64, 0.0f64);
+        for d in d0..d0 + b.size {
+            let mean = (0..n).map(|i| target[i * ad + d] as f64).sum::<f64>() / n as f64;
+            let s2 = scale[d] * scale[d];
+            for i in 0..n {
+                let (y, yh) = (target[i * ad + d] as f64, pred[i * ad + d] as f64);
+                sse += s2 * (y - yh).powi(2);
+                sst += s2 * (y - mean).powi(2);
+            }
+        }
+        out.push((b.name.clone(), if sst > 0.0 { 1.0 - sse / sst } else { f64::NAN }));
+        d0 += b.size;
+    }
+    Ok(out)
+}
+
+/// The validation windows [`train_with`] uses for `data` under `p` (the split, the window
+/// tiling and the `max_val_sequences` subset).
+pub fn validation_windows(data: &Dataset, p: &IlParams) -> Result<Vec<usize>> {
+    let (_, val_spans) = split_by(data, p.split, p.val_fraction, p.split_seed)?;
+    let mut val_w = windows(&val_spans, p.seq_len, p.burn_in);
+    if p.max_val_sequences > 0 && val_w.len() > p.max_val_sequences {
+        Rng::new(p.split_seed ^ 0x0a11_da7a).shuffle(&mut val_w);
+        val_w.truncate(p.max_val_sequences);
+        val_w.sort_unstable();
+    }
+    Ok(val_w)
 }
 
 /// One row of the per-update log.
@@ -291,6 +452,8 @@ pub struct EpochLog {
     pub train: Parts,
     /// Validation loss parts (lambda of the last update).
     pub val: Parts,
+    /// The closed-loop check of this epoch, when one ran (`closed_loop_every`).
+    pub closed_loop: Option<ClosedLoopScore>,
     /// Whether this epoch's validation score ([`IlParams::select_by`]) is the best so far
     /// (its weights are kept).
     pub best: bool,
@@ -311,8 +474,12 @@ pub struct Report {
     pub resumed_from: Option<usize>,
 }
 
-/// Options of [`train_with`] beyond the training parameters: resuming across killed runs.
-#[derive(Debug, Default, Clone)]
+/// A closed-loop check: runs the policy (its mean action) in closed loop and scores it.
+pub type ClosedLoopCheck<'a> = &'a mut dyn FnMut(&mut dyn Policy) -> Result<ClosedLoopScore>;
+
+/// Options of [`train_with`] beyond the training parameters: resuming across killed runs,
+/// closed-loop validation, continuing the lambda schedule of an earlier run.
+#[derive(Default)]
 pub struct TrainOptions<'a> {
     /// Folder for the resume snapshot, written (atomically) at the end of every epoch and read
     /// at the start; `None`: no snapshot.
@@ -324,6 +491,11 @@ pub struct TrainOptions<'a> {
     /// Return an error right after the snapshot of this epoch is written, as a killed run
     /// would stop (for testing the resume).
     pub stop_after_epoch: Option<usize>,
+    /// The closed-loop check run at epoch 0 and every `closed_loop_every` epochs.
+    pub closed_loop: Option<ClosedLoopCheck<'a>>,
+    /// Updates done by earlier runs on this policy (a DAgger round continues the lambda
+    /// schedule where the last round left it, instead of annealing the MSE term again).
+    pub update_offset: usize,
 }
 
 /// Trains `policy` on `data`; at the end the policy holds the weights (and normaliser) of the
@@ -331,7 +503,7 @@ pub struct TrainOptions<'a> {
 /// parameters were drawn when the policy was built). `on_epoch` sees each epoch's row as it is
 /// made (for logging). No resume snapshot: see [`train_with`].
 pub fn train(policy: &mut dyn Policy, data: &Dataset, p: &IlParams, seed: u64, on_epoch: impl FnMut(&EpochLog)) -> Result<Report> {
-    train_with(policy, data, p, seed, &TrainOptions::default(), on_epoch, |_| {})
+    train_with(policy, data, p, seed, &mut TrainOptions::default(), on_epoch, |_| {})
 }
 
 /// The state of the loop between epochs: everything a resumed run needs besides the policy's
@@ -361,21 +533,18 @@ pub fn train_with(
     data: &Dataset,
     p: &IlParams,
     seed: u64,
-    opts: &TrainOptions,
+    opts: &mut TrainOptions,
     mut on_epoch: impl FnMut(&EpochLog),
     mut note: impl FnMut(&str),
 ) -> Result<Report> {
     ensure!(p.seq_len > 0 && p.batch_size > 0, "seq_len and batch_size must be positive");
     ensure!(policy.config().obs_dim == data.summary.obs_dim && policy.config().act_dim == data.summary.act_dim,
         "the policy is {} -> {}, the dataset {} -> {}", policy.config().obs_dim, policy.config().act_dim, data.summary.obs_dim, data.summary.act_dim);
-    let (train_spans, val_spans) = split_episodes(data, p.val_fraction, p.split_seed)?;
+    ensure!(p.select_by != SelectBy::ClosedLoop || (p.closed_loop_every > 0 && opts.closed_loop.is_some()), "select_by: closed_loop needs closed_loop_every > 0 and a closed-loop check");
+    let w = loss_weights(data, p)?;
+    let (train_spans, _) = split_by(data, p.split, p.val_fraction, p.split_seed)?;
     let train_w = windows(&train_spans, p.seq_len, p.burn_in);
-    let mut val_w = windows(&val_spans, p.seq_len, p.burn_in);
-    if p.max_val_sequences > 0 && val_w.len() > p.max_val_sequences {
-        Rng::new(p.split_seed ^ 0x0a11_da7a).shuffle(&mut val_w);
-        val_w.truncate(p.max_val_sequences);
-        val_w.sort_unstable();
-    }
+    let val_w = validation_windows(data, p)?;
     ensure!(!train_w.is_empty() && !val_w.is_empty(), "no sequence of {} steps fits in the training or validation episodes", p.burn_in + p.seq_len);
 
     let mut opt = AdamW::new(policy.var_store(), p.lr, p.weight_decay);
@@ -405,9 +574,13 @@ pub fn train_with(
             st
         }
         None => {
-            let val0 = evaluate(policy, data, &val_w, p, lambda(p, 0));
+            let val0 = evaluate(policy, data, &val_w, p, lambda(p, opts.update_offset))?;
+            let cl0 = match (&mut opts.closed_loop, p.closed_loop_every) {
+                (Some(check), n) if n > 0 => Some(check(policy).context("closed-loop check at epoch 0")?),
+                _ => None,
+            };
             let nan = Parts { loss: f64::NAN, kl: f64::NAN, mu_mse: f64::NAN, log_std_mse: f64::NAN };
-            let e0 = EpochLog { epoch: 0, updates: 0, lr: p.lr, train: nan, val: val0, best: true };
+            let e0 = EpochLog { epoch: 0, updates: 0, lr: p.lr, train: nan, val: val0, closed_loop: cl0, best: true };
             on_epoch(&e0);
             LoopState {
                 epoch: 0,
@@ -417,7 +590,7 @@ pub fn train_with(
                 rng: Rng::new(seed ^ 0x5eed_da7a),
                 steps: Vec::new(),
                 epochs: vec![e0],
-                best_score: p.select_by.score(&val0),
+                best_score: p.select_by.score(&val0, cl0.as_ref()).unwrap_or(f64::INFINITY),
                 best_epoch: 0,
                 best: checkpoint::copy_tensors(policy),
             }
@@ -441,8 +614,8 @@ pub fn train_with(
                 seen.extend_from_slice(&data.steps.obs[s * od..(s + rows) * od]);
             }
             policy.obs_norm_mut().update(&seen)?;
-            let lam = lambda(p, st.update);
-            let (loss, parts) = sequence_loss(policy, data, batch, p, lam);
+            let lam = lambda(p, opts.update_offset + st.update);
+            let (loss, parts) = sequence_loss(policy, data, batch, p, lam, &w);
             opt.zero_grad();
             loss.backward();
             let gn = clip_grad_norm(&vars, p.grad_clip);
@@ -455,18 +628,23 @@ pub fn train_with(
         policy.reset();
         let mut train_mean = Parts::default();
         train_mean.add(train_sum, 1.0 / n_batches.max(1) as f64);
-        let val = evaluate(policy, data, &val_w, p, lambda(p, st.update));
+        let val = evaluate(policy, data, &val_w, p, lambda(p, opts.update_offset + st.update))?;
         ensure!(val.loss.is_finite(), "epoch {epoch}: validation loss is {}", val.loss);
+        let cl = match (&mut opts.closed_loop, p.closed_loop_every) {
+            (Some(check), n) if n > 0 && (epoch % n == 0 || epoch == p.epochs) => Some(check(policy).with_context(|| format!("closed-loop check at epoch {epoch}"))?),
+            _ => None,
+        };
+        policy.reset();
         st.lr = st.sched.step(val.loss, st.lr);
         opt.set_lr(st.lr);
-        let score = p.select_by.score(&val);
-        let is_best = score < st.best_score;
-        if is_best {
+        let score = p.select_by.score(&val, cl.as_ref());
+        let is_best = score.is_some_and(|x| x < st.best_score);
+        if let Some(score) = score.filter(|_| is_best) {
             st.best_score = score;
             st.best_epoch = epoch;
             st.best = checkpoint::copy_tensors(policy);
         }
-        let e = EpochLog { epoch, updates: st.update, lr: st.lr, train: train_mean, val, best: is_best };
+        let e = EpochLog { epoch, updates: st.update, lr: st.lr, train: train_mean, val, closed_loop: cl, best: is_best };
         on_epoch(&e);
         st.epochs.push(e);
         st.epoch = epoch;
@@ -482,40 +660,60 @@ pub fn train_with(
 }
 
 /// Writes `il_steps.parquet` (update, epoch, lr, lambda, loss, kl, mu_mse, log_std_mse,
-/// grad_norm) and `il_epochs.parquet` (epoch, updates, lr, train_* and val_* loss parts, best)
+/// grad_norm) and `il_epochs.parquet` (epoch, updates, lr, train_* and val_* loss parts, the
+/// closed-loop check's survival and horizon angle error (NaN where none ran), best)
 /// into `dir`: the data of the paper's Figure 3.
 pub fn write_logs(dir: &Path, r: &Report) -> Result<()> {
-    let s = &r.steps;
+    write_logs_rounds(dir, std::slice::from_ref(r))
+}
+
+/// [`write_logs`] for consecutive training runs on one policy (DAgger rounds): the rows of
+/// every run in order, with a `round` column (from 0) and `update` / `epoch` counted on
+/// across runs (a round's epoch 0 is its validation before training, after aggregation).
+pub fn write_logs_rounds(dir: &Path, reports: &[Report]) -> Result<()> {
+    let (mut steps, mut epochs): (Vec<(usize, StepLog)>, Vec<(usize, EpochLog)>) = (Vec::new(), Vec::new());
+    let (mut u0, mut e0) = (0, 0);
+    for (round, r) in reports.iter().enumerate() {
+        steps.extend(r.steps.iter().map(|x| (round, StepLog { update: x.update + u0, epoch: x.epoch + e0, ..x.clone() })));
+        epochs.extend(r.epochs.iter().map(|x| (round, EpochLog { updates: x.updates + u0, epoch: x.epoch + e0, ..x.clone() })));
+        u0 += r.steps.len();
+        e0 += r.epochs.len().saturating_sub(1);
+    }
+    let s = &steps;
     write_parquet(
         &dir.join("il_steps.parquet"),
         vec![
-            ("update", i64s(s.iter().map(|x| x.update))),
-            ("epoch", i64s(s.iter().map(|x| x.epoch))),
-            ("lr", f64s(s.iter().map(|x| x.lr))),
-            ("lambda", f64s(s.iter().map(|x| x.lambda))),
-            ("loss", f64s(s.iter().map(|x| x.parts.loss))),
-            ("kl", f64s(s.iter().map(|x| x.parts.kl))),
-            ("mu_mse", f64s(s.iter().map(|x| x.parts.mu_mse))),
-            ("log_std_mse", f64s(s.iter().map(|x| x.parts.log_std_mse))),
-            ("grad_norm", f64s(s.iter().map(|x| x.grad_norm))),
+            ("round", i64s(s.iter().map(|x| x.0))),
+            ("update", i64s(s.iter().map(|x| x.1.update))),
+            ("epoch", i64s(s.iter().map(|x| x.1.epoch))),
+            ("lr", f64s(s.iter().map(|x| x.1.lr))),
+            ("lambda", f64s(s.iter().map(|x| x.1.lambda))),
+            ("loss", f64s(s.iter().map(|x| x.1.parts.loss))),
+            ("kl", f64s(s.iter().map(|x| x.1.parts.kl))),
+            ("mu_mse", f64s(s.iter().map(|x| x.1.parts.mu_mse))),
+            ("log_std_mse", f64s(s.iter().map(|x| x.1.parts.log_std_mse))),
+            ("grad_norm", f64s(s.iter().map(|x| x.1.grad_norm))),
         ],
     )?;
-    let e = &r.epochs;
+    let e = &epochs;
     write_parquet(
         &dir.join("il_epochs.parquet"),
         vec![
-            ("epoch", i64s(e.iter().map(|x| x.epoch))),
-            ("updates", i64s(e.iter().map(|x| x.updates))),
-            ("lr", f64s(e.iter().map(|x| x.lr))),
-            ("train_loss", f64s(e.iter().map(|x| x.train.loss))),
-            ("train_kl", f64s(e.iter().map(|x| x.train.kl))),
-            ("train_mu_mse", f64s(e.iter().map(|x| x.train.mu_mse))),
-            ("train_log_std_mse", f64s(e.iter().map(|x| x.train.log_std_mse))),
-            ("val_loss", f64s(e.iter().map(|x| x.val.loss))),
-            ("val_kl", f64s(e.iter().map(|x| x.val.kl))),
-            ("val_mu_mse", f64s(e.iter().map(|x| x.val.mu_mse))),
-            ("val_log_std_mse", f64s(e.iter().map(|x| x.val.log_std_mse))),
-            ("best", bools(e.iter().map(|x| x.best))),
+            ("round", i64s(e.iter().map(|x| x.0))),
+            ("epoch", i64s(e.iter().map(|x| x.1.epoch))),
+            ("updates", i64s(e.iter().map(|x| x.1.updates))),
+            ("lr", f64s(e.iter().map(|x| x.1.lr))),
+            ("train_loss", f64s(e.iter().map(|x| x.1.train.loss))),
+            ("train_kl", f64s(e.iter().map(|x| x.1.train.kl))),
+            ("train_mu_mse", f64s(e.iter().map(|x| x.1.train.mu_mse))),
+            ("train_log_std_mse", f64s(e.iter().map(|x| x.1.train.log_std_mse))),
+            ("val_loss", f64s(e.iter().map(|x| x.1.val.loss))),
+            ("val_kl", f64s(e.iter().map(|x| x.1.val.kl))),
+            ("val_mu_mse", f64s(e.iter().map(|x| x.1.val.mu_mse))),
+            ("val_log_std_mse", f64s(e.iter().map(|x| x.1.val.log_std_mse))),
+            ("closed_loop_survival", f64s(e.iter().map(|x| x.1.closed_loop.map_or(f64::NAN, |c| c.survival)))),
+            ("closed_loop_horizon_angle_error_deg", f64s(e.iter().map(|x| x.1.closed_loop.map_or(f64::NAN, |c| c.horizon_angle_error_deg)))),
+            ("best", bools(e.iter().map(|x| x.1.best))),
         ],
     )
 }
@@ -526,12 +724,12 @@ pub fn write_logs(dir: &Path, r: &Report) -> Result<()> {
 /// | file | content |
 /// | --- | --- |
 /// | `il_resume.json` | format, key; `meta`: the loop's scalars (epoch, update, learning rate, scheduler, data-order generator, best epoch and score; floats as their bit patterns); the tensor file's name, length and FNV-1a hash |
-/// | `il_resume_e{epoch:05}.safetensors` | `policy/{name}` (current weights and normaliser), `best/{name}` (the best epoch's), `adamw/...` ([`AdamW::state_tensors`]), `log/steps` and `log/epochs` (`f64` rows of the logs) |
+/// | `il_resume_e{epoch:05}.safetensors` | `policy/{name}` (current weights and normaliser), `best/{name}` (the best epoch's), `adamw/...` ([`AdamW::state_tensors`]), `log/steps` and `log/epochs` (`f64` rows of the logs; an epoch row ends with has-closed-loop, survival, angle error) |
 ///
 /// [`crate::snapshot::save`] writes it atomically; a damaged or foreign one fails
 /// [`crate::snapshot::load`]'s checks or this module's and is not used (nothing is restored).
 pub mod resume {
-    use super::{checkpoint, EpochLog, LoopState, Parts, Plateau, Rng, StepLog};
+    use super::{checkpoint, ClosedLoopScore, EpochLog, LoopState, Parts, Plateau, Rng, StepLog};
     use crate::fnv;
     use crate::optim::AdamW;
     use crate::policy::Policy;
@@ -543,7 +741,7 @@ pub mod resume {
     use tch::{Kind, Tensor};
 
     /// Format tag of `il_resume.json`.
-    pub const FORMAT: &str = "flypipe-il-resume/2";
+    pub const FORMAT: &str = "flypipe-il-resume/3";
     /// The snapshot's name (its files' stem).
     pub const NAME: &str = "il_resume";
     /// The JSON file's name.
@@ -574,6 +772,9 @@ pub mod resume {
         Ok(format!("{h:016x}"))
     }
 
+    /// Columns of `log/epochs`.
+    const EPOCH_COLUMNS: i64 = 15;
+
     fn steps_tensor(s: &[StepLog]) -> Tensor {
         let mut v = Vec::with_capacity(s.len() * 9);
         for x in s {
@@ -583,12 +784,17 @@ pub mod resume {
     }
 
     fn epochs_tensor(e: &[EpochLog]) -> Tensor {
-        let mut v = Vec::with_capacity(e.len() * 12);
+        let mut v = Vec::with_capacity(e.len() * EPOCH_COLUMNS as usize);
         for x in e {
             v.extend([x.epoch as f64, x.updates as f64, x.lr, x.train.loss, x.train.kl, x.train.mu_mse, x.train.log_std_mse]);
             v.extend([x.val.loss, x.val.kl, x.val.mu_mse, x.val.log_std_mse, if x.best { 1.0 } else { 0.0 }]);
+            let (has, c) = match x.closed_loop {
+                Some(c) => (1.0, c),
+                None => (0.0, ClosedLoopScore { survival: 0.0, horizon_angle_error_deg: 0.0 }),
+            };
+            v.extend([has, c.survival, c.horizon_angle_error_deg]);
         }
-        Tensor::from_slice(&v).view([e.len() as i64, 12])
+        Tensor::from_slice(&v).view([e.len() as i64, EPOCH_COLUMNS])
     }
 
     fn rows(t: &Tensor, width: i64, what: &str) -> Result<Vec<Vec<f64>>> {
@@ -636,7 +842,7 @@ pub mod resume {
             }
         }
         let step_rows = rows(stored.get("log/steps").context("no log/steps")?, 9, "log/steps")?;
-        let epoch_rows = rows(stored.get("log/epochs").context("no log/epochs")?, 12, "log/epochs")?;
+        let epoch_rows = rows(stored.get("log/epochs").context("no log/epochs")?, EPOCH_COLUMNS, "log/epochs")?;
         ensure!(epoch_rows.len() == epoch + 1 && step_rows.len() == update, "the logs ({} epochs, {} updates) do not match epoch {epoch}, update {update}", epoch_rows.len(), step_rows.len());
         ensure!(best_epoch <= epoch, "best epoch {best_epoch} after epoch {epoch}");
         let sched_best = from_bits(&meta["plateau"]["best"], "plateau.best")?;
@@ -655,7 +861,15 @@ pub mod resume {
             .collect();
         let epochs = epoch_rows
             .iter()
-            .map(|r| EpochLog { epoch: r[0] as usize, updates: r[1] as usize, lr: r[2], train: parts(&r[3..7]), val: parts(&r[7..11]), best: r[11] != 0.0 })
+            .map(|r| EpochLog {
+                epoch: r[0] as usize,
+                updates: r[1] as usize,
+                lr: r[2],
+                train: parts(&r[3..7]),
+                val: parts(&r[7..11]),
+                best: r[11] != 0.0,
+                closed_loop: (r[12] != 0.0).then_some(ClosedLoopScore { survival: r[13], horizon_angle_error_deg: r[14] }),
+            })
             .collect();
         let sched = Plateau::from_state(Plateau::new(p.plateau_factor, p.plateau_patience, p.plateau_threshold, p.min_lr), sched_best, sched_bad);
         Ok(Some(LoopState { epoch, update, lr, sched, rng: Rng::from_state(rng), steps, epochs, best_score, best_epoch, best }))
@@ -672,7 +886,7 @@ mod tests {
             "epochs": 1, "batch_size": 1, "seq_len": 1, "burn_in": 0, "lr": 1e-4, "weight_decay": 0.01, "grad_clip": 1.0,
             "alpha": 1.0, "lambda0": 10.0, "lambda_steps": 100.0, "plateau_factor": 0.5, "plateau_patience": 5,
             "plateau_threshold": 1e-4, "min_lr": 0.0, "val_fraction": 0.2, "split_seed": 0, "max_sequences_per_epoch": 0, "max_val_sequences": 0,
-            "select_by": "kl", "kl_direction": "policy_expert"
+            "select_by": "kl", "kl_direction": "policy_expert", "balance": "sum", "split": "random", "closed_loop_every": 0
         }))
         .unwrap();
         assert_eq!(lambda(&p, 0), 10.0);

@@ -80,7 +80,7 @@ fn logs_open_as_parquet_with_the_figure_columns() {
 }
 
 /// Trains with `opts`, returning the report (or the error) and the checkpoint + log bytes.
-fn run_with(cfg: &PolicyConfig, p: &il::IlParams, seed: u64, opts: &il::TrainOptions, notes: &mut Vec<String>) -> (anyhow::Result<il::Report>, Vec<u8>) {
+fn run_with(cfg: &PolicyConfig, p: &il::IlParams, seed: u64, opts: &mut il::TrainOptions, notes: &mut Vec<String>) -> (anyhow::Result<il::Report>, Vec<u8>) {
     tch::set_num_threads(1);
     let data = teacher_dataset(20, 40, 1);
     let mut pol = policy::build(cfg, Some(graph(40, Weights::Weighted)), seed).unwrap();
@@ -102,17 +102,17 @@ fn a_killed_run_resumes_to_the_same_bits_and_bad_snapshots_are_ignored() {
     let cfg = flygm_cfg(Descriptors::PerNeuron, Update::Replace, Weights::Weighted);
     let p = il_params(5, 3e-3);
     let mut notes = Vec::new();
-    let (want, want_bytes) = run_with(&cfg, &p, 2, &il::TrainOptions::default(), &mut notes);
+    let (want, want_bytes) = run_with(&cfg, &p, 2, &mut il::TrainOptions::default(), &mut notes);
     let want = want.unwrap();
     assert!(want.resumed_from.is_none() && notes.is_empty());
 
     let scratch = tempfile::tempdir().unwrap();
-    let opts = |stop: Option<usize>, key: &str| il::TrainOptions { resume_dir: Some(scratch.path()), resume_key: key.into(), stop_after_epoch: stop };
+    let opts = |stop: Option<usize>, key: &str| il::TrainOptions { resume_dir: Some(scratch.path()), resume_key: key.into(), stop_after_epoch: stop, ..Default::default() };
     // Killed after epoch 2, then rerun: continues after epoch 2 and ends with the same bytes.
-    let (r, _) = run_with(&cfg, &p, 2, &opts(Some(2), "k"), &mut notes);
+    let (r, _) = run_with(&cfg, &p, 2, &mut opts(Some(2), "k"), &mut notes);
     assert!(r.unwrap_err().to_string().contains("stopped after epoch 2"));
     assert!(scratch.path().join(il::resume::JSON).is_file());
-    let (r, bytes) = run_with(&cfg, &p, 2, &opts(None, "k"), &mut notes);
+    let (r, bytes) = run_with(&cfg, &p, 2, &mut opts(None, "k"), &mut notes);
     let r = r.unwrap();
     assert_eq!(r.resumed_from, Some(2), "notes: {notes:?}");
     assert!(notes.last().unwrap().contains("resuming after epoch 2"), "{notes:?}");
@@ -130,9 +130,9 @@ fn a_killed_run_resumes_to_the_same_bits_and_bad_snapshots_are_ignored() {
     // ignored and the run starts over.
     clear();
     notes.clear();
-    let (r, _) = run_with(&cfg, &p, 2, &opts(Some(3), "k"), &mut notes);
+    let (r, _) = run_with(&cfg, &p, 2, &mut opts(Some(3), "k"), &mut notes);
     assert!(r.is_err());
-    let (r, bytes) = run_with(&cfg, &p, 2, &opts(None, "other"), &mut notes);
+    let (r, bytes) = run_with(&cfg, &p, 2, &mut opts(None, "other"), &mut notes);
     assert_eq!(r.unwrap().resumed_from, None);
     assert!(notes.iter().any(|n| n.contains("ignoring") && n.contains("another run")), "{notes:?}");
     assert!(bytes == want_bytes);
@@ -141,7 +141,7 @@ fn a_killed_run_resumes_to_the_same_bits_and_bad_snapshots_are_ignored() {
     for damage in ["flip", "truncate"] {
         clear();
         notes.clear();
-        let (r, _) = run_with(&cfg, &p, 2, &opts(Some(3), "k"), &mut notes);
+        let (r, _) = run_with(&cfg, &p, 2, &mut opts(Some(3), "k"), &mut notes);
         assert!(r.is_err());
         if damage == "flip" {
             let f = std::fs::read_dir(scratch.path()).unwrap().map(|e| e.unwrap().path()).find(|p| p.extension().is_some_and(|e| e == "safetensors")).unwrap();
@@ -154,7 +154,7 @@ fn a_killed_run_resumes_to_the_same_bits_and_bad_snapshots_are_ignored() {
             let t = std::fs::read_to_string(&j).unwrap();
             std::fs::write(&j, &t[..t.len() / 2]).unwrap();
         }
-        let (r, bytes) = run_with(&cfg, &p, 2, &opts(None, "k"), &mut notes);
+        let (r, bytes) = run_with(&cfg, &p, 2, &mut opts(None, "k"), &mut notes);
         assert_eq!(r.unwrap().resumed_from, None, "{damage}: {notes:?}");
         assert!(notes.iter().any(|n| n.contains("ignoring")), "{damage}: {notes:?}");
         assert!(bytes == want_bytes, "{damage}");
@@ -176,14 +176,14 @@ fn the_kept_epoch_is_the_best_by_the_chosen_validation_score() {
         let mut pol = policy::build(&cfg, Some(graph(40, Weights::Weighted)), 6).unwrap();
         let r = il::train(pol.as_mut(), &data, &p, 6, |_| {}).unwrap();
         eprintln!("{by:?}: best {} KL {:?}", r.best_epoch, r.epochs.iter().map(|e| (e.val.kl * 100.0).round() / 100.0).collect::<Vec<_>>());
-        let scores: Vec<f64> = r.epochs.iter().map(|e| by.score(&e.val)).collect();
+        let scores: Vec<f64> = r.epochs.iter().map(|e| by.score(&e.val, None).unwrap()).collect();
         let argmin = (0..scores.len()).min_by(|&a, &b| scores[a].partial_cmp(&scores[b]).unwrap()).unwrap();
         assert_eq!(r.best_epoch, argmin, "{by:?}: scores {scores:?}");
         assert!(r.epochs[argmin].best);
         // The policy holds that epoch's weights: validating it again gives that epoch's numbers.
         let (_, val_spans) = il::split_episodes(&data, p.val_fraction, p.split_seed).unwrap();
         let val_w = il::windows(&val_spans, p.seq_len, p.burn_in);
-        let again = il::evaluate(pol.as_mut(), &data, &val_w, &p, il::lambda(&p, r.epochs[argmin].updates));
+        let again = il::evaluate(pol.as_mut(), &data, &val_w, &p, il::lambda(&p, r.epochs[argmin].updates)).unwrap();
         assert_eq!(again, r.epochs[argmin].val, "{by:?}: the kept weights are not epoch {argmin}'s");
         best.push(r.best_epoch);
     }

@@ -7,6 +7,11 @@
 //! the policy sees all `N` rows every step (rows of ended envs are ignored), its state cleared
 //! at each batch's start.
 //!
+//! [`run_with`] can also keep, per episode, every observation the driver saw with the
+//! expert's label for that state ([`Labelled`]: what DAgger aggregates), and mix the expert
+//! in: at each step, with probability `expert_mix`, the expert's action is applied instead of
+//! the policy's (the policy still sees every observation, so its state runs on).
+//!
 //! Besides the task's own metrics ([`EpisodeMetrics`], means over the steps survived), each
 //! episode reports `horizon_angle_error_deg`: the heading error averaged over the whole
 //! episode horizon (`episode_steps`), every step after a termination counted at the maximal
@@ -66,9 +71,60 @@ pub struct StepRecord {
     pub action: Vec<f32>,
 }
 
+/// One episode's observations and the expert's labels for them (row-major, one row per
+/// control step the episode ran).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Labelled {
+    /// Index into the episode list.
+    pub episode: usize,
+    /// What was asked.
+    pub task: Task,
+    /// Its episode seed.
+    pub seed: u64,
+    /// Observations before each step, `[steps * obs_dim]`.
+    pub obs: Vec<f32>,
+    /// The expert's mean action for each of those states, `[steps * act_dim]`.
+    pub expert: Vec<f32>,
+    /// The action applied (clipped), `[steps * act_dim]`.
+    pub applied: Vec<f32>,
+}
+
+/// Options of [`run_with`].
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    /// Keep per-step records ([`StepRecord`]).
+    pub record: bool,
+    /// Keep every episode's observations with the expert's labels ([`Labelled`]).
+    pub label: bool,
+    /// Probability per step that the expert's action is applied instead of the policy's.
+    pub expert_mix: f64,
+    /// Seed of the mixing draws (episode `k` draws from stream `k`).
+    pub mix_seed: u64,
+}
+
+/// What [`run_with`] returns.
+#[derive(Debug, Clone, Default)]
+pub struct RunOutput {
+    /// Per episode, in list order.
+    pub results: Vec<EpisodeResult>,
+    /// Per-step records, with `record`.
+    pub steps: Vec<StepRecord>,
+    /// Per episode, with `label`.
+    pub labelled: Vec<Labelled>,
+}
+
 /// Runs `driver` over `episodes` on `env` (module docs); `record` keeps per-step records.
-pub fn run(mut driver: Driver, env: &mut VecEnv, episodes: &[(Task, u64)], record: bool) -> Result<(Vec<EpisodeResult>, Vec<StepRecord>)> {
+pub fn run(driver: Driver, env: &mut VecEnv, episodes: &[(Task, u64)], record: bool) -> Result<(Vec<EpisodeResult>, Vec<StepRecord>)> {
+    let out = run_with(driver, env, episodes, &RunOptions { record, ..RunOptions::default() })?;
+    Ok((out.results, out.steps))
+}
+
+/// [`run`] with labels and expert mixing ([`RunOptions`]).
+pub fn run_with(mut driver: Driver, env: &mut VecEnv, episodes: &[(Task, u64)], opts: &RunOptions) -> Result<RunOutput> {
+    let record = opts.record;
     let (n, od, ad) = (env.num_envs(), env.obs_dim(), env.act_dim());
+    ensure!((0.0..=1.0).contains(&opts.expert_mix), "expert_mix {} is not a probability", opts.expert_mix);
+    ensure!(env.teacher() || (!opts.label && opts.expert_mix == 0.0), "labels and expert mixing need the environment's teacher");
     if let Driver::Policy(p) = &driver {
         ensure!(p.config().obs_dim == od && p.config().act_dim == ad, "the policy is {} -> {}, the body {od} -> {ad}", p.config().obs_dim, p.config().act_dim);
     }
@@ -76,6 +132,7 @@ pub fn run(mut driver: Driver, env: &mut VecEnv, episodes: &[(Task, u64)], recor
         ensure!(env.teacher(), "the expert drives through the environment's teacher: build the VecEnv with teacher on");
     }
     let mut results: Vec<Option<EpisodeResult>> = vec![None; episodes.len()];
+    let mut labelled: Vec<Option<Labelled>> = vec![None; episodes.len()];
     let mut steps = Vec::new();
     for (b, batch) in episodes.chunks(n).enumerate() {
         let base = b * n;
@@ -88,9 +145,12 @@ pub fn run(mut driver: Driver, env: &mut VecEnv, episodes: &[(Task, u64)], recor
         let mut ret = vec![0f64; batch.len()];
         let mut sq = vec![0f64; batch.len()];
         let mut t = vec![0usize; batch.len()];
+        let mut mix: Vec<flypipe_sim::rng::Rng> = (0..batch.len()).map(|i| flypipe_sim::rng::Rng::stream(opts.mix_seed, (base + i) as u64)).collect();
+        let mut lab: Vec<Labelled> = batch.iter().enumerate().map(|(i, &(task, seed))| Labelled { episode: base + i, task, seed, obs: vec![], expert: vec![], applied: vec![] }).collect();
         while (0..batch.len()).any(|i| env.active(i)) {
             let stepped: Vec<bool> = (0..batch.len()).map(|i| env.active(i)).collect();
-            let actions: Vec<f32> = match &mut driver {
+            let obs_now = if opts.label { env.observe_all() } else { Vec::new() };
+            let mut actions: Vec<f32> = match &mut driver {
                 Driver::Policy(p) => {
                     let obs = Tensor::from_slice(&env.observe_all()).view([n as i64, od as i64]);
                     let g = tch::no_grad(|| p.step(&obs));
@@ -98,7 +158,23 @@ pub fn run(mut driver: Driver, env: &mut VecEnv, episodes: &[(Task, u64)], recor
                 }
                 Driver::Expert => env.teacher_actions()?,
             };
+            if opts.expert_mix > 0.0 && matches!(driver, Driver::Policy(_)) {
+                let teacher = env.teacher_actions()?;
+                for i in 0..batch.len() {
+                    if stepped[i] && mix[i].uniform() < opts.expert_mix {
+                        actions[i * ad..(i + 1) * ad].copy_from_slice(&teacher[i * ad..(i + 1) * ad]);
+                    }
+                }
+            }
             let o = env.step(&actions)?;
+            if opts.label {
+                let teacher = o.teacher.as_ref().expect("the teacher is on (checked)");
+                for i in (0..batch.len()).filter(|&i| stepped[i]) {
+                    lab[i].obs.extend_from_slice(&obs_now[i * od..(i + 1) * od]);
+                    lab[i].expert.extend_from_slice(&teacher[i * ad..(i + 1) * ad]);
+                    lab[i].applied.extend(actions[i * ad..(i + 1) * ad].iter().map(|a| a.clamp(-1.0, 1.0)));
+                }
+            }
             for i in 0..batch.len() {
                 if !stepped[i] {
                     continue;
@@ -140,11 +216,18 @@ pub fn run(mut driver: Driver, env: &mut VecEnv, episodes: &[(Task, u64)], recor
                         expert_mse: if o.teacher.is_some() { sq[i] / m.length.max(1) as f64 } else { f64::NAN },
                         metrics: m,
                     });
+                    if opts.label {
+                        labelled[base + i] = Some(std::mem::replace(&mut lab[i], Labelled { episode: 0, task: e.task, seed: 0, obs: vec![], expert: vec![], applied: vec![] }));
+                    }
                 }
             }
         }
     }
-    Ok((results.into_iter().map(|r| r.expect("every episode ends")).collect(), steps))
+    Ok(RunOutput {
+        results: results.into_iter().map(|r| r.expect("every episode ends")).collect(),
+        steps,
+        labelled: labelled.into_iter().flatten().collect(),
+    })
 }
 
 /// Means over episodes: `(return, success rate, horizon angle error, angle error over the

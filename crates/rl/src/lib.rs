@@ -6,6 +6,7 @@
 //! - [`closed_loop`]: one function runs a policy (or the expert) over tasks and episodes and
 //!   returns per-episode metrics and optionally per-step records: the single place where a
 //!   policy meets the body for evaluation;
+//! - [`dagger`]: the states a policy visits, labelled by the expert, added to the IL data;
 //! - [`gae`]: advantages with terminations and truncations apart;
 //! - [`reward_norm`]: reward scaling by the running std of the discounted return;
 //! - [`loss`]: the clipped surrogate, value, entropy and KL terms;
@@ -13,6 +14,7 @@
 //! - [`ppo`]: the resumable PPO loop with recurrent re-runs from chunk-start states.
 
 pub mod closed_loop;
+pub mod dagger;
 pub mod env;
 pub mod gae;
 pub mod logs;

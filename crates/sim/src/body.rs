@@ -43,8 +43,9 @@ pub struct BodyLayout {
     /// Bodies per leg whose forward-opposing contact force triggers the stumbling rule
     /// (tibia, tarsus 1, tarsus 2).
     pub stumble_bodies: [Vec<usize>; 6],
-    /// Joint-target range `[lo, hi]` (rad) that the normalised action `[-1, 1]` maps onto.
-    pub joint_action_range: [f64; 2],
+    /// Per actuated joint, the joint-target range `[lo, hi]` (rad) that its normalised action
+    /// `[-1, 1]` maps onto ([`crate::action`]).
+    pub joint_action_range: Vec<[f64; 2]>,
     /// Initial actuated-joint angles (rad) at spawn.
     pub init_pose: Vec<f64>,
     /// Spawn position of the root (mm).

@@ -214,6 +214,9 @@ pub struct Calibration {
     pub yaw_scale: f64,
     /// Predicted (v, psi) of each grid command through the chosen map.
     pub predicted: Vec<[f64; 2]>,
+    /// The action interface the maps were measured with; every later stage builds the body
+    /// with it ([`Calibration::body`]).
+    pub action: crate::action::ActionInterface,
 }
 
 impl Calibration {
@@ -223,7 +226,7 @@ impl Calibration {
     /// Picks the CPG frequency whose scaled grid is closest to the paper's (largest product of
     /// the two scale factors from [`grid_scaling`]; the first, i.e. lower, frequency on ties)
     /// and scales the paper's grid for it.
-    pub fn choose(maps: Vec<DriveMap>, paper_grid: &[[f64; 2]], margin: f64) -> Result<Calibration> {
+    pub fn choose(maps: Vec<DriveMap>, paper_grid: &[[f64; 2]], margin: f64, action: crate::action::ActionInterface) -> Result<Calibration> {
         if maps.is_empty() {
             bail!("calibration needs at least one measured CPG frequency");
         }
@@ -255,7 +258,13 @@ impl Calibration {
             predicted,
             maps,
             envelopes,
+            action,
         })
+    }
+
+    /// NeuroMechFly built with this calibration's action interface.
+    pub fn body(&self, flygym_data_dir: &std::path::Path, fly: &crate::FlyConfig, physics: &crate::Physics) -> Result<crate::NeuroMechFly> {
+        crate::NeuroMechFly::build(flygym_data_dir, fly, physics)?.with_action_ranges(self.action.joint_ranges.clone())
     }
 
     /// The chosen map.
@@ -348,7 +357,7 @@ mod tests {
             p.speed_cm_s *= 1.5;
         }
         let paper = [[2.0, 0.0], [3.0, 4.0], [3.0, 7.0]];
-        let c = Calibration::choose(vec![slow.clone(), fast], &paper, 0.9).unwrap();
+        let c = Calibration::choose(vec![slow.clone(), fast], &paper, 0.9, crate::action::ActionInterface::flygym(42)).unwrap();
         assert_eq!((c.map_index, c.cpg_freq), (1, 18.0));
         // 0.9 x 3.6 cm/s reaches the paper's 3 cm/s: the speed scale is capped at 1.
         assert!(c.speed_scale == 1.0 && (c.yaw_scale - 0.9 * 4.0 / 7.0).abs() < 1e-12);
@@ -360,9 +369,9 @@ mod tests {
             assert!((g[0] - pr[0]).abs() < 0.05 && (g[1] - pr[1]).abs() < 0.1, "{g:?} predicted {pr:?}");
         }
         // Equal envelopes: the first (lower) frequency wins.
-        let c = Calibration::choose(vec![slow.clone(), slow], &paper, 0.9).unwrap();
+        let c = Calibration::choose(vec![slow.clone(), slow], &paper, 0.9, crate::action::ActionInterface::flygym(42)).unwrap();
         assert_eq!(c.map_index, 0);
-        assert!(Calibration::choose(vec![], &paper, 0.9).is_err());
+        assert!(Calibration::choose(vec![], &paper, 0.9, crate::action::ActionInterface::flygym(42)).is_err());
     }
 
     /// The table search gives bit for bit what a direct search over predict() gives, on a

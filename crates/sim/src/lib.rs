@@ -5,9 +5,11 @@
 //! - the expert: [`cpg`], [`expert`] (the hybrid turning controller), [`calibrate`] (drive map
 //!   and tracking loop), [`rollout`] (expert episodes for the dataset);
 //! - the task: [`walk`] (one walking episode: observation, reward, terminations, metrics),
+//!   [`action`] (the per-joint ranges the normalised action maps onto),
 //!   [`start_bank`] (start states captured once, so a reset simulates nothing), [`vec_env`]
 //!   (N episodes stepped together in parallel, with the expert as an optional teacher and
-//!   auto-reset: what a learned policy and PPO drive);
+//!   auto-reset: what a learned policy and PPO drive), [`world`] (the dataset's task set-up,
+//!   `env.json`, rebuilt into a body, teacher and start bank for the `il` and `ppo` stages);
 //! - plumbing: [`par`] (deterministic parallel map), [`rng`] (seeded SplitMix64), and [`Sim`],
 //!   a bare MJCF model plus state.
 //!
@@ -21,6 +23,7 @@ use std::sync::{Arc, Once};
 
 pub use mujoco_rs;
 
+pub mod action;
 pub mod body;
 pub mod calibrate;
 pub mod cpg;
@@ -34,6 +37,7 @@ pub mod start_bank;
 pub mod steps;
 pub mod vec_env;
 pub mod walk;
+pub mod world;
 
 pub use body::{Body, BodyLayout, Data, Physics, LEGS};
 pub use neuromechfly::{FlyConfig, NeuroMechFly};

@@ -349,7 +349,7 @@ impl NeuroMechFly {
             feet: [0; 6],
             leg_contact_bodies: Default::default(),
             stumble_bodies: Default::default(),
-            joint_action_range: [-std::f64::consts::PI, std::f64::consts::PI],
+            joint_action_range: vec![],
             init_pose: vec![],
             spawn_pos: cfg.spawn_pos,
         };
@@ -364,6 +364,7 @@ impl NeuroMechFly {
                 layout.joint_dof.push(m.jnt_dofadr()[j] as usize);
                 layout.joint_actuator.push(id(MjtObjBase::mjOBJ_ACTUATOR, &format!("actuator_position_{jn}"))?);
                 layout.init_pose.push(STRETCH_POSE_DEG[li][di].to_radians());
+                layout.joint_action_range.push([-std::f64::consts::PI, std::f64::consts::PI]);
                 layout.joint_names.push(jn);
             }
             if cfg.enable_adhesion {
@@ -378,6 +379,16 @@ impl NeuroMechFly {
             }
         }
         Ok(NeuroMechFly { model, layout })
+    }
+}
+
+impl NeuroMechFly {
+    /// The body with the per-joint action ranges `ranges` (rad, [`crate::action`]) instead of
+    /// flygym's `[-pi, pi]`.
+    pub fn with_action_ranges(mut self, ranges: Vec<[f64; 2]>) -> Result<Self> {
+        crate::action::check_ranges(&ranges, self.layout.n_joints())?;
+        self.layout.joint_action_range = ranges;
+        Ok(self)
     }
 }
 

@@ -160,6 +160,7 @@ pub fn run_episode(
     let std = expert_cfg.action_std;
     let mut rec = EpisodeRecord::default();
     while env.done.is_none() {
+        env.set_clock(&expert.cpg);
         let obs = env.observe();
         let dr = drive.drive(&env);
         let a = expert.step(&env.data, l, dr, dt);

@@ -21,7 +21,8 @@
 //! step (once: the step then reuses them instead of asking again), so
 //! `let a = v.teacher_actions()?; v.step(&a)?` is the expert driving the VecEnv exactly: the
 //! applied action is the label (as f32) and `teacher == a`. The expert is only stepped when
-//! `teacher` is on.
+//! `teacher` is on, or when the observation holds the CPG clock (`walk.clock_obs`): then the
+//! teacher's CPG is that clock and advances every step.
 //!
 //! **Episode ends.** `terminated` = flip, too_low, too_far or physics; `truncated` = the time
 //! limit only. `final_obs` holds the ended episode's last observation (before any reset; PPO
@@ -140,7 +141,9 @@ impl<'a> Slot<'a> {
             self.active = false;
             return Err(e);
         }
-        self.env = Some(WalkEnv::new(ctx.body, ctx.walk.clone(), data, task.cmd));
+        let mut env = WalkEnv::new(ctx.body, ctx.walk.clone(), data, task.cmd);
+        env.set_clock(&st.expert.cpg);
+        self.env = Some(env);
         self.expert = Some(st.expert);
         self.task = Some(task);
         self.seed = seed;
@@ -165,7 +168,9 @@ impl<'a> Slot<'a> {
     /// One step of an active slot: teacher label into `teacher_row`, the clipped action, the
     /// new obs into `obs_row`; an ended episode is handled per `ctx.auto_reset`.
     fn step(&mut self, ctx: &Ctx<'_, 'a>, index: usize, action: &[f32], obs_row: &mut [f32], teacher_row: &mut [f32]) -> Result<EnvStep> {
-        if ctx.teacher {
+        if ctx.teacher || ctx.walk.clock_obs {
+            // With the clock in the observation the expert's CPG is the clock: it advances
+            // every step, teacher or not.
             let l = self.label(ctx);
             for (t, &x) in teacher_row.iter_mut().zip(l) {
                 *t = x as f32;
@@ -175,6 +180,7 @@ impl<'a> Slot<'a> {
         let act: Vec<f64> = action.iter().map(|&a| (a as f64).clamp(-1.0, 1.0)).collect();
         let env = self.env.as_mut().expect("active slot has an env");
         let mut out = EnvStep { reward: env.step(&act) as f32, ..EnvStep::default() };
+        env.set_clock(&self.expert.as_ref().expect("active slot has an expert").cpg);
         let obs = env.observe();
         obs_row.copy_from_slice(&obs);
         let Some(reason) = env.done else { return Ok(out) };

@@ -8,8 +8,9 @@
 //! action is held over the step.
 //!
 //! **Action** (size 48, each in [-1, 1]): 42 joint targets, legs LF, LM, LH, RF, RM, RH x DoF
-//! Coxa, Coxa_roll, Coxa_yaw, Femur, Femur_roll, Tibia, Tarsus1, mapped linearly onto the
-//! body's `joint_action_range` ([-pi, pi] rad, flygym's action bound); then 6 adhesion levels,
+//! Coxa, Coxa_roll, Coxa_yaw, Femur, Femur_roll, Tibia, Tarsus1, each mapped linearly onto its
+//! own range, the body's `joint_action_range` ([`crate::action`]: flygym's [-pi, pi], or the
+//! gait's per-joint range); then 6 adhesion levels,
 //! a -> (a + 1) / 2 in [0, 1].
 //!
 //! **Observation** ([`OBS_LAYOUT`], float32, 224 with the defaults), all vectors in the body
@@ -25,6 +26,7 @@
 //! | thorax height | 1 | mm |
 //! | contact force per leg (Tibia..Tarsus5 summed, adhesion pull removed: [`leg_contact_forces`]) | 18 | model units (g mm/s^2) x 0.1 |
 //! | reference: n_ref future frames, each (dx, dy) in the body frame in mm and (sin, cos) of the heading difference | 4 n_ref = 64 | |
+//! | with `clock_obs` only: the expert's CPG clock, per leg sin theta, cos theta, magnitude r | 18 | |
 //! Frame k (k = 1..n_ref) is the reference `k * ref_stride` control steps ahead (defaults 16 x 4:
 //! 128 ms ahead, as flybody's 64 frames at 2 ms). Vision is off.
 //!
@@ -66,7 +68,18 @@ pub struct WalkConfig {
     /// Termination thresholds (mm).
     pub min_height: f64,
     pub max_distance: f64,
+    /// Append the expert's CPG clock to the observation ([`CLOCK_SIZE`] values: per leg
+    /// sin theta, cos theta and the magnitude r). A stated deviation from the paper, whose
+    /// teacher (flybody's MLP) has no hidden state: ours has one, the CPG, and this block
+    /// exposes it so that the teacher's action is a function of what the student sees. In
+    /// closed loop the clock is the teacher's CPG, advanced alongside the body under the
+    /// command's drive (see [`crate::vec_env`]).
+    #[serde(default)]
+    pub clock_obs: bool,
 }
+
+/// Size of the clock block (`clock_obs`): per leg sin theta, cos theta, r.
+pub const CLOCK_SIZE: usize = 18;
 
 impl Default for WalkConfig {
     fn default() -> Self {
@@ -79,6 +92,7 @@ impl Default for WalkConfig {
             sigma_heading: 0.5,
             min_height: 0.3,
             max_distance: 3.0,
+            clock_obs: false,
         }
     }
 }
@@ -159,7 +173,7 @@ pub fn wrap(a: f64) -> f64 {
 
 /// Block sizes of the observation, in order.
 pub fn obs_layout(cfg: &WalkConfig, n_joints: usize, n_adh: usize) -> Vec<(&'static str, usize)> {
-    vec![
+    let mut v = vec![
         ("joint_angles", n_joints),
         ("joint_velocities", n_joints),
         ("actuator_forces", n_joints),
@@ -170,7 +184,11 @@ pub fn obs_layout(cfg: &WalkConfig, n_joints: usize, n_adh: usize) -> Vec<(&'sta
         ("thorax_height", 1),
         ("leg_contact_forces_body", 18),
         ("reference", 4 * cfg.n_ref),
-    ]
+    ];
+    if cfg.clock_obs {
+        v.push(("cpg_clock", CLOCK_SIZE));
+    }
+    v
 }
 
 /// The observation layout with the defaults and NeuroMechFly (42 joints, 6 adhesion).
@@ -196,6 +214,7 @@ pub struct WalkEnv<'a> {
     heading_unwrapped: f64,
     heading_start: f64,
     last_heading: f64,
+    clock: [f64; CLOCK_SIZE],
     pub done: Option<EndReason>,
 }
 
@@ -236,6 +255,7 @@ impl<'a> WalkEnv<'a> {
             heading_unwrapped: h0,
             heading_start: h0,
             last_heading: h0,
+            clock: [0.0; CLOCK_SIZE],
             done: None,
         }
     }
@@ -252,10 +272,11 @@ impl<'a> WalkEnv<'a> {
 
     /// Maps joint angles (rad) and adhesion levels in [0, 1] to the normalised action.
     pub fn normalise(&self, joints: &[f64], adhesion: &[f64]) -> Vec<f64> {
-        let [lo, hi] = self.body.layout().joint_action_range;
+        let ranges = &self.body.layout().joint_action_range;
         joints
             .iter()
-            .map(|&q| (2.0 * (q - lo) / (hi - lo) - 1.0).clamp(-1.0, 1.0))
+            .zip(ranges)
+            .map(|(&q, &r)| crate::action::to_action(q, r))
             .chain(adhesion.iter().map(|&a| (2.0 * a - 1.0).clamp(-1.0, 1.0)))
             .collect()
     }
@@ -306,7 +327,19 @@ impl<'a> WalkEnv<'a> {
             let dh = wrap(rh - h);
             o.extend_from_slice(&[b[0], b[1], dh.sin(), dh.cos()]);
         }
+        if self.cfg.clock_obs {
+            o.extend_from_slice(&self.clock);
+        }
         o.into_iter().map(|x| x as f32).collect()
+    }
+
+    /// Sets the clock block of the next observations from the CPG `cpg` (with `clock_obs`).
+    pub fn set_clock(&mut self, cpg: &crate::cpg::Cpg) {
+        for i in 0..6 {
+            self.clock[3 * i] = cpg.phases[i].sin();
+            self.clock[3 * i + 1] = cpg.phases[i].cos();
+            self.clock[3 * i + 2] = cpg.magnitudes[i];
+        }
     }
 
     /// Last applied adhesion level per leg, [0, 1] (the observation's adhesion block).
@@ -333,12 +366,10 @@ impl<'a> WalkEnv<'a> {
         let l = self.body.layout();
         let nj = l.n_joints();
         assert_eq!(action.len(), l.n_action(), "action size");
-        let [lo, hi] = l.joint_action_range;
         {
             let c = self.data.ctrl_mut();
             for (i, &a) in l.joint_actuator.iter().enumerate() {
-                let x = action[i].clamp(-1.0, 1.0);
-                c[a] = lo + (x + 1.0) * 0.5 * (hi - lo);
+                c[a] = crate::action::to_target(action[i], l.joint_action_range[i]);
             }
             for (i, &a) in l.adhesion_actuator.iter().enumerate() {
                 let x = action[nj + i].clamp(-1.0, 1.0);

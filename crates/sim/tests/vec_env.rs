@@ -309,9 +309,9 @@ fn actions_are_clipped_and_checked() {
     a[1] = -7.0;
     v.step(&a).unwrap();
     let l = setup().fly.layout();
-    let [lo, hi] = l.joint_action_range;
+    let r = &l.joint_action_range;
     let c = v.env(0).data.ctrl();
-    assert_eq!((c[l.joint_actuator[0]], c[l.joint_actuator[1]]), (hi, lo));
+    assert_eq!((c[l.joint_actuator[0]], c[l.joint_actuator[1]]), (r[0][1], r[1][0]));
 }
 
 /// A reset restores a bank state without simulating: the same first observation at the same
@@ -360,4 +360,33 @@ fn bank_resets_are_deterministic_and_cheap() {
     picked.physics.restore(&mut d).unwrap();
     let e = WalkEnv::new(&s.fly, walk(), d, task.cmd);
     assert_eq!(e.observe(), first);
+}
+
+/// With `clock_obs` the observation ends with the teacher's CPG clock: at a start it is
+/// run_episode's first observation bit for bit, and the clock runs on with the teacher off,
+/// always the expert's current CPG state.
+#[test]
+fn the_clock_is_the_teachers_cpg_and_runs_without_the_teacher() {
+    let s = setup();
+    let clock = WalkConfig { clock_obs: true, ..walk() };
+    let mut v = venv(clock.clone(), 1, 1, false, AutoReset::Off);
+    let od = v.obs_dim();
+    assert_eq!(od, 224 + flypipe_sim::walk::CLOCK_SIZE);
+    let gains = TrackingGains::default();
+    let first = run_episode(
+        &s.fly, &s.steps, &WalkConfig { episode_steps: 1, ..clock }, &ExpertConfig::default(), &EpisodeConfig::default(), TURN,
+        Drive::Tracking(&s.inverse, &gains), StartKind::Walking, BANK_SEED + 1,
+    );
+    v.reset(0, Task { cmd: TURN, start: StartKind::Walking }, seed_for_capture(0)).unwrap();
+    assert_eq!(v.observe_all(), first.obs[0], "the first observation, clock included");
+    let block = |o: &[f32]| o[od - 18..].to_vec();
+    let mut last = block(&v.observe_all());
+    for _ in 0..5 {
+        let out = v.step(&vec![0.0; v.act_dim()]).unwrap();
+        let cpg = &v.expert(0).unwrap().cpg;
+        let want: Vec<f32> = (0..6).flat_map(|i| [cpg.phases[i].sin() as f32, cpg.phases[i].cos() as f32, cpg.magnitudes[i] as f32]).collect();
+        assert_eq!(block(&out.obs), want);
+        assert_ne!(block(&out.obs), last, "the clock advanced");
+        last = block(&out.obs);
+    }
 }

@@ -1,8 +1,10 @@
 //! Stage `calibrate`: measures the hybrid turning controller's forward speed and yaw rate over a
 //! grid of descending drives (mean m x half-difference delta) at each CPG frequency, reports the
 //! envelope, picks the CPG frequency and the scaled command grid nearest to the paper's, and
-//! writes `calibration.json` (read by `rollouts`).
+//! writes `calibration.json` (read by `rollouts` and `ppo`), with the action interface (the
+//! per-joint ranges, `flypipe_sim::action`) the maps were measured under.
 
+use flypipe_sim::action::{ActionInterface, ActionRange};
 use flypipe_sim::calibrate::{measure, Calibration, DriveMap};
 use flypipe_sim::expert::ExpertConfig;
 use flypipe_sim::rollout::EpisodeConfig;
@@ -24,14 +26,16 @@ struct Params {
     paper_grid: Vec<[f64; 2]>,
     margin: f64,
     seed: u64,
+    action_range: ActionRange,
 }
 
 fn main() {
     flypipe_stage::run(|job| {
         let p: Params = job.params()?;
         let dir = flypipe_sim::flygym_data_dir(&job.project_dir)?;
-        let fly = NeuroMechFly::build(&dir, &FlyConfig::default(), &p.physics)?;
         let steps = PreprogrammedSteps::load(&dir)?;
+        let action = ActionInterface::new(p.action_range.clone(), &steps)?;
+        let fly = NeuroMechFly::build(&dir, &FlyConfig::default(), &p.physics)?.with_action_ranges(action.joint_ranges.clone())?;
         let walk = WalkConfig { control_dt: p.control_dt, ..WalkConfig::default() };
         let ep = EpisodeConfig { warmup_s: p.warmup_s, ..EpisodeConfig::default() };
         let mut maps = vec![];
@@ -49,7 +53,7 @@ fn main() {
             let map = DriveMap::new(f, p.ms.clone(), p.deltas.clone(), points)?;
             maps.push(map);
         }
-        let cal = Calibration::choose(maps, &p.paper_grid, p.margin)?;
+        let cal = Calibration::choose(maps, &p.paper_grid, p.margin, action)?;
         std::fs::write(job.out_dir().join(Calibration::FILE), serde_json::to_string_pretty(&cal)?)?;
         job.write_metrics(&serde_json::json!({
             "data_source": "neuromechfly-hybrid-cpg-expert",
@@ -59,6 +63,7 @@ fn main() {
             "yaw_scale": cal.yaw_scale,
             "grid": cal.grid,
             "paper_grid": cal.paper_grid,
+            "action_range": cal.action.rule,
         }))
     })
 }

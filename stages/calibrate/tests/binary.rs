@@ -21,6 +21,7 @@ fn params() -> BTreeMap<String, Value> {
         ("paper_grid", json!([[2.0, 0.0], [3.0, 4.0], [3.0, 7.0]])),
         ("margin", json!(0.9)),
         ("seed", json!(0)),
+        ("action_range", json!({"rule": "gait", "magnitude": 1.5, "margin": 0.25, "min_half_width": 0.1})),
     ]
     .into_iter()
     .map(|(k, v)| (k.to_string(), v))
@@ -74,7 +75,10 @@ fn calibrates_a_small_grid_and_rollouts_can_read_it() {
     assert!(cal.envelopes[1].max_speed_cm_s > cal.envelopes[0].max_speed_cm_s, "{:?}", cal.envelopes);
     // The stage's choice is the library's; the grid is the paper's scaled per axis and lies
     // inside the chosen envelope.
-    assert_eq!(Calibration::choose(cal.maps.clone(), &cal.paper_grid, 0.9).unwrap(), cal);
+    assert_eq!(Calibration::choose(cal.maps.clone(), &cal.paper_grid, 0.9, cal.action.clone()).unwrap(), cal);
+    // The maps were measured with the per-joint gait ranges, recorded for every later stage.
+    assert_eq!(cal.action.joint_ranges.len(), 42);
+    assert!(cal.action.joint_ranges.iter().all(|r| r[1] - r[0] < 2.0 * std::f64::consts::PI), "{:?}", cal.action.joint_ranges);
     let e = &cal.envelopes[cal.map_index];
     for (g, p) in cal.grid.iter().zip(&cal.paper_grid) {
         assert_eq!(*g, [p[0] * cal.speed_scale, p[1] * cal.yaw_scale]);

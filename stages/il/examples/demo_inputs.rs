@@ -17,7 +17,7 @@ fn main() -> anyhow::Result<()> {
     pipeline::connectome_stage(&root.join("synthetic"), &root.join("connectome"), &ConnectomeParams::default())?;
     pipeline::controls_stage(&root.join("connectome"), &root.join("controls"), &ControlsParams::default())?;
     let (od, ad, eps, len) = (224usize, 48usize, 48usize, 500usize);
-    let spec = Demonstrations { obs_dim: od, act_dim: ad, episodes: eps, len, start: "walking", control_dt: 0.002, data_source: "test teacher", obs_doc: "test data" };
+    let spec = Demonstrations { obs_dim: od, act_dim: ad, episodes: eps, len, start: "walking", control_dt: 0.002, data_source: "test teacher", obs_doc: "test data", heldout: eps / 5 };
     let data = spec.build(|e, t| {
         let o: Vec<f32> = (0..od).map(|i| ((0.02 + 0.001 * i as f32) * t as f32 + 0.3 * e as f32 + i as f32).sin()).collect();
         let mean: Vec<f32> = (0..ad).map(|k| ((0..od).step_by(7).map(|i| ((k * od + i) as f32 * 0.37).sin() * o[i]).sum::<f32>() * 0.3).tanh()).collect();

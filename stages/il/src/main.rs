@@ -1,26 +1,45 @@
 //! Stage `il`: imitation learning (paper Sec. 3.2, App. A, E) of one model variant and seed.
 //!
-//! Inputs: `rollouts` (the expert dataset: `summary.json`, `steps.parquet`, `episodes.parquet`),
-//! `connectome` (the graph folder) and `controls` (`rewired/`, `erdos_renyi/`). The matrix
-//! values `model` (a name from `flypipe_nn::policy::VARIANTS`) and `seed` pick the instance.
+//! Inputs: `rollouts` (the expert dataset: `summary.json`, `steps.parquet`, `episodes.parquet`,
+//! `env.json`), `connectome` (the graph folder), `controls` (`rewired/`, `erdos_renyi/`) and,
+//! with `closed_loop.enabled`, `calibrate` (the drive map and action interface of the teacher).
+//! The matrix values `model` (a name from `flypipe_nn::policy::VARIANTS`) and `seed` pick the
+//! instance.
 //!
-//! Outputs: `policy.safetensors` + `policy.json` (the best-validation weights and the config to
-//! rebuild them, `flypipe_nn::checkpoint`), `il_steps.parquet` and `il_epochs.parquet` (the
-//! training curves of the paper's Figure 3), `il.json` (what was trained on what).
+//! What it does: trains on the dataset (`flypipe_nn::il`), optionally checking the policy in
+//! closed loop every `train.closed_loop_every` epochs (`train.select_by: closed_loop` keeps the
+//! best-checked epoch); then `dagger.rounds` DAgger rounds (`flypipe_rl::dagger`: roll the
+//! policy out, label what it visits with the expert, aggregate, retrain). At the end, with
+//! `closed_loop.enabled`, the report: the policy and the expert on the same list of tasks and
+//! starts (survival, angle error over the horizon and over the steps survived, position error,
+//! speed and yaw-rate tracking, per command), and the held-out fit per action block (R^2,
+//! joint targets in radians).
+//!
+//! Outputs: `policy.safetensors` + `policy.json` (the kept weights and the config to rebuild
+//! them, `flypipe_nn::checkpoint`), `il_steps.parquet` and `il_epochs.parquet` (the training
+//! curves of the paper's Figure 3, one `round` per DAgger round), `il.json` (what was trained
+//! on what, the DAgger rounds, the fit and the closed-loop report), `closed_loop.json` (the
+//! report's episodes).
 //!
 //! Resumable: at the end of every epoch the loop's whole state is written (atomically) to the
 //! job's scratch folder, and a rerun of the same instance after a kill continues from it, with
 //! byte-identical outputs (`flypipe_nn::il::train_with`). For tests,
 //! `FLYPIPE_IL_STOP_AFTER_EPOCH=k` makes the run stop right after epoch k's snapshot.
 
-use anyhow::Context;
+use anyhow::{ensure, Context, Result};
 use flypipe_dataset::Dataset;
+use flypipe_rl::closed_loop::{self, Driver, EpisodeResult, RunOptions};
+use flypipe_rl::dagger::{self, DaggerParams};
+use flypipe_sim::calibrate::Calibration;
+use flypipe_sim::vec_env::{AutoReset, Task};
+use flypipe_sim::walk::Command;
+use flypipe_sim::world::{BankConfig, EnvSpec, World};
 use flypipe_nn::flygm::{FlyGmConfig, Inject, LayerInit, PsiOutput, Update};
 use flypipe_nn::graph::{ModelGraph, OperatorScale};
-use flypipe_nn::il::{self, IlParams};
+use flypipe_nn::il::{self, ClosedLoopScore, IlParams};
 use flypipe_nn::mlp::MlpConfig;
 use flypipe_nn::policy::{self, ModelConfig, PolicyConfig, Variant};
-use flypipe_nn::checkpoint;
+use flypipe_nn::{checkpoint, Policy};
 use flypipe_nn::snn::SnnConfig;
 use serde::Deserialize;
 use serde_json::json;
@@ -68,6 +87,83 @@ struct Params {
     mlp: MlpConfig,
     snn: SnnConfig,
     train: IlParams,
+    dagger: DaggerParams,
+    closed_loop: ClosedLoopParams,
+}
+
+/// A fixed list of closed-loop episodes: every task `episodes_per_task` times.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct EpisodeList {
+    episodes_per_task: usize,
+    seed: u64,
+}
+
+/// The policy in the loop: validation during training, DAgger's roll-outs, the final report.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ClosedLoopParams {
+    /// Off: no walking world is built (e.g. a test dataset without `env.json`); then
+    /// `train.closed_loop_every` must be 0 and `dagger.rounds` 0.
+    enabled: bool,
+    /// Environments stepped together.
+    num_envs: usize,
+    bank: BankConfig,
+    /// The check every `train.closed_loop_every` epochs.
+    check: EpisodeList,
+    /// The final report (policy and expert on the same episodes).
+    report: EpisodeList,
+}
+
+/// Survival and horizon angle error of a set of episodes.
+fn score(r: &[EpisodeResult]) -> ClosedLoopScore {
+    let n = r.len().max(1) as f64;
+    ClosedLoopScore {
+        survival: r.iter().filter(|e| e.metrics.success).count() as f64 / n,
+        horizon_angle_error_deg: r.iter().map(|e| e.horizon_angle_error_deg).sum::<f64>() / n,
+    }
+}
+
+/// Per command (speed, yaw rate), means over its episodes: survival, angle errors, position
+/// error, speed and yaw-rate tracking (the walking task's metric definitions).
+fn by_command(r: &[EpisodeResult]) -> Vec<serde_json::Value> {
+    let mut cmds: Vec<Command> = Vec::new();
+    for e in r {
+        if !cmds.contains(&e.task.cmd) {
+            cmds.push(e.task.cmd);
+        }
+    }
+    cmds.iter()
+        .map(|c| {
+            let eps: Vec<&EpisodeResult> = r.iter().filter(|e| e.task.cmd == *c).collect();
+            let n = eps.len() as f64;
+            let mean = |f: &dyn Fn(&EpisodeResult) -> f64| eps.iter().map(|e| f(e)).sum::<f64>() / n;
+            json!({
+                "cmd_speed_cm_s": c.v * 0.1, "cmd_yaw_rate_rad_s": c.psi, "episodes": eps.len(),
+                "survival_rate": mean(&|e| e.metrics.success as u8 as f64),
+                "horizon_angle_error_deg": mean(&|e| e.horizon_angle_error_deg),
+                "survived_angle_error_deg": mean(&|e| e.metrics.angle_error_deg),
+                "position_error_mm": mean(&|e| e.metrics.position_error_mm),
+                "forward_speed_cm_s": mean(&|e| e.metrics.forward_speed_cm_s),
+                "yaw_rate_rad_s": mean(&|e| e.metrics.yaw_rate_rad_s),
+                "mean_length": mean(&|e| e.metrics.length as f64),
+            })
+        })
+        .collect()
+}
+
+/// The goal on the report's episodes: survival >= 90% on the straight commands, and on
+/// every command a horizon angle error within 2x the expert's.
+fn goal(policy: &[EpisodeResult], expert: &[EpisodeResult]) -> serde_json::Value {
+    let straight: Vec<EpisodeResult> = policy.iter().filter(|e| e.task.cmd.psi == 0.0).cloned().collect();
+    let surv = score(&straight).survival;
+    let (pc, ec) = (by_command(policy), by_command(expert));
+    let ratios: Vec<f64> = pc.iter().zip(&ec).map(|(p, e)| p["horizon_angle_error_deg"].as_f64().unwrap_or(f64::NAN) / e["horizon_angle_error_deg"].as_f64().unwrap_or(f64::NAN)).collect();
+    json!({
+        "straight_survival_rate": surv,
+        "angle_error_ratio_to_expert": ratios,
+        "met": surv >= 0.9 && ratios.iter().all(|r| *r <= 2.0),
+    })
 }
 
 fn main() {
@@ -129,42 +225,123 @@ fn main() {
         let n_params: i64 = pol.var_store().trainable_variables().iter().map(|t| t.numel() as i64).sum();
         eprintln!("il[{name}, seed {seed}]: {n_params} parameters, {} steps of {} episodes", data.steps.len(), data.episodes.len());
 
+        // The walking world, as the rollouts were made.
+        let cl = &p.closed_loop;
+        ensure!(cl.enabled || (p.train.closed_loop_every == 0 && p.dagger.rounds == 0), "closed_loop.enabled is false: train.closed_loop_every and dagger.rounds must be 0");
+        let world = if cl.enabled {
+            let flygym = flypipe_sim::flygym_data_dir(&job.project_dir)?;
+            let cal = Calibration::read(job.input("calibrate")?)?;
+            let spec = EnvSpec::read(data_dir)?;
+            let w = World::build(&flygym, cal, spec, &cl.bank, job.threads.max(1))?;
+            ensure!(w.obs_dim() == cfg.obs_dim && w.act_dim() == cfg.act_dim, "env.json's task is {} -> {}, the dataset {} -> {}", w.obs_dim(), w.act_dim(), cfg.obs_dim, cfg.act_dim);
+            Some(w)
+        } else {
+            None
+        };
+        let threads = job.threads.max(1);
+        let run_list = |pol: &mut dyn Policy, list: &[(Task, u64)], opts: &RunOptions| -> Result<closed_loop::RunOutput> {
+            let w = world.as_ref().expect("closed loop enabled");
+            let mut env = w.env(cl.num_envs.min(list.len()).max(1), threads, AutoReset::Off)?;
+            let out = closed_loop::run_with(Driver::Policy(pol), &mut env, list, opts)?;
+            pol.reset();
+            Ok(out)
+        };
+        let check_list = world.as_ref().map(|w| World::eval_list(&w.tasks, cl.check.episodes_per_task, cl.check.seed)).unwrap_or_default();
+        let mut check = |pol: &mut dyn Policy| -> Result<ClosedLoopScore> { Ok(score(&run_list(pol, &check_list, &RunOptions::default())?.results)) };
+
         // Resume: a snapshot in the scratch folder (kept by the runner across a killed run of
-        // the same cache key) whose key also covers everything the job names.
+        // the same cache key) whose key also covers everything the job names; one per round.
         let inputs: Vec<(&String, Vec<&str>)> = job.inputs.iter().map(|(k, v)| (k, v.iter().map(|i| i.hash.as_str()).collect())).collect();
         let resume_key = serde_json::to_string(&json!({"params": job.params, "matrix": job.matrix, "inputs": inputs, "env": job.env}))?;
         let stop_after_epoch = match std::env::var(STOP_ENV) {
             Ok(v) => Some(v.parse::<usize>().with_context(|| format!("{STOP_ENV}={v}: not an epoch number"))?),
             Err(_) => None,
         };
-        let opts = il::TrainOptions { resume_dir: Some(&job.scratch_dir), resume_key, stop_after_epoch };
+        let print_epoch = |e: &il::EpochLog| {
+            let cl = e.closed_loop.map(|c| format!("  closed loop: survival {:.2}, angle {:6.1} deg", c.survival, c.horizon_angle_error_deg)).unwrap_or_default();
+            eprintln!(
+                "epoch {:3}  updates {:6}  lr {:.2e}  train loss {:9.4}  val loss {:9.4}  val KL {:8.4}  val mu MSE {:8.5}{cl}{}",
+                e.epoch, e.updates, e.lr, e.train.loss, e.val.loss, e.val.kl, e.val.mu_mse, if e.best { "  best" } else { "" }
+            );
+        };
         let t0 = Instant::now();
-        let report = il::train_with(
-            pol.as_mut(),
-            &data,
-            &p.train,
-            seed,
-            &opts,
-            |e| {
-                eprintln!(
-                    "epoch {:3}  updates {:6}  lr {:.2e}  train loss {:9.4}  val loss {:9.4}  val KL {:8.4}  val mu MSE {:8.5}{}",
-                    e.epoch, e.updates, e.lr, e.train.loss, e.val.loss, e.val.kl, e.val.mu_mse, if e.best { "  best" } else { "" }
-                );
-            },
-            |msg| eprintln!("il[{name}, seed {seed}]: {msg}"),
-        )?;
+        let mut data = data;
+        let original_val = il::validation_windows(&data, &p.train)?;
+        let mut reports = Vec::new();
+        let mut rounds = Vec::new();
+        for round in 0..=p.dagger.rounds {
+            let mut tp = p.train.clone();
+            if round > 0 {
+                // Roll the current policy out, label what it visits, aggregate.
+                let w = world.as_ref().expect("dagger needs the closed loop (checked)");
+                let list = World::eval_list(&w.tasks, p.dagger.episodes_per_task, p.dagger.seed.wrapping_add(round as u64 * 7919));
+                let beta = p.dagger.beta_of(round);
+                let out = run_list(pol.as_mut(), &list, &RunOptions { label: true, expert_mix: beta, mix_seed: p.dagger.seed ^ round as u64, ..RunOptions::default() })?;
+                let added = dagger::aggregate(&mut data, &out.labelled, w.spec.action_std as f32, p.dagger.min_steps.max(tp.burn_in + tp.seq_len))?;
+                let sc = score(&out.results);
+                eprintln!("il[{name}, seed {seed}]: DAgger round {round}: beta {beta:.2}, roll-outs survive {:.2} (angle {:.1} deg); added {} episodes, {} steps", sc.survival, sc.horizon_angle_error_deg, added.episodes, added.steps);
+                rounds.push(json!({"round": round, "beta": beta, "rollouts": sc, "added": added, "dataset_steps": data.steps.len()}));
+                tp.epochs = p.dagger.epochs_per_round;
+            }
+            let resume_dir = job.scratch_dir.join(format!("round{round}"));
+            std::fs::create_dir_all(&resume_dir)?;
+            let update_offset = reports.iter().map(|r: &il::Report| r.steps.len()).sum();
+            let mut opts = il::TrainOptions {
+                resume_dir: Some(&resume_dir),
+                resume_key: format!("{resume_key}/round{round}"),
+                stop_after_epoch: if round == p.dagger.rounds { stop_after_epoch } else { None },
+                closed_loop: if p.train.closed_loop_every > 0 { Some(&mut check) } else { None },
+                update_offset,
+            };
+            let report = il::train_with(pol.as_mut(), &data, &tp, seed.wrapping_add(round as u64), &mut opts, print_epoch, |msg| eprintln!("il[{name}, seed {seed}]: {msg}"))?;
+            reports.push(report);
+        }
         let wall = t0.elapsed().as_secs_f64();
+        let report = reports.last().expect("round 0 always runs").clone();
+
+        // The held-out fit per action block: joint targets in radians, adhesion in levels.
+        let original = Dataset::read(data_dir)?;
+        let scale: Vec<f64> = match &world {
+            Some(w) => w.cal.action.joint_ranges.iter().map(|r| 0.5 * (r[1] - r[0])).chain(std::iter::repeat_n(0.5, flypipe_sim::Body::layout(&w.fly).n_adhesion())).collect(),
+            None => vec![1.0; cfg.act_dim],
+        };
+        let fit: serde_json::Map<String, serde_json::Value> = il::fit_by_block(pol.as_mut(), &original, &original_val, &p.train, &scale)?.into_iter().map(|(k, v)| (k, json!(v))).collect();
+
+        // The closed-loop report: the policy and the expert on the same episodes.
+        let closed = match &world {
+            Some(w) => {
+                let list = World::eval_list(&w.tasks, cl.report.episodes_per_task, cl.report.seed);
+                let pr = run_list(pol.as_mut(), &list, &RunOptions::default())?.results;
+                let mut env = w.env(cl.num_envs.min(list.len()).max(1), threads, AutoReset::Off)?;
+                let er = closed_loop::run(Driver::Expert, &mut env, &list, false)?.0;
+                eprintln!("il[{name}, seed {seed}]: closed loop: {}", closed_loop::summary(&pr));
+                eprintln!("il[{name}, seed {seed}]: expert on the same episodes: {}", closed_loop::summary(&er));
+                Some((pr, er))
+            }
+            None => None,
+        };
 
         let out = job.out_dir();
         checkpoint::save(pol.as_ref(), out, "policy")?;
-        il::write_logs(out, &report)?;
+        il::write_logs_rounds(out, &reports)?;
+        let closed_json = match &closed {
+            Some((pr, er)) => {
+                std::fs::write(out.join("closed_loop.json"), serde_json::to_string_pretty(&json!({"policy": pr, "expert": er}))? + "\n")?;
+                json!({
+                    "policy": closed_loop::summary(pr), "expert": closed_loop::summary(er),
+                    "policy_by_command": by_command(pr), "expert_by_command": by_command(er), "goal": goal(pr, er),
+                })
+            }
+            None => serde_json::Value::Null,
+        };
         let first = &report.epochs[0].val;
         let best = &report.epochs[report.best_epoch].val;
         let last = report.epochs.last().expect("epoch 0 is always logged");
         let record = json!({
             "model": name, "seed": seed, "data_source": data_source, "graph": graph_info,
             "parameters": n_params, "train_windows": report.windows.0, "val_windows": report.windows.1,
-            "updates": last.updates, "best_epoch": report.best_epoch, "train": serde_json::to_value(&p.train)?,
+            "updates": reports.iter().map(|r| r.steps.len()).sum::<usize>(), "best_epoch": report.best_epoch, "train": serde_json::to_value(&p.train)?,
+            "dagger": {"params": p.dagger, "rounds": rounds}, "fit_r2": fit, "closed_loop": closed_json,
         });
         std::fs::write(out.join("il.json"), serde_json::to_string_pretty(&record)? + "\n")?;
         job.write_metrics(&json!({
@@ -176,7 +353,12 @@ fn main() {
             "val_mse_initial": first.mu_mse + p.train.alpha * first.log_std_mse,
             "val_mse_best": best.mu_mse + p.train.alpha * best.log_std_mse,
             "final_lr": last.lr, "train_wall_s": wall, "resumed_from_epoch": report.resumed_from,
-            "updates_per_s": last.updates as f64 / wall.max(1e-9),
+            "updates_per_s": reports.iter().map(|r| r.steps.len()).sum::<usize>() as f64 / wall.max(1e-9),
+            "fit_r2": fit,
+            "closed_loop_survival": closed.as_ref().map(|(pr, _)| score(pr).survival),
+            "closed_loop_horizon_angle_error_deg": closed.as_ref().map(|(pr, _)| score(pr).horizon_angle_error_deg),
+            "expert_survival": closed.as_ref().map(|(_, er)| score(er).survival),
+            "expert_horizon_angle_error_deg": closed.as_ref().map(|(_, er)| score(er).horizon_angle_error_deg),
         }))
     })
 }

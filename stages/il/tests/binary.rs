@@ -12,9 +12,15 @@ use serde_json::{json, Value};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-/// `stages.il.params` of pipeline.yaml with the toy profile's `il.*` overrides merged in.
+/// `stages.il.params` of pipeline.yaml with the toy profile's `il.*` overrides merged in, the
+/// closed loop off: the TEST dataset has no walking task (no env.json); the closed loop and
+/// DAgger are tested on the body in `flypipe-rl` and end to end in the workspace's tests.
 fn toy_params() -> BTreeMap<String, Value> {
-    profile_params("toy")
+    let mut p = profile_params("toy");
+    p.get_mut("closed_loop").unwrap()["enabled"] = json!(false);
+    p.get_mut("dagger").unwrap()["rounds"] = json!(0);
+    p.get_mut("train").unwrap()["closed_loop_every"] = json!(0);
+    p
 }
 
 /// `stages.il.params` of pipeline.yaml with a profile's `il.*` overrides merged in.
@@ -45,7 +51,7 @@ fn profile_params(profile: &str) -> BTreeMap<String, Value> {
 /// TEST DATA: 12 episodes of 48 steps, sinusoidal observations, expert mean = tanh(A obs).
 fn teacher(dir: &Path) {
     let (od, ad, eps, len) = (6usize, 3usize, 12usize, 48usize);
-    let spec = Demonstrations { obs_dim: od, act_dim: ad, episodes: eps, len, start: "walking", control_dt: 0.002, data_source: "test teacher", obs_doc: "test data" };
+    let spec = Demonstrations { obs_dim: od, act_dim: ad, episodes: eps, len, start: "walking", control_dt: 0.002, data_source: "test teacher", obs_doc: "test data", heldout: 3 };
     let data = spec.build(|e, t| {
         let o: Vec<f32> = (0..od).map(|i| 2.0 + ((0.15 + 0.05 * i as f32) * t as f32 + e as f32 * 0.7 + i as f32).sin()).collect();
         let mean: Vec<f32> = (0..ad).map(|k| (0..od).map(|i| ((k * od + i) as f32 * 0.37).sin() * (o[i] - 2.0)).sum::<f32>().tanh()).collect();

@@ -2,8 +2,10 @@
 //! `seed` matrix values), in closed loop on the walking body.
 //!
 //! Inputs: `il` (the instance's `policy.safetensors` + `policy.json`), `connectome` and
-//! `controls` (the graph a FlyGM variant runs on), `calibrate` (the command grid and the drive
-//! map the expert teacher inside the environment uses).
+//! `controls` (the graph a FlyGM variant runs on), `calibrate` (the command grid, the action
+//! interface and the drive map the expert teacher inside the environment uses), `rollouts`
+//! (`env.json`: the task set-up the IL data were made under, so the policy meets the same
+//! observation, action and physics; `flypipe_sim::world`).
 //!
 //! What it does: builds the body and a bank of expert start states (walking starts cost no
 //! warm-up per reset), evaluates the IL policy in closed loop (deterministic mean action, every
@@ -32,30 +34,17 @@ use flypipe_nn::{checkpoint, Policy};
 use flypipe_rl::closed_loop::{self, Driver, EpisodeResult};
 use flypipe_rl::env::VecEnvironment;
 use flypipe_rl::ppo::{self, Models, PpoParams, TrainOptions};
-use flypipe_sim::calibrate::{Calibration, TrackingGains};
-use flypipe_sim::expert::ExpertConfig;
-use flypipe_sim::rollout::{EpisodeConfig, StartKind};
-use flypipe_sim::start_bank::StartBank;
-use flypipe_sim::steps::PreprogrammedSteps;
-use flypipe_sim::vec_env::{sample_task, AutoReset, Task, VecEnv};
-use flypipe_sim::walk::{Command, WalkConfig};
-use flypipe_sim::{Body, FlyConfig, NeuroMechFly, Physics};
+use flypipe_sim::calibrate::Calibration;
+use flypipe_sim::vec_env::{sample_task, AutoReset, Task};
+use flypipe_sim::world::{BankConfig, EnvSpec, World};
+use flypipe_sim::Body;
 use serde::Deserialize;
 use serde_json::json;
 use std::path::Path;
-use std::sync::Arc;
 use std::time::Instant;
 
 /// Test hook: stop (non-zero exit, as a killed run) right after this segment's snapshot.
 const STOP_ENV: &str = "FLYPIPE_PPO_STOP_AFTER_SEGMENT";
-
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct Bank {
-    per_command: usize,
-    spacing: usize,
-    seed: u64,
-}
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -68,31 +57,10 @@ struct Eval {
 #[serde(deny_unknown_fields)]
 struct Params {
     torch_threads: usize,
-    physics: Physics,
-    walk: WalkConfig,
-    episode: EpisodeConfig,
-    tracking: TrackingGains,
-    action_std: f64,
-    starts: Vec<StartKind>,
-    mirror_turns: bool,
-    bank: Bank,
+    bank: BankConfig,
     value: ValueConfig,
     eval: Eval,
     train: PpoParams,
-}
-
-/// The training tasks: the calibrated grid (cm/s -> mm/s), mirrored turns, times the starts.
-fn tasks(cal: &Calibration, p: &Params) -> (Vec<Command>, Vec<Task>) {
-    let mut cmds: Vec<Command> = cal.grid.iter().map(|c| Command { v: c[0] * 10.0, psi: c[1] }).collect();
-    if p.mirror_turns {
-        for c in &cal.grid {
-            if c[1] != 0.0 {
-                cmds.push(Command { v: c[0] * 10.0, psi: -c[1] });
-            }
-        }
-    }
-    let tasks = cmds.iter().flat_map(|&cmd| p.starts.iter().map(move |&start| Task { cmd, start })).collect();
-    (cmds, tasks)
 }
 
 fn write_json(path: &Path, v: &serde_json::Value) -> Result<()> {
@@ -141,36 +109,27 @@ fn main() {
         let mut reference: Option<Box<dyn Policy>> = if p.train.kl_to_il > 0.0 { Some(checkpoint::load(il_dir, "policy", graph()?)?) } else { None };
         let mut value = ValueNet::new(cfg.obs_dim, &p.value, seed)?;
 
-        // The body, the teacher and the start bank.
+        // The body, the teacher and the start bank, as the IL data were made.
         let flygym = flypipe_sim::flygym_data_dir(&job.project_dir)?;
-        let fly = NeuroMechFly::build(&flygym, &FlyConfig::default(), &p.physics)?;
-        let steps = PreprogrammedSteps::load(&flygym)?;
         let cal = Calibration::read(job.input("calibrate")?)?;
-        let inverse = cal.map().inverse();
-        let expert = ExpertConfig { cpg_freq: cal.cpg_freq, action_std: p.action_std, ..ExpertConfig::default() };
-        let (cmds, tasks) = tasks(&cal, &p);
+        let spec = EnvSpec::read(job.input("rollouts")?)?;
         let threads = job.threads.max(1);
         let t0 = Instant::now();
-        let bank = Arc::new(StartBank::build(&fly, &steps, &expert, &p.episode, &p.walk, &inverse, &p.tracking, &cmds, p.bank.per_command, p.bank.spacing, p.bank.seed, threads)?);
+        let world = World::build(&flygym, cal, spec, &p.bank, threads)?;
         let bank_s = t0.elapsed().as_secs_f64();
-        let l = fly.layout();
+        let tasks = world.tasks.clone();
         anyhow::ensure!(
-            cfg.obs_dim == flypipe_sim::walk::obs_layout(&p.walk, l.n_joints(), l.n_adhesion()).iter().map(|b| b.1).sum::<usize>() && cfg.act_dim == l.n_action(),
-            "the IL policy ({} -> {}) does not fit this body and walk config: ppo.walk must equal rollouts.walk",
+            cfg.obs_dim == world.obs_dim() && cfg.act_dim == world.act_dim(),
+            "the IL policy ({} -> {}) does not fit the rollouts' task ({} -> {})",
             cfg.obs_dim,
-            cfg.act_dim
+            cfg.act_dim,
+            world.obs_dim(),
+            world.act_dim()
         );
-        let new_env = |n: usize, auto: AutoReset| {
-            VecEnv::new(&fly, steps.clone(), expert.clone(), inverse.clone(), p.tracking.clone(), bank.clone(), p.walk.clone(), n, threads, true, auto)
-        };
+        let new_env = |n: usize, auto: AutoReset| world.env(n, threads, auto);
 
         // Closed-loop check of a policy: every task `episodes_per_task` times, fixed seeds.
-        let mut eval_list: Vec<(Task, u64)> = Vec::new();
-        for k in 0..p.eval.episodes_per_task {
-            for (i, &t) in tasks.iter().enumerate() {
-                eval_list.push((t, p.eval.seed.wrapping_mul(1_000_003).wrapping_add((k * tasks.len() + i) as u64)));
-            }
-        }
+        let eval_list = World::eval_list(&tasks, p.eval.episodes_per_task, p.eval.seed);
         let evaluate = |pol: &mut dyn Policy| -> Result<Vec<EpisodeResult>> {
             let mut env = new_env(p.train.num_envs.min(eval_list.len()).max(1), AutoReset::Off)?;
             Ok(closed_loop::run(Driver::Policy(pol), &mut env, &eval_list, false)?.0)
@@ -230,9 +189,9 @@ fn main() {
         let env_steps = report.updates.last().map(|u| u.env_steps).unwrap_or(0.0);
         let sum = |f: fn(&flypipe_rl::logs::UpdateLog) -> f64| report.updates.iter().map(f).sum::<f64>();
         let record = json!({
-            "model": name, "seed": seed, "data_source": data_source, "body": fly.name(),
+            "model": name, "seed": seed, "data_source": data_source, "body": world.fly.name(),
             "tasks": tasks, "train": p.train, "value": p.value, "env_steps": env_steps,
-            "start_bank": {"states": bank.len(), "per_command": p.bank.per_command, "spacing": p.bank.spacing},
+            "start_bank": {"states": world.bank.len(), "per_command": p.bank.per_command, "spacing": p.bank.spacing},
             "eval_before": sb, "eval_after": sa,
         });
         write_json(&out.join("ppo.json"), &record)?;

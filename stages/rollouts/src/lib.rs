@@ -4,6 +4,14 @@
 //! (paper Sec. 4, opening: "only successful episodes exceeding 100 steps") and writes the
 //! `flypipe-dataset` folder (steps.parquet, episodes.parquet, summary.json).
 //!
+//! Held out for validation (episodes.parquet `split`, never trained on by `il`): the last
+//! `heldout_seeds` repetitions of every (command, start) (`val_seed`), and, with
+//! `heldout_commands`, `max(heldout_seeds, 1)` episodes per start of each command halfway
+//! between two consecutive grid commands, mirrored turns included (`val_command`).
+//!
+//! Also writes `env.json` (`flypipe_sim::world::EnvSpec`): the task set-up the data were made
+//! under, from which `il` and `ppo` rebuild the same environment.
+//!
 //! Determinism: episode i's seed is `seed * 1_000_003 + i`; results are collected in episode
 //! order, so the output is the same for any thread count. A failed episode (termination,
 //! including a numerical blow-up) is recorded in episodes.parquet with its reason and its steps
@@ -16,7 +24,8 @@ use flypipe_sim::expert::ExpertConfig;
 use flypipe_sim::rollout::{run_episode, Drive, EpisodeConfig, StartKind};
 use flypipe_sim::steps::PreprogrammedSteps;
 use flypipe_sim::walk::{obs_layout, Command, WalkConfig};
-use flypipe_sim::{Body, FlyConfig, NeuroMechFly, Physics};
+use flypipe_sim::world::EnvSpec;
+use flypipe_sim::{Body, FlyConfig, Physics};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -36,9 +45,38 @@ pub struct Params {
     pub mirror_turns: bool,
     pub min_length: usize,
     pub seed: u64,
+    /// Repetitions per (command, start) held out as `val_seed`.
+    pub heldout_seeds: usize,
+    /// Also roll out held-out commands between the grid's (`val_command`).
+    pub heldout_commands: bool,
 }
 
-const OBS_DOCS: [(&str, &str); 10] = [
+impl Params {
+    /// The task set-up recorded in `env.json`.
+    pub fn env_spec(&self) -> EnvSpec {
+        EnvSpec {
+            physics: self.physics.clone(),
+            walk: self.walk.clone(),
+            episode: self.episode.clone(),
+            tracking: self.tracking.clone(),
+            action_std: self.action_std,
+            starts: self.starts.clone(),
+            mirror_turns: self.mirror_turns,
+        }
+    }
+}
+
+/// Commands halfway between consecutive grid commands (cm/s, rad/s), with mirrored turns.
+pub fn between_commands(grid: &[[f64; 2]], mirror: bool) -> Vec<[f64; 2]> {
+    let mut out: Vec<[f64; 2]> = grid.windows(2).map(|w| [0.5 * (w[0][0] + w[1][0]), 0.5 * (w[0][1] + w[1][1])]).collect();
+    if mirror {
+        let turns: Vec<[f64; 2]> = out.iter().filter(|c| c[1] != 0.0).map(|c| [c[0], -c[1]]).collect();
+        out.extend(turns);
+    }
+    out
+}
+
+const OBS_DOCS: [(&str, &str); 11] = [
     ("joint_angles", "rad, legs LF LM LH RF RM RH x Coxa Coxa_roll Coxa_yaw Femur Femur_roll Tibia Tarsus1"),
     ("joint_velocities", "rad/s x 0.01"),
     ("actuator_forces", "actuator force / force range"),
@@ -49,11 +87,13 @@ const OBS_DOCS: [(&str, &str); 10] = [
     ("thorax_height", "mm"),
     ("leg_contact_forces_body", "per leg, Tibia..Tarsus5 summed, adhesion pull removed, body frame, x 0.1"),
     ("reference", "n_ref frames: (dx, dy) mm in the body frame, sin and cos of the heading difference"),
+    ("cpg_clock", "the expert's CPG per leg: sin theta, cos theta, magnitude r (walk.clock_obs; a stated deviation from the paper)"),
 ];
 
 /// Runs the stage into `out`; returns the metrics record.
 pub fn run(flygym_dir: &Path, cal: &Calibration, p: &Params, threads: usize, out: &Path) -> Result<serde_json::Value> {
-    let fly = NeuroMechFly::build(flygym_dir, &FlyConfig::default(), &p.physics)?;
+    anyhow::ensure!(p.heldout_seeds < p.episodes_per_command || p.episodes_per_command == 0, "heldout_seeds {} leaves no training repetition of {} per command", p.heldout_seeds, p.episodes_per_command);
+    let fly = cal.body(flygym_dir, &FlyConfig::default(), &p.physics)?;
     let steps = PreprogrammedSteps::load(flygym_dir)?;
     let inverse = cal.map().inverse();
     let expert = ExpertConfig { cpg_freq: cal.cpg_freq, action_std: p.action_std, ..ExpertConfig::default() };
@@ -65,18 +105,28 @@ pub fn run(flygym_dir: &Path, cal: &Calibration, p: &Params, threads: usize, out
             }
         }
     }
-    // Episodes: command x start x repetition.
+    // Episodes: command x start x repetition (the last `heldout_seeds` held out), then the
+    // held-out commands.
     let mut jobs = vec![];
     for c in &commands {
         for &s in &p.starts {
-            for _ in 0..p.episodes_per_command {
-                jobs.push((*c, s));
+            for k in 0..p.episodes_per_command {
+                jobs.push((*c, s, if k + p.heldout_seeds >= p.episodes_per_command { "val_seed" } else { "train" }));
+            }
+        }
+    }
+    if p.heldout_commands {
+        for c in between_commands(&cal.grid, p.mirror_turns) {
+            for &s in &p.starts {
+                for _ in 0..p.heldout_seeds.max(1) {
+                    jobs.push((c, s, "val_command"));
+                }
             }
         }
     }
     let t0 = std::time::Instant::now();
     let recs = flypipe_sim::par::par_map(jobs.len(), threads, |i| {
-        let (c, s) = jobs[i];
+        let (c, s, _) = jobs[i];
         let cmd = Command { v: c[0] * 10.0, psi: c[1] };
         let seed = p.seed.wrapping_mul(1_000_003).wrapping_add(i as u64);
         let ep = EpisodeConfig { ..p.episode.clone() };
@@ -92,7 +142,10 @@ pub fn run(flygym_dir: &Path, cal: &Calibration, p: &Params, threads: usize, out
     let mut dropped: BTreeMap<String, usize> = BTreeMap::new();
     let mut kept = 0;
     let mut control_steps = 0usize;
-    for (i, (rec, (c, s))) in recs.iter().zip(&jobs).enumerate() {
+    let nj = l.n_joints();
+    let (mut clipped, mut joint_values) = (0usize, 0usize);
+    let mut joint_sum = vec![(0.0f64, 0.0f64); nj];
+    for (i, (rec, (c, s, split))) in recs.iter().zip(&jobs).enumerate() {
         let m = &rec.metrics;
         control_steps += m.length;
         let reason = if !m.success {
@@ -106,6 +159,12 @@ pub fn run(flygym_dir: &Path, cal: &Calibration, p: &Params, threads: usize, out
         if keep {
             kept += 1;
             for t in 0..rec.obs.len() {
+                for (j, &x) in rec.expert_mean[t][..nj].iter().enumerate() {
+                    clipped += (x.abs() >= 1.0) as usize;
+                    joint_sum[j].0 += x as f64;
+                    joint_sum[j].1 += (x as f64).powi(2);
+                }
+                joint_values += nj;
                 st.episode.push(i as i32);
                 st.step.push(t as i32);
                 st.obs.extend_from_slice(&rec.obs[t]);
@@ -135,6 +194,7 @@ pub fn run(flygym_dir: &Path, cal: &Calibration, p: &Params, threads: usize, out
             forward_speed_mm_s: (m.forward_speed_cm_s * 10.0) as f32,
             yaw_rate_rad_s: m.yaw_rate_rad_s as f32,
             episode_return: rec.reward.iter().sum(),
+            split: split.to_string(),
         });
     }
     let data_source = "neuromechfly-hybrid-cpg-expert".to_string();
@@ -149,6 +209,10 @@ pub fn run(flygym_dir: &Path, cal: &Calibration, p: &Params, threads: usize, out
                 doc: OBS_DOCS.iter().find(|d| d.0 == *n).map(|d| d.1.to_string()).unwrap_or_default(),
             })
             .collect(),
+        act_layout: vec![
+            ObsField { name: "joints".into(), size: nj, doc: "joint targets, each normalised onto its own range (calibration.json action.joint_ranges, rad)".into() },
+            ObsField { name: "adhesion".into(), size: l.n_adhesion(), doc: "adhesion level a -> (a + 1) / 2; the expert's is on/off (+-1)".into() },
+        ],
         control_dt: p.walk.control_dt,
         episodes_run: jobs.len(),
         episodes_kept: kept,
@@ -157,6 +221,10 @@ pub fn run(flygym_dir: &Path, cal: &Calibration, p: &Params, threads: usize, out
         data_source: data_source.clone(),
     };
     Dataset { summary, steps: st, episodes: eps.clone() }.write(out)?;
+    p.env_spec().write(out)?;
+    let rows = (joint_values / nj.max(1)).max(1) as f64;
+    let mut joint_std: Vec<f64> = joint_sum.iter().map(|&(s1, s2)| (s2 / rows - (s1 / rows).powi(2)).max(0.0).sqrt()).collect();
+    joint_std.sort_by(f64::total_cmp);
     let kept_eps: Vec<&Episode> = eps.iter().filter(|e| e.kept).collect();
     let mean = |f: fn(&Episode) -> f32| if kept_eps.is_empty() { f64::NAN } else { kept_eps.iter().map(|e| f(e) as f64).sum::<f64>() / kept_eps.len() as f64 };
     Ok(serde_json::json!({
@@ -172,5 +240,14 @@ pub fn run(flygym_dir: &Path, cal: &Calibration, p: &Params, threads: usize, out
         "kept_mean_position_error_mm": mean(|e| e.position_error_mm),
         "kept_mean_forward_speed_mm_s": mean(|e| e.forward_speed_mm_s),
         "control_steps_per_s": control_steps as f64 / wall,
+        "action_range": cal.action.rule,
+        // How much of [-1, 1] the gait uses, and how often the expert's target is clipped.
+        "joint_target_std_normalised": {"min": joint_std.first(), "median": joint_std.get(joint_std.len() / 2), "max": joint_std.last()},
+        "joint_target_clipped_fraction": clipped as f64 / joint_values.max(1) as f64,
+        "splits": {
+            "train": eps.iter().filter(|e| e.kept && e.split == "train").count(),
+            "val_seed": eps.iter().filter(|e| e.kept && e.split == "val_seed").count(),
+            "val_command": eps.iter().filter(|e| e.kept && e.split == "val_command").count(),
+        },
     }))
 }

@@ -23,7 +23,7 @@ fn toy_rollouts_are_deterministic_and_filtered() {
         measure(&fly, &steps, &WalkConfig::default(), &ExpertConfig::default(), &ep, cells[i].0, cells[i].1, 40, i as u64)
     });
     let map = DriveMap::new(12.0, ms, ds, pts).unwrap();
-    let cal = Calibration { envelopes: vec![map.envelope()], maps: vec![map], map_index: 0, cpg_freq: 12.0, grid: vec![[1.0, 0.0], [1.0, 2.0]], paper_grid: vec![[2.0, 0.0], [3.0, 4.0]], speed_scale: 0.5, yaw_scale: 0.5, predicted: vec![] };
+    let cal = Calibration { envelopes: vec![map.envelope()], maps: vec![map], map_index: 0, cpg_freq: 12.0, grid: vec![[1.0, 0.0], [1.0, 2.0]], paper_grid: vec![[2.0, 0.0], [3.0, 4.0]], speed_scale: 0.5, yaw_scale: 0.5, predicted: vec![], action: flypipe_sim::action::ActionInterface::flygym(42) };
     let p = Params {
         physics: Physics::from_file(),
         walk: WalkConfig { episode_steps: 105, ..WalkConfig::default() },
@@ -35,6 +35,8 @@ fn toy_rollouts_are_deterministic_and_filtered() {
         mirror_turns: false,
         min_length: 100,
         seed: 3,
+        heldout_seeds: 0,
+        heldout_commands: true,
     };
     let tmp = std::env::temp_dir().join(format!("flypipe-rollouts-test-{}", std::process::id()));
     let (a, b, c) = (tmp.join("a"), tmp.join("b"), tmp.join("c"));
@@ -43,13 +45,18 @@ fn toy_rollouts_are_deterministic_and_filtered() {
     }
     let ma = run(&dir, &cal, &p, 1, &a).unwrap();
     run(&dir, &cal, &p, 2, &b).unwrap();
-    for f in ["steps.parquet", "episodes.parquet", "summary.json"] {
+    for f in ["steps.parquet", "episodes.parquet", "summary.json", "env.json"] {
         assert_eq!(std::fs::read(a.join(f)).unwrap(), std::fs::read(b.join(f)).unwrap(), "{f} differs between 1 and 2 threads");
     }
     assert_eq!(ma["data_source"], "neuromechfly-hybrid-cpg-expert");
     let ds = flypipe_dataset::Dataset::read(&a).unwrap();
-    assert_eq!(ds.summary.episodes_run, 2);
+    // Two grid commands and the one between them (held out).
+    assert_eq!(ds.summary.episodes_run, 3);
     assert_eq!((ds.summary.obs_dim, ds.summary.act_dim), (224, 48));
+    assert_eq!(ds.summary.act_layout.iter().map(|b| (b.name.as_str(), b.size)).collect::<Vec<_>>(), [("joints", 42), ("adhesion", 6)]);
+    let splits: Vec<(&str, f32, f32)> = ds.episodes.iter().map(|e| (e.split.as_str(), e.cmd_speed, e.cmd_yaw_rate)).collect();
+    assert_eq!(splits, [("train", 10.0, 0.0), ("train", 10.0, 2.0), ("val_command", 10.0, 1.0)]);
+    assert_eq!(flypipe_sim::world::EnvSpec::read(&a).unwrap(), p.env_spec());
     let kept: usize = ds.episodes.iter().filter(|e| e.kept).count();
     assert_eq!(ds.summary.episodes_kept, kept);
     assert_eq!(ds.steps.len(), kept * 105);
@@ -59,7 +66,7 @@ fn toy_rollouts_are_deterministic_and_filtered() {
     run(&dir, &cal, &p2, 2, &c).unwrap();
     let dc = flypipe_dataset::Dataset::read(&c).unwrap();
     assert_eq!(dc.summary.episodes_kept, 0);
-    assert_eq!(dc.summary.dropped.values().sum::<usize>(), 2);
+    assert_eq!(dc.summary.dropped.values().sum::<usize>(), 3);
     // The same seeds give the same episodes: those kept before are now too short.
     assert_eq!(dc.summary.dropped.get("too_short").copied().unwrap_or(0), kept);
     assert!(dc.episodes.iter().all(|e| !e.kept && !e.drop_reason.is_empty()));

@@ -7,7 +7,7 @@ use flypipe_connectome::tables::Flow;
 use flypipe_dataset::{Dataset, Demonstrations};
 use flypipe_nn::flygm::{FlyGmConfig, Inject, LayerInit, PsiOutput, Update};
 use flypipe_nn::graph::{ModelGraph, Weights};
-use flypipe_nn::il::{IlParams, KlDirection, Rng, SelectBy};
+use flypipe_nn::il::{self, IlParams, KlDirection, Rng, SelectBy};
 use flypipe_nn::mlp::MlpConfig;
 use flypipe_nn::policy::{Descriptors, ModelConfig, PolicyConfig, Topology};
 use flypipe_nn::snn::SnnConfig;
@@ -91,7 +91,7 @@ pub fn teacher_dataset(episodes: usize, len: usize, seed: u64) -> Dataset {
     let mut ph: Vec<f64> = Vec::new();
     let spec = Demonstrations {
         obs_dim: OBS, act_dim: ACT, episodes, len, start: "rest", control_dt: 0.01,
-        data_source: "test data: synthetic tanh teacher", obs_doc: "test data: sinusoids",
+        data_source: "test data: synthetic tanh teacher", obs_doc: "test data: sinusoids", heldout: 0,
     };
     spec.build(|_, t| {
         if t == 0 {
@@ -132,5 +132,8 @@ pub fn il_params(epochs: usize, lr: f64) -> IlParams {
         max_val_sequences: 0,
         select_by: SelectBy::Kl,
         kl_direction: KlDirection::PolicyExpert,
+        balance: il::Balance::Sum,
+        split: il::SplitRule::Random,
+        closed_loop_every: 0,
     }
 }

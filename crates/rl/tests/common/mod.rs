@@ -183,3 +183,33 @@ pub fn ppo_params(iterations: usize) -> PpoParams {
         update_obs_norm: true,
     }
 }
+
+/// Small IL settings (the IL loop is tested in flypipe-nn; these only size it).
+pub fn il_params() -> flypipe_nn::il::IlParams {
+    use flypipe_nn::il::*;
+    IlParams {
+        epochs: 10,
+        batch_size: 8,
+        seq_len: 8,
+        burn_in: 0,
+        lr: 1e-3,
+        weight_decay: 0.0,
+        grad_clip: 1.0,
+        alpha: 1.0,
+        lambda0: 10.0,
+        lambda_steps: 100.0,
+        plateau_factor: 0.5,
+        plateau_patience: 5,
+        plateau_threshold: 1e-4,
+        min_lr: 0.0,
+        val_fraction: 0.2,
+        split_seed: 0,
+        max_sequences_per_epoch: 0,
+        max_val_sequences: 0,
+        select_by: SelectBy::Kl,
+        kl_direction: KlDirection::PolicyExpert,
+        balance: Balance::Sum,
+        split: SplitRule::Random,
+        closed_loop_every: 0,
+    }
+}
