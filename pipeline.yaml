@@ -141,6 +141,7 @@ stages:
       seed: 0                  # our choice
       heldout_seeds: 1         # our choice: the last repetition of every (command, start) is held out (episodes.parquet split = val_seed), so validation episodes differ from training ones in more than the CPG's starting phase
       heldout_commands: true   # our choice: also one episode per start of each command halfway between two grid commands (and mirrored), never trained on (split = val_command)
+      ambiguity_queries: 400   # our choice: steps whose 5 nearest observations (other episodes) measure the teacher's ambiguity, with and without the clock block (metrics: teacher_ambiguity)
 
   # ---------------------------------------------------------------- imitation learning (paper Sec. 3.2, App. A, E, F)
   il:

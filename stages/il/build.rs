@@ -1,4 +1,4 @@
-//! Embed libtorch's rpath so the `il` binary starts without LD_LIBRARY_PATH.
+//! Embed libtorch's and MuJoCo's rpaths so the `il` binary starts without LD_LIBRARY_PATH.
 fn main() {
-    flypipe_build::rpath_for(&["torch"]);
+    flypipe_build::rpath_for(&["torch", "mujoco"]);
 }

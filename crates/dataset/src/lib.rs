@@ -13,6 +13,8 @@
 //! reader can cut sequences for truncated backpropagation through time without sorting.
 //! Everything opens from Python: `pyarrow.parquet.read_table("steps.parquet")`.
 
+pub mod ambiguity;
+
 use anyhow::{anyhow, bail, Context, Result};
 use arrow_array::{
     Array, ArrayRef, BooleanArray, FixedSizeListArray, Float32Array, Int32Array, Int64Array, RecordBatch, StringArray,

@@ -920,6 +920,23 @@ mod tests {
     }
 
     #[test]
+    fn block_weights_balance_the_blocks_and_keep_the_scale() {
+        assert_eq!(dim_weights(&[3, 1], Balance::Sum), vec![1.0; 4]);
+        let w = dim_weights(&[42, 6], Balance::Blocks);
+        assert_eq!(w.len(), 48);
+        let (j, a): (f32, f32) = (w[..42].iter().sum(), w[42..].iter().sum());
+        assert!((j - a).abs() < 1e-4 && (j + a - 48.0).abs() < 1e-3, "{j} {a}");
+        // The weighted objective; the reported KL stays the plain sum.
+        let mu_t = Tensor::from_slice(&[1.0f32, 0.0]).view([1, 2]);
+        let sd = Tensor::from_slice(&[1.0f32, 1.0]).view([1, 2]);
+        let s = Gaussian { mean: Tensor::zeros([1, 2], (Kind::Float, tch::Device::Cpu)), std: sd.copy() };
+        let wt = Tensor::from_slice(&[3.0f32, 1.0]);
+        let l = il_loss_weighted(&s, &mu_t, &sd, 0.0, 1.0, KlDirection::PolicyExpert, Some(&wt));
+        assert!((l.kl.double_value(&[]) - 0.5).abs() < 1e-6);
+        assert!((l.total.double_value(&[]) - 1.5).abs() < 1e-6);
+    }
+
+    #[test]
     fn windows_stay_inside_episodes() {
         assert_eq!(windows(&[(0, 10), (10, 7)], 4, 0), vec![0, 4, 10]);
         assert_eq!(windows(&[(0, 10)], 4, 2), vec![0, 4]);

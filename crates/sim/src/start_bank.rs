@@ -9,7 +9,10 @@
 //! gait phases. Capture 0 is the state right after the warm-up: the state run_episode starts a
 //! `walking` episode from. Command i's expert draws its CPG phases from `Rng::new(seed + i)`
 //! (run_episode's rule for an episode seeded `seed + i`), so capture 0 of command i is
-//! run_episode's walking start at that seed, bit for bit.
+//! run_episode's walking start at that seed, bit for bit. Near the edge of the expert's
+//! envelope (the tightest turn) its episode can end early (drifting `too_far` from the
+//! reference) before every capture is taken; then the command's episode is drawn again with
+//! seed `seed + i + j * 1_000_003` for attempt j, up to [`CAPTURE_ATTEMPTS`] times.
 //!
 //! **Physics state.** Not a `Data` clone: MuJoCo sizes this model's arena at ~0.9 GB (virtual)
 //! per `MjData`, so a bank of clones would reserve that much per entry. A [`PhysicsSnapshot`]
@@ -45,6 +48,11 @@ use crate::walk::{Command, WalkConfig, WalkEnv};
 use anyhow::{bail, Result};
 use mujoco_rs::prelude::*;
 use std::sync::Arc;
+
+/// Expert episodes tried per command before the bank gives up (see the module docs).
+pub const CAPTURE_ATTEMPTS: u64 = 8;
+/// Seed offset between two attempts of one command.
+const RETRY_SEED_STRIDE: u64 = 1_000_003;
 
 /// The MuJoCo state components a snapshot holds: `mjSTATE_INTEGRATION` (everything
 /// `mj_step` reads).
@@ -173,9 +181,9 @@ impl StartBank {
         drop(rest_data);
         let l = body.layout();
         let drive = Drive::Tracking(inverse, gains);
-        let results = crate::par::par_map(commands.len(), threads, |ci| -> Result<Vec<StartState>> {
+        let capture = |ci: usize, attempt: u64| -> Result<Vec<StartState>> {
             let cmd = commands[ci];
-            let mut rng = Rng::new(seed.wrapping_add(ci as u64));
+            let mut rng = Rng::new(seed.wrapping_add(ci as u64).wrapping_add(attempt.wrapping_mul(RETRY_SEED_STRIDE)));
             let mut data = body.spawn();
             rest.restore(&mut data)?;
             let mut ex = HybridTurningController::new(expert.clone(), steps.clone(), &mut rng);
@@ -224,6 +232,16 @@ impl StartBank {
                 }
             }
             Ok(out)
+        };
+        let results = crate::par::par_map(commands.len(), threads, |ci| -> Result<Vec<StartState>> {
+            let mut last = None;
+            for attempt in 0..CAPTURE_ATTEMPTS {
+                match capture(ci, attempt) {
+                    Ok(out) => return Ok(out),
+                    Err(e) => last = Some(e),
+                }
+            }
+            Err(last.expect("at least one attempt").context(format!("start bank: {CAPTURE_ATTEMPTS} expert episodes tried")))
         });
         let mut entries = Vec::with_capacity(commands.len());
         for r in results {

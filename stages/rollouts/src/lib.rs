@@ -49,6 +49,8 @@ pub struct Params {
     pub heldout_seeds: usize,
     /// Also roll out held-out commands between the grid's (`val_command`).
     pub heldout_commands: bool,
+    /// Queries of the teacher-ambiguity measurement (0: not measured).
+    pub ambiguity_queries: usize,
 }
 
 impl Params {
@@ -220,6 +222,16 @@ pub fn run(flygym_dir: &Path, cal: &Calibration, p: &Params, threads: usize, out
         steps: st.len(),
         data_source: data_source.clone(),
     };
+    // The teacher's ambiguity (flypipe_dataset::ambiguity): with the clock block in the
+    // observation and without it (the paper's observation).
+    let blocks: Vec<(String, usize)> = summary.act_layout.iter().map(|b| (b.name.clone(), b.size)).collect();
+    let clock_cols = if p.walk.clock_obs { obs_dim - flypipe_sim::walk::CLOCK_SIZE..obs_dim } else { obs_dim..obs_dim };
+    let amb = |ignore| flypipe_dataset::ambiguity::teacher_ambiguity(&st, obs_dim, act_dim, &blocks, ignore, p.ambiguity_queries, 5, p.seed);
+    let ambiguity = if st.is_empty() || p.ambiguity_queries == 0 {
+        serde_json::Value::Null
+    } else {
+        serde_json::json!({"without_clock": amb(clock_cols.clone()), "with_clock": p.walk.clock_obs.then(|| amb(obs_dim..obs_dim))})
+    };
     Dataset { summary, steps: st, episodes: eps.clone() }.write(out)?;
     p.env_spec().write(out)?;
     let rows = (joint_values / nj.max(1)).max(1) as f64;
@@ -244,6 +256,8 @@ pub fn run(flygym_dir: &Path, cal: &Calibration, p: &Params, threads: usize, out
         // How much of [-1, 1] the gait uses, and how often the expert's target is clipped.
         "joint_target_std_normalised": {"min": joint_std.first(), "median": joint_std.get(joint_std.len() / 2), "max": joint_std.last()},
         "joint_target_clipped_fraction": clipped as f64 / joint_values.max(1) as f64,
+        // Spread of the expert's actions among the 5 nearest observations of other episodes, / random pairs' (0: a function of the observation).
+        "teacher_ambiguity": ambiguity,
         "splits": {
             "train": eps.iter().filter(|e| e.kept && e.split == "train").count(),
             "val_seed": eps.iter().filter(|e| e.kept && e.split == "val_seed").count(),

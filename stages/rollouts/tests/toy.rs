@@ -37,6 +37,7 @@ fn toy_rollouts_are_deterministic_and_filtered() {
         seed: 3,
         heldout_seeds: 0,
         heldout_commands: true,
+        ambiguity_queries: 20,
     };
     let tmp = std::env::temp_dir().join(format!("flypipe-rollouts-test-{}", std::process::id()));
     let (a, b, c) = (tmp.join("a"), tmp.join("b"), tmp.join("c"));
