@@ -148,7 +148,7 @@ stages:
     desc: imitation learning of one model variant and seed from the expert rollouts (KL + annealed MSE, AdamW, ReduceLROnPlateau); training curves = Fig. 3 data
     bin: il
     deps: [connectome, controls, rollouts, calibrate]   # calibrate: the teacher's drive map and action interface, for the closed loop
-    env: [flygym]
+    env: [flygym, cpu_isa]   # cpu_isa: which clone of the CSR kernels runs (avx512f / fma / default; they differ in the last bits)
     matrix:
       model:                   # flypipe_nn::policy::VARIANTS
         - flygm                          # paper Sec. 3.1: connectome, signed weights, per-neuron descriptors
@@ -166,7 +166,7 @@ stages:
       torch_threads: 1         # our choice: libtorch intra-op threads per instance; a parameter because results depend on it (dense-product reduction order; measured: MLP checkpoints differ at 1 vs 2), and 1 is also the fastest at demo sizes on a loaded 2-core machine (run instances in parallel with -j instead)
       policy:                  # shared by every model
         norm_clip: 10.0        # our choice (paper: RunningNorm, App. A; clip not stated): CleanRL's observation clip
-        norm_eps: 1.0e-8       # our choice: variance floor of RunningNorm
+        norm_eps: 1.0e-8       # our choice: variance floor of RunningNorm. Measured on the demo dataset (2026-12-17, 28,000 steps, 242 values): no value is near-constant (smallest std 4.6e-3, world z in the body frame; then actuator forces ~1.4e-2), so the floor binds nowhere below 1e-5; 10 values reach |z| > 10 (the clip) through real outliers (impacts) at any floor up to 1e-4
         min_std: 1.0e-3        # our choice: added after the softplus std head so log sigma stays finite
       flygm:                   # FlyGM architecture (paper Sec. 3.1, Alg. 1, App. A); the variant sets topology, weights, descriptors
         channels: 32           # paper App. A: 32 node channels
@@ -236,7 +236,7 @@ stages:
     desc: PPO fine-tuning of each IL instance in closed loop (the policy drives the body; MLP critic); per-update and per-episode logs, checkpoints, closed-loop returns before and after
     bin: ppo
     deps: [il, connectome, controls, calibrate, rollouts]   # one instance per il instance (same matrix values); rollouts for env.json
-    env: [flygym]
+    env: [flygym, cpu_isa]
     matrix:
       model: [flygm, flygm_unweighted, flygm_shared_desc, flygm_shared_desc_unweighted, flygm_no_desc, flygm_no_desc_unweighted, rewired, erdos_renyi, mlp, snn]   # = il.matrix.model
       seed: [0, 1, 2]          # = il.matrix.seed
@@ -305,10 +305,11 @@ profiles:
     il.mlp: {hidden: [64, 64, 64, 64]}
     il.snn: {widths: [16, 64, 64, 64, 64]}
     il.train: {epochs: 8, batch_size: 8, lr: 3.0e-3, max_sequences_per_epoch: 64}   # our choice: a larger lr so ~60 updates show learning
+    il.closed_loop: {num_envs: 2, bank: {per_command: 2}, report: {episodes_per_task: 1}}   # CI: two 120-step episodes for the report
     ppo.matrix.seed: [0]
     ppo.bank: {per_command: 2}
     ppo.value: {hidden: [64, 64]}
-    ppo.train: {num_envs: 4, rollout_steps: 32, seq_len: 8, iterations: 6, segment_iterations: 3, critic_warmup: 1, actor_lr: 3.0e-4}   # CI: 768 environment steps per instance
+    ppo.train: {num_envs: 4, rollout_steps: 32, seq_len: 8, iterations: 6, segment_iterations: 3, critic_warmup: 1, actor_lr: 1.0e-4}   # CI: 768 environment steps per instance, at the paper's actor lr (measured: 3e-4 cost the toy snn 17% of its IL return)
   # Demo sizing (measured with `FLYPIPE_BENCH_THREADS=1 cargo bench -p flypipe-nn --bench flygm_step`
   # on the 2-core machine, load average ~1.1; synthetic 2,000-neuron demo graph, 36,790 edges,
   # C = 32, K = 4, obs 224, act 48; medians of 3 runs):
@@ -335,10 +336,21 @@ profiles:
   demo:                        # the default: offline, a laptop-class 2-core machine, real physics, synthetic connectome
     synthetic.neurons: 2000      # a few thousand neurons: trains on 2 cores in minutes
     synthetic.mean_degree: 108.4 # v783's per-neuron partner count (~19 edges per neuron at >= 5)
+    # Sizing (2026-12-17, on an AMD EPYC without AVX-512, cpu_isa fma): FlyGM trains at ~0.63 s per
+    # update (B = 8 sequences of 8 steps; flygm_step bench: 632 ms, 3x the AVX-512 machine's 203 ms)
+    # and infers at 38 ms per step for 8 envs; the MLP at ~16 ms per update. With the closed-loop
+    # report (12 policy + 12 expert episodes) and one DAgger round, a FlyGM instance costs ~8 min;
+    # all 16 FlyGM-like instances would take ~65 min at -j 2 before PPO. So the demo runs the
+    # paper's main comparison (connectome weighted / unweighted, rewired, Erdos-Renyi, MLP, SNN)
+    # and leaves the descriptor ablations (App. G) to the paper profile (or -S il.matrix.model=...).
+    il.matrix.model: [flygm, flygm_unweighted, rewired, erdos_renyi, mlp, snn]
     il.matrix.seed: [0, 1]
-    il.train: {epochs: 10, batch_size: 8, lr: 1.0e-3, max_sequences_per_epoch: 120, max_val_sequences: 64}
+    il.train: {epochs: 3, batch_size: 8, lr: 1.0e-3, max_sequences_per_epoch: 1200, max_val_sequences: 64}   # 450 updates + 150 per DAgger round, the same for every model
+    il.dagger: {rounds: 1, epochs_per_round: 1}
+    il.closed_loop: {report: {episodes_per_task: 1}}
+    ppo.matrix.model: [flygm, flygm_unweighted, rewired, erdos_renyi, mlp, snn]   # = il.matrix.model
     ppo.matrix.seed: [0, 1]
-    ppo.train: {actor_lr: 2.0e-5}  # our choice for the demo's 12,288-step budget (paper: 1e-4). Measured on six demo instances (flygm, mlp x seeds 0-1, erdos_renyi seed 1, snn seed 0), closed-loop return after - before PPO: mean -5.7 at 1e-4 (mlp -11.7 and -12.6, erdos_renyi -11.7), -0.3 at 2e-5; the IL policies' sigma ~0.05 makes every step of the mean a large change of the ratio
+    ppo.train: {actor_lr: 2.0e-5, iterations: 6, segment_iterations: 3}   # 3,072 environment steps per instance: what the hour leaves on a machine without AVX-512 (FlyGM inference 5x slower than the 24-iteration measurement below); actor_lr: measured on six demo instances (flygm, mlp x seeds 0-1, erdos_renyi seed 1, snn seed 0), closed-loop return after - before PPO: mean -5.7 at 1e-4, -0.3 at 2e-5  # our choice for the demo's 12,288-step budget (paper: 1e-4). Measured on six demo instances (flygm, mlp x seeds 0-1, erdos_renyi seed 1, snn seed 0), closed-loop return after - before PPO: mean -5.7 at 1e-4 (mlp -11.7 and -12.6, erdos_renyi -11.7), -0.3 at 2e-5; the IL policies' sigma ~0.05 makes every step of the mean a large change of the ratio
   paper:                       # real FlyWire v783 at the paper's sizes, meant for a CUDA GPU machine; il itself still trains on the CPU (no device parameter yet): the full v783-size graph costs ~0.5 s per training step at B = 1 on the 2-core dev machine (forward + backward 0.37 s, AdamW 0.11 s)
     fetch.enabled: true
     synthetic.enabled: false

@@ -176,7 +176,23 @@ for link in ("libmujoco.so", so_name):
     os.replace(tmp, p)
     changed.append(f".venv/mujoco-lib/{link}")
 
+def cpu_isa():
+    # The clone of flypipe-nn's CSR kernels (target_clones avx512f / fma / default in
+    # crates/nn/csrc) this CPU runs: results differ in their last bits between clones, so the
+    # stages that run them (il, ppo) name this fact in their `env:` list.
+    flags = set()
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("flags"):
+                    flags.update(line.split(":", 1)[1].split())
+                    break
+    except OSError:
+        pass
+    return "avx512f" if "avx512f" in flags else "fma" if "fma" in flags else "default"
+
 env = {
+    "cpu_isa": cpu_isa(),
     "libtorch": torch.version,
     "torch_variant": os.environ["FLYPIPE_VARIANT"],
     "mujoco": mujoco.version,

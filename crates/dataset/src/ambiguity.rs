@@ -1,7 +1,7 @@
 //! How far the expert's action is a function of what the student sees: the spread of expert
 //! actions among near-identical observations.
 //!
-//! For `queries` steps drawn at random (seeded), the `k` nearest steps of OTHER episodes in the
+//! For `queries` steps drawn at random (seeded) from the candidate rows `from`, the `k` nearest steps of OTHER episodes in the
 //! observation space (each column standardised over the data set; the columns in `ignore` left
 //! out) are found, and the mean squared distance between the query's expert action and theirs
 //! is divided by the mean squared distance between two random steps' actions (twice the total
@@ -24,7 +24,8 @@ pub struct Ambiguity {
 
 /// The ambiguity of `s` (module docs); `blocks` names the action blocks (sizes add up to
 /// `act_dim`). Deterministic for a seed.
-pub fn teacher_ambiguity(s: &Steps, obs_dim: usize, act_dim: usize, blocks: &[(String, usize)], ignore: Range<usize>, queries: usize, k: usize, seed: u64) -> Ambiguity {
+#[allow(clippy::too_many_arguments)]
+pub fn teacher_ambiguity(s: &Steps, obs_dim: usize, act_dim: usize, blocks: &[(String, usize)], ignore: Range<usize>, from: &[usize], queries: usize, k: usize, seed: u64) -> Ambiguity {
     let n = s.len();
     let cols: Vec<usize> = (0..obs_dim).filter(|c| !ignore.contains(c)).collect();
     // Standardise the kept columns.
@@ -72,7 +73,10 @@ pub fn teacher_ambiguity(s: &Steps, obs_dim: usize, act_dim: usize, blocks: &[(S
     let mut dist = 0f64;
     let mut counted = 0usize;
     for _ in 0..queries {
-        let q = (next() % n.max(1) as u64) as usize;
+        if from.is_empty() {
+            break;
+        }
+        let q = from[(next() % from.len() as u64) as usize];
         let zq = &z[q * w..(q + 1) * w];
         let mut best: Vec<(f32, usize)> = Vec::with_capacity(k + 1);
         for r in 0..n {

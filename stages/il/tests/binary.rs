@@ -222,7 +222,8 @@ fn a_killed_instance_resumes_from_its_scratch_folder_to_the_same_bytes() {
     // A damaged snapshot is ignored with a log line; the rerun starts over, same bytes.
     let (o, run_dir, out) = start_env(&fx, "flygm", 0, 1, "damaged", toy_params(), &stop);
     assert!(!o.status.success());
-    let scratch = run_dir.join("scratch");
+    // One snapshot folder per DAgger round; round 0 is the initial training.
+    let scratch = run_dir.join("scratch").join("round0");
     let f = std::fs::read_dir(&scratch).unwrap().map(|e| e.unwrap().path()).find(|p| p.extension().is_some_and(|e| e == "safetensors")).unwrap();
     let mut b = std::fs::read(&f).unwrap();
     let at = b.len() / 2;

@@ -226,11 +226,18 @@ pub fn run(flygym_dir: &Path, cal: &Calibration, p: &Params, threads: usize, out
     // observation and without it (the paper's observation).
     let blocks: Vec<(String, usize)> = summary.act_layout.iter().map(|b| (b.name.clone(), b.size)).collect();
     let clock_cols = if p.walk.clock_obs { obs_dim - flypipe_sim::walk::CLOCK_SIZE..obs_dim } else { obs_dim..obs_dim };
-    let amb = |ignore| flypipe_dataset::ambiguity::teacher_ambiguity(&st, obs_dim, act_dim, &blocks, ignore, p.ambiguity_queries, 5, p.seed);
+    let amb = |ignore, from: &[usize]| flypipe_dataset::ambiguity::teacher_ambiguity(&st, obs_dim, act_dim, &blocks, ignore, from, p.ambiguity_queries, 5, p.seed);
+    let every: Vec<usize> = (0..st.len()).collect();
+    // Gait initiation: the first 25 control steps (50 ms) of rest starts, where the body shows
+    // nothing of the CPG's randomly drawn phases.
+    let initiation: Vec<usize> = (0..st.len()).filter(|&r| st.start[r] == "rest" && st.step[r] < 25).collect();
     let ambiguity = if st.is_empty() || p.ambiguity_queries == 0 {
         serde_json::Value::Null
     } else {
-        serde_json::json!({"without_clock": amb(clock_cols.clone()), "with_clock": p.walk.clock_obs.then(|| amb(obs_dim..obs_dim))})
+        serde_json::json!({
+            "all_steps": {"without_clock": amb(clock_cols.clone(), &every), "with_clock": p.walk.clock_obs.then(|| amb(obs_dim..obs_dim, &every))},
+            "gait_initiation": {"without_clock": amb(clock_cols.clone(), &initiation), "with_clock": p.walk.clock_obs.then(|| amb(obs_dim..obs_dim, &initiation))},
+        })
     };
     Dataset { summary, steps: st, episodes: eps.clone() }.write(out)?;
     p.env_spec().write(out)?;
