@@ -300,12 +300,13 @@ fn main() {
         let report = reports.last().expect("round 0 always runs").clone();
 
         // The held-out fit per action block: joint targets in radians, adhesion in levels.
-        let original = Dataset::read(data_dir)?;
+        // DAgger appends its episodes after the original rows, so the original validation
+        // windows still index the same rows of `data`: no second read of the dataset.
         let scale: Vec<f64> = match &world {
             Some(w) => w.cal.action.joint_ranges.iter().map(|r| 0.5 * (r[1] - r[0])).chain(std::iter::repeat_n(0.5, flypipe_sim::Body::layout(&w.fly).n_adhesion())).collect(),
             None => vec![1.0; cfg.act_dim],
         };
-        let fit: serde_json::Map<String, serde_json::Value> = il::fit_by_block(pol.as_mut(), &original, &original_val, &p.train, &scale)?.into_iter().map(|(k, v)| (k, json!(v))).collect();
+        let fit: serde_json::Map<String, serde_json::Value> = il::fit_by_block(pol.as_mut(), &data, &original_val, &p.train, &scale)?.into_iter().map(|(k, v)| (k, json!(v))).collect();
 
         // The closed-loop report: the policy and the expert on the same episodes.
         let closed = match &world {
