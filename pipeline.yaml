@@ -175,6 +175,7 @@ stages:
         descriptor_dim: 16     # our choice (paper: eta_v in R^D, D not stated)
         psi_hidden: [32]       # our choice (paper: "a shared MLP f_psi", widths not stated): [C+D] -> 32 -> ReLU -> C
         psi_output: tanh       # our choice: bounded states like the afferent gate's tanh; also identity
+        psi_weights: tied      # our choice (paper App. A: "4 message-passing layers", Alg. 1: one f_psi in a loop over K rounds): one f_psi shared by the K rounds; also untied (a separate f_psi per round, K x the f_psi parameters, the same compute)
         update: replace        # paper Alg. 1: H[v] <- f_psi([M[v] || eta_v]); also gated (App. A: "gated updates combining previous states and incoming messages")
         inject: once           # paper Alg. 1: the afferent gate once per control step before the K rounds, its "previous state" = H[V_a] left by the previous step (zeros at an episode's start); also every_round
         dec_hidden: [256]      # our choice (paper: "a multi-layer perceptron with ReLU", widths not stated)
@@ -198,6 +199,7 @@ stages:
         burn_in: 0             # our choice: no state warm-up before a sequence
         lr: 1.0e-4             # paper App. A/E: AdamW, 1e-4 (walking)
         weight_decay: 0.01     # our choice: PyTorch's AdamW default
+        decay_on: weights      # our choice (paper silent): decay weight matrices only; biases, LayerNorm gains and FlyGM's descriptor tables (eta) are exempt, the usual two parameter groups (decaying a per-neuron embedding pulls every neuron's identity to 0); also all (one group, torch.optim.AdamW(model.parameters()))
         grad_clip: 1.0         # our choice (paper App. A: "gradient clipping", norm not stated)
         alpha: 1.0             # our choice (paper Sec. 3.2: "a constant balancing the scale of mu and log sigma", value not stated)
         lambda0: 10.0          # paper App. F: lambda = max(0, 10 (1 - step/100))
@@ -275,6 +277,7 @@ stages:
         actor_lr: 1.0e-4       # paper App. A: AdamW 1e-4 (walking)
         critic_lr: 1.0e-3      # DPPO's Gaussian fine-tuning: critic 1e-3
         weight_decay: 0.0      # our choice: no decay in fine-tuning (AdamW as plain Adam + decoupled 0)
+        decay_on: weights      # = il.train.decay_on (matters only with weight_decay > 0)
         lr_schedule: linear    # CleanRL: linear anneal to 0; also constant, plateau (paper App. A: ReduceLROnPlateau, here on the iteration's mean episode return)
         plateau_factor: 0.5    # paper App. F's ReduceLROnPlateau factor (used with lr_schedule: plateau)
         plateau_patience: 5    # as IL (iterations here)

@@ -60,6 +60,7 @@ fn cfg(model: &str) -> PolicyConfig {
             descriptor_dim: 16,
             psi_hidden: vec![32],
             psi_output: PsiOutput::Tanh,
+            psi_weights: flypipe_nn::flygm::PsiWeights::Tied,
             update: Update::Replace,
             inject: Inject::Once,
             dec_hidden: vec![256],

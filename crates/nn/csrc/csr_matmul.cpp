@@ -395,14 +395,14 @@ at::Tensor* flypipe_linear_act(const at::Tensor* x, const at::Tensor* w, const a
 // parameter without a gradient is skipped and keeps its count. Returns 0, or -1 with *err set.
 int flypipe_adamw_step(at::Tensor* const* params, at::Tensor* const* exp_avg, at::Tensor* const* exp_avg_sq,
                        int64_t* steps, int64_t n, double lr, double beta1, double beta2, double eps,
-                       double weight_decay, char** err) {
+                       const double* weight_decay, char** err) {
   return guarded(err, -1, [&] {
     at::NoGradGuard no_grad;
     for (int64_t i = 0; i < n; ++i) {
       at::Tensor& p = *params[i];
       const at::Tensor& grad = p.grad();
       if (!grad.defined()) continue;
-      if (weight_decay != 0) p.mul_(1 - lr * weight_decay);
+      if (weight_decay[i] != 0) p.mul_(1 - lr * weight_decay[i]);
       steps[i] += 1;
       const double bias_correction1 = 1 - std::pow(beta1, static_cast<double>(steps[i]));
       const double bias_correction2 = 1 - std::pow(beta2, static_cast<double>(steps[i]));

@@ -20,8 +20,8 @@
 //! default in `pipeline.yaml`): the gate's "previous state" is `H[Va]` as
 //! left by the previous control step (zeros at an episode's start); the gate is applied once
 //! per control step before the K rounds (`inject = once`, Alg. 1) or before every round;
-//! `W` is applied once per round; the descriptor size `D`; the widths of `f_psi` and of the
-//! decoder; `f_psi`'s output non-linearity; the layer initialisation ([`LayerInit`]).
+//! `W` is applied once per round; one `f_psi` for the K rounds or one per round
+//! ([`PsiWeights`]); the descriptor size `D`; the widths of `f_psi` and of the decoder; `f_psi`'s output non-linearity; the layer initialisation ([`LayerInit`]).
 //!
 //! Cost: the first layer of `f_psi` and of the gate are computed blockwise
 //! (`W1 [M || eta] = W1_M M + W1_eta eta`), so the descriptor term is computed once per neuron
@@ -73,6 +73,18 @@ pub enum PsiOutput {
     Identity,
 }
 
+/// Whether the K rounds of a control step share one `f_psi`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PsiWeights {
+    /// One `f_psi` applied K times (weight-tied rounds, our reading of Alg. 1's loop).
+    #[default]
+    Tied,
+    /// A separate `f_psi` per round (App. A's "four message-passing layers" read as distinct
+    /// layers); the update gate stays shared.
+    Untied,
+}
+
 /// Initialisation of FlyGM's encoder, gate, `f_psi` and decoder layers (the Gaussian head
 /// always uses PyTorch's default).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -105,6 +117,9 @@ pub struct FlyGmConfig {
     pub psi_hidden: Vec<usize>,
     /// Output non-linearity of `f_psi`.
     pub psi_output: PsiOutput,
+    /// One `f_psi` for all rounds or one per round (absent in older checkpoints = tied).
+    #[serde(default)]
+    pub psi_weights: PsiWeights,
     /// Replace or gated update.
     pub update: Update,
     /// When the afferent gate runs.
@@ -134,7 +149,8 @@ pub struct FlyGm {
     enc: Linear,
     gate: Linear,
     eta: Option<Tensor>,
-    psi: Vec<Linear>,
+    /// `f_psi`'s layers: one set (tied) or one per round (untied).
+    psi: Vec<Vec<Linear>>,
     zgate: Option<Linear>,
     dec: Vec<Linear>,
     head: GaussianHead,
@@ -168,11 +184,19 @@ impl FlyGm {
                 Init::Randn { mean: 0.0, stdev: 1.0 },
             )),
         };
-        let mut psi = Vec::new();
-        let mut fan_in = c + d;
-        for (i, &w) in g.psi_hidden.iter().chain(std::iter::once(&c)).enumerate() {
-            psi.push(lin(&root / "f_psi" / i, fan_in, w));
-            fan_in = w;
+        // Tied: `f_psi/{layer}` (the names of every earlier checkpoint); untied:
+        // `f_psi_round{k}/{layer}`.
+        let sets = if g.psi_weights == PsiWeights::Untied { g.rounds } else { 1 };
+        let mut psi = Vec::with_capacity(sets);
+        for k in 0..sets {
+            let p = if g.psi_weights == PsiWeights::Untied { &root / format!("f_psi_round{k}") } else { &root / "f_psi" };
+            let mut layers = Vec::new();
+            let mut fan_in = c + d;
+            for (i, &w) in g.psi_hidden.iter().chain(std::iter::once(&c)).enumerate() {
+                layers.push(lin(&p / i, fan_in, w));
+                fan_in = w;
+            }
+            psi.push(layers);
         }
         let zgate = (g.update == Update::Gated).then(|| Linear::new(&root / "update_gate", c + d + c, c));
         let mut dec = Vec::new();
@@ -232,23 +256,24 @@ impl FlyGm {
         h.index_copy(0, &self.aff, &ga)
     }
 
-    /// One round: `M = W H`, then the per-neuron update; `h` and the result are `[N*B, C]`
-    /// (neuron-major: row `v * B + e` is neuron `v` in environment `e`).
-    fn round(&self, h: &Tensor, n: i64, b: i64, t: &StepTerms) -> Tensor {
+    /// One round: `M = W H`, then the per-neuron update with `f_psi` set `psi` (its first layer
+    /// as `t`); `h` and the result are `[N*B, C]` (neuron-major: row `v * B + e` is neuron `v` in
+    /// environment `e`).
+    fn round(&self, h: &Tensor, n: i64, b: i64, psi: &[Linear], t: &PsiTerms, zgate: &Option<(Tensor, Tensor, Tensor)>) -> Tensor {
         let c = self.g.channels as i64;
         let m = self.graph.w.matmul(&h.view([n, b * c])).expect("W H: shapes checked at build").view([n * b, c]);
         // f_psi, each layer one fused linear + bias + activation; the first layer's bias is
         // the per-neuron descriptor term (shared by the neuron's B rows).
         let out_act = if self.g.psi_output == PsiOutput::Tanh { Act::Tanh } else { Act::Identity };
-        let last = self.psi.len() - 1;
+        let last = psi.len() - 1;
         let fused = |x: &Tensor, w: &Tensor, bias: &Tensor, group: i64, act: Act| {
             linear_act(x, w, bias, group as usize, act).expect("f_psi: shapes checked at build")
         };
-        let mut cand = fused(&m, &t.psi_wm, &t.psi_bias, t.psi_group, if last == 0 { out_act } else { Act::Relu });
-        for (i, l) in self.psi.iter().enumerate().skip(1) {
+        let mut cand = fused(&m, &t.wm, &t.bias, t.group, if last == 0 { out_act } else { Act::Relu });
+        for (i, l) in psi.iter().enumerate().skip(1) {
             cand = fused(&cand, &l.ws, &l.bs, 1, if i == last { out_act } else { Act::Relu });
         }
-        match &t.zgate {
+        match zgate {
             Some((bias, wm, wh)) => {
                 let zl = (bias.addmm(&m, &wm.tr()) + h.matmul(&wh.tr())).sigmoid();
                 h + zl * (cand - h)
@@ -258,16 +283,14 @@ impl FlyGm {
     }
 }
 
-/// What stays fixed over the K rounds of one control step: the first `f_psi` layer's bias
-/// (descriptor term + bias, `[N, h0]` with `psi_group` = B rows per neuron, or the plain bias
-/// `[h0]` without descriptors) and its weight block applied to `M`; the update gate's bias
-/// (`[N*B, C]` or `[C]`) and weight blocks for `M` and `H`. The weight blocks are views shared
-/// by the rounds, so autograd sums their gradients once per step.
-struct StepTerms {
-    psi_bias: Tensor,
-    psi_group: i64,
-    psi_wm: Tensor,
-    zgate: Option<(Tensor, Tensor, Tensor)>,
+/// What one `f_psi` set's first layer keeps fixed over the rounds of a control step that use
+/// it: the bias (descriptor term + bias, `[N, h0]` with `group` = B rows per neuron, or the plain
+/// bias `[h0]` without descriptors) and its weight block applied to `M` (a view, so autograd
+/// sums its gradient once per step).
+struct PsiTerms {
+    bias: Tensor,
+    group: i64,
+    wm: Tensor,
 }
 
 impl Policy for FlyGm {
@@ -286,10 +309,18 @@ impl Policy for FlyGm {
             t.unsqueeze(1).expand([n, b, w], false).reshape([n * b, w])
         };
         let cu = c as usize;
-        let (psi_bias, psi_group) = match &eta {
-            Some(e) => (self.psi[0].part(e, cu, d) + &self.psi[0].bs, b),
-            None => (self.psi[0].bs.shallow_clone(), 1),
-        };
+        let terms: Vec<PsiTerms> = self
+            .psi
+            .iter()
+            .map(|set| {
+                let (bias, group) = match &eta {
+                    Some(e) => (set[0].part(e, cu, d) + &set[0].bs, b),
+                    None => (set[0].bs.shallow_clone(), 1),
+                };
+                PsiTerms { bias, group, wm: set[0].ws.narrow(1, 0, c) }
+            })
+            .collect();
+        // The update gate's bias (`[N*B, C]` or `[C]`) and weight blocks for `M` and `H`.
         let zgate = self.zgate.as_ref().map(|zg| {
             let bias = match &eta {
                 Some(e) => per_env(zg.part(e, cu, d) + &zg.bs),
@@ -297,7 +328,6 @@ impl Policy for FlyGm {
             };
             (bias, zg.ws.narrow(1, 0, c), zg.ws.narrow(1, c + d as i64, c))
         });
-        let terms = StepTerms { psi_bias, psi_group, psi_wm: self.psi[0].ws.narrow(1, 0, c), zgate };
         let mut h = match &self.h {
             Some(h) if h.size()[1] == b => h.shallow_clone(),
             _ => Tensor::zeros([n, b, c], (kind, Device::Cpu)),
@@ -306,7 +336,8 @@ impl Policy for FlyGm {
             if k == 0 || self.g.inject == Inject::EveryRound {
                 h = self.inject(&h, &gx);
             }
-            h = self.round(&h.view([n * b, c]), n, b, &terms).view([n, b, c]);
+            let set = k.min(self.psi.len() - 1);
+            h = self.round(&h.view([n * b, c]), n, b, &self.psi[set], &terms[set], &zgate).view([n, b, c]);
         }
         let ne = self.graph.efferent.len() as i64;
         let mut y = h.index_select(0, &self.eff).permute([1, 0, 2]).reshape([b, ne * c]);

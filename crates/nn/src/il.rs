@@ -34,7 +34,7 @@
 
 use crate::checkpoint;
 use crate::logs::{bools, f64s, i64s, write_parquet};
-use crate::optim::{clip_grad_norm, AdamW};
+use crate::optim::{clip_grad_norm, AdamW, DecayOn};
 use crate::policy::{Gaussian, Policy};
 use anyhow::{bail, ensure, Context, Result};
 use flypipe_dataset::Dataset;
@@ -63,6 +63,8 @@ pub struct IlParams {
     pub lr: f64,
     /// AdamW decoupled weight decay.
     pub weight_decay: f64,
+    /// Which variables the decay shrinks.
+    pub decay_on: DecayOn,
     /// Clip the global gradient norm to this value.
     pub grad_clip: f64,
     /// Weight of the log-sigma MSE.
@@ -547,7 +549,7 @@ pub fn train_with(
     let val_w = validation_windows(data, p)?;
     ensure!(!train_w.is_empty() && !val_w.is_empty(), "no sequence of {} steps fits in the training or validation episodes", p.burn_in + p.seq_len);
 
-    let mut opt = AdamW::new(policy.var_store(), p.lr, p.weight_decay);
+    let mut opt = AdamW::with_decay(policy.var_store(), p.lr, p.weight_decay, p.decay_on);
     let vars = policy.var_store().trainable_variables();
     let key = match opts.resume_dir {
         Some(_) => resume::key(&opts.resume_key, policy, data, p, seed)?,
@@ -883,7 +885,7 @@ mod tests {
     #[test]
     fn lambda_schedule_is_appendix_e() {
         let p: IlParams = serde_json::from_value(serde_json::json!({
-            "epochs": 1, "batch_size": 1, "seq_len": 1, "burn_in": 0, "lr": 1e-4, "weight_decay": 0.01, "grad_clip": 1.0,
+            "epochs": 1, "batch_size": 1, "seq_len": 1, "burn_in": 0, "lr": 1e-4, "weight_decay": 0.01, "decay_on": "weights", "grad_clip": 1.0,
             "alpha": 1.0, "lambda0": 10.0, "lambda_steps": 100.0, "plateau_factor": 0.5, "plateau_patience": 5,
             "plateau_threshold": 1e-4, "min_lr": 0.0, "val_fraction": 0.2, "split_seed": 0, "max_sequences_per_epoch": 0, "max_val_sequences": 0,
             "select_by": "kl", "kl_direction": "policy_expert", "balance": "sum", "split": "random", "closed_loop_every": 0

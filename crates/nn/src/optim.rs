@@ -1,7 +1,9 @@
 //! AdamW with its state in plain tensors, so that a training run can save and restore it
 //! (libtorch's optimizer, which `tch::nn::AdamW` wraps, keeps its state out of reach). The
 //! update itself runs in the C++ shim with exactly the operations of libtorch's
-//! `torch::optim::AdamW` (amsgrad off): the same bits as `tch::nn::AdamW` (tested). Also the
+//! `torch::optim::AdamW` (amsgrad off): the same bits as `tch::nn::AdamW` (tested). Weight
+//! decay applies to every variable or, as standard practice has it, only to weight matrices
+//! ([`DecayOn`]: biases, norm gains and FlyGM's descriptor tables exempt). Also the
 //! global gradient-norm clip both training loops apply before a step ([`clip_grad_norm`]).
 
 use crate::shim::from_shim_status;
@@ -22,17 +24,44 @@ extern "C" {
         beta1: f64,
         beta2: f64,
         eps: f64,
-        weight_decay: f64,
+        weight_decay: *const f64,
         err: *mut *mut c_char,
     ) -> i32;
     fn flypipe_zero_grad(params: *const *mut C_tensor, n: i64);
+}
+
+/// Which variables weight decay shrinks.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DecayOn {
+    /// Every trainable variable (one parameter group, as `torch.optim.AdamW(model.parameters())`).
+    All,
+    /// Weight matrices only (variables of two or more dimensions), except descriptor tables
+    /// (`eta`, `eta_super_class`: per-neuron embeddings); biases and norm gains are 1-D. The
+    /// usual two parameter groups (e.g. minGPT's `configure_optimizers`).
+    #[default]
+    Weights,
+}
+
+impl DecayOn {
+    /// Whether the variable `name` of shape `size` is decayed.
+    pub fn decays(self, name: &str, size: &[i64]) -> bool {
+        match self {
+            DecayOn::All => true,
+            DecayOn::Weights => {
+                let leaf = name.rsplit('.').next().unwrap_or(name);
+                size.len() >= 2 && !leaf.starts_with("eta")
+            }
+        }
+    }
 }
 
 /// AdamW over the trainable variables of a [`VarStore`] (PyTorch's defaults: betas 0.9 and
 /// 0.999, eps 1e-8).
 pub struct AdamW {
     lr: f64,
-    weight_decay: f64,
+    /// Per variable (0 where exempt).
+    weight_decay: Vec<f64>,
     beta1: f64,
     beta2: f64,
     eps: f64,
@@ -44,14 +73,20 @@ pub struct AdamW {
 }
 
 impl AdamW {
-    /// A fresh optimizer (zero moments, zero steps) for every trainable variable of `vs`.
+    /// A fresh optimizer (zero moments, zero steps) for every trainable variable of `vs`,
+    /// decaying every one of them.
     pub fn new(vs: &VarStore, lr: f64, weight_decay: f64) -> Self {
+        Self::with_decay(vs, lr, weight_decay, DecayOn::All)
+    }
+
+    /// As [`AdamW::new`], decaying the variables `on` selects.
+    pub fn with_decay(vs: &VarStore, lr: f64, weight_decay: f64, on: DecayOn) -> Self {
         let mut named: Vec<(String, Tensor)> = vs.variables().into_iter().filter(|(_, t)| t.requires_grad()).collect();
         named.sort_by(|a, b| a.0.cmp(&b.0));
         let zeros = |t: &Tensor| t.zeros_like();
         AdamW {
             lr,
-            weight_decay,
+            weight_decay: named.iter().map(|(n, t)| if on.decays(n, &t.size()) { weight_decay } else { 0.0 }).collect(),
             beta1: 0.9,
             beta2: 0.999,
             eps: 1e-8,
@@ -61,6 +96,11 @@ impl AdamW {
             names: named.iter().map(|(n, _)| n.clone()).collect(),
             params: named.into_iter().map(|(_, t)| t).collect(),
         }
+    }
+
+    /// The decay of each variable, by name (0 where exempt).
+    pub fn decays(&self) -> impl Iterator<Item = (&str, f64)> {
+        self.names.iter().map(String::as_str).zip(self.weight_decay.iter().copied())
     }
 
     /// Sets the learning rate for the following steps.
@@ -80,9 +120,10 @@ impl AdamW {
         let ptrs = |v: &mut [Tensor]| v.iter_mut().map(|t| t.as_mut_ptr()).collect::<Vec<_>>();
         let (p, m, v) = (ptrs(&mut self.params), ptrs(&mut self.exp_avg), ptrs(&mut self.exp_avg_sq));
         let mut err: *mut c_char = std::ptr::null_mut();
-        // SAFETY: three arrays of live tensors and one of counts, all of length n, owned by self.
+        // SAFETY: three arrays of live tensors, one of counts and one of decays, all of length n,
+        // owned by self.
         let rc = unsafe {
-            flypipe_adamw_step(p.as_ptr(), m.as_ptr(), v.as_ptr(), self.steps.as_mut_ptr(), p.len() as i64, self.lr, self.beta1, self.beta2, self.eps, self.weight_decay, &mut err)
+            flypipe_adamw_step(p.as_ptr(), m.as_ptr(), v.as_ptr(), self.steps.as_mut_ptr(), p.len() as i64, self.lr, self.beta1, self.beta2, self.eps, self.weight_decay.as_ptr(), &mut err)
         };
         // SAFETY: rc and err come from that call.
         unsafe { from_shim_status(rc, err, "AdamW step") }

@@ -3,9 +3,9 @@
 
 mod common;
 use common::*;
-use flypipe_nn::flygm::{FlyGm, Update};
+use flypipe_nn::flygm::{FlyGm, PsiWeights, Update};
 use flypipe_nn::graph::Weights;
-use flypipe_nn::policy::{self, Descriptors, Policy};
+use flypipe_nn::policy::{self, Descriptors, ModelConfig, Policy};
 use flypipe_nn::running_norm::RunningNorm;
 use tch::{Kind, Tensor};
 
@@ -26,8 +26,11 @@ fn objective(p: &mut dyn Policy, obs: &[Tensor], r1: &Tensor, r2: &Tensor) -> Te
     acc
 }
 
-fn gradient_check(descriptors: Descriptors, update: Update) {
-    let cfg = flygm_cfg(descriptors, update, Weights::Weighted);
+fn gradient_check(descriptors: Descriptors, update: Update, psi: PsiWeights) {
+    let mut cfg = flygm_cfg(descriptors, update, Weights::Weighted);
+    if let ModelConfig::Flygm(g) = &mut cfg.model {
+        g.psi_weights = psi;
+    }
     let mut m = {
         let _rng = flypipe_nn::policy::global_rng_lock();
         tch::manual_seed(3);
@@ -83,12 +86,57 @@ fn gradient_check(descriptors: Descriptors, update: Update) {
 
 #[test]
 fn gradient_matches_finite_differences_per_neuron_replace() {
-    gradient_check(Descriptors::PerNeuron, Update::Replace);
+    gradient_check(Descriptors::PerNeuron, Update::Replace, PsiWeights::Tied);
+}
+
+#[test]
+fn gradient_matches_finite_differences_untied_rounds() {
+    gradient_check(Descriptors::PerNeuron, Update::Replace, PsiWeights::Untied);
 }
 
 #[test]
 fn gradient_matches_finite_differences_shared_gated() {
-    gradient_check(Descriptors::PerSuperClass, Update::Gated);
+    gradient_check(Descriptors::PerSuperClass, Update::Gated, PsiWeights::Tied);
+}
+
+/// Untied rounds hold K copies of `f_psi` (one per round, the rest shared), and with every
+/// round's copy set to the tied model's `f_psi` they compute the tied model exactly.
+#[test]
+fn untied_rounds_with_equal_weights_equal_tied_rounds() {
+    let tied_cfg = flygm_cfg(Descriptors::PerNeuron, Update::Gated, Weights::Weighted);
+    let mut untied_cfg = tied_cfg.clone();
+    let ModelConfig::Flygm(g) = &mut untied_cfg.model else { unreachable!() };
+    g.psi_weights = PsiWeights::Untied;
+    let rounds = g.rounds;
+    let mut tied = policy::build(&tied_cfg, Some(graph(40, Weights::Weighted)), 11).unwrap();
+    let mut untied = policy::build(&untied_cfg, Some(graph(40, Weights::Weighted)), 12).unwrap();
+    let tv = tied.var_store().variables();
+    let uv = untied.var_store().variables();
+    let psi_params: i64 = tv.iter().filter(|(n, _)| n.starts_with("f_psi.")).map(|(_, t)| t.numel() as i64).sum();
+    let count = |m: &std::collections::HashMap<String, Tensor>| m.values().map(|t| t.numel() as i64).sum::<i64>();
+    assert!(psi_params > 0);
+    assert_eq!(count(&uv), count(&tv) + (rounds as i64 - 1) * psi_params, "untied: one f_psi per round");
+    let mut differs = false;
+    let o = obs_seq(1, 2, 4).remove(0);
+    differs |= (tied.step(&o).mean - untied.step(&o).mean).abs().max().double_value(&[]) > 1e-6;
+    assert!(differs, "differently initialised models agree: the comparison below would prove nothing");
+    tch::no_grad(|| {
+        for (name, t) in &uv {
+            let src = match name.strip_prefix("f_psi_round") {
+                Some(rest) => format!("f_psi{}", &rest[rest.find('.').unwrap()..]),
+                None => name.clone(),
+            };
+            let mut t = t.shallow_clone();
+            t.copy_(&tv[&src]);
+        }
+    });
+    tied.reset();
+    untied.reset();
+    for o in obs_seq(3, 2, 5) {
+        let (a, b) = (tied.step(&o), untied.step(&o));
+        assert_eq!(Vec::<f32>::try_from(a.mean.flatten(0, -1)).unwrap(), Vec::<f32>::try_from(b.mean.flatten(0, -1)).unwrap());
+        assert_eq!(Vec::<f32>::try_from(a.std.flatten(0, -1)).unwrap(), Vec::<f32>::try_from(b.std.flatten(0, -1)).unwrap());
+    }
 }
 
 #[test]

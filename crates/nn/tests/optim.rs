@@ -6,7 +6,7 @@ mod common;
 use common::*;
 use flypipe_nn::flygm::Update;
 use flypipe_nn::graph::Weights;
-use flypipe_nn::optim::AdamW;
+use flypipe_nn::optim::{AdamW, DecayOn};
 use flypipe_nn::policy::{self, Descriptors, Policy};
 use tch::nn::OptimizerConfig;
 use tch::{Kind, Tensor};
@@ -64,4 +64,49 @@ fn same_bits_as_libtorch_adamw_and_state_restores_exactly() {
     // A state with a missing entry is refused.
     let saved: std::collections::BTreeMap<String, Tensor> = ours.state_tensors("adamw/").into_iter().filter(|(k, _)| !k.ends_with("eta")).collect();
     assert!(AdamW::new(c.var_store(), 1e-3, 0.0).load_state("adamw/", &|k| saved.get(k).map(|t| t.shallow_clone())).is_err());
+}
+
+/// `DecayOn::Weights` shrinks weight matrices by exactly `1 - lr wd` and leaves biases, norm
+/// gains and descriptor tables alone (a step with zero gradients isolates the decay: Adam's
+/// own update is then 0); `DecayOn::All` shrinks those too.
+#[test]
+fn weight_decay_groups_exempt_biases_norms_and_descriptors() {
+    let (lr, wd) = (1e-2, 0.5);
+    for cfg in [flygm_cfg(Descriptors::PerNeuron, Update::Gated, Weights::Weighted), mlp_cfg()] {
+        for on in [DecayOn::Weights, DecayOn::All] {
+            let p = policy::build(&cfg, matches!(cfg.model, flypipe_nn::policy::ModelConfig::Flygm(_)).then(|| graph(40, Weights::Weighted)), 1).unwrap();
+            let before = params(p.as_ref());
+            let mut opt = AdamW::with_decay(p.var_store(), lr, wd, on);
+            for (_, t) in p.var_store().variables() {
+                let mut g = t.grad();
+                if !g.defined() {
+                    // Gives the variable a (zero) gradient, so the step visits it.
+                    (t.sum(Kind::Float) * 0.0).backward();
+                    g = t.grad();
+                }
+                let _ = g.zero_();
+            }
+            opt.step().unwrap();
+            let sizes: std::collections::HashMap<String, Vec<i64>> = p.var_store().variables().into_iter().map(|(k, t)| (k, t.size())).collect();
+            let (mut decayed, mut exempt) = (0, 0);
+            for ((name, a), (_, b)) in before.iter().zip(params(p.as_ref())) {
+                let matrix = sizes[name].len() >= 2 && !name.rsplit('.').next().unwrap().starts_with("eta");
+                let shrinks = on == DecayOn::All || matrix;
+                for (x, y) in a.iter().zip(&b) {
+                    let want = if shrinks { x * (1.0 - (lr * wd) as f32) } else { *x };
+                    assert!((y - want).abs() <= 1e-6 * x.abs().max(1.0), "{on:?} {name}: {x} -> {y}, expected {want}");
+                }
+                if shrinks { decayed += 1 } else { exempt += 1 }
+                let name_decays = opt.decays().find(|(n, _)| n == name).map(|(_, d)| d).unwrap();
+                assert_eq!(name_decays, if shrinks { wd } else { 0.0 }, "{name}");
+            }
+            assert!(decayed > 0, "{on:?}: nothing decayed");
+            if on == DecayOn::Weights {
+                assert!(exempt > 0, "no variable exempt");
+                assert!(before.iter().any(|(n, _)| n.ends_with("bias")), "no bias to exempt");
+            } else {
+                assert_eq!(exempt, 0);
+            }
+        }
+    }
 }

@@ -44,7 +44,7 @@ use crate::loss::{explained_variance, ppo_loss, value_loss, Batch, LossCoefs};
 use crate::reward_norm::RewardNorm;
 use anyhow::{bail, ensure, Context, Result};
 use flypipe_nn::critic::ValueNet;
-use flypipe_nn::optim::{clip_grad_norm, AdamW};
+use flypipe_nn::optim::{clip_grad_norm, AdamW, DecayOn};
 use flypipe_nn::rng::Rng;
 use flypipe_nn::schedule::{LinearAnneal, LrSchedule, Plateau};
 use flypipe_nn::{checkpoint, snapshot, state, Policy};
@@ -94,6 +94,8 @@ pub struct PpoParams {
     pub critic_lr: f64,
     /// AdamW decoupled weight decay (both networks).
     pub weight_decay: f64,
+    /// Which variables the decay shrinks (actor and critic).
+    pub decay_on: DecayOn,
     /// Learning-rate schedule of both networks.
     pub lr_schedule: LrSchedule,
     /// ReduceLROnPlateau on the iteration's mean episode return: factor, patience
@@ -249,8 +251,8 @@ pub fn train<'e>(
     p.check()?;
     let Models { policy, value, mut reference } = m;
     ensure!(p.kl_to_il == 0.0 || reference.is_some(), "kl_to_il > 0 needs the IL policy as the reference");
-    let mut actor_opt = AdamW::new(policy.var_store(), p.actor_lr, p.weight_decay);
-    let mut critic_opt = AdamW::new(value.var_store(), p.critic_lr, p.weight_decay);
+    let mut actor_opt = AdamW::with_decay(policy.var_store(), p.actor_lr, p.weight_decay, p.decay_on);
+    let mut critic_opt = AdamW::with_decay(value.var_store(), p.critic_lr, p.weight_decay, p.decay_on);
     let actor_vars = policy.var_store().trainable_variables();
     let critic_vars = value.var_store().trainable_variables();
     let n_segments = p.iterations.div_ceil(p.segment_iterations);

@@ -34,7 +34,7 @@ use flypipe_sim::calibrate::Calibration;
 use flypipe_sim::vec_env::{AutoReset, Task};
 use flypipe_sim::walk::Command;
 use flypipe_sim::world::{BankConfig, EnvSpec, World};
-use flypipe_nn::flygm::{FlyGmConfig, Inject, LayerInit, PsiOutput, Update};
+use flypipe_nn::flygm::{FlyGmConfig, Inject, LayerInit, PsiOutput, PsiWeights, Update};
 use flypipe_nn::graph::{ModelGraph, OperatorScale};
 use flypipe_nn::il::{self, ClosedLoopScore, IlParams};
 use flypipe_nn::mlp::MlpConfig;
@@ -59,6 +59,7 @@ struct FlyGmParams {
     descriptor_dim: usize,
     psi_hidden: Vec<usize>,
     psi_output: PsiOutput,
+    psi_weights: PsiWeights,
     update: Update,
     inject: Inject,
     dec_hidden: Vec<usize>,
@@ -187,6 +188,7 @@ fn main() {
                 descriptor_dim: p.flygm.descriptor_dim,
                 psi_hidden: p.flygm.psi_hidden.clone(),
                 psi_output: p.flygm.psi_output,
+                psi_weights: p.flygm.psi_weights,
                 update: p.flygm.update,
                 inject: p.flygm.inject,
                 dec_hidden: p.flygm.dec_hidden.clone(),
