@@ -196,7 +196,7 @@ stages:
         epochs: 100            # our choice (paper: "trained to convergence"); the best-validation epoch is kept
         batch_size: 16         # our choice: sequences per update (= environments batched along FlyGM's channels)
         seq_len: 8             # our choice (paper: not stated): truncated-BPTT length; the state is reset at each sequence's start (App. F: reset_net per sequence)
-        burn_in: 0             # our choice: no state warm-up before a sequence
+        burn_in: 0             # our choice: no state warm-up before a sequence. > 0: each window is first run (no loss, no gradient) on up to this many steps before it within its episode (fewer at the episode start, where the state starts from zeros as in closed loop; R2D2's burn-in), so the state it trains from is one the model itself reached; seq_len sets the BPTT length
         lr: 1.0e-4             # paper App. A/E: AdamW, 1e-4 (walking)
         weight_decay: 0.01     # our choice: PyTorch's AdamW default
         decay_on: weights      # our choice (paper silent): decay weight matrices only; biases, LayerNorm gains and FlyGM's descriptor tables (eta) are exempt, the usual two parameter groups (decaying a per-neuron embedding pulls every neuron's identity to 0); also all (one group, torch.optim.AdamW(model.parameters()))

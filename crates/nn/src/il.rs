@@ -17,9 +17,10 @@
 //! batch; `step` counts optimizer updates. Every model trains through the same loop: batches of
 //! sequences of `seq_len` control steps cut from within episodes, the state cleared at each
 //! sequence's start (App. F: "reset_net clears all LIF states at the start of each sequence"),
-//! optionally warmed up for `burn_in` steps without loss or gradient, then unrolled with
-//! backpropagation through the whole sequence (truncated BPTT). A feed-forward model simply
-//! ignores the sequence structure.
+//! optionally warmed up on the `burn_in` steps before it without loss or gradient (fewer at the
+//! start of an episode, whose state starts from zeros as in closed loop: a window's [`Window`]),
+//! then unrolled with backpropagation through the whole sequence (truncated BPTT). A
+//! feed-forward model simply ignores the sequence structure.
 //!
 //! Deterministic on CPU for a fixed seed: parameters come from libtorch's generator seeded
 //! once, the data order from a seeded SplitMix64 ([`Rng`]), and every reduction runs in a fixed
@@ -260,32 +261,83 @@ pub fn split_episodes(data: &Dataset, val_fraction: f64, seed: u64) -> Result<(V
     Ok((spans, val))
 }
 
-/// Window starts: each episode tiled from its first step with stride `seq_len`; a window spans
-/// `burn_in + seq_len` rows and must lie inside its episode (a shorter tail is left out).
-pub fn windows(spans: &[(usize, usize)], seq_len: usize, burn_in: usize) -> Vec<usize> {
-    let w = burn_in + seq_len;
+/// One training or validation sequence: `seq_len` loss rows from `start`, after `burn` warm-up
+/// rows before it (`burn_in`, or fewer where the episode starts less than `burn_in` rows
+/// earlier: its state then starts from zeros at the episode's first row, as in closed loop).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub struct Window {
+    /// First loss row.
+    pub start: usize,
+    /// Warm-up rows just before `start`, inside the episode.
+    pub burn: usize,
+}
+
+impl Window {
+    /// The first row the window reads (its warm-up's first).
+    pub fn first(&self) -> usize {
+        self.start - self.burn
+    }
+}
+
+/// Windows: each episode tiled from its first step with stride `seq_len` (every loss row
+/// belongs to one window; a tail shorter than `seq_len` is left out), each warmed up on up to
+/// `burn_in` rows before it within its episode.
+pub fn windows(spans: &[(usize, usize)], seq_len: usize, burn_in: usize) -> Vec<Window> {
     let mut out = Vec::new();
     for &(start, len) in spans {
         let mut s = 0;
-        while s + w <= len {
-            out.push(start + s);
+        while s + seq_len <= len {
+            out.push(Window { start: start + s, burn: s.min(burn_in) });
             s += seq_len;
         }
     }
     out
 }
 
-/// `[rows, B, dim]` tensor of `rows` consecutive rows from each start.
-fn gather(values: &[f32], dim: usize, starts: &[usize], rows: usize) -> Tensor {
-    let b = starts.len();
+/// The longest warm-up among `wins` (the batch is unrolled over it).
+fn max_burn(wins: &[Window]) -> usize {
+    wins.iter().map(|w| w.burn).max().unwrap_or(0)
+}
+
+/// `[pre + seq_len, B, dim]` rows of each window, aligned at its loss start: position `t` holds
+/// row `start - pre + t`; positions before the window's warm-up repeat its first row (they are
+/// stepped and then cleared, see [`warm_up`]).
+fn gather(values: &[f32], dim: usize, wins: &[Window], pre: usize, seq_len: usize) -> Tensor {
+    let (b, rows) = (wins.len(), pre + seq_len);
     let mut out = vec![0f32; rows * b * dim];
     for t in 0..rows {
-        for (j, &s) in starts.iter().enumerate() {
-            let src = &values[(s + t) * dim..(s + t + 1) * dim];
-            out[(t * b + j) * dim..(t * b + j + 1) * dim].copy_from_slice(src);
+        for (j, w) in wins.iter().enumerate() {
+            let r = (w.start + t).saturating_sub(pre).max(w.first());
+            out[(t * b + j) * dim..(t * b + j + 1) * dim].copy_from_slice(&values[r * dim..(r + 1) * dim]);
         }
     }
     Tensor::from_slice(&out).view([rows as i64, b as i64, dim as i64])
+}
+
+/// Runs the warm-up of a batch (`obs` from [`gather`] with `pre` = [`max_burn`]) without
+/// gradient: from a cleared state, each window's state is cleared again just before its own
+/// first row, so it enters its loss rows with exactly its `burn` rows of history; the state is
+/// then detached. Returns with the policy ready for row `pre`.
+fn warm_up(policy: &mut dyn Policy, obs: &Tensor, wins: &[Window], pre: usize) {
+    policy.reset();
+    let clear_at = |t: usize| -> Vec<bool> { wins.iter().map(|w| pre - w.burn == t).collect() };
+    if pre == 0 {
+        return;
+    }
+    tch::no_grad(|| {
+        for t in 0..pre {
+            let clear = clear_at(t);
+            if t > 0 && clear.iter().any(|&c| c) {
+                policy.reset_where(&clear);
+            }
+            policy.step(&obs.get(t as i64));
+        }
+    });
+    policy.detach_state();
+    let clear = clear_at(pre);
+    if clear.iter().any(|&c| c) {
+        policy.reset_where(&clear);
+    }
 }
 
 /// Sums of the loss parts over a batch, as `f64`.
@@ -312,24 +364,16 @@ impl Parts {
 
 /// Runs one batch of sequences through the policy and returns the mean loss over its
 /// `seq_len` loss steps (with the autograd graph when not under `no_grad`).
-fn sequence_loss(policy: &mut dyn Policy, data: &Dataset, starts: &[usize], p: &IlParams, lam: f64, w: &Tensor) -> (Tensor, Parts) {
+fn sequence_loss(policy: &mut dyn Policy, data: &Dataset, wins: &[Window], p: &IlParams, lam: f64, w: &Tensor) -> (Tensor, Parts) {
     let (od, ad) = (data.summary.obs_dim, data.summary.act_dim);
-    let rows = p.burn_in + p.seq_len;
-    let obs = gather(&data.steps.obs, od, starts, rows);
-    let mu = gather(&data.steps.expert_mean, ad, starts, rows);
-    let sd = gather(&data.steps.expert_std, ad, starts, rows);
-    policy.reset();
-    if p.burn_in > 0 {
-        tch::no_grad(|| {
-            for t in 0..p.burn_in {
-                policy.step(&obs.get(t as i64));
-            }
-        });
-        policy.detach_state();
-    }
+    let pre = max_burn(wins);
+    let obs = gather(&data.steps.obs, od, wins, pre, p.seq_len);
+    let mu = gather(&data.steps.expert_mean, ad, wins, pre, p.seq_len);
+    let sd = gather(&data.steps.expert_std, ad, wins, pre, p.seq_len);
+    warm_up(policy, &obs, wins, pre);
     let mut total = Tensor::zeros([], (Kind::Float, tch::Device::Cpu));
     let mut parts = Parts::default();
-    for t in p.burn_in..rows {
+    for t in pre..pre + p.seq_len {
         let g = policy.step(&obs.get(t as i64));
         let l = il_loss_weighted(&g, &mu.get(t as i64), &sd.get(t as i64), lam, p.alpha, p.kl_direction, Some(w));
         parts.add(
@@ -349,7 +393,7 @@ pub fn loss_weights(data: &Dataset, p: &IlParams) -> Result<Tensor> {
 }
 
 /// Mean loss over every validation window, batched like training, without gradient.
-pub fn evaluate(policy: &mut dyn Policy, data: &Dataset, wins: &[usize], p: &IlParams, lam: f64) -> Result<Parts> {
+pub fn evaluate(policy: &mut dyn Policy, data: &Dataset, wins: &[Window], p: &IlParams, lam: f64) -> Result<Parts> {
     let w = loss_weights(data, p)?;
     let mut sum = Parts::default();
     tch::no_grad(|| {
@@ -368,23 +412,21 @@ pub fn evaluate(policy: &mut dyn Policy, data: &Dataset, wins: &[usize], p: &IlP
 /// `scale[d]` (e.g. rad per normalised unit for joint targets, so the block's R^2 is in
 /// radians) and SST taken about each dimension's mean over those steps: the share of the
 /// expert's variation the policy reproduces (0: no better than the mean action).
-pub fn fit_by_block(policy: &mut dyn Policy, data: &Dataset, wins: &[usize], p: &IlParams, scale: &[f64]) -> Result<Vec<(String, f64)>> {
+pub fn fit_by_block(policy: &mut dyn Policy, data: &Dataset, wins: &[Window], p: &IlParams, scale: &[f64]) -> Result<Vec<(String, f64)>> {
     let ad = data.summary.act_dim;
     ensure!(scale.len() == ad, "{} scales for {ad} action dimensions", scale.len());
     let od = data.summary.obs_dim;
-    let rows = p.burn_in + p.seq_len;
     let (mut pred, mut target) = (Vec::<f32>::new(), Vec::<f32>::new());
     tch::no_grad(|| -> Result<()> {
         for chunk in wins.chunks(p.batch_size) {
-            let obs = gather(&data.steps.obs, od, chunk, rows);
-            let mu = gather(&data.steps.expert_mean, ad, chunk, rows);
-            policy.reset();
-            for t in 0..rows {
+            let pre = max_burn(chunk);
+            let obs = gather(&data.steps.obs, od, chunk, pre, p.seq_len);
+            let mu = gather(&data.steps.expert_mean, ad, chunk, pre, p.seq_len);
+            warm_up(policy, &obs, chunk, pre);
+            for t in pre..pre + p.seq_len {
                 let g = policy.step(&obs.get(t as i64));
-                if t >= p.burn_in {
-                    pred.extend(Vec::<f32>::try_from(g.mean.flatten(0, -1))?);
-                    target.extend(Vec::<f32>::try_from(mu.get(t as i64).flatten(0, -1))?);
-                }
+                pred.extend(Vec::<f32>::try_from(g.mean.flatten(0, -1))?);
+                target.extend(Vec::<f32>::try_from(mu.get(t as i64).flatten(0, -1))?);
             }
         }
         Ok(())
@@ -413,7 +455,7 @@ pub fn fit_by_block(policy: &mut dyn Policy, data: &Dataset, wins: &[usize], p: 
 
 /// The validation windows [`train_with`] uses for `data` under `p` (the split, the window
 /// tiling and the `max_val_sequences` subset).
-pub fn validation_windows(data: &Dataset, p: &IlParams) -> Result<Vec<usize>> {
+pub fn validation_windows(data: &Dataset, p: &IlParams) -> Result<Vec<Window>> {
     let (_, val_spans) = split_by(data, p.split, p.val_fraction, p.split_seed)?;
     let mut val_w = windows(&val_spans, p.seq_len, p.burn_in);
     if p.max_val_sequences > 0 && val_w.len() > p.max_val_sequences {
@@ -547,7 +589,7 @@ pub fn train_with(
     let (train_spans, _) = split_by(data, p.split, p.val_fraction, p.split_seed)?;
     let train_w = windows(&train_spans, p.seq_len, p.burn_in);
     let val_w = validation_windows(data, p)?;
-    ensure!(!train_w.is_empty() && !val_w.is_empty(), "no sequence of {} steps fits in the training or validation episodes", p.burn_in + p.seq_len);
+    ensure!(!train_w.is_empty() && !val_w.is_empty(), "no sequence of {} steps fits in the training or validation episodes", p.seq_len);
 
     let mut opt = AdamW::with_decay(policy.var_store(), p.lr, p.weight_decay, p.decay_on);
     let vars = policy.var_store().trainable_variables();
@@ -610,10 +652,9 @@ pub fn train_with(
         for batch in order.chunks(p.batch_size) {
             // RunningNorm: online, on the observations the model is about to train on.
             let od = data.summary.obs_dim;
-            let rows = p.burn_in + p.seq_len;
-            let mut seen = Vec::with_capacity(batch.len() * rows * od);
-            for &s in batch {
-                seen.extend_from_slice(&data.steps.obs[s * od..(s + rows) * od]);
+            let mut seen = Vec::with_capacity(batch.len() * (p.burn_in + p.seq_len) * od);
+            for w in batch {
+                seen.extend_from_slice(&data.steps.obs[w.first() * od..(w.start + p.seq_len) * od]);
             }
             policy.obs_norm_mut().update(&seen)?;
             let lam = lambda(p, opts.update_offset + st.update);
@@ -940,7 +981,10 @@ mod tests {
 
     #[test]
     fn windows_stay_inside_episodes() {
-        assert_eq!(windows(&[(0, 10), (10, 7)], 4, 0), vec![0, 4, 10]);
-        assert_eq!(windows(&[(0, 10)], 4, 2), vec![0, 4]);
+        let w = |start, burn| Window { start, burn };
+        assert_eq!(windows(&[(0, 10), (10, 7)], 4, 0), vec![w(0, 0), w(4, 0), w(10, 0)]);
+        // Warm-up clipped at the episode's start, never reaching into the previous episode.
+        assert_eq!(windows(&[(0, 10), (10, 9)], 4, 6), vec![w(0, 0), w(4, 4), w(10, 0), w(14, 4)]);
+        assert_eq!(windows(&[(0, 13)], 4, 2), vec![w(0, 0), w(4, 2), w(8, 2)]);
     }
 }

@@ -190,3 +190,40 @@ fn the_kept_epoch_is_the_best_by_the_chosen_validation_score() {
     // Not vacuous: here the annealed MSE term moves the loss's minimum away from the KL's.
     assert_ne!(best[0], best[1], "KL and loss chose the same epoch {}: pick a setting where they differ", best[0]);
 }
+
+/// A window's warm-up gives it exactly its own history: a batch mixing windows at episode
+/// starts (no warm-up) and inside episodes (`burn_in` rows) scores each as if run alone from
+/// its warm-up's first row with a cleared state, and a warm-up as long as the episode so far
+/// is the closed loop's state (the model stepped from the episode's first row).
+#[test]
+fn warm_up_carries_each_windows_own_history() {
+    let data = teacher_dataset(4, 40, 3);
+    // FlyGM: a state that shows in the output from the first step (an untrained SNN's spikes
+    // rarely reach its head, so its output would not tell).
+    {
+        let cfg = flygm_cfg(Descriptors::PerNeuron, Update::Replace, Weights::Weighted);
+        let mut pol = policy::build(&cfg, Some(graph(40, Weights::Weighted)), 2).unwrap();
+        pol.obs_norm_mut().update(&data.steps.obs).unwrap();
+        let spans = data.steps.episode_spans();
+        let p = il::IlParams { seq_len: 4, burn_in: 6, batch_size: 5, ..il_params(1, 1e-3) };
+        let wins = il::windows(&spans, p.seq_len, p.burn_in);
+        assert!(wins.iter().any(|w| w.burn == 0) && wins.iter().any(|w| w.burn == 4) && wins.iter().any(|w| w.burn == 6), "{wins:?}");
+        let batched = il::evaluate(pol.as_mut(), &data, &wins, &p, 1.0).unwrap();
+        let alone = il::evaluate(pol.as_mut(), &data, &wins, &il::IlParams { batch_size: 1, ..p.clone() }, 1.0).unwrap();
+        assert!((batched.loss - alone.loss).abs() <= 1e-5 * alone.loss.abs(), "{batched:?} vs {alone:?}");
+        let cold = il::evaluate(pol.as_mut(), &data, &il::windows(&spans, p.seq_len, 0), &p, 1.0).unwrap();
+        assert!((cold.loss - batched.loss).abs() > 1e-4 * cold.loss.abs(), "the warm-up changed nothing: the test would prove nothing");
+        // The window at rows 4..8 of the first episode, warmed up on rows 0..4 (its whole past),
+        // equals stepping the model from the episode's first row.
+        let (s0, _) = spans[0];
+        let one = [il::Window { start: s0 + 4, burn: 4 }];
+        let q = il::IlParams { batch_size: 1, lambda0: 0.0, ..p.clone() };
+        let warm = il::evaluate(pol.as_mut(), &data, &one, &q, 0.0).unwrap();
+        let full = il::IlParams { seq_len: 8, burn_in: 0, ..q.clone() };
+        let first = il::evaluate(pol.as_mut(), &data, &[il::Window { start: s0, burn: 0 }], &il::IlParams { seq_len: 4, ..full.clone() }, 0.0).unwrap();
+        let whole = il::evaluate(pol.as_mut(), &data, &[il::Window { start: s0, burn: 0 }], &full, 0.0).unwrap();
+        // whole = mean over 8 rows = (first 4 rows + last 4 rows) / 2.
+        let last4 = 2.0 * whole.kl - first.kl;
+        assert!((warm.kl - last4).abs() <= 1e-4 * warm.kl.abs().max(1e-3), "warm {} vs stepped {}", warm.kl, last4);
+    }
+}

@@ -279,7 +279,7 @@ fn main() {
                 let list = World::eval_list(&w.tasks, p.dagger.episodes_per_task, p.dagger.seed.wrapping_add(round as u64 * 7919));
                 let beta = p.dagger.beta_of(round);
                 let out = run_list(pol.as_mut(), &list, &RunOptions { label: true, expert_mix: beta, mix_seed: p.dagger.seed ^ round as u64, ..RunOptions::default() })?;
-                let added = dagger::aggregate(&mut data, &out.labelled, w.spec.action_std as f32, p.dagger.min_steps.max(tp.burn_in + tp.seq_len))?;
+                let added = dagger::aggregate(&mut data, &out.labelled, w.spec.action_std as f32, p.dagger.min_steps.max(tp.seq_len))?;
                 let sc = score(&out.results);
                 eprintln!("il[{name}, seed {seed}]: DAgger round {round}: beta {beta:.2}, roll-outs survive {:.2} (angle {:.1} deg); added {} episodes, {} steps", sc.survival, sc.horizon_angle_error_deg, added.episodes, added.steps);
                 rounds.push(json!({"round": round, "beta": beta, "rollouts": sc, "added": added, "dataset_steps": data.steps.len()}));
