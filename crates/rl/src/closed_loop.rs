@@ -13,13 +13,14 @@
 //! the policy's (the policy still sees every observation, so its state runs on).
 //!
 //! Besides the task's own metrics ([`EpisodeMetrics`], means over the steps survived), each
-//! episode reports `horizon_angle_error_deg`: the heading error averaged over the whole
-//! episode horizon (`episode_steps`), every step after a termination counted at the maximal
-//! 180 degrees, so that no failure scores better than walking.
+//! episode reports the same over the whole episode horizon (`episode_steps`; [`HorizonMetrics`],
+//! defined in [`flypipe_sim::metrics`]): e.g. `horizon_angle_error_deg` counts every step after
+//! a termination at the maximal 180 degrees, so that no failure scores better than walking.
 
 use anyhow::{bail, ensure, Result};
 use flypipe_nn::Policy;
 use flypipe_sim::vec_env::{Task, VecEnv};
+use flypipe_sim::metrics::HorizonMetrics;
 use flypipe_sim::walk::{heading, EpisodeMetrics};
 use serde::Serialize;
 use tch::Tensor;
@@ -43,8 +44,11 @@ pub struct EpisodeResult {
     pub ret: f64,
     /// The task's metrics over the steps survived.
     pub metrics: EpisodeMetrics,
-    /// Heading error over the whole horizon, 180 degrees after a termination (module docs).
+    /// Heading error over the whole horizon, 180 degrees after a termination (module docs;
+    /// = `horizon.angle_error_deg`).
     pub horizon_angle_error_deg: f64,
+    /// Every metric over the whole horizon ([`flypipe_sim::metrics`]).
+    pub horizon: HorizonMetrics,
     /// Mean squared distance of the actions to the expert's labels (summed over action
     /// dimensions; NaN without a teacher).
     pub expert_mse: f64,
@@ -205,14 +209,14 @@ pub fn run_with(mut driver: Driver, env: &mut VecEnv, episodes: &[(Task, u64)], 
                         bail!("closed_loop::run needs a VecEnv with AutoReset::Off (env {i} was reset after its episode ended)");
                     }
                     let m = e.metrics.clone();
-                    let horizon = env.env(i).cfg.episode_steps.max(m.length) as f64;
-                    let survived = m.angle_error_deg * m.length as f64;
-                    let lost = 180.0 * (horizon - m.length as f64);
+                    let cfg = &env.env(i).cfg;
+                    let horizon = HorizonMetrics::new(&m, cfg.episode_steps, e.task.cmd.v / 10.0, e.task.cmd.psi, cfg.max_distance);
                     results[base + i] = Some(EpisodeResult {
                         task: e.task,
                         seed: e.seed,
                         ret: ret[i],
-                        horizon_angle_error_deg: (survived + lost) / horizon,
+                        horizon_angle_error_deg: horizon.angle_error_deg,
+                        horizon,
                         expert_mse: if o.teacher.is_some() { sq[i] / m.length.max(1) as f64 } else { f64::NAN },
                         metrics: m,
                     });

@@ -4,7 +4,8 @@
 //!   NeuroMechFly), [`pickle`] (flygym's data files), [`steps`] (preprogrammed steps);
 //! - the expert: [`cpg`], [`expert`] (the hybrid turning controller), [`calibrate`] (drive map
 //!   and tracking loop), [`rollout`] (expert episodes for the dataset);
-//! - the task: [`walk`] (one walking episode: observation, reward, terminations, metrics),
+//! - the task: [`walk`] (one walking episode: observation, reward, terminations), [`metrics`]
+//!   (what an episode measured, over the steps survived and over the evaluation horizon),
 //!   [`action`] (the per-joint ranges the normalised action maps onto),
 //!   [`start_bank`] (start states captured once, so a reset simulates nothing), [`vec_env`]
 //!   (N episodes stepped together in parallel, with the expert as an optional teacher and
@@ -28,6 +29,7 @@ pub mod body;
 pub mod calibrate;
 pub mod cpg;
 pub mod expert;
+pub mod metrics;
 pub mod neuromechfly;
 pub mod par;
 pub mod pickle;

@@ -40,16 +40,12 @@
 //! 1e14 or a MuJoCo warning: reported, never a crash), else `time_limit` at `episode_steps`
 //! (success).
 //!
-//! **Metrics** ([`EpisodeMetrics`], every table uses these definitions):
-//! - `angle_error_deg`: mean over control steps of |wrap(h_thorax - h_ref)| in degrees, where h
-//!   is the yaw of the body's forward axis;
-//! - `position_error_mm`: mean over control steps of the thorax's xy distance to the reference;
-//! - `forward_speed_cm_s`: mean over control steps of the thorax xy velocity projected on its
-//!   heading, in cm/s;
-//! - `yaw_rate_rad_s`: (unwrapped heading at the end - at the start) / episode duration;
-//! - `length`: control steps taken; `success`: reached the time limit without termination.
+//! **Metrics** ([`EpisodeMetrics`]): accumulated per control step by [`crate::metrics`], which
+//! defines them (over the steps survived, and over the whole horizon for evaluation).
 
 use crate::body::{leg_contact_forces, Body, Data};
+pub use crate::metrics::EpisodeMetrics;
+use crate::metrics::Tracker;
 use std::f64::consts::PI;
 
 /// Task parameters.
@@ -149,19 +145,6 @@ impl EndReason {
     }
 }
 
-/// Per-episode metrics (definitions in the module docs).
-#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct EpisodeMetrics {
-    pub angle_error_deg: f64,
-    pub position_error_mm: f64,
-    pub forward_speed_cm_s: f64,
-    pub yaw_rate_rad_s: f64,
-    pub length: usize,
-    pub success: bool,
-    pub end_reason: String,
-    pub mean_reward: f64,
-}
-
 /// Wraps an angle into (-pi, pi].
 pub fn wrap(a: f64) -> f64 {
     let mut x = (a + PI).rem_euclid(2.0 * PI) - PI;
@@ -206,14 +189,7 @@ pub struct WalkEnv<'a> {
     pub step_i: usize,
     adhesion: Vec<f64>,
     warnings0: i64,
-    // metric accumulators
-    sum_angle: f64,
-    sum_pos: f64,
-    sum_speed: f64,
-    sum_reward: f64,
-    heading_unwrapped: f64,
-    heading_start: f64,
-    last_heading: f64,
+    tracker: Tracker,
     clock: [f64; CLOCK_SIZE],
     pub done: Option<EndReason>,
 }
@@ -248,13 +224,7 @@ impl<'a> WalkEnv<'a> {
             step_i: 0,
             adhesion,
             warnings0: w0,
-            sum_angle: 0.0,
-            sum_pos: 0.0,
-            sum_speed: 0.0,
-            sum_reward: 0.0,
-            heading_unwrapped: h0,
-            heading_start: h0,
-            last_heading: h0,
+            tracker: Tracker::new(h0),
             clock: [0.0; CLOCK_SIZE],
             done: None,
         }
@@ -398,8 +368,6 @@ impl<'a> WalkEnv<'a> {
         let p = d.site_xpos()[l.thorax_site];
         let xm = d.site_xmat()[l.thorax_site];
         let h = heading(d, self.body);
-        self.heading_unwrapped += wrap(h - self.last_heading);
-        self.last_heading = h;
         let (rp, rh) = self.reference.at(self.time());
         let dist = ((p[0] - rp[0]).powi(2) + (p[1] - rp[1]).powi(2)).sqrt();
         let dh = wrap(h - rh);
@@ -409,10 +377,7 @@ impl<'a> WalkEnv<'a> {
             * (1.0 + up) / 2.0;
         let qv = &d.qvel()[l.free_dof..l.free_dof + 3];
         let fwd_speed = qv[0] * h.cos() + qv[1] * h.sin();
-        self.sum_angle += dh.abs().to_degrees();
-        self.sum_pos += dist;
-        self.sum_speed += fwd_speed * 0.1;
-        self.sum_reward += r;
+        self.tracker.push(h, dh, dist, fwd_speed, r);
         if up < 0.0 {
             self.done = Some(EndReason::Flip);
         } else if p[2] < self.cfg.min_height {
@@ -425,19 +390,11 @@ impl<'a> WalkEnv<'a> {
         r
     }
 
-    /// Metrics of the episode so far.
+    /// Metrics of the episode so far (over the steps whose physics was sound).
     pub fn metrics(&self) -> EpisodeMetrics {
-        let n = self.step_i.max(1) as f64;
         let reason = self.done.unwrap_or(EndReason::TimeLimit);
-        EpisodeMetrics {
-            angle_error_deg: self.sum_angle / n,
-            position_error_mm: self.sum_pos / n,
-            forward_speed_cm_s: self.sum_speed / n,
-            yaw_rate_rad_s: (self.heading_unwrapped - self.heading_start) / (n * self.control_dt()),
-            length: self.step_i,
-            success: self.done == Some(EndReason::TimeLimit),
-            end_reason: reason.as_str().to_string(),
-            mean_reward: self.sum_reward / n,
-        }
+        let mut m = self.tracker.metrics(self.control_dt(), self.done == Some(EndReason::TimeLimit), reason.as_str());
+        m.length = self.step_i;
+        m
     }
 }
