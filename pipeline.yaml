@@ -290,6 +290,43 @@ stages:
         reward_clip: 10.0      # CleanRL
         update_obs_norm: true  # paper App. A: RunningNorm "operates online and is updated during training" (between iterations here); false freezes IL's statistics
 
+  # ---------------------------------------------------------------- evaluation (paper Sec. 4, Table 1)
+  eval_expert:
+    desc: the expert (hybrid turning controller + tracking loop) in closed loop on the evaluation conditions, once; the reference row of every table
+    bin: eval_expert
+    deps: [calibrate, rollouts]
+    env: [flygym]
+    params:                    # the evaluation's one definition: eval reads spec and bank from this stage's eval.json, so both run the same episodes
+      num_envs: 8              # our choice: episodes stepped together
+      bank: {per_command: 8, spacing: 10, seed: 0}   # = ppo.bank: walking starts from expert states (the nearest grid command's for an off-grid condition)
+      spec:                    # flypipe_rl::evaluation
+        # paper Table 1 (v cm/s, psi rad/s), each times the calibrated (speed_scale, yaw_scale) of calibration.json;
+        # the turning demonstration (paper Sec. 4.2: 3 cm/s, 10 rad/s) scaled the same way, so it lies beyond the
+        # envelope the grid keeps 10% inside (the expert's own row shows what it manages); gait initiation from rest
+        # (CPG magnitudes 0, random phases) at the slow straight command
+        conditions:
+          - {name: table1_v2_psi0, v: 2, psi: 0, start: walking}
+          - {name: table1_v3_psi0, v: 3, psi: 0, start: walking}
+          - {name: table1_v3_psi4, v: 3, psi: 4, start: walking}
+          - {name: table1_v3_psi7, v: 3, psi: 7, start: walking}
+          - {name: turning_demo, v: 3, psi: 10, start: walking}
+          - {name: gait_initiation, v: 2, psi: 0, start: rest}
+        mirror_turns: true     # our choice: each turn also to the right (psi -> -psi), as trained (rollouts.mirror_turns)
+        episodes: 4            # our choice: per condition and checkpoint (paper: not stated); the horizon is rollouts.walk.episode_steps (1 s)
+        seed: 5000             # our choice: episode seeds apart from training (ppo.eval 1000, il.closed_loop 1000-3000)
+
+  eval:
+    desc: every trained model and seed, after IL and after PPO, in closed loop on the evaluation conditions (deterministic mean action); per-episode rows and per-condition summaries beside the expert's
+    bin: eval
+    deps: [il, ppo, connectome, controls, calibrate, rollouts, eval_expert]   # il, ppo: the instance with the same matrix values; eval_expert: the conditions, the bank, the episode list and the reference row
+    env: [flygym, cpu_isa]
+    matrix:
+      model: [flygm, flygm_unweighted, flygm_shared_desc, flygm_shared_desc_unweighted, flygm_no_desc, flygm_no_desc_unweighted, rewired, erdos_renyi, mlp, snn]   # = il.matrix.model
+      seed: [0, 1, 2]          # = il.matrix.seed
+    params:
+      torch_threads: 1         # = il.torch_threads
+      num_envs: 8              # our choice: episodes stepped together (the conditions, bank and episode seeds: eval_expert.params)
+
 profiles:
   toy:                         # CI: minutes on 2 cores
     synthetic.neurons: 300       # a few hundred neurons
@@ -313,6 +350,11 @@ profiles:
     ppo.bank: {per_command: 2}
     ppo.value: {hidden: [64, 64]}
     ppo.train: {num_envs: 4, rollout_steps: 32, seq_len: 8, iterations: 6, segment_iterations: 3, critic_warmup: 1, actor_lr: 1.0e-4}   # CI: 768 environment steps per instance, at the paper's actor lr (measured: 3e-4 cost the toy snn 17% of its IL return)
+    eval_expert.bank: {per_command: 2}
+    eval_expert.spec: {episodes: 1}   # CI: one 120-step episode per condition and checkpoint
+    eval_expert.num_envs: 4
+    eval.matrix.seed: [0]
+    eval.num_envs: 4
   # Demo sizing (measured with `FLYPIPE_BENCH_THREADS=1 cargo bench -p flypipe-nn --bench flygm_step`
   # on the 2-core machine, load average ~1.1; synthetic 2,000-neuron demo graph, 36,790 edges,
   # C = 32, K = 4, obs 224, act 48; medians of 3 runs):
@@ -356,6 +398,9 @@ profiles:
     ppo.matrix.model: [flygm, flygm_unweighted, rewired, erdos_renyi, mlp, snn]   # = il.matrix.model
     ppo.matrix.seed: [0]
     ppo.train: {actor_lr: 2.0e-5, iterations: 6, segment_iterations: 3}   # 3,072 environment steps per instance: what the hour leaves on a machine without AVX-512 (FlyGM inference 5x slower than the 24-iteration measurement below); actor_lr: measured on six demo instances (flygm, mlp x seeds 0-1, erdos_renyi seed 1, snn seed 0), closed-loop return after - before PPO: mean -5.7 at 1e-4, -0.3 at 2e-5  # our choice for the demo's 12,288-step budget (paper: 1e-4). Measured on six demo instances (flygm, mlp x seeds 0-1, erdos_renyi seed 1, snn seed 0), closed-loop return after - before PPO: mean -5.7 at 1e-4 (mlp -11.7 and -12.6, erdos_renyi -11.7), -0.3 at 2e-5; the IL policies' sigma ~0.05 makes every step of the mean a large change of the ratio
+    eval.matrix.model: [flygm, flygm_unweighted, rewired, erdos_renyi, mlp, snn]   # = il.matrix.model
+    eval.matrix.seed: [0]
+    eval_expert.spec: {episodes: 2}   # 20 episodes per checkpoint (10 conditions with the mirrored turns): ~2.5 min per FlyGM instance on this CPU
   paper:                       # real FlyWire v783 at the paper's sizes, meant for a CUDA GPU machine; il itself still trains on the CPU (no device parameter yet): the full v783-size graph costs ~0.5 s per training step at B = 1 on the 2-core dev machine (forward + backward 0.37 s, AdamW 0.11 s)
     fetch.enabled: true
     synthetic.enabled: false

@@ -1,6 +1,6 @@
 //! Helpers for the end-to-end tests: a throw-away project that shares this checkout's code,
 //! built binaries and installed environment (by symlinks) but has its own `pipeline.yaml`,
-//! `cache/`, `pipeline.lock` and published folders.
+//! `cache/`, lock files and published folders.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -55,14 +55,15 @@ impl Project {
         text
     }
 
-    /// `pipeline.lock` as JSON.
+    /// The toy profile's lock file (`pipeline.toy.lock`: every end-to-end test runs `-p toy`)
+    /// as JSON.
     pub fn lock(&self) -> serde_json::Value {
-        serde_json::from_slice(&std::fs::read(self.path().join("pipeline.lock")).expect("pipeline.lock")).expect("lock JSON")
+        serde_json::from_slice(&std::fs::read(self.path().join("pipeline.toy.lock")).expect("pipeline.toy.lock")).expect("lock JSON")
     }
 
     /// An instance's manifest.
     pub fn manifest(&self, instance: &str) -> serde_json::Value {
-        let key = self.lock()["instances"][instance]["key"].as_str().unwrap_or_else(|| panic!("{instance} not in pipeline.lock")).to_string();
+        let key = self.lock()["instances"][instance]["key"].as_str().unwrap_or_else(|| panic!("{instance} not in pipeline.toy.lock")).to_string();
         serde_json::from_slice(&std::fs::read(self.entry(&key).join("manifest.json")).expect("manifest")).expect("manifest JSON")
     }
 

@@ -6,6 +6,8 @@
 //! - [`closed_loop`]: one function runs a policy (or the expert) over tasks and episodes and
 //!   returns per-episode metrics and optionally per-step records: the single place where a
 //!   policy meets the body for evaluation;
+//! - [`evaluation`]: the study's evaluation conditions (the paper's commands scaled onto this
+//!   body), the episode list every policy and the expert share, per-episode rows and summaries;
 //! - [`dagger`]: the states a policy visits, labelled by the expert, added to the IL data;
 //! - [`gae`]: advantages with terminations and truncations apart;
 //! - [`reward_norm`]: reward scaling by the running std of the discounted return;
@@ -16,6 +18,7 @@
 pub mod closed_loop;
 pub mod dagger;
 pub mod env;
+pub mod evaluation;
 pub mod gae;
 pub mod logs;
 pub mod loss;

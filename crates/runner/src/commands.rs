@@ -77,12 +77,16 @@ pub fn verify(project: &Project) -> Result<(Vec<String>, usize)> {
     Ok((lines, bad))
 }
 
-/// `flypipe gc`: removes entries `pipeline.lock` does not reference, dead temporary folders and
-/// quarantined entries (with `all`, also failed-run logs and resumable scratch state).
+/// `flypipe gc`: removes entries no profile's lock file (`pipeline.lock`, `pipeline.*.lock`)
+/// references, dead temporary folders and quarantined entries (with `all`, also failed-run logs
+/// and resumable scratch state).
 pub fn gc(project: &Project, dry_run: bool, all: bool) -> Result<Vec<String>> {
     let store = &project.store;
-    let lock = project.lock_file()?;
-    let referenced: BTreeSet<&str> = lock.instances.values().map(|l| l.key.as_str()).collect();
+    let mut locks = vec![project.lock_file()?];
+    for path in crate::project::all_lock_files(&project.root) {
+        locks.push(crate::lockfile::LockFile::read(&path)?);
+    }
+    let referenced: BTreeSet<&str> = locks.iter().flat_map(|l| l.instances.values().map(|i| i.key.as_str())).collect();
     let mut lines = Vec::new();
     let mut freed = 0u64;
     let mut remove = |path: std::path::PathBuf, what: &str, lines: &mut Vec<String>| -> Result<()> {

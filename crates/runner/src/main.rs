@@ -65,7 +65,7 @@ enum Command {
     },
     /// Rehash the whole cache; report (and quarantine) entries whose bytes no longer match.
     Verify,
-    /// Remove cache entries pipeline.lock no longer references.
+    /// Remove cache entries no profile's lock file (pipeline.lock, pipeline.PROFILE.lock) references.
     Gc {
         /// Show what would be removed.
         #[arg(long, short = 'n')]

@@ -114,6 +114,8 @@ pub struct Pipeline {
     pub profile: String,
     /// Every profile the file declares.
     pub profiles: Vec<String>,
+    /// The file's `default_profile`, if it sets one.
+    pub default_profile: Option<String>,
     /// Stages in file order.
     pub stages: Vec<Stage>,
 }
@@ -212,7 +214,8 @@ impl Pipeline {
         }
         let root = file.parent().map(Path::to_path_buf).unwrap_or_default();
         let root = if root.as_os_str().is_empty() { PathBuf::from(".") } else { root };
-        let p = Pipeline { file: file.to_path_buf(), root, profile, profiles, stages };
+        let default_profile = raw.default_profile.as_ref().map(|p| p.value.clone());
+        let p = Pipeline { file: file.to_path_buf(), root, profile, profiles, default_profile, stages };
         p.validate_graph().map_err(|(span, m)| err(Some(span), m))?;
         Ok(p)
     }

@@ -34,11 +34,35 @@ pub struct Project {
     pub graph: Graph,
     /// The cache.
     pub store: Store,
-    /// `pipeline.lock`.
+    /// The profile's record of its last run: `pipeline.lock` for the default profile (or a file
+    /// without profiles), `pipeline.PROFILE.lock` for any other ([`lock_file_name`]).
     pub lock_path: PathBuf,
     env: EnvFacts,
     workspace: OnceLock<Result<Option<Workspace>, String>>,
     code: Vec<OnceLock<Result<StageCode, String>>>,
+}
+
+/// The lock file of `pipeline`'s profile: each profile keeps its own record, so a toy run
+/// leaves the committed record of the default profile alone.
+pub fn lock_file_name(pipeline: &Pipeline) -> String {
+    if pipeline.default_profile.as_deref().is_none_or(|d| d == pipeline.profile) {
+        "pipeline.lock".to_string()
+    } else {
+        format!("pipeline.{}.lock", pipeline.profile)
+    }
+}
+
+/// Every profile's lock file in `root`: `pipeline.lock` and `pipeline.*.lock`.
+pub fn all_lock_files(root: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(root)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n == "pipeline.lock" || (n.starts_with("pipeline.") && n.ends_with(".lock"))))
+        .collect();
+    v.sort();
+    v
 }
 
 impl Project {
@@ -50,7 +74,7 @@ impl Project {
         let n = pipeline.stages.len();
         Ok(Project {
             store: Store::new(root.join("cache")),
-            lock_path: root.join("pipeline.lock"),
+            lock_path: root.join(lock_file_name(&pipeline)),
             graph: Graph::new(pipeline),
             env,
             workspace: OnceLock::new(),

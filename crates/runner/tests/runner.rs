@@ -90,7 +90,11 @@ impl Project {
     }
 
     fn lock(&self) -> serde_json::Value {
-        serde_json::from_slice(&std::fs::read(self.path().join("pipeline.lock")).unwrap()).unwrap()
+        self.lock_of("pipeline.lock")
+    }
+
+    fn lock_of(&self, name: &str) -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(self.path().join(name)).unwrap()).unwrap()
     }
 }
 
@@ -182,7 +186,16 @@ fn selecting_a_stage_runs_it_and_its_dependents() {
 fn profiles_change_matrix_and_parameters() {
     let p = Project::new(PIPELINE);
     assert_eq!(p.ran(&["-p", "toy", "run", "all"]), ["a", "b[seed=1]", "c", "d"]);
-    assert_eq!(p.lock()["profile"], "toy");
+    // Each profile keeps its own record: the toy run leaves the default profile's alone.
+    assert_eq!(p.lock_of("pipeline.toy.lock")["profile"], "toy");
+    assert!(!p.path().join("pipeline.lock").exists(), "a toy run wrote the default profile's pipeline.lock");
+    p.ok(&["run", "all"]);
+    assert_eq!(p.lock()["profile"], "demo");
+    assert_eq!(p.lock_of("pipeline.toy.lock")["instances"].as_object().unwrap().len(), 4, "the demo run changed the toy record");
+    // gc keeps what either record references: the toy entries stay runnable from the cache.
+    p.ok(&["gc"]);
+    let again = p.ok(&["-p", "toy", "run", "all"]);
+    assert!(again.contains("0 ran, 4 cached"), "{again}");
     let out = std::fs::read_to_string(p.path().join("figures/out.txt")).unwrap();
     assert!(out.contains("toy {}"), "{out}");
 }

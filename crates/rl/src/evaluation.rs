@@ -1,0 +1,294 @@
+//! The study's evaluation (paper Sec. 4, Table 1): a policy or the expert in closed loop on a
+//! fixed list of conditions, each a command in the paper's units scaled onto this body's grid
+//! (the calibration's `speed_scale`, `yaw_scale`) and a start (walking or rest), several
+//! episodes each, the policy's deterministic mean action. The `eval` and `eval_expert` stages
+//! are thin binaries over this module.
+//!
+//! Every episode is one row of `episodes.parquet` ([`write_episodes`]): the horizon metrics of
+//! [`flypipe_sim::metrics`] (a termination never scores better than walking), the same over the
+//! steps survived as second columns, and survival. Summaries ([`summarize`]) are means and
+//! standard deviations over a condition's episodes; the `tables` stage takes means and
+//! standard deviations over seeds, as the paper's tables do.
+
+use crate::closed_loop::{self, Driver, EpisodeResult};
+use anyhow::{ensure, Result};
+use arrow_array::{ArrayRef, StringArray};
+use flypipe_nn::logs::{bools, f64s, i64s, write_parquet};
+use flypipe_nn::Policy;
+use flypipe_sim::calibrate::Calibration;
+use flypipe_sim::rollout::StartKind;
+use flypipe_sim::vec_env::{AutoReset, Task};
+use flypipe_sim::walk::Command;
+use flypipe_sim::world::World;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::Arc;
+
+/// One evaluation condition, as `pipeline.yaml` states it (the paper's units).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Condition {
+    /// Row label in every output (e.g. `table1_v3_psi4`).
+    pub name: String,
+    /// Forward speed in the paper's units (cm/s), before scaling.
+    pub v: f64,
+    /// Yaw rate in the paper's units (rad/s, > 0 counter-clockwise), before scaling.
+    pub psi: f64,
+    /// How the episode starts.
+    pub start: StartKind,
+}
+
+/// What is evaluated and how often (the `eval` and `eval_expert` stages' shared parameters).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EvalSpec {
+    /// The conditions, in output order.
+    pub conditions: Vec<Condition>,
+    /// Also each turning condition mirrored (psi -> -psi), as `{name}_mirrored`.
+    pub mirror_turns: bool,
+    /// Episodes per condition.
+    pub episodes: usize,
+    /// Seed of the episode seeds (start-bank picks, rest phases).
+    pub seed: u64,
+}
+
+/// One episode of the evaluation list.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Planned<'a> {
+    /// Its condition's resolved name.
+    pub condition: &'a str,
+    /// The command on this body (mm/s, rad/s) and the start.
+    pub task: Task,
+    /// The episode seed.
+    pub seed: u64,
+}
+
+/// A condition on this body: the resolved name and the scaled command.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Resolved {
+    /// `name`, or `{name}_mirrored`.
+    pub name: String,
+    /// The paper's command (cm/s, rad/s).
+    pub paper: [f64; 2],
+    /// The command used (cm/s, rad/s): the paper's times the calibration's scales.
+    pub scaled: [f64; 2],
+    /// The start.
+    pub start: StartKind,
+}
+
+impl EvalSpec {
+    /// The conditions on the body of `cal`, mirrored turns after their originals.
+    pub fn resolve(&self, cal: &Calibration) -> Result<Vec<Resolved>> {
+        self.resolve_scaled(cal.speed_scale, cal.yaw_scale)
+    }
+
+    /// As [`EvalSpec::resolve`] with the two scale factors given.
+    pub fn resolve_scaled(&self, speed_scale: f64, yaw_scale: f64) -> Result<Vec<Resolved>> {
+        ensure!(!self.conditions.is_empty(), "eval: no condition");
+        ensure!(self.episodes > 0, "eval: episodes must be positive");
+        let mut out = Vec::new();
+        for c in &self.conditions {
+            ensure!(c.v.is_finite() && c.psi.is_finite() && c.v >= 0.0, "eval condition {}: v {} and psi {} must be finite, v >= 0", c.name, c.v, c.psi);
+            let scaled = [c.v * speed_scale, c.psi * yaw_scale];
+            out.push(Resolved { name: c.name.clone(), paper: [c.v, c.psi], scaled, start: c.start });
+            if self.mirror_turns && c.psi != 0.0 {
+                out.push(Resolved { name: format!("{}_mirrored", c.name), paper: [c.v, -c.psi], scaled: [scaled[0], -scaled[1]], start: c.start });
+            }
+        }
+        let mut names: Vec<&str> = out.iter().map(|r| r.name.as_str()).collect();
+        names.sort_unstable();
+        if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
+            anyhow::bail!("eval: two conditions are named {}", w[0]);
+        }
+        Ok(out)
+    }
+
+    /// The episode list: every condition `episodes` times, condition-major; the seeds of
+    /// [`World::eval_list`] (the same list for every policy and the expert).
+    pub fn plan<'a>(&self, resolved: &'a [Resolved]) -> Vec<Planned<'a>> {
+        let tasks: Vec<Task> = resolved.iter().map(|r| Task { cmd: Command { v: r.scaled[0] * 10.0, psi: r.scaled[1] }, start: r.start }).collect();
+        let list = World::eval_list(&tasks, self.episodes, self.seed);
+        let mut out: Vec<Planned> = list
+            .iter()
+            .enumerate()
+            .map(|(k, &(task, seed))| Planned { condition: resolved[k % resolved.len()].name.as_str(), task, seed })
+            .collect();
+        out.sort_by_key(|p| resolved.iter().position(|r| r.name == p.condition));
+        out
+    }
+}
+
+/// Runs `driver` (a policy or the expert) over `plan` on `world`, `num_envs` at a time.
+pub fn run(world: &World, driver: Driver, plan: &[Planned], num_envs: usize, threads: usize) -> Result<Vec<EpisodeResult>> {
+    let mut env = world.env(num_envs.min(plan.len()).max(1), threads, AutoReset::Off)?;
+    let list: Vec<(Task, u64)> = plan.iter().map(|p| (p.task, p.seed)).collect();
+    Ok(closed_loop::run(driver, &mut env, &list, false)?.0)
+}
+
+/// Runs a policy (see [`run`]).
+pub fn run_policy(world: &World, policy: &mut dyn Policy, plan: &[Planned], num_envs: usize, threads: usize) -> Result<Vec<EpisodeResult>> {
+    run(world, Driver::Policy(policy), plan, num_envs, threads)
+}
+
+/// One row of `episodes.parquet`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Row<'a> {
+    /// What acted: `il`, `ppo` or `expert`.
+    pub checkpoint: &'a str,
+    /// The planned episode.
+    pub planned: Planned<'a>,
+    /// Its outcome.
+    pub result: &'a EpisodeResult,
+}
+
+/// Writes `rows` as `path` (Parquet; one row per episode; module docs).
+pub fn write_episodes(path: &Path, rows: &[Row]) -> Result<()> {
+    let s = |f: &dyn Fn(&Row) -> String| -> ArrayRef { Arc::new(StringArray::from(rows.iter().map(f).collect::<Vec<_>>())) };
+    let f = |f: &dyn Fn(&Row) -> f64| f64s(rows.iter().map(f));
+    write_parquet(
+        path,
+        vec![
+            ("checkpoint", s(&|r| r.checkpoint.to_string())),
+            ("condition", s(&|r| r.planned.condition.to_string())),
+            ("start", s(&|r| r.planned.task.start.as_str().to_string())),
+            ("v_cmd_cm_s", f(&|r| r.planned.task.cmd.v / 10.0)),
+            ("psi_cmd_rad_s", f(&|r| r.planned.task.cmd.psi)),
+            ("episode_seed", i64s(rows.iter().map(|r| r.planned.seed as i64))),
+            ("survived", bools(rows.iter().map(|r| r.result.horizon.survived))),
+            ("length", i64s(rows.iter().map(|r| r.result.metrics.length))),
+            ("end_reason", s(&|r| r.result.metrics.end_reason.clone())),
+            ("return", f(&|r| r.result.ret)),
+            ("angle_error_deg", f(&|r| r.result.horizon.angle_error_deg)),
+            ("position_error_mm", f(&|r| r.result.horizon.position_error_mm)),
+            ("forward_speed_cm_s", f(&|r| r.result.horizon.forward_speed_cm_s)),
+            ("yaw_rate_rad_s", f(&|r| r.result.horizon.yaw_rate_rad_s)),
+            ("speed_error_cm_s", f(&|r| r.result.horizon.speed_error_cm_s)),
+            ("yaw_rate_error_rad_s", f(&|r| r.result.horizon.yaw_rate_error_rad_s)),
+            ("survived_angle_error_deg", f(&|r| r.result.metrics.angle_error_deg)),
+            ("survived_position_error_mm", f(&|r| r.result.metrics.position_error_mm)),
+            ("survived_forward_speed_cm_s", f(&|r| r.result.metrics.forward_speed_cm_s)),
+            ("survived_yaw_rate_rad_s", f(&|r| r.result.metrics.yaw_rate_rad_s)),
+            ("expert_mse", f(&|r| r.result.expert_mse)),
+        ],
+    )
+}
+
+/// Mean and (population) standard deviation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MeanStd {
+    pub mean: f64,
+    pub std: f64,
+}
+
+impl MeanStd {
+    /// Of `xs` (NaN for none).
+    pub fn of(xs: &[f64]) -> MeanStd {
+        let n = xs.len() as f64;
+        let mean = xs.iter().sum::<f64>() / n;
+        let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n;
+        MeanStd { mean, std: var.sqrt() }
+    }
+}
+
+/// One condition's summary over its episodes.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Summary {
+    pub episodes: usize,
+    pub survival_rate: f64,
+    pub angle_error_deg: MeanStd,
+    pub position_error_mm: MeanStd,
+    pub forward_speed_cm_s: MeanStd,
+    pub yaw_rate_rad_s: MeanStd,
+    pub speed_error_cm_s: MeanStd,
+    pub yaw_rate_error_rad_s: MeanStd,
+    pub survived_angle_error_deg: MeanStd,
+    pub mean_return: f64,
+    pub mean_length: f64,
+}
+
+/// Per condition (in plan order, then `all`): the summary of `results` (one per planned
+/// episode).
+pub fn summarize(plan: &[Planned], results: &[EpisodeResult]) -> BTreeMap<String, Summary> {
+    assert_eq!(plan.len(), results.len(), "one result per planned episode");
+    let mut groups: Vec<(String, Vec<&EpisodeResult>)> = Vec::new();
+    for (p, r) in plan.iter().zip(results) {
+        match groups.iter_mut().find(|g| g.0 == p.condition) {
+            Some(g) => g.1.push(r),
+            None => groups.push((p.condition.to_string(), vec![r])),
+        }
+    }
+    groups.push(("all".to_string(), results.iter().collect()));
+    groups
+        .into_iter()
+        .map(|(name, rs)| {
+            let v = |f: &dyn Fn(&EpisodeResult) -> f64| MeanStd::of(&rs.iter().map(|r| f(r)).collect::<Vec<_>>());
+            let n = rs.len() as f64;
+            let s = Summary {
+                episodes: rs.len(),
+                survival_rate: rs.iter().filter(|r| r.horizon.survived).count() as f64 / n,
+                angle_error_deg: v(&|r| r.horizon.angle_error_deg),
+                position_error_mm: v(&|r| r.horizon.position_error_mm),
+                forward_speed_cm_s: v(&|r| r.horizon.forward_speed_cm_s),
+                yaw_rate_rad_s: v(&|r| r.horizon.yaw_rate_rad_s),
+                speed_error_cm_s: v(&|r| r.horizon.speed_error_cm_s),
+                yaw_rate_error_rad_s: v(&|r| r.horizon.yaw_rate_error_rad_s),
+                survived_angle_error_deg: v(&|r| r.metrics.angle_error_deg),
+                mean_return: rs.iter().map(|r| r.ret).sum::<f64>() / n,
+                mean_length: rs.iter().map(|r| r.metrics.length as f64).sum::<f64>() / n,
+            };
+            (name, s)
+        })
+        .collect()
+}
+
+/// The plan as JSON (what `eval` compares with the expert's, so both ran the same episodes).
+pub fn plan_json(plan: &[Planned]) -> serde_json::Value {
+    serde_json::to_value(plan).expect("the plan serialises")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec() -> EvalSpec {
+        EvalSpec {
+            conditions: vec![
+                Condition { name: "straight".into(), v: 2.0, psi: 0.0, start: StartKind::Walking },
+                Condition { name: "turn".into(), v: 3.0, psi: 4.0, start: StartKind::Walking },
+                Condition { name: "init".into(), v: 2.0, psi: 0.0, start: StartKind::Rest },
+            ],
+            mirror_turns: true,
+            episodes: 3,
+            seed: 7,
+        }
+    }
+
+    #[test]
+    fn conditions_scale_mirror_and_plan_condition_major() {
+        let r = spec().resolve_scaled(0.5, 0.25).unwrap();
+        let names: Vec<&str> = r.iter().map(|c| c.name.as_str()).collect();
+        assert_eq!(names, ["straight", "turn", "turn_mirrored", "init"]);
+        assert_eq!(r[1].scaled, [1.5, 1.0]);
+        assert_eq!(r[2].scaled, [1.5, -1.0]);
+        assert_eq!(r[2].paper, [3.0, -4.0]);
+        let plan = spec().plan(&r);
+        assert_eq!(plan.len(), 12);
+        assert!(plan[..3].iter().all(|p| p.condition == "straight" && p.task.cmd.v == 10.0));
+        assert!(plan[9..].iter().all(|p| p.condition == "init" && p.task.start == StartKind::Rest));
+        let mut seeds: Vec<u64> = plan.iter().map(|p| p.seed).collect();
+        seeds.sort_unstable();
+        seeds.dedup();
+        assert_eq!(seeds.len(), 12, "every episode its own seed");
+        // The same spec plans the same list.
+        assert_eq!(plan_json(&plan), plan_json(&spec().plan(&r)));
+        let dup = EvalSpec { conditions: vec![spec().conditions[0].clone(), spec().conditions[0].clone()], ..spec() };
+        assert!(dup.resolve_scaled(0.5, 0.25).is_err());
+    }
+
+    #[test]
+    fn mean_std() {
+        let m = MeanStd::of(&[1.0, 3.0]);
+        assert_eq!((m.mean, m.std), (2.0, 1.0));
+    }
+}

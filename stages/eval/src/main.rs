@@ -1,0 +1,130 @@
+//! Stage `eval`: one trained model and seed (the `il` and `ppo` instances with the same `model`
+//! and `seed`), each checkpoint in closed loop on the study's evaluation conditions
+//! (`flypipe_rl::evaluation`: the paper's Table 1 commands, the turning demonstration and gait
+//! initiation from rest, scaled onto this body's grid), the policy's deterministic mean action.
+//!
+//! Inputs: `il` and `ppo` (`policy.safetensors` + `policy.json` each), `connectome` and
+//! `controls` (the graph a FlyGM variant runs on), `calibrate` (grid scales, action interface,
+//! drive map), `rollouts` (`env.json`: the task set-up the policy was trained under) and
+//! `eval_expert` (the evaluation's definition, conditions, start bank and episode list, and the
+//! expert's reference row on those very episodes).
+//!
+//! Outputs: `episodes.parquet` (one row per checkpoint and episode: survival, the horizon
+//! metrics, the survived-steps metrics; `flypipe_rl::evaluation::write_episodes`) and
+//! `eval.json` (the resolved conditions, and per checkpoint and condition the mean and std over
+//! episodes, with the expert's beside them).
+
+use anyhow::{ensure, Context, Result};
+use flypipe_nn::checkpoint;
+use flypipe_nn::graph::ModelGraph;
+use flypipe_nn::policy::ModelConfig;
+use flypipe_rl::evaluation::{self, EvalSpec, Row};
+use flypipe_sim::calibrate::Calibration;
+use flypipe_sim::world::{BankConfig, EnvSpec, World};
+use flypipe_sim::Body;
+use serde::Deserialize;
+use serde_json::json;
+use std::path::Path;
+use std::time::Instant;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Params {
+    torch_threads: usize,
+    num_envs: usize,
+}
+
+fn write_json(path: &Path, v: &serde_json::Value) -> Result<()> {
+    std::fs::write(path, serde_json::to_string_pretty(v)? + "\n").with_context(|| format!("writing {}", path.display()))
+}
+
+fn read_json(path: &Path) -> Result<serde_json::Value> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
+}
+
+fn main() {
+    flypipe_nn::memory::keep_freed_memory();
+    flypipe_stage::run(|job| {
+        let p: Params = job.params()?;
+        let name: String = job.matrix_value("model")?;
+        let seed: u64 = job.matrix_value("seed")?;
+        tch::set_num_threads(p.torch_threads.max(1) as i32);
+
+        let il_dir = job.input("il")?;
+        let cfg = checkpoint::read_config(il_dir, "policy")?;
+        let graph_dir = match &cfg.model {
+            ModelConfig::Flygm(g) => Some((flypipe_nn::graph::folder(g.topology, job.input("connectome")?, job.input("controls")?), g.weights, g.operator.clone())),
+            _ => None,
+        };
+        let data_source = match &graph_dir {
+            Some((dir, _, _)) => format!("{} connectome; neuromechfly body, closed loop", flypipe_nn::graph::data_source(dir)?),
+            None => "no connectome; neuromechfly body, closed loop".to_string(),
+        };
+        let graph = || -> Result<Option<ModelGraph>> { graph_dir.as_ref().map(|(d, w, op)| ModelGraph::read_with(d, *w, op)).transpose() };
+
+        let flygym = flypipe_sim::flygym_data_dir(&job.project_dir)?;
+        let cal = Calibration::read(job.input("calibrate")?)?;
+        let env_spec = EnvSpec::read(job.input("rollouts")?)?;
+        // The evaluation's definition and the expert's reference row: eval_expert's.
+        let expert_dir = job.input("eval_expert")?;
+        let expert_path = expert_dir.join("eval.json");
+        let expert = read_json(&expert_path)?;
+        let spec: EvalSpec = serde_json::from_value(expert["spec"].clone()).with_context(|| format!("{}: field spec", expert_path.display()))?;
+        let bank: BankConfig = serde_json::from_value(expert["bank"].clone()).with_context(|| format!("{}: field bank", expert_path.display()))?;
+        let resolved = spec.resolve(&cal)?;
+        let plan = spec.plan(&resolved);
+        ensure!(expert["plan"] == evaluation::plan_json(&plan), "{}: its plan is not the one its spec gives on this calibration", expert_path.display());
+
+        let threads = job.threads.max(1);
+        let t0 = Instant::now();
+        let world = World::build(&flygym, cal, env_spec, &bank, threads)?;
+        ensure!(
+            cfg.obs_dim == world.obs_dim() && cfg.act_dim == world.act_dim(),
+            "the policy ({} -> {}) does not fit the rollouts' task ({} -> {})",
+            cfg.obs_dim,
+            cfg.act_dim,
+            world.obs_dim(),
+            world.act_dim()
+        );
+        let bank_s = t0.elapsed().as_secs_f64();
+
+        let mut results = Vec::new();
+        let mut timing = serde_json::Map::new();
+        for (label, dir) in [("il", il_dir), ("ppo", job.input("ppo")?)] {
+            let t = Instant::now();
+            let mut pol = checkpoint::load(dir, "policy", graph()?).with_context(|| format!("loading the {label} checkpoint in {}", dir.display()))?;
+            let r = evaluation::run_policy(&world, pol.as_mut(), &plan, p.num_envs, threads)?;
+            let s = evaluation::summarize(&plan, &r);
+            eprintln!("eval[{name}, seed {seed}] {label}: survival {:.2}, angle error {:.1} deg over the horizon ({:.1} over the steps survived)", s["all"].survival_rate, s["all"].angle_error_deg.mean, s["all"].survived_angle_error_deg.mean);
+            timing.insert(label.to_string(), json!(t.elapsed().as_secs_f64()));
+            results.push((label, r, s));
+        }
+
+        let out = job.out_dir();
+        let rows: Vec<Row> = results
+            .iter()
+            .flat_map(|(label, r, _)| plan.iter().zip(r).map(move |(pl, res)| Row { checkpoint: label, planned: *pl, result: res }))
+            .collect();
+        evaluation::write_episodes(&out.join("episodes.parquet"), &rows)?;
+        let summary: serde_json::Map<String, serde_json::Value> = results.iter().map(|(l, _, s)| (l.to_string(), json!(s))).collect();
+        write_json(
+            &out.join("eval.json"),
+            &json!({
+                "model": name, "seed": seed, "data_source": data_source, "body": world.fly.name(),
+                "grid": {"speed_scale": world.cal.speed_scale, "yaw_scale": world.cal.yaw_scale},
+                "horizon_steps": world.spec.walk.episode_steps, "control_dt_s": world.spec.walk.control_dt,
+                "conditions": resolved, "episodes_per_condition": spec.episodes,
+                "summary": summary, "expert": expert["summary"],
+            }),
+        )?;
+        let all = |l: &str| results.iter().find(|r| r.0 == l).map(|r| r.2["all"].clone()).expect("both checkpoints ran");
+        job.write_metrics(&json!({
+            "data_source": data_source, "model": name, "seed": seed, "episodes": plan.len(),
+            "il_survival": all("il").survival_rate, "ppo_survival": all("ppo").survival_rate,
+            "il_angle_error_deg": all("il").angle_error_deg.mean, "ppo_angle_error_deg": all("ppo").angle_error_deg.mean,
+            "expert_survival": expert["summary"]["all"]["survival_rate"], "expert_angle_error_deg": expert["summary"]["all"]["angle_error_deg"]["mean"],
+            "start_bank_s": bank_s, "wall_s": timing,
+        }))
+    })
+}
