@@ -277,9 +277,20 @@ impl Store {
         Ok(dest)
     }
 
-    /// A fresh temporary entry folder for `key`.
+    /// A fresh temporary entry folder for `key`. Call with the instance lock held: the folders an
+    /// earlier, killed build of `key` left (`tmp/KEY.*`, `tmp/replaced.KEY.*`) are removed first,
+    /// since no live run can own them while the lock is ours.
     pub fn new_tmp(&self, key: &str) -> Result<TmpEntry> {
-        let dir = self.root.join("tmp").join(format!("{key}.{}.{}", std::process::id(), TMP_COUNTER.fetch_add(1, Ordering::Relaxed)));
+        let tmp_root = self.root.join("tmp");
+        if let Ok(rd) = fs::read_dir(&tmp_root) {
+            for e in rd.flatten() {
+                let name = e.file_name().to_string_lossy().into_owned();
+                if name.starts_with(&format!("{key}.")) || name.starts_with(&format!("replaced.{key}.")) {
+                    fs::remove_dir_all(e.path()).with_context(|| format!("removing the dead temporary folder {}", e.path().display()))?;
+                }
+            }
+        }
+        let dir = tmp_root.join(format!("{key}.{}.{}", std::process::id(), TMP_COUNTER.fetch_add(1, Ordering::Relaxed)));
         if dir.exists() {
             fs::remove_dir_all(&dir)?;
         }

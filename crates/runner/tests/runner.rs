@@ -231,7 +231,21 @@ fn kill_during_a_stage_leaves_no_entry_and_no_blocking_lock() {
     assert!(!text.contains("wait "), "{text}");
     assert_eq!(ran_in(&text), ["a"]);
     assert!(t.elapsed() < Duration::from_secs(15));
-    // gc clears the dead temporary folder.
+    // The rerun of the instance cleared the temporary folder the killed run left.
+    let left: Vec<String> = std::fs::read_dir(p.path().join("cache/tmp")).unwrap().flatten().map(|e| e.file_name().to_string_lossy().into_owned()).collect();
+    assert!(left.is_empty(), "dead temporary folders after the rerun: {left:?}");
+    let gc = p.ok(&["gc"]);
+    assert!(!gc.contains("remove tmp"), "{gc}");
+}
+
+#[test]
+fn gc_clears_the_folder_of_a_killed_run_that_was_not_rerun() {
+    let p = Project::new(&PIPELINE.replace("sleep: 0", "sleep: 2.5"));
+    let mut child = p.cmd(&["run", "a", "--until", "a"]).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
+    wait_for(|| glob_one(&p.path().join("cache/scratch"), "started"), Duration::from_secs(20)).expect("stage started");
+    // SAFETY: sending a signal to our own child.
+    unsafe { libc::kill(child.id() as i32, libc::SIGKILL) };
+    child.wait().unwrap();
     let gc = p.ok(&["gc"]);
     assert!(gc.contains("remove tmp"), "{gc}");
 }
