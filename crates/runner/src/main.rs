@@ -43,9 +43,10 @@ enum Command {
         /// Stop after this stage (run it and what it needs only).
         #[arg(long, value_name = "STAGE")]
         until: Option<String>,
-        /// Instances to run at once.
-        #[arg(long, short = 'j', default_value_t = 1)]
-        jobs: usize,
+        /// Instances to run at once (default: the machine's cores; each instance gets the cores
+        /// the running ones leave).
+        #[arg(long, short = 'j')]
+        jobs: Option<usize>,
         /// Plain lines even on a terminal.
         #[arg(long)]
         plain: bool,
@@ -103,6 +104,7 @@ fn real_main(cli: Cli) -> Result<ExitCode> {
     match cli.command {
         Command::Run { targets, dry_run, force, until, jobs, plain } => {
             let ui = Ui::new(plain);
+            let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|c| c.get()).unwrap_or(1));
             let opts = RunOptions { targets, dry_run, force, until, jobs };
             let report = run(&project, &opts, &ui)?;
             let failed = report.count(|o| matches!(o, Outcome::Failed(_)));

@@ -123,7 +123,11 @@ pub fn run(project: &Project, opts: &RunOptions, ui: &Ui) -> Result<RunReport> {
     }
     let jobs = opts.jobs.max(1);
     let cores = std::thread::available_parallelism().map(|c| c.get()).unwrap_or(1);
-    let threads = (cores / jobs).max(1);
+    // Threads follow the work: an instance gets the cores the running ones leave, shared with
+    // the others that start with it (a lone instance gets every core; -j 2 on 2 cores with many
+    // ready instances gives each 1).
+    let mut in_use = 0usize;
+    let mut threads_of = vec![0usize; n];
     let mut state: Vec<State> = (0..n).map(|_| State::Pending).collect();
     let mut outcome: Vec<Option<Outcome>> = vec![None; n];
     let (tx, rx) = mpsc::channel::<(usize, Result<(Manifest, bool), String>)>();
@@ -198,8 +202,12 @@ pub fn run(project: &Project, opts: &RunOptions, ui: &Ui) -> Result<RunReport> {
                 if !matches!(state[i], State::Waiting(_)) {
                     continue;
                 }
+                let waiting = state.iter().filter(|s| matches!(s, State::Waiting(_))).count();
+                let threads = share_of_cores(cores, in_use, jobs - running, waiting);
                 let State::Waiting(record) = std::mem::replace(&mut state[i], State::Running) else { unreachable!() };
                 running += 1;
+                in_use += threads;
+                threads_of[i] = threads;
                 let tx = tx.clone();
                 let force = forced[i];
                 let job_inputs = job_inputs(project, &state, i);
@@ -216,6 +224,7 @@ pub fn run(project: &Project, opts: &RunOptions, ui: &Ui) -> Result<RunReport> {
             }
             let (i, r) = rx.recv().expect("workers hold a sender");
             running -= 1;
+            in_use -= threads_of[i];
             match r {
                 Ok((m, ran)) => {
                     state[i] = State::Done(Box::new(m));
@@ -288,6 +297,14 @@ fn job_inputs(project: &Project, state: &[State], i: usize) -> BTreeMap<String, 
 }
 
 /// Builds one instance under its lock. Returns the manifest and whether the stage actually ran.
+/// Threads for an instance that starts now: the cores the running instances do not use
+/// (`cores - in_use`), split evenly among the instances that can start together (`free_slots`
+/// workers, `waiting` ready instances, this one included); at least 1.
+pub fn share_of_cores(cores: usize, in_use: usize, free_slots: usize, waiting: usize) -> usize {
+    let together = free_slots.min(waiting).max(1);
+    (cores.saturating_sub(in_use) / together).max(1)
+}
+
 fn build(project: &Project, i: usize, record: &crate::key::KeyRecord, inputs: BTreeMap<String, Vec<Input>>, force: bool, threads: usize, ui: &Ui) -> Result<(Manifest, bool)> {
     let inst = &project.graph.instances[i];
     let stage = &project.pipeline().stages[inst.stage];
@@ -376,5 +393,18 @@ fn build(project: &Project, i: usize, record: &crate::key::KeyRecord, inputs: BT
             shown.clear();
             Err(e.into())
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn threads_follow_the_work() {
+        use super::share_of_cores;
+        assert_eq!(share_of_cores(2, 0, 2, 1), 2, "a lone instance gets every core");
+        assert_eq!(share_of_cores(2, 0, 2, 16), 1, "two at once share them");
+        assert_eq!(share_of_cores(2, 1, 1, 15), 1, "the second gets what the first leaves");
+        assert_eq!(share_of_cores(2, 2, 1, 1), 1, "at least one");
+        assert_eq!(share_of_cores(16, 0, 4, 3), 5);
     }
 }
