@@ -104,3 +104,40 @@ pub fn restore(p: &mut dyn Policy, tensors: &[(String, Tensor)]) -> Result<()> {
     let (m, v, c) = (get("obs_norm.mean")?.shallow_clone(), get("obs_norm.var")?.shallow_clone(), get("obs_norm.count")?.shallow_clone());
     p.obs_norm_mut().load(&m, &v, &c)
 }
+
+/// A trained policy as a later stage finds it: the config of the checkpoint `{stem}` in a
+/// training stage's output folder, and the graph folder a FlyGM variant runs on (from the
+/// `connectome` and `controls` stages' outputs). Loads that checkpoint, or another with the same
+/// config (e.g. PPO's after IL's), onto a freshly read graph.
+pub struct Trained {
+    /// The checkpoint's config.
+    pub config: PolicyConfig,
+    graph: Option<(PathBuf, crate::graph::Weights, crate::graph::OperatorScale)>,
+}
+
+impl Trained {
+    /// Reads `{stem}.json` in `dir`; `connectome` and `controls` are those stages' output folders.
+    pub fn open(dir: &Path, stem: &str, connectome: &Path, controls: &Path) -> Result<Trained> {
+        let config = read_config(dir, stem)?;
+        let graph = match &config.model {
+            crate::policy::ModelConfig::Flygm(g) => Some((crate::graph::folder(g.topology, connectome, controls), g.weights, g.operator.clone())),
+            _ => None,
+        };
+        Ok(Trained { config, graph })
+    }
+
+    /// Where the model's inputs come from, for every output's `data_source`: the graph's own
+    /// label (synthetic or FlyWire) or "no connectome", then `suffix`.
+    pub fn data_source(&self, suffix: &str) -> Result<String> {
+        Ok(match &self.graph {
+            Some((dir, _, _)) => format!("{} connectome; {suffix}", crate::graph::data_source(dir)?),
+            None => format!("no connectome; {suffix}"),
+        })
+    }
+
+    /// The checkpoint `{stem}` in `dir` on this model's graph (read afresh).
+    pub fn load(&self, dir: &Path, stem: &str) -> Result<Box<dyn Policy>> {
+        let graph = self.graph.as_ref().map(|(d, w, op)| ModelGraph::read_with(d, *w, op)).transpose()?;
+        load(dir, stem, graph).with_context(|| format!("loading the checkpoint {stem} in {}", dir.display()))
+    }
+}

@@ -16,8 +16,6 @@
 
 use anyhow::{ensure, Context, Result};
 use flypipe_nn::checkpoint;
-use flypipe_nn::graph::ModelGraph;
-use flypipe_nn::policy::ModelConfig;
 use flypipe_rl::evaluation::{self, EvalSpec, Row};
 use flypipe_sim::calibrate::Calibration;
 use flypipe_sim::world::{BankConfig, EnvSpec, World};
@@ -52,16 +50,9 @@ fn main() {
         tch::set_num_threads(p.torch_threads.max(1) as i32);
 
         let il_dir = job.input("il")?;
-        let cfg = checkpoint::read_config(il_dir, "policy")?;
-        let graph_dir = match &cfg.model {
-            ModelConfig::Flygm(g) => Some((flypipe_nn::graph::folder(g.topology, job.input("connectome")?, job.input("controls")?), g.weights, g.operator.clone())),
-            _ => None,
-        };
-        let data_source = match &graph_dir {
-            Some((dir, _, _)) => format!("{} connectome; neuromechfly body, closed loop", flypipe_nn::graph::data_source(dir)?),
-            None => "no connectome; neuromechfly body, closed loop".to_string(),
-        };
-        let graph = || -> Result<Option<ModelGraph>> { graph_dir.as_ref().map(|(d, w, op)| ModelGraph::read_with(d, *w, op)).transpose() };
+        let trained = checkpoint::Trained::open(il_dir, "policy", job.input("connectome")?, job.input("controls")?)?;
+        let cfg = trained.config.clone();
+        let data_source = trained.data_source("neuromechfly body, closed loop")?;
 
         let flygym = flypipe_sim::flygym_data_dir(&job.project_dir)?;
         let cal = Calibration::read(job.input("calibrate")?)?;
@@ -93,7 +84,7 @@ fn main() {
         let mut timing = serde_json::Map::new();
         for (label, dir) in [("il", il_dir), ("ppo", job.input("ppo")?)] {
             let t = Instant::now();
-            let mut pol = checkpoint::load(dir, "policy", graph()?).with_context(|| format!("loading the {label} checkpoint in {}", dir.display()))?;
+            let mut pol = trained.load(dir, "policy").with_context(|| format!("the {label} policy"))?;
             let r = evaluation::run_policy(&world, pol.as_mut(), &plan, p.num_envs, threads)?;
             let s = evaluation::summarize(&plan, &r);
             eprintln!("eval[{name}, seed {seed}] {label}: survival {:.2}, angle error {:.1} deg over the horizon ({:.1} over the steps survived)", s["all"].survival_rate, s["all"].angle_error_deg.mean, s["all"].survived_angle_error_deg.mean);

@@ -28,8 +28,6 @@
 
 use anyhow::{Context, Result};
 use flypipe_nn::critic::{ValueConfig, ValueNet};
-use flypipe_nn::graph::ModelGraph;
-use flypipe_nn::policy::ModelConfig;
 use flypipe_nn::{checkpoint, Policy};
 use flypipe_rl::closed_loop::{self, Driver, EpisodeResult};
 use flypipe_rl::env::VecEnvironment;
@@ -95,18 +93,11 @@ fn main() {
 
         // The IL policy, on its graph.
         let il_dir = job.input("il")?;
-        let cfg = checkpoint::read_config(il_dir, "policy")?;
-        let graph_dir = match &cfg.model {
-            ModelConfig::Flygm(g) => Some((flypipe_nn::graph::folder(g.topology, job.input("connectome")?, job.input("controls")?), g.weights, g.operator.clone())),
-            _ => None,
-        };
-        let data_source = match &graph_dir {
-            Some((dir, _, _)) => format!("{} connectome; neuromechfly body, closed loop", flypipe_nn::graph::data_source(dir)?),
-            None => "no connectome; neuromechfly body, closed loop".to_string(),
-        };
-        let graph = || -> Result<Option<ModelGraph>> { graph_dir.as_ref().map(|(d, w, op)| ModelGraph::read_with(d, *w, op)).transpose() };
-        let mut pol = checkpoint::load(il_dir, "policy", graph()?).with_context(|| format!("loading the IL checkpoint in {}", il_dir.display()))?;
-        let mut reference: Option<Box<dyn Policy>> = if p.train.kl_to_il > 0.0 { Some(checkpoint::load(il_dir, "policy", graph()?)?) } else { None };
+        let trained = checkpoint::Trained::open(il_dir, "policy", job.input("connectome")?, job.input("controls")?)?;
+        let cfg = trained.config.clone();
+        let data_source = trained.data_source("neuromechfly body, closed loop")?;
+        let mut pol = trained.load(il_dir, "policy")?;
+        let mut reference: Option<Box<dyn Policy>> = if p.train.kl_to_il > 0.0 { Some(trained.load(il_dir, "policy")?) } else { None };
         let mut value = ValueNet::new(cfg.obs_dim, &p.value, seed)?;
 
         // The body, the teacher and the start bank, as the IL data were made.
