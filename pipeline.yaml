@@ -15,8 +15,8 @@
 #     `STAGE.enabled: bool`. An override must match the default's type.
 #
 # Stages of the study, in order: connectome (fetch or synthetic -> connectome -> controls),
-# expert rollouts, IL, PPO, evaluation over the v/psi grid, figures, tables, report. PPO,
-# evaluation, figures, tables and the report join this file as they are built.
+# expert rollouts, IL, PPO, evaluation over the v/psi grid (eval_expert, eval), tables, figures,
+# report. Figures and the report join this file as they are built.
 version: 1
 default_profile: demo
 
@@ -326,6 +326,13 @@ stages:
     params:
       torch_threads: 1         # = il.torch_threads
       num_envs: 8              # our choice: episodes stepped together (the conditions, bank and episode seeds: eval_expert.params)
+
+  # ---------------------------------------------------------------- tables (paper Table 1, App. F, G, H)
+  tables:
+    desc: the paper's tables as Markdown and LaTeX (Table 1 after IL + PPO and after IL alone, SNN, ablations, Eval KL and return), the paper's numbers beside ours, the best per column in bold, captions naming data source, body, grid, profile and seeds
+    bin: tables
+    deps: [eval, eval_expert, il]   # every instance of eval and il
+    publish: paper-tables
 
 profiles:
   toy:                         # CI: minutes on 2 cores

@@ -61,4 +61,43 @@ print(n)
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let n: usize = String::from_utf8_lossy(&o.stdout).trim().parse().unwrap();
     assert!(n >= dirs.len(), "only {n} readable files in {dirs:?}");
+
+    // The published tables: the paper's structure (rows, metrics, columns, the paper's numbers),
+    // with our numbers masked, since they move with any change upstream.
+    let tables = p.path().join("paper-tables");
+    for name in ["table1_topologies", "table1_topologies_il", "table_snn", "table_ablation", "table_il_kl_return"] {
+        for ext in ["md", "tex"] {
+            assert!(tables.join(format!("{name}.{ext}")).exists(), "{name}.{ext} not published");
+        }
+    }
+    let md = std::fs::read_to_string(tables.join("table1_topologies.md")).unwrap();
+    assert!(md.contains("Data: synthetic") && md.contains("profile: toy"), "the caption must name the data source and profile: {md}");
+    insta::assert_snapshot!("toy_table1_structure", mask_ours(&md));
+}
+
+/// Our numbers replaced by `#` (rows from the paper kept), and the caption's provenance dropped.
+fn mask_ours(md: &str) -> String {
+    md.lines()
+        .filter(|l| l.starts_with('|'))
+        .map(|l| {
+            if l.contains(", paper |") || l.starts_with("| Model |") {
+                return l.to_string();
+            }
+            let mut out = String::new();
+            let mut in_num = false;
+            for c in l.chars() {
+                if c.is_ascii_digit() || (in_num && c == '.') {
+                    if !in_num {
+                        out.push('#');
+                    }
+                    in_num = true;
+                } else {
+                    in_num = false;
+                    out.push(c);
+                }
+            }
+            out
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
 }

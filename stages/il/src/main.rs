@@ -344,6 +344,8 @@ fn main() {
             "model": name, "seed": seed, "data_source": data_source, "graph": graph_info,
             "parameters": n_params, "train_windows": report.windows.0, "val_windows": report.windows.1,
             "updates": reports.iter().map(|r| r.steps.len()).sum::<usize>(), "best_epoch": report.best_epoch, "train": serde_json::to_value(&p.train)?,
+            // The kept epoch's validation numbers (the paper's "Eval KL", App. H: the KL to the expert at the end of IL).
+            "val_best": {"loss": best.loss, "kl": best.kl, "mu_mse": best.mu_mse, "log_std_mse": best.log_std_mse},
             "dagger": {"params": p.dagger, "rounds": rounds}, "fit_r2": fit, "closed_loop": closed_json,
         });
         std::fs::write(out.join("il.json"), serde_json::to_string_pretty(&record)? + "\n")?;

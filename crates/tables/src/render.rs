@@ -1,0 +1,238 @@
+//! A table as the paper prints them (row groups of a label and several metric rows, a column per
+//! condition, mean ± std, the best per column in bold), written as Markdown and as LaTeX
+//! (booktabs, like the paper's source).
+
+use serde::Serialize;
+
+/// A number with its spread over seeds (`std` absent for a single seed).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Value {
+    pub mean: f64,
+    pub std: Option<f64>,
+}
+
+impl Value {
+    /// Mean and sample std (n - 1) of `xs`; no std for fewer than two values.
+    pub fn over(xs: &[f64]) -> Option<Value> {
+        if xs.is_empty() {
+            return None;
+        }
+        let n = xs.len() as f64;
+        let mean = xs.iter().sum::<f64>() / n;
+        let std = (xs.len() > 1).then(|| (xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt());
+        Some(Value { mean, std })
+    }
+}
+
+/// Which direction is better, for the bold mark.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum Better {
+    Lower,
+    Higher,
+    /// Not compared (no bold).
+    Neither,
+}
+
+/// One metric row of a group.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MetricRow {
+    /// E.g. "Angle err (deg) ↓".
+    pub metric: String,
+    /// One cell per column (`None`: not run).
+    pub cells: Vec<Option<Value>>,
+    /// Rows sharing a `compare` tag compete for the bold mark per column (e.g. every model's
+    /// horizon angle error; the paper's numbers among themselves).
+    pub compare: Option<String>,
+    pub better: Better,
+    /// Decimal places.
+    pub digits: usize,
+}
+
+/// A labelled group of metric rows (one model).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Group {
+    pub label: String,
+    pub rows: Vec<MetricRow>,
+}
+
+/// A whole table.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Table {
+    /// File stem (`table1_topologies`).
+    pub name: String,
+    /// Column headers after "Model" and "Metric".
+    pub columns: Vec<String>,
+    /// Per column, which direction is better (overrides the rows'; empty: the rows decide).
+    pub column_better: Vec<Better>,
+    pub groups: Vec<Group>,
+    /// The caption: what, under which conditions, from which data.
+    pub caption: String,
+}
+
+impl Table {
+    /// `(group, row, column)` of every bold cell: per column and `compare` tag, the best mean.
+    fn bold(&self) -> Vec<(usize, usize, usize)> {
+        let mut out = Vec::new();
+        let mut tags: Vec<&str> = self.groups.iter().flat_map(|g| g.rows.iter().filter_map(|r| r.compare.as_deref())).collect();
+        tags.sort_unstable();
+        tags.dedup();
+        for tag in tags {
+            for c in 0..self.columns.len() {
+                let mut best: Option<(f64, Vec<(usize, usize)>)> = None;
+                for (gi, g) in self.groups.iter().enumerate() {
+                    for (ri, r) in g.rows.iter().enumerate() {
+                        let better = self.column_better.get(c).copied().unwrap_or(r.better);
+                        if r.compare.as_deref() != Some(tag) || better == Better::Neither {
+                            continue;
+                        }
+                        let Some(Some(v)) = r.cells.get(c) else { continue };
+                        if !v.mean.is_finite() {
+                            continue;
+                        }
+                        let key = if better == Better::Lower { v.mean } else { -v.mean };
+                        // Ties (at the printed precision) are all bold.
+                        let key = (key * 10f64.powi(r.digits as i32)).round();
+                        match &mut best {
+                            Some((b, at)) if key == *b => at.push((gi, ri)),
+                            Some((b, _)) if key > *b => {}
+                            _ => best = Some((key, vec![(gi, ri)])),
+                        }
+                    }
+                }
+                if let Some((_, at)) = best {
+                    out.extend(at.into_iter().map(|(g, r)| (g, r, c)));
+                }
+            }
+        }
+        out
+    }
+
+    fn cell_text(v: &Option<Value>, digits: usize, pm: &str) -> String {
+        match v {
+            None => "not run".to_string(),
+            Some(v) if !v.mean.is_finite() => "n/a".to_string(),
+            Some(Value { mean, std: Some(s) }) => format!("{mean:.digits$}{pm}{s:.digits$}"),
+            Some(Value { mean, std: None }) => format!("{mean:.digits$}"),
+        }
+    }
+
+    /// GitHub Markdown: a caption paragraph, then the table.
+    pub fn markdown(&self) -> String {
+        let bold = self.bold();
+        let mut s = format!("**{}.** {}\n\n", self.name, self.caption);
+        s += &format!("| Model | Metric | {} |\n", self.columns.join(" | "));
+        s += &format!("| --- | --- |{}\n", " --- |".repeat(self.columns.len()));
+        for (gi, g) in self.groups.iter().enumerate() {
+            for (ri, r) in g.rows.iter().enumerate() {
+                let label = if ri == 0 { g.label.as_str() } else { "" };
+                let cells: Vec<String> = r
+                    .cells
+                    .iter()
+                    .enumerate()
+                    .map(|(c, v)| {
+                        let t = Self::cell_text(v, r.digits, " ± ");
+                        if bold.contains(&(gi, ri, c)) { format!("**{t}**") } else { t }
+                    })
+                    .collect();
+                s += &format!("| {label} | {} | {} |\n", r.metric, cells.join(" | "));
+            }
+        }
+        s
+    }
+
+    /// LaTeX (booktabs, as the paper's tables), in a `table` float with the caption.
+    pub fn latex(&self) -> String {
+        let bold = self.bold();
+        let esc = |t: &str| {
+            t.replace('\\', "\\textbackslash{}")
+                .replace('&', "\\&")
+                .replace('%', "\\%")
+                .replace('_', "\\_")
+                .replace('#', "\\#")
+                .replace('ő', "\\H{o}")
+                .replace('é', "\\'e")
+                .replace('–', "--")
+                .replace('↓', "$\\downarrow$")
+                .replace('↑', "$\\uparrow$")
+                .replace('ψ', "$\\psi$")
+                .replace('±', "$\\pm$")
+        };
+        let mut s = String::from("\\begin{table}[htbp]\n\\centering\n\\small\n");
+        s += &format!("\\begin{{tabular}}{{ll {}}}\n\\toprule\n", "c".repeat(self.columns.len()));
+        s += &format!("\\textbf{{Model}} & \\textbf{{Metric}} & {} \\\\\n", self.columns.iter().map(|c| esc(c)).collect::<Vec<_>>().join(" & "));
+        for (gi, g) in self.groups.iter().enumerate() {
+            s += "\\midrule\n";
+            for (ri, r) in g.rows.iter().enumerate() {
+                let label = if ri == 0 { format!("\\textbf{{{}}}", esc(&g.label)) } else { String::new() };
+                let cells: Vec<String> = r
+                    .cells
+                    .iter()
+                    .enumerate()
+                    .map(|(c, v)| {
+                        let t = Self::cell_text(v, r.digits, "{\\pm}");
+                        let t = if v.is_some_and(|v| v.mean.is_finite()) { t } else { esc(&t) };
+                        if v.is_some_and(|v| v.mean.is_finite()) {
+                            if bold.contains(&(gi, ri, c)) { format!("$\\mathbf{{{t}}}$") } else { format!("${t}$") }
+                        } else {
+                            t
+                        }
+                    })
+                    .collect();
+                s += &format!("{label} & {} & {} \\\\\n", esc(&r.metric), cells.join(" & "));
+            }
+        }
+        s += "\\bottomrule\n\\end{tabular}\n";
+        s += &format!("\\caption{{{}}}\n\\label{{tab:flypipe_{}}}\n\\end{{table}}\n", esc(&self.caption), self.name);
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn table() -> Table {
+        let v = |m: f64, s: f64| Some(Value { mean: m, std: Some(s) });
+        Table {
+            name: "t".into(),
+            columns: vec!["a".into(), "b".into()],
+            column_better: vec![],
+            groups: vec![
+                Group { label: "X".into(), rows: vec![MetricRow { metric: "err ↓".into(), cells: vec![v(1.0, 0.1), v(5.0, 0.5)], compare: Some("err".into()), better: Better::Lower, digits: 2 }] },
+                Group {
+                    label: "Y_1".into(),
+                    rows: vec![
+                        MetricRow { metric: "err ↓".into(), cells: vec![v(2.0, 0.2), None], compare: Some("err".into()), better: Better::Lower, digits: 2 },
+                        MetricRow { metric: "survival ↑".into(), cells: vec![v(0.5, 0.1), Some(Value { mean: 1.0, std: None })], compare: Some("surv".into()), better: Better::Higher, digits: 2 },
+                    ],
+                },
+            ],
+            caption: "A & B 50%".into(),
+        }
+    }
+
+    #[test]
+    fn the_best_mean_per_column_and_tag_is_bold() {
+        let md = table().markdown();
+        assert!(md.contains("| X | err ↓ | **1.00 ± 0.10** | **5.00 ± 0.50** |"), "{md}");
+        assert!(md.contains("| Y_1 | err ↓ | 2.00 ± 0.20 | not run |"), "{md}");
+        // Another tag competes on its own: the only survival row is bold.
+        assert!(md.contains("|  | survival ↑ | **0.50 ± 0.10** | **1.00** |"), "{md}");
+    }
+
+    #[test]
+    fn latex_escapes_and_marks() {
+        let tex = table().latex();
+        assert!(tex.contains("\\textbf{Y\\_1} & err $\\downarrow$ & $2.00{\\pm}0.20$ & not run \\\\"), "{tex}");
+        assert!(tex.contains("$\\mathbf{1.00{\\pm}0.10}$"), "{tex}");
+        assert!(tex.contains("\\caption{A \\& B 50\\%}"), "{tex}");
+    }
+
+    #[test]
+    fn sample_std_over_seeds() {
+        let v = Value::over(&[1.0, 3.0]).unwrap();
+        assert_eq!((v.mean, v.std), (2.0, Some(2f64.sqrt())));
+        assert_eq!(Value::over(&[4.0]).unwrap().std, None);
+        assert!(Value::over(&[]).is_none());
+    }
+}
