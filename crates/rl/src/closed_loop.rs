@@ -73,6 +73,9 @@ pub struct StepRecord {
     pub joint_angles: Vec<f64>,
     /// The normalised action applied (clipped to [-1, 1]).
     pub action: Vec<f32>,
+    /// The whole generalised position after the step (MuJoCo `qpos`: the free joint, then every
+    /// joint), enough to render the body offscreen.
+    pub qpos: Vec<f64>,
 }
 
 /// One episode's observations and the expert's labels for them (row-major, one row per
@@ -201,6 +204,7 @@ pub fn run_with(mut driver: Driver, env: &mut VecEnv, episodes: &[(Task, u64)], 
                         reference: [rp[0], rp[1], rh],
                         joint_angles: l.joint_qpos.iter().map(|&q| w.data.qpos()[q]).collect(),
                         action: actions[i * ad..(i + 1) * ad].iter().map(|a| a.clamp(-1.0, 1.0)).collect(),
+                        qpos: w.data.qpos().to_vec(),
                     });
                 }
                 t[i] += 1;

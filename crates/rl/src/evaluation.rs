@@ -4,13 +4,16 @@
 //! episodes each, the policy's deterministic mean action. The `eval` and `eval_expert` stages
 //! are thin binaries over this module.
 //!
+//! The first episode of every condition is also kept step by step (`trajectories.parquet`,
+//! [`write_trajectories`]), for the figures.
+//!
 //! Every episode is one row of `episodes.parquet` ([`write_episodes`]): the horizon metrics of
 //! [`flypipe_sim::metrics`] (a termination never scores better than walking), the same over the
 //! steps survived as second columns, and survival. Summaries ([`summarize`]) are means and
 //! standard deviations over a condition's episodes; the `tables` stage takes means and
 //! standard deviations over seeds, as the paper's tables do.
 
-use crate::closed_loop::{self, Driver, EpisodeResult};
+use crate::closed_loop::{self, Driver, EpisodeResult, StepRecord};
 use anyhow::{ensure, Result};
 use arrow_array::{ArrayRef, StringArray};
 use flypipe_nn::logs::{bools, f64s, i64s, write_parquet};
@@ -119,16 +122,65 @@ impl EvalSpec {
     }
 }
 
-/// Runs `driver` (a policy or the expert) over `plan` on `world`, `num_envs` at a time.
-pub fn run(world: &World, driver: Driver, plan: &[Planned], num_envs: usize, threads: usize) -> Result<Vec<EpisodeResult>> {
+/// Runs `driver` (a policy or the expert) over `plan` on `world`, `num_envs` at a time; also
+/// returns the per-step records of the first episode of every condition (what the figures
+/// draw: trajectories, joint angles and commands, rendered snapshots).
+pub fn run(world: &World, driver: Driver, plan: &[Planned], num_envs: usize, threads: usize) -> Result<(Vec<EpisodeResult>, Vec<StepRecord>)> {
     let mut env = world.env(num_envs.min(plan.len()).max(1), threads, AutoReset::Off)?;
     let list: Vec<(Task, u64)> = plan.iter().map(|p| (p.task, p.seed)).collect();
-    Ok(closed_loop::run(driver, &mut env, &list, false)?.0)
+    let (results, steps) = closed_loop::run(driver, &mut env, &list, true)?;
+    let first: Vec<bool> = (0..plan.len()).map(|k| plan[..k].iter().all(|p| p.condition != plan[k].condition)).collect();
+    Ok((results, steps.into_iter().filter(|s| first[s.episode]).collect()))
 }
 
 /// Runs a policy (see [`run`]).
-pub fn run_policy(world: &World, policy: &mut dyn Policy, plan: &[Planned], num_envs: usize, threads: usize) -> Result<Vec<EpisodeResult>> {
+pub fn run_policy(world: &World, policy: &mut dyn Policy, plan: &[Planned], num_envs: usize, threads: usize) -> Result<(Vec<EpisodeResult>, Vec<StepRecord>)> {
     run(world, Driver::Policy(policy), plan, num_envs, threads)
+}
+
+/// Writes per-step records as `path` (Parquet, one row per step): `checkpoint`, `condition`,
+/// `episode` (index in the plan), `t`, `reward`, the thorax position (mm) and heading (rad),
+/// the reference's position and heading, `q_{joint}` (rad) for the actuated joints of
+/// `joint_names`, `a_{k}` for the applied normalised action, and `qpos_{k}` for MuJoCo's whole
+/// `qpos` (to render the body).
+pub fn write_trajectories(path: &Path, plan: &[Planned], joint_names: &[String], runs: &[(&str, &[StepRecord])]) -> Result<()> {
+    let rows: Vec<(&str, &StepRecord)> = runs.iter().flat_map(|(c, steps)| steps.iter().map(move |s| (*c, s))).collect();
+    let Some((_, first)) = rows.first() else {
+        return write_parquet(path, vec![("checkpoint", Arc::new(StringArray::from(Vec::<String>::new())) as ArrayRef)]);
+    };
+    let (nj, na, nq) = (first.joint_angles.len(), first.action.len(), first.qpos.len());
+    ensure!(nj == joint_names.len(), "{} joint angles, {} joint names", nj, joint_names.len());
+    ensure!(rows.iter().all(|(_, s)| s.joint_angles.len() == nj && s.action.len() == na && s.qpos.len() == nq), "step records of different sizes");
+    let s = |f: &dyn Fn(&(&str, &StepRecord)) -> String| -> ArrayRef { Arc::new(StringArray::from(rows.iter().map(f).collect::<Vec<_>>())) };
+    let f = |f: &dyn Fn(&StepRecord) -> f64| f64s(rows.iter().map(|(_, r)| f(r)));
+    let mut names: Vec<String> = Vec::new();
+    let mut cols: Vec<ArrayRef> = Vec::new();
+    let mut push = |n: String, c: ArrayRef| {
+        names.push(n);
+        cols.push(c);
+    };
+    push("checkpoint".into(), s(&|r| r.0.to_string()));
+    push("condition".into(), s(&|r| plan[r.1.episode].condition.to_string()));
+    push("episode".into(), i64s(rows.iter().map(|(_, r)| r.episode)));
+    push("t".into(), i64s(rows.iter().map(|(_, r)| r.t)));
+    push("reward".into(), f(&|r| r.reward as f64));
+    for (k, n) in ["thorax_x_mm", "thorax_y_mm", "thorax_z_mm"].iter().enumerate() {
+        push(n.to_string(), f(&|r| r.thorax[k]));
+    }
+    push("heading_rad".into(), f(&|r| r.heading));
+    for (k, n) in ["ref_x_mm", "ref_y_mm", "ref_heading_rad"].iter().enumerate() {
+        push(n.to_string(), f(&|r| r.reference[k]));
+    }
+    for (k, n) in joint_names.iter().enumerate() {
+        push(format!("q_{n}"), f(&|r| r.joint_angles[k]));
+    }
+    for k in 0..na {
+        push(format!("a_{k}"), f(&|r| r.action[k] as f64));
+    }
+    for k in 0..nq {
+        push(format!("qpos_{k}"), f(&|r| r.qpos[k]));
+    }
+    write_parquet(path, names.iter().map(String::as_str).zip(cols).collect())
 }
 
 /// One row of `episodes.parquet`.

@@ -10,7 +10,9 @@
 //! expert's reference row on those very episodes).
 //!
 //! Outputs: `episodes.parquet` (one row per checkpoint and episode: survival, the horizon
-//! metrics, the survived-steps metrics; `flypipe_rl::evaluation::write_episodes`) and
+//! metrics, the survived-steps metrics; `flypipe_rl::evaluation::write_episodes`),
+//! `trajectories.parquet` (the first episode of each condition and checkpoint, step by step:
+//! thorax and reference, joint angles, commands, MuJoCo's qpos) and
 //! `eval.json` (the resolved conditions, and per checkpoint and condition the mean and std over
 //! episodes, with the expert's beside them).
 
@@ -85,20 +87,22 @@ fn main() {
         for (label, dir) in [("il", il_dir), ("ppo", job.input("ppo")?)] {
             let t = Instant::now();
             let mut pol = trained.load(dir, "policy").with_context(|| format!("the {label} policy"))?;
-            let r = evaluation::run_policy(&world, pol.as_mut(), &plan, p.num_envs, threads)?;
+            let (r, steps) = evaluation::run_policy(&world, pol.as_mut(), &plan, p.num_envs, threads)?;
             let s = evaluation::summarize(&plan, &r);
             eprintln!("eval[{name}, seed {seed}] {label}: survival {:.2}, angle error {:.1} deg over the horizon ({:.1} over the steps survived)", s["all"].survival_rate, s["all"].angle_error_deg.mean, s["all"].survived_angle_error_deg.mean);
             timing.insert(label.to_string(), json!(t.elapsed().as_secs_f64()));
-            results.push((label, r, s));
+            results.push((label, r, s, steps));
         }
 
         let out = job.out_dir();
         let rows: Vec<Row> = results
             .iter()
-            .flat_map(|(label, r, _)| plan.iter().zip(r).map(move |(pl, res)| Row { checkpoint: label, planned: *pl, result: res }))
+            .flat_map(|(label, r, _, _)| plan.iter().zip(r).map(move |(pl, res)| Row { checkpoint: label, planned: *pl, result: res }))
             .collect();
         evaluation::write_episodes(&out.join("episodes.parquet"), &rows)?;
-        let summary: serde_json::Map<String, serde_json::Value> = results.iter().map(|(l, _, s)| (l.to_string(), json!(s))).collect();
+        let runs: Vec<(&str, &[flypipe_rl::closed_loop::StepRecord])> = results.iter().map(|(l, _, _, st)| (*l, st.as_slice())).collect();
+        evaluation::write_trajectories(&out.join("trajectories.parquet"), &plan, &world.fly.layout().joint_names, &runs)?;
+        let summary: serde_json::Map<String, serde_json::Value> = results.iter().map(|(l, _, s, _)| (l.to_string(), json!(s))).collect();
         write_json(
             &out.join("eval.json"),
             &json!({

@@ -6,7 +6,8 @@
 //!
 //! Inputs: `calibrate` (grid scales, drive map), `rollouts` (`env.json`).
 //!
-//! Outputs: `episodes.parquet` (checkpoint `expert`; the columns of `eval`'s) and `eval.json`
+//! Outputs: `episodes.parquet` (checkpoint `expert`; the columns of `eval`'s),
+//! `trajectories.parquet` (the first episode of each condition, step by step) and `eval.json`
 //! (the spec, the resolved conditions, the plan, the bank and the summary per condition).
 
 use anyhow::Context;
@@ -38,12 +39,13 @@ fn main() {
         let threads = job.threads.max(1);
         let t0 = Instant::now();
         let world = World::build(&flygym, cal, env_spec, &p.bank, threads)?;
-        let r = evaluation::run(&world, Driver::Expert, &plan, p.num_envs, threads)?;
+        let (r, steps) = evaluation::run(&world, Driver::Expert, &plan, p.num_envs, threads)?;
         let s = evaluation::summarize(&plan, &r);
         eprintln!("eval_expert: survival {:.2}, angle error {:.1} deg over the horizon", s["all"].survival_rate, s["all"].angle_error_deg.mean);
         let out = job.out_dir();
         let rows: Vec<Row> = plan.iter().zip(&r).map(|(pl, res)| Row { checkpoint: "expert", planned: *pl, result: res }).collect();
         evaluation::write_episodes(&out.join("episodes.parquet"), &rows)?;
+        evaluation::write_trajectories(&out.join("trajectories.parquet"), &plan, &world.fly.layout().joint_names, &[("expert", &steps)])?;
         let record = json!({
             "data_source": "expert (no connectome); neuromechfly body, closed loop", "body": world.fly.name(),
             "grid": {"speed_scale": world.cal.speed_scale, "yaw_scale": world.cal.yaw_scale},
