@@ -334,6 +334,13 @@ stages:
     deps: [eval, eval_expert, il]   # every instance of eval and il
     publish: paper-tables
 
+  # ---------------------------------------------------------------- figures (paper Fig. 3; trajectories)
+  figures:
+    desc: the paper's figures the outputs support so far (Fig. 3 IL curves across topologies, PPO curves, top-down thorax paths per evaluation condition), PNG and SVG with the same bytes on every run
+    bin: figures
+    deps: [il, ppo, eval, eval_expert]   # every instance
+    publish: figures
+
 profiles:
   toy:                         # CI: minutes on 2 cores
     synthetic.neurons: 300       # a few hundred neurons

@@ -71,7 +71,7 @@ print(n)
         }
     }
     let md = std::fs::read_to_string(tables.join("table1_topologies.md")).unwrap();
-    assert!(md.contains("Data: synthetic") && md.contains("profile: toy"), "the caption must name the data source and profile: {md}");
+    assert!(md.contains("Data: synthetic connectome for the graph models; no connectome for MLP") && md.contains("profile: toy"), "the caption must name the data source and profile: {md}");
     insta::assert_snapshot!("toy_table1_structure", mask_ours(&md));
 }
 

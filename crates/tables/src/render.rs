@@ -79,6 +79,7 @@ impl Table {
         for tag in tags {
             for c in 0..self.columns.len() {
                 let mut best: Option<(f64, Vec<(usize, usize)>)> = None;
+                let mut candidates = 0usize;
                 for (gi, g) in self.groups.iter().enumerate() {
                     for (ri, r) in g.rows.iter().enumerate() {
                         let better = self.column_better.get(c).copied().unwrap_or(r.better);
@@ -89,6 +90,7 @@ impl Table {
                         if !v.mean.is_finite() {
                             continue;
                         }
+                        candidates += 1;
                         let key = if better == Better::Lower { v.mean } else { -v.mean };
                         // Ties (at the printed precision) are all bold.
                         let key = (key * 10f64.powi(r.digits as i32)).round();
@@ -99,7 +101,8 @@ impl Table {
                         }
                     }
                 }
-                if let Some((_, at)) = best {
+                // A tie between every candidate (or a single one) marks nothing.
+                if let Some((_, at)) = best.filter(|(_, at)| at.len() < candidates) {
                     out.extend(at.into_iter().map(|(g, r)| (g, r, c)));
                 }
             }
@@ -216,8 +219,16 @@ mod tests {
         let md = table().markdown();
         assert!(md.contains("| X | err ↓ | **1.00 ± 0.10** | **5.00 ± 0.50** |"), "{md}");
         assert!(md.contains("| Y_1 | err ↓ | 2.00 ± 0.20 | not run |"), "{md}");
-        // Another tag competes on its own: the only survival row is bold.
-        assert!(md.contains("|  | survival ↑ | **0.50 ± 0.10** | **1.00** |"), "{md}");
+        // Another tag competes on its own, and a row alone in its tag has no rival to beat.
+        assert!(md.contains("|  | survival ↑ | 0.50 ± 0.10 | 1.00 |"), "{md}");
+    }
+
+    #[test]
+    fn a_tie_between_all_marks_nothing() {
+        let mut t = table();
+        t.groups[1].rows[0].cells[0] = t.groups[0].rows[0].cells[0];
+        let md = t.markdown();
+        assert!(md.contains("| X | err ↓ | 1.00 ± 0.10 |"), "{md}");
     }
 
     #[test]

@@ -66,9 +66,27 @@ impl Records {
         if s.is_empty() { "none".to_string() } else { s.iter().map(u64::to_string).collect::<Vec<_>>().join(", ") }
     }
 
+    /// Where the models' inputs came from: the graph models' connectome (synthetic or FlyWire)
+    /// and which models use none.
     fn sources(&self, models: &[&str]) -> String {
-        let s: BTreeSet<&str> = self.evals.iter().filter(|e| models.iter().any(|m| e["model"] == *m)).filter_map(|e| e["data_source"].as_str()).collect();
-        if s.is_empty() { "no model run".to_string() } else { s.into_iter().collect::<Vec<_>>().join("; ") }
+        let mut graphs: BTreeSet<&str> = BTreeSet::new();
+        let mut without: BTreeSet<&str> = BTreeSet::new();
+        for e in self.evals.iter().filter(|e| models.iter().any(|m| e["model"] == *m)) {
+            let first = e["data_source"].as_str().unwrap_or("unknown").split(';').next().unwrap_or("unknown");
+            if first == "no connectome" {
+                without.insert(e["model"].as_str().unwrap_or("?"));
+            } else {
+                graphs.insert(first);
+            }
+        }
+        let mut parts = Vec::new();
+        if !graphs.is_empty() {
+            parts.push(format!("{} for the graph models", graphs.into_iter().collect::<Vec<_>>().join(", ")));
+        }
+        if !without.is_empty() {
+            parts.push(format!("no connectome for {}", without.iter().map(|m| display_name(m)).collect::<Vec<_>>().join(", ")));
+        }
+        if parts.is_empty() { "no model run".to_string() } else { parts.join("; ") }
     }
 
     /// The caption's fixed part: grid, metric definitions, seeds, data, body, profile.

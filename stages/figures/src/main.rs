@@ -1,0 +1,146 @@
+//! Stage `figures`: the paper's figures that the study's outputs support so far, each as PNG and
+//! SVG (`flypipe_figures`; the same bytes on every run).
+//!
+//! Inputs: every `il` instance (`il_steps.parquet`, `il.json`), every `ppo` instance
+//! (`ppo_updates.parquet`), every `eval` instance (`eval.json`, `trajectories.parquet`) and
+//! `eval_expert` (its trajectories). Links neither libtorch nor MuJoCo.
+//!
+//! Outputs:
+//! - `fig3a_il_total_loss`, `fig3b_il_mu_mse`: Fig. 3, the IL curves across topologies (FlyGM,
+//!   DP rewiring, Erdos-Renyi, MLP; per update, smoothed over 25 updates; mean and std over seeds);
+//! - `fig3c_ppo_return`: the PPO curves beside them (mean episode return per iteration, every model);
+//! - `trajectories_il`, `trajectories_ppo`: top-down thorax paths against the reference, one panel
+//!   per evaluation condition (its first episode; the first seed), FlyGM, MLP and the expert;
+//! - `figures.json`: what each figure shows and its data source.
+
+use anyhow::{Context, Result};
+use flypipe_figures::curves::{smooth, Chart, Curve};
+use flypipe_figures::style::{save, SIZE};
+use flypipe_figures::table::Columns;
+use flypipe_figures::trajectory::{Path2, Trajectories};
+use flypipe_stage::Input;
+use serde_json::json;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// Fig. 3's models, in the paper's legend order, with its labels.
+const TOPOLOGIES: [(&str, &str); 4] = [("flygm", "FlyGM"), ("erdos_renyi", "ER-Random"), ("rewired", "Rewired"), ("mlp", "MLP")];
+
+/// Models whose paths are drawn (the expert is added).
+const PATH_MODELS: [(&str, &str); 2] = [("flygm", "FlyGM"), ("mlp", "MLP")];
+
+fn model(i: &Input) -> String {
+    i.matrix.get("model").and_then(|v| v.as_str()).unwrap_or("?").to_string()
+}
+
+fn seed(i: &Input) -> u64 {
+    i.matrix.get("seed").and_then(|v| v.as_u64()).unwrap_or(0)
+}
+
+fn read_json(path: &Path) -> Result<serde_json::Value> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
+}
+
+/// Per model, the `(x, y)` series of each seed from `file` in that stage's instances.
+fn runs(inputs: &[Input], file: &str, x: &str, y: &str, w: usize) -> Result<BTreeMap<String, Vec<(Vec<f64>, Vec<f64>)>>> {
+    let mut out: BTreeMap<String, Vec<(Vec<f64>, Vec<f64>)>> = BTreeMap::new();
+    let mut sorted: Vec<&Input> = inputs.iter().collect();
+    sorted.sort_by_key(|i| (model(i), seed(i)));
+    for i in sorted {
+        let path = i.dir.join(file);
+        let c = Columns::read(&path)?;
+        let (xs, ys) = (c.get(x).with_context(|| path.display().to_string())?, c.get(y).with_context(|| path.display().to_string())?);
+        out.entry(model(i)).or_default().push((xs.to_vec(), if w > 1 { smooth(ys, w) } else { ys.to_vec() }));
+    }
+    Ok(out)
+}
+
+/// Per condition, the path of `checkpoint`'s first episode in a `trajectories.parquet`, and
+/// whether it survived (from the same file: a path shorter than the horizon fell).
+fn paths(file: &Path, checkpoint: &str, horizon: usize) -> Result<BTreeMap<String, (Vec<(f64, f64)>, Vec<(f64, f64)>, bool)>> {
+    let c = Columns::read(file)?;
+    let (ck, cond) = (c.text("checkpoint")?, c.text("condition")?);
+    let (x, y, rx, ry) = (c.get("thorax_x_mm")?, c.get("thorax_y_mm")?, c.get("ref_x_mm")?, c.get("ref_y_mm")?);
+    let mut out: BTreeMap<String, (Vec<(f64, f64)>, Vec<(f64, f64)>, bool)> = BTreeMap::new();
+    for k in 0..ck.len() {
+        if ck[k] != checkpoint {
+            continue;
+        }
+        let e = out.entry(cond[k].clone()).or_default();
+        e.0.push((x[k], y[k]));
+        e.1.push((rx[k], ry[k]));
+    }
+    for e in out.values_mut() {
+        e.2 = e.0.len() >= horizon;
+    }
+    Ok(out)
+}
+
+fn main() {
+    flypipe_stage::run(|job| {
+        let out = job.out_dir();
+        let mut made = serde_json::Map::new();
+        let mut sources = std::collections::BTreeSet::new();
+        for i in job.inputs("il") {
+            if let Some(s) = read_json(&i.dir.join("il.json"))?["data_source"].as_str() {
+                sources.insert(s.to_string());
+            }
+        }
+        let note = format!("profile {}", job.profile);
+
+        // Fig. 3: IL curves across topologies.
+        for (stem, column, what) in [("fig3a_il_total_loss", "loss", "IL total loss"), ("fig3b_il_mu_mse", "mu_mse", "IL mu MSE")] {
+            let by_model = runs(job.inputs("il"), "il_steps.parquet", "update", column, 25)?;
+            let curves: Vec<Curve> = TOPOLOGIES.iter().filter_map(|(m, label)| by_model.get(*m).and_then(|r| Curve::over_runs(label, r))).collect();
+            if curves.is_empty() {
+                continue;
+            }
+            let chart = Chart { title: format!("{what} across topologies"), x_label: "update".into(), y_label: what.into(), log_y: true, curves, note: note.clone() };
+            save(&chart, out, stem, SIZE)?;
+            made.insert(stem.into(), json!({"what": format!("paper Fig. 3: {what} per update (moving mean over 25), mean and std over seeds"), "models": TOPOLOGIES.map(|t| t.0)}));
+        }
+
+        // PPO curves.
+        let by_model = runs(job.inputs("ppo"), "ppo_updates.parquet", "env_steps", "mean_return", 1)?;
+        let curves: Vec<Curve> = by_model.iter().filter_map(|(m, r)| Curve::over_runs(m, r)).collect();
+        if !curves.is_empty() {
+            let chart = Chart { title: "PPO: mean episode return".into(), x_label: "environment steps".into(), y_label: "return".into(), log_y: false, curves, note: note.clone() };
+            save(&chart, out, "fig3c_ppo_return", SIZE)?;
+            made.insert("fig3c_ppo_return".into(), json!({"what": "PPO after IL: mean return of the episodes ended in each iteration, mean and std over seeds"}));
+        }
+
+        // Trajectories: the first seed of each path model, and the expert.
+        let expert_dir = job.input("eval_expert")?;
+        let expert = read_json(&expert_dir.join("eval.json"))?;
+        let horizon = expert["horizon_steps"].as_u64().unwrap_or(0) as usize;
+        let expert_paths = paths(&expert_dir.join("trajectories.parquet"), "expert", horizon)?;
+        for checkpoint in ["il", "ppo"] {
+            let mut per_model = Vec::new();
+            for (m, label) in PATH_MODELS {
+                if let Some(i) = job.inputs("eval").iter().filter(|i| model(i) == m).min_by_key(|i| seed(i)) {
+                    per_model.push((label.to_string(), paths(&i.dir.join("trajectories.parquet"), checkpoint, horizon)?));
+                }
+            }
+            per_model.push(("Expert".to_string(), expert_paths.clone()));
+            let conditions: Vec<String> = expert["conditions"].as_array().map(|a| a.iter().filter_map(|c| c["name"].as_str().map(str::to_string)).collect()).unwrap_or_default();
+            let panels: Vec<(String, Vec<Path2>)> = conditions
+                .iter()
+                .filter(|c| !c.ends_with("_mirrored"))
+                .map(|c| {
+                    let ps = per_model
+                        .iter()
+                        .filter_map(|(label, m)| m.get(c).map(|(xy, r, s)| Path2 { label: label.clone(), xy: xy.clone(), reference: r.clone(), survived: *s }))
+                        .collect();
+                    (c.clone(), ps)
+                })
+                .collect();
+            let stem = format!("trajectories_{checkpoint}");
+            let fig = Trajectories { title: format!("Thorax paths after {} (grey: reference; x: termination; {note})", if checkpoint == "il" { "IL" } else { "IL + PPO" }), panels };
+            save(&fig, out, &stem, (1200, 800))?;
+            made.insert(stem, json!({"what": "top-down thorax paths against the reference, first episode of each condition, first seed"}));
+        }
+        std::fs::write(out.join("figures.json"), serde_json::to_string_pretty(&json!({"figures": made, "data_sources": sources}))? + "\n")?;
+        job.write_metrics(&json!({"data_source": sources.into_iter().collect::<Vec<_>>().join("; "), "figures": made.keys().collect::<Vec<_>>()}))
+    })
+}
