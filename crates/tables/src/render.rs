@@ -217,7 +217,8 @@ mod tests {
     #[test]
     fn the_best_mean_per_column_and_tag_is_bold() {
         let md = table().markdown();
-        assert!(md.contains("| X | err ↓ | **1.00 ± 0.10** | **5.00 ± 0.50** |"), "{md}");
+        // Column b: X is the only one run, with no rival to beat.
+        assert!(md.contains("| X | err ↓ | **1.00 ± 0.10** | 5.00 ± 0.50 |"), "{md}");
         assert!(md.contains("| Y_1 | err ↓ | 2.00 ± 0.20 | not run |"), "{md}");
         // Another tag competes on its own, and a row alone in its tag has no rival to beat.
         assert!(md.contains("|  | survival ↑ | 0.50 ± 0.10 | 1.00 |"), "{md}");
