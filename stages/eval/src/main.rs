@@ -16,7 +16,7 @@
 //! `eval.json` (the resolved conditions, and per checkpoint and condition the mean and std over
 //! episodes, with the expert's beside them).
 
-use anyhow::{ensure, Context, Result};
+use anyhow::{ensure, Context};
 use flypipe_nn::checkpoint;
 use flypipe_rl::evaluation::{self, EvalSpec, Row};
 use flypipe_sim::calibrate::Calibration;
@@ -24,7 +24,6 @@ use flypipe_sim::world::{BankConfig, EnvSpec, World};
 use flypipe_sim::Body;
 use serde::Deserialize;
 use serde_json::json;
-use std::path::Path;
 use std::time::Instant;
 
 #[derive(Debug, Deserialize)]
@@ -34,14 +33,9 @@ struct Params {
     num_envs: usize,
 }
 
-fn write_json(path: &Path, v: &serde_json::Value) -> Result<()> {
-    std::fs::write(path, serde_json::to_string_pretty(v)? + "\n").with_context(|| format!("writing {}", path.display()))
-}
 
-fn read_json(path: &Path) -> Result<serde_json::Value> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
-}
+
+use flypipe_stage::{read_json, write_json};
 
 fn main() {
     flypipe_nn::memory::keep_freed_memory();

@@ -10,7 +10,6 @@
 //! `trajectories.parquet` (the first episode of each condition, step by step) and `eval.json`
 //! (the spec, the resolved conditions, the plan, the bank and the summary per condition).
 
-use anyhow::Context;
 use flypipe_rl::closed_loop::Driver;
 use flypipe_rl::evaluation::{self, EvalSpec, Row};
 use flypipe_sim::calibrate::Calibration;
@@ -53,7 +52,7 @@ fn main() {
             "conditions": resolved, "episodes_per_condition": p.spec.episodes,
             "spec": p.spec, "plan": evaluation::plan_json(&plan), "bank": p.bank, "summary": s,
         });
-        std::fs::write(out.join("eval.json"), serde_json::to_string_pretty(&record)? + "\n").context("writing eval.json")?;
+        flypipe_stage::write_json(&out.join("eval.json"), &record)?;
         job.write_metrics(&json!({
             "data_source": record["data_source"], "episodes": plan.len(),
             "survival": s["all"].survival_rate, "angle_error_deg": s["all"].angle_error_deg.mean,

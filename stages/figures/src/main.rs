@@ -18,7 +18,7 @@ use flypipe_figures::curves::{smooth, Chart, Curve};
 use flypipe_figures::style::{save, SIZE};
 use flypipe_figures::table::Columns;
 use flypipe_figures::trajectory::{Path2, Trajectories};
-use flypipe_stage::Input;
+use flypipe_stage::{read_json, write_json, Input};
 use serde_json::json;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -37,10 +37,6 @@ fn seed(i: &Input) -> u64 {
     i.matrix.get("seed").and_then(|v| v.as_u64()).unwrap_or(0)
 }
 
-fn read_json(path: &Path) -> Result<serde_json::Value> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
-}
 
 /// Per model, the `(x, y)` series of each seed from `file` in that stage's instances.
 fn runs(inputs: &[Input], file: &str, x: &str, y: &str, w: usize) -> Result<BTreeMap<String, Vec<(Vec<f64>, Vec<f64>)>>> {
@@ -140,7 +136,7 @@ fn main() {
             save(&fig, out, &stem, (1200, 800))?;
             made.insert(stem, json!({"what": "top-down thorax paths against the reference, first episode of each condition, first seed"}));
         }
-        std::fs::write(out.join("figures.json"), serde_json::to_string_pretty(&json!({"figures": made, "data_sources": sources}))? + "\n")?;
+        write_json(&out.join("figures.json"), &json!({"figures": made, "data_sources": sources}))?;
         job.write_metrics(&json!({"data_source": sources.into_iter().collect::<Vec<_>>().join("; "), "figures": made.keys().collect::<Vec<_>>()}))
     })
 }

@@ -61,9 +61,6 @@ struct Params {
     train: PpoParams,
 }
 
-fn write_json(path: &Path, v: &serde_json::Value) -> Result<()> {
-    std::fs::write(path, serde_json::to_string_pretty(v)? + "\n").with_context(|| format!("writing {}", path.display()))
-}
 
 fn eval_record(r: &[EpisodeResult]) -> serde_json::Value {
     json!({"summary": closed_loop::summary(r), "episodes": r})
@@ -82,6 +79,8 @@ fn copy_dir(from: &Path, to: &Path) -> Result<()> {
     }
     Ok(())
 }
+
+use flypipe_stage::write_json;
 
 fn main() {
     flypipe_nn::memory::keep_freed_memory();

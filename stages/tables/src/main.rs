@@ -11,12 +11,9 @@
 use anyhow::{Context, Result};
 use flypipe_tables::Records;
 use serde_json::json;
-use std::path::Path;
 
-fn read_json(path: &Path) -> Result<serde_json::Value> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
-}
+
+use flypipe_stage::{read_json, write_json};
 
 fn main() {
     flypipe_stage::run(|job| {
@@ -30,7 +27,7 @@ fn main() {
             std::fs::write(out.join(format!("{}.md", t.name)), t.markdown()).with_context(|| format!("writing {}.md", t.name))?;
             std::fs::write(out.join(format!("{}.tex", t.name)), t.latex()).with_context(|| format!("writing {}.tex", t.name))?;
         }
-        std::fs::write(out.join("tables.json"), serde_json::to_string_pretty(&tables)? + "\n").context("writing tables.json")?;
+        write_json(&out.join("tables.json"), &serde_json::to_value(&tables)?)?;
         let sources: std::collections::BTreeSet<&str> = records.evals.iter().filter_map(|e| e["data_source"].as_str()).collect();
         job.write_metrics(&json!({
             "data_source": sources.into_iter().collect::<Vec<_>>().join("; "),
