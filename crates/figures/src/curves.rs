@@ -41,6 +41,22 @@ pub fn smooth(y: &[f64], w: usize) -> Vec<f64> {
         .collect()
 }
 
+/// A tick label: no decimals from 100 on, fewer as numbers grow, scientific below 0.01.
+pub fn tick(v: f64) -> String {
+    let a = v.abs();
+    if a == 0.0 {
+        "0".to_string()
+    } else if a >= 100.0 {
+        format!("{v:.0}")
+    } else if a >= 1.0 {
+        format!("{v:.1}")
+    } else if a >= 0.01 {
+        format!("{v:.2}")
+    } else {
+        format!("{v:.0e}")
+    }
+}
+
 /// A chart of several curves.
 #[derive(Debug, Clone)]
 pub struct Chart {
@@ -99,7 +115,15 @@ where
         .y_label_area_size(70)
         .build_cartesian_2d(x0..x1, y)
         .map_err(err)?;
-    c.configure_mesh().x_desc(chart.x_label.as_str()).y_desc(chart.y_label.as_str()).label_style(("sans-serif", 14)).draw().map_err(err)?;
+    let num = |v: &f64| tick(*v);
+    c.configure_mesh()
+        .x_desc(chart.x_label.as_str())
+        .y_desc(chart.y_label.as_str())
+        .x_label_formatter(&num)
+        .y_label_formatter(&num)
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(err)?;
     let ok = |v: f64| v.is_finite() && (!chart.log_y || v > 0.0);
     for (i, cv) in chart.curves.iter().enumerate() {
         let col = colour(i);
@@ -144,5 +168,6 @@ mod tests {
         assert_eq!(c.mean, [2.0, 3.0]);
         assert_eq!(c.std, [1.0, 1.0]);
         assert_eq!(smooth(&[0.0, 3.0, 6.0], 3), [1.5, 3.0, 4.5]);
+        assert_eq!([tick(10000.0), tick(12.5), tick(0.25), tick(0.001), tick(0.0)], ["10000", "12.5", "0.25", "1e-3", "0"]);
     }
 }
