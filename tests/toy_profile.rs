@@ -75,7 +75,7 @@ print(n)
     insta::assert_snapshot!("toy_table1_structure", mask_ours(&md));
 }
 
-/// Our numbers replaced by `#` (rows from the paper kept), and the caption's provenance dropped.
+/// Our numbers (and their bold marks) replaced by `#`, the paper's rows kept, the caption dropped.
 fn mask_ours(md: &str) -> String {
     md.lines()
         .filter(|l| l.starts_with('|'))
@@ -96,7 +96,8 @@ fn mask_ours(md: &str) -> String {
                     out.push(c);
                 }
             }
-            out
+            // Which of our rows is best moves with the numbers too.
+            out.replace("**#**", "#")
         })
         .collect::<Vec<_>>()
         .join("\n")
