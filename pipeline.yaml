@@ -219,7 +219,7 @@ stages:
         closed_loop_every: 0   # our choice: closed-loop check every N epochs (0: none); select_by: closed_loop needs it
 
       dagger:                  # flypipe_rl::dagger (Ross et al. 2011): roll the policy out, label the states it visits with the expert, aggregate, retrain; the original data set is round 0
-        rounds: 0              # our choice: off by default. Measured (2026-12-17, MLP seed 0, demo data, 6 epochs of every sequence first, 2 roll-outs per task and 2 epochs per round): closed-loop survival 1/24 with 0 rounds, 18/24 with 3, 22/24 with 5 (8/8 on the straight commands; angle error within 2x the expert's on 5 of 6 commands); the demo profile affords 1
+        rounds: 0              # our choice: off by default. Measured (2026-12-17, MLP seed 0, demo data, 6 epochs of every sequence first, 2 roll-outs per task and 2 epochs per round): closed-loop survival 1/24 with 0 rounds, 18/24 with 3, 22/24 with 5 (8/8 on the straight commands; angle error within 2x the expert's on 5 of 6 commands); the demo profile affords 1. The FlyGM (seed 0) on the 3-round schedule (4,242 updates, 120 min on this CPU at one thread beside other work): 0/12, roll-outs surviving 0.17, 0.21, 0.21 in rounds 1-3 where the MLP's survived 0.96, 0.79, 0.62; held-out R^2 joints 0.70 against the MLP's 0.97
         episodes_per_task: 1   # roll-outs per (command, start) per round
         beta: 0.5              # probability per step that the expert acts in round 1 (DAgger's mixing) ...
         beta_decay: 0.5        # ... times this per round
