@@ -173,11 +173,13 @@ impl Table {
                     .enumerate()
                     .map(|(c, v)| {
                         let t = Self::cell_text(v, r.digits, "{\\pm}");
-                        let t = if v.is_some_and(|v| v.mean.is_finite()) { t } else { esc(&t) };
-                        if v.is_some_and(|v| v.mean.is_finite()) {
-                            if bold.contains(&(gi, ri, c)) { format!("$\\mathbf{{{t}}}$") } else { format!("${t}$") }
-                        } else {
-                            t
+                        match v {
+                            // A number, in math mode (bold where it is the best).
+                            Some(v) if v.mean.is_finite() => {
+                                if bold.contains(&(gi, ri, c)) { format!("$\\mathbf{{{t}}}$") } else { format!("${t}$") }
+                            }
+                            // "not run" / "n/a": text.
+                            _ => esc(&t),
                         }
                     })
                     .collect();
