@@ -16,7 +16,7 @@
 #
 # Stages of the study, in order: connectome (fetch or synthetic -> connectome -> controls),
 # expert rollouts, IL, PPO, evaluation over the v/psi grid (eval_expert, eval), tables, figures,
-# report. Figures and the report join this file as they are built.
+# report.
 version: 1
 default_profile: demo
 
@@ -340,6 +340,13 @@ stages:
     bin: figures
     deps: [il, ppo, eval, eval_expert]   # every instance
     publish: figures
+
+  # ---------------------------------------------------------------- report (the study in the paper's order)
+  report:
+    desc: the literate report, self-contained HTML (figures inlined, no network) and Markdown, every figure and table with its provenance (stage, cache key, parameters, input hashes, code identity, library versions), what differs from the paper (generated from this configuration) and the wall time per stage
+    bin: report
+    deps: [connectome, controls, calibrate, rollouts, il, ppo, eval_expert, eval, tables, figures]   # every instance: their manifests are the provenance
+    publish: report
 
 profiles:
   toy:                         # CI: minutes on 2 cores

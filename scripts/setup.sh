@@ -126,6 +126,26 @@ if [[ ! -f "$STAMP" || "$(cat "$STAMP")" != "$SPEC_HASH" ]]; then
   did_something=1
 fi
 
+# ---- system packages (Debian) ----------------------------------------------------------------
+# Not linked by any stage build; needed at run time by the report's browser test (chromium,
+# headless) and by offscreen MuJoCo rendering (EGL with Mesa's software renderer). Installed with
+# apt-get when missing and this runs as root; otherwise the missing ones are named.
+SYSTEM_PACKAGES=(chromium libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1)
+missing_pkgs=()
+for pkg in "${SYSTEM_PACKAGES[@]}"; do
+  dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || missing_pkgs+=("$pkg")
+done
+if [[ ${#missing_pkgs[@]} -gt 0 ]]; then
+  if [[ "$(id -u)" == 0 ]] && command -v apt-get >/dev/null 2>&1; then
+    log "apt-get install ${missing_pkgs[*]} (the report's browser test, offscreen rendering)"
+    { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${missing_pkgs[@]}"; } >&2 ||
+      die "apt-get install ${missing_pkgs[*]} failed"
+    did_something=1
+  else
+    log "warning: missing Debian packages ${missing_pkgs[*]}: install them (the report's browser test needs chromium; FLYPIPE_SKIP_BROWSER=1 skips that test)"
+  fi
+fi
+
 # ---- facts -----------------------------------------------------------------------------------
 # The package facts come from the installed distributions' metadata; torch is never imported
 # (that fails in the CPU-minimal install, which lacks torch's Python dependencies).

@@ -83,3 +83,25 @@ impl Default for Project {
 pub fn python() -> PathBuf {
     repo().join(".venv/bin/python")
 }
+
+/// Debian's headless Chromium (`scripts/setup.sh` installs it), with every outside request made
+/// to fail (`--host-resolver-rules`) and no background traffic; `None` only where
+/// `FLYPIPE_SKIP_BROWSER=1` says the machine has no browser. Returns (stdout, stderr).
+pub fn chromium(args: &[&str]) -> Option<(String, String)> {
+    let exe = Path::new("/usr/bin/chromium");
+    if !exe.exists() {
+        assert_eq!(std::env::var("FLYPIPE_SKIP_BROWSER").as_deref(), Ok("1"), "{} is missing: run ./flypipe setup (it installs Debian's chromium), or set FLYPIPE_SKIP_BROWSER=1", exe.display());
+        return None;
+    }
+    let profile = tempfile::tempdir().expect("browser profile dir");
+    let o = Command::new(exe)
+        .args(["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync"])
+        .arg(format!("--user-data-dir={}", profile.path().display()))
+        .arg("--host-resolver-rules=MAP * ~NOTFOUND")
+        .args(args)
+        .output()
+        .expect("start chromium");
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(o.status.success(), "chromium {args:?} failed: {err}");
+    Some((String::from_utf8_lossy(&o.stdout).to_string(), err))
+}

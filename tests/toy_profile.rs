@@ -1,6 +1,7 @@
 //! The toy profile end to end: every stage binary, run by the runner, twice, in two places.
 
-use flypipe_e2e::{python, Project};
+use flypipe_e2e::{chromium, python, Project};
+use std::path::Path;
 use std::process::Command;
 
 #[test]
@@ -28,6 +29,14 @@ fn toy_study_runs_is_cached_and_reproducible() {
     let b = Project::new();
     b.ok(&["-p", "toy", "run", "all"]);
     for (name, inst) in instances {
+        if name == "report" {
+            // The report states the run's wall times; the rest of it is the same.
+            let text = |p: &Project, file: &str| flypipe_report::markdown::without_timing(&std::fs::read_to_string(p.path().join("report").join(file)).unwrap());
+            for file in ["report.md", "report.html"] {
+                assert_eq!(text(&a, file), text(&b, file), "{file} differs beyond its timings");
+            }
+            continue;
+        }
         assert_eq!(inst["output_hash"], b.lock()["instances"][name]["output_hash"], "{name} is not reproducible");
     }
     assert!(a.ok(&["verify"]).contains(" 0 corrupt"));
@@ -73,6 +82,47 @@ print(n)
     let md = std::fs::read_to_string(tables.join("table1_topologies.md")).unwrap();
     assert!(md.contains("Data: synthetic connectome for the graph models; no connectome for MLP") && md.contains("profile: toy"), "the caption must name the data source and profile: {md}");
     insta::assert_snapshot!("toy_table1_structure", mask_ours(&md));
+
+    report_opens_in_a_browser(&p.path().join("report"));
+}
+
+/// The published report: every figure and table of the run is in it, the page needs nothing
+/// from outside (no address in it, and it renders with every outside request failing), and a
+/// real browser draws every figure.
+fn report_opens_in_a_browser(dir: &Path) {
+    let html = std::fs::read_to_string(dir.join("report.html")).expect("report.html published");
+    let md = std::fs::read_to_string(dir.join("report.md")).expect("report.md published");
+    let record: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("report.json")).unwrap()).unwrap();
+    assert!(record["data_source"].as_str().unwrap().starts_with("synthetic"), "{}", record["data_source"]);
+    for marker in ["src=\"http", "href=\"http", "url(http", "src=\"//", "<link"] {
+        assert!(!html.contains(marker), "report.html refers outside itself ({marker})");
+    }
+    let figures: Vec<String> = record["sections"].as_array().unwrap().iter().flat_map(|s| s["figures"].as_array().unwrap().iter().map(|f| f.as_str().unwrap().to_string())).collect();
+    let tables: Vec<String> = record["sections"].as_array().unwrap().iter().flat_map(|s| s["tables"].as_array().unwrap().iter().map(|t| t.as_str().unwrap().to_string())).collect();
+    assert!(figures.len() >= 5 && tables.len() >= 5, "figures {figures:?}, tables {tables:?}");
+    for f in &figures {
+        assert!(dir.join("figures").join(format!("{f}.png")).exists() && md.contains(&format!("](figures/{f}.png)")), "{f} missing from report.md");
+    }
+    assert!(md.contains("## What differs from the paper") && md.contains("| Connectome | FlyWire FAFB v783"), "report.md lacks the differences");
+    let url = format!("file://{}", dir.join("report.html").display());
+    let Some((dom, _)) = chromium(&["--virtual-time-budget=10000", "--dump-dom", &url]) else { return };
+    assert!(dom.contains(&format!("data-figures-rendered=\"{}\"", figures.len())), "not every figure rendered: {}", dom.split("<body").nth(1).unwrap_or("").chars().take(200).collect::<String>());
+    assert!(!dom.contains("This figure failed to load"));
+    for f in &figures {
+        assert!(dom.contains(&format!("id=\"fig-{f}\"")), "figure {f} not in the rendered page");
+    }
+    for t in &tables {
+        assert!(dom.contains(&format!("id=\"table-{t}\"")), "table {t} not in the rendered page");
+    }
+    for id in ["what-differs", "run-time", "provenance"] {
+        assert!(dom.contains(&format!("id=\"{id}\"")), "section {id} not in the rendered page");
+    }
+    let shot = tempfile::tempdir().unwrap();
+    let png = shot.path().join("report.png");
+    chromium(&["--window-size=1280,2400", "--hide-scrollbars", &format!("--screenshot={}", png.display()), &url]);
+    let bytes = std::fs::read(&png).expect("screenshot written");
+    // A blank page compresses to a few kilobytes; text, tables and plots do not.
+    assert!(bytes.starts_with(b"\x89PNG") && bytes.len() > 40_000, "screenshot of {} bytes", bytes.len());
 }
 
 /// Our numbers (and their bold marks) replaced by `#`, the paper's rows kept, the caption dropped.

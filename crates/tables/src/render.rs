@@ -1,11 +1,11 @@
 //! A table as the paper prints them (row groups of a label and several metric rows, a column per
 //! condition, mean ± std, the best per column in bold), written as Markdown and as LaTeX
-//! (booktabs, like the paper's source).
+//! (booktabs, like the paper's source) and as an HTML fragment (for the report).
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// A number with its spread over seeds (`std` absent for a single seed).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Value {
     pub mean: f64,
     pub std: Option<f64>,
@@ -25,7 +25,7 @@ impl Value {
 }
 
 /// Which direction is better, for the bold mark.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Better {
     Lower,
     Higher,
@@ -34,7 +34,7 @@ pub enum Better {
 }
 
 /// One metric row of a group.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MetricRow {
     /// E.g. "Angle err (deg) ↓".
     pub metric: String,
@@ -49,14 +49,14 @@ pub struct MetricRow {
 }
 
 /// A labelled group of metric rows (one model).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Group {
     pub label: String,
     pub rows: Vec<MetricRow>,
 }
 
 /// A whole table.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Table {
     /// File stem (`table1_topologies`).
     pub name: String,
@@ -143,6 +143,31 @@ impl Table {
         s
     }
 
+    /// An HTML fragment: a `<table>` with the caption as `<caption>`, the best cells in `<strong>`;
+    /// every text escaped. The report inlines it.
+    pub fn html(&self) -> String {
+        let esc = |t: &str| t.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;");
+        let bold = self.bold();
+        let mut s = format!("<table class=\"results\" id=\"table-{}\">\n<caption><strong>{}.</strong> {}</caption>\n", esc(&self.name), esc(&self.name), esc(&self.caption));
+        s += &format!("<thead><tr><th>Model</th><th>Metric</th>{}</tr></thead>\n<tbody>\n", self.columns.iter().map(|c| format!("<th>{}</th>", esc(c))).collect::<String>());
+        for (gi, g) in self.groups.iter().enumerate() {
+            for (ri, r) in g.rows.iter().enumerate() {
+                s += if ri == 0 { "<tr class=\"group\">" } else { "<tr>" };
+                if ri == 0 {
+                    s += &format!("<th rowspan=\"{}\">{}</th>", g.rows.len(), esc(&g.label));
+                }
+                s += &format!("<td>{}</td>", esc(&r.metric));
+                for (c, v) in r.cells.iter().enumerate() {
+                    let t = esc(&Self::cell_text(v, r.digits, " ± "));
+                    s += &if bold.contains(&(gi, ri, c)) { format!("<td><strong>{t}</strong></td>") } else { format!("<td>{t}</td>") };
+                }
+                s += "</tr>\n";
+            }
+        }
+        s += "</tbody>\n</table>\n";
+        s
+    }
+
     /// LaTeX (booktabs, as the paper's tables), in a `table` float with the caption.
     pub fn latex(&self) -> String {
         let bold = self.bold();
@@ -224,6 +249,15 @@ mod tests {
         assert!(md.contains("| Y_1 | err ↓ | 2.00 ± 0.20 | not run |"), "{md}");
         // Another tag competes on its own, and a row alone in its tag has no rival to beat.
         assert!(md.contains("|  | survival ↑ | 0.50 ± 0.10 | 1.00 |"), "{md}");
+    }
+
+    #[test]
+    fn html_escapes_text_and_marks_the_best() {
+        let h = table().html();
+        assert!(h.contains("<caption><strong>t.</strong> A &amp; B 50%</caption>"), "{h}");
+        assert!(h.contains("<th rowspan=\"2\">Y_1</th><td>err ↓</td><td>2.00 ± 0.20</td><td>not run</td>"), "{h}");
+        assert!(h.contains("<td><strong>1.00 ± 0.10</strong></td>"), "{h}");
+        assert_eq!(h.matches("<strong>").count(), 2, "{h}");
     }
 
     #[test]

@@ -1,0 +1,123 @@
+//! "What differs from the paper", generated from the configuration the run used (the
+//! instances' parameters and environment facts, the graph's stats, the calibration) beside the
+//! paper's own set-up. The paper's side cites where it says so; a change of configuration
+//! changes the report's text, not a hand-written list.
+
+use crate::outline::thousands;
+use crate::Study;
+use serde_json::Value;
+
+/// One aspect of the set-up.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Difference {
+    /// What (`Connectome`, `Body`, ...).
+    pub aspect: String,
+    /// The paper's set-up, with where it says so.
+    pub paper: String,
+    /// This run's.
+    pub ours: String,
+    /// Whether the two are the same (the row is kept so the list is complete).
+    pub same: bool,
+}
+
+fn text(v: Option<&Value>) -> String {
+    match v {
+        None => "not recorded".to_string(),
+        Some(Value::String(s)) => s.clone(),
+        Some(v) => v.to_string(),
+    }
+}
+
+fn diff(aspect: &str, paper: &str, ours: String, same: bool) -> Difference {
+    Difference { aspect: aspect.into(), paper: paper.into(), ours, same }
+}
+
+/// Every aspect, in the paper's order of presentation.
+pub fn differences(study: &Study) -> Vec<Difference> {
+    let stats = &study.connectome_stats;
+    let env = |k: &str| study.instances.iter().find_map(|p| p.record.env.get(k).cloned()).unwrap_or_else(|| "not recorded".into());
+    let il = study.of_stage("il").next();
+    let ppo = study.of_stage("ppo").next();
+    let il_param = |p: &str| text(il.and_then(|i| i.param(p)));
+    let mut out = Vec::new();
+
+    let source = study.data_source();
+    let flywire = source.to_lowercase().contains("flywire");
+    let neurons = stats["neurons"].as_u64();
+    out.push(diff(
+        "Connectome",
+        "FlyWire FAFB v783: 139,255 neurons (Sec. 3.1)",
+        format!("{source}: {} neurons, {} edges{}", neurons.map_or("?".into(), thousands), stats["edges"].as_u64().map_or("?".into(), thousands), if flywire { "" } else { " (a synthetic stand-in with FlyWire's columns and class proportions, never FlyWire itself)" }),
+        flywire && neurons == Some(139_255),
+    ));
+    out.push(diff(
+        "Body and simulator",
+        "the flybody fly in MuJoCo (Sec. 4, Vaxenburg et al. 2025)",
+        format!("NeuroMechFly v2 from flygym {} in MuJoCo {}", env("flygym"), env("mujoco")),
+        false,
+    ));
+    let expert = study.of_stage("rollouts").next().and_then(|p| p.metrics["data_source"].as_str()).unwrap_or("not recorded").to_string();
+    out.push(diff("Expert", "flybody's pre-trained MLP walking policy and its imitation dataset walk_100_in_100_1007 (App. F)", format!("{expert}: the hybrid CPG + turning controller with a tracking loop, its successful episodes over 100 steps"), false));
+    out.push(diff("Sensory input", "proprioception, mechanosensation and binocular vision (Sec. 4)", "proprioception and mechanosensation; no vision".into(), false));
+    let cal = &study.calibration;
+    let grid = cal["grid"].as_array().map(|g| g.iter().map(|c| format!("({:.2}, {:.2})", c[0].as_f64().unwrap_or(f64::NAN), c[1].as_f64().unwrap_or(f64::NAN))).collect::<Vec<_>>().join(", "));
+    out.push(diff(
+        "Command grid",
+        "(v cm/s, psi rad/s) = (2, 0), (3, 0), (3, 4), (3, 7) (Table 1)",
+        match (cal["speed_scale"].as_f64(), cal["yaw_scale"].as_f64(), grid) {
+            (Some(v), Some(y), Some(g)) => format!("the paper's commands times the calibrated scales (v x {v:.3}, psi x {y:.3}) = {g}: what this body's expert reaches"),
+            _ => "not recorded".into(),
+        },
+        false,
+    ));
+    if let Some(i) = il {
+        out.push(diff(
+            "FlyGM size",
+            "32 node channels, 4 message-passing layers, d_enc = 32 (App. A)",
+            format!("{} channels, {} rounds, d_enc = {}", il_param("/flygm/channels"), il_param("/flygm/rounds"), il_param("/flygm/enc_dim")),
+            i.param("/flygm/channels") == Some(&Value::from(32)) && i.param("/flygm/rounds") == Some(&Value::from(4)) && i.param("/flygm/enc_dim") == Some(&Value::from(32)),
+        ));
+        out.push(diff("MLP baseline", "4 x 512 (Sec. 4.1)", format!("{} hidden", il_param("/mlp/hidden")), i.param("/mlp/hidden") == Some(&serde_json::json!([512, 512, 512, 512]))));
+        out.push(diff(
+            "Imitation",
+            "AdamW 1e-4 to convergence on the expert's dataset (App. A, F)",
+            format!(
+                "AdamW {} for {} epochs of at most {} sequences, {} DAgger rounds",
+                il_param("/train/lr"),
+                il_param("/train/epochs"),
+                il_param("/train/max_sequences_per_epoch"),
+                il_param("/dagger/rounds")
+            ),
+            false,
+        ));
+    }
+    if let Some(p) = ppo {
+        let steps = ["num_envs", "rollout_steps", "iterations"].iter().map(|k| p.param(&format!("/train/{k}")).and_then(|v| v.as_u64())).collect::<Option<Vec<u64>>>();
+        out.push(diff(
+            "PPO",
+            "PPO after IL, AdamW 1e-4 (Sec. 3.2, App. A; budget not stated)",
+            format!("{} environment steps per instance, actor lr {}", steps.map_or("?".into(), |s| thousands(s.iter().product())), text(p.param("/train/actor_lr"))),
+            false,
+        ));
+    }
+    let mut models: Vec<String> = study.of_stage("eval").filter_map(|p| p.record.matrix.get("model").and_then(|m| m.as_str()).map(String::from)).collect();
+    models.sort();
+    models.dedup();
+    let mut seeds: Vec<u64> = study.of_stage("il").filter_map(|p| p.record.matrix.get("seed").and_then(|m| m.as_u64())).collect();
+    seeds.sort_unstable();
+    seeds.dedup();
+    out.push(diff(
+        "Models",
+        "FlyGM and its ablations, DP rewiring, Erdos-Renyi, MLP, SNN, four standard GNNs (Table 1, App. F-H)",
+        if models.is_empty() { "none evaluated".into() } else { format!("{}; no standard GNN baselines yet", models.join(", ")) },
+        false,
+    ));
+    out.push(diff("Seeds", "mean +- std over \"multiple runs\" (count not stated)", format!("seeds {seeds:?}"), false));
+    out.push(diff(
+        "Compute",
+        "NVIDIA A100 80 GB GPUs, Intel Xeon Gold 6348 (App. A)",
+        format!("CPU (instruction set {}) on {}, libtorch {} ({})", env("cpu_isa"), env("platform"), env("libtorch"), env("torch_variant")),
+        false,
+    ));
+    out
+}

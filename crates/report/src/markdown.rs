@@ -1,0 +1,112 @@
+//! The report as Markdown: `report.md`, with each figure as `figures/STEM.png` beside it.
+
+use crate::provenance::Provenance;
+use crate::timing::duration;
+use crate::Report;
+
+/// The line before the run's timings (the only block that differs between runs with the same
+/// results).
+pub const TIMING_BEGIN: &str = "<!-- timing: begin -->";
+/// The line after them.
+pub const TIMING_END: &str = "<!-- timing: end -->";
+
+/// `text` with everything between [`TIMING_BEGIN`] and [`TIMING_END`] removed (both renderings
+/// use the markers), to compare two reports of the same results.
+pub fn without_timing(text: &str) -> String {
+    let mut out = String::new();
+    let mut rest = text;
+    while let Some(a) = rest.find(TIMING_BEGIN) {
+        out.push_str(&rest[..a]);
+        match rest[a..].find(TIMING_END) {
+            Some(b) => rest = &rest[a + b + TIMING_END.len()..],
+            None => return out,
+        }
+    }
+    out.push_str(rest);
+    out
+}
+
+fn cell(t: &str) -> String {
+    t.replace('|', "\\|").replace('\n', " ")
+}
+
+/// One line naming the instance that made a figure or table and its key.
+pub fn made_by(p: Option<&Provenance>, name: &str) -> String {
+    match p {
+        Some(p) => format!("made by `{}` (key `{}`, output `{}`); its inputs and parameters: [provenance](#{})", p.instance, p.short_key(), &p.output_hash[..p.output_hash.len().min(12)], p.anchor()),
+        None => format!("made by `{name}` (no record)"),
+    }
+}
+
+/// Renders the whole report.
+pub fn render(r: &Report) -> String {
+    let s = r.study;
+    let mut md = format!("# {}\n\n", r.title());
+    md += &format!(
+        "The study of the FlyGM paper, rebuilt end to end by flypipe: profile `{}`, built at commit `{}`. Every figure and table below names the stage instance that made it; the [provenance](#provenance) section lists each instance's cache key, parameters and input hashes. The section [what differs from the paper](#what-differs-from-the-paper) is generated from this run's configuration.\n\n",
+        s.profile,
+        s.build.commit_text()
+    );
+    for sec in &r.sections {
+        md += &format!("## {}\n\n*Paper: {}.* {}\n\n", sec.spec.title, sec.spec.paper, sec.spec.what);
+        for f in &sec.facts {
+            md += &format!("- {f}\n");
+        }
+        if !sec.facts.is_empty() {
+            md += "\n";
+        }
+        for f in &sec.figures {
+            md += &format!("![{}](figures/{}.png)\n\n**{}.** {} — {}.\n\n", cell(&f.what), f.stem, f.stem, f.what, made_by(s.instance(&f.made_by), &f.made_by));
+        }
+        for t in &sec.tables {
+            md += &t.table.markdown();
+            md += &format!("\n{}.\n\n", made_by(s.instance(&t.made_by), &t.made_by));
+        }
+        if !sec.missing.is_empty() {
+            md += &format!("Not produced by this run: {}.\n\n", sec.missing.join(", "));
+        }
+    }
+    md += "## What differs from the paper\n\n| Aspect | Paper | This run | Same |\n| --- | --- | --- | --- |\n";
+    for d in &r.differences {
+        md += &format!("| {} | {} | {} | {} |\n", cell(&d.aspect), cell(&d.paper), cell(&d.ours), if d.same { "yes" } else { "no" });
+    }
+    md += "\n## Run time\n\n";
+    md += &format!("{TIMING_BEGIN}\n");
+    md += "| Stage | Instances | Wall time, sum | Longest | CPU time |\n| --- | --- | --- | --- | --- |\n";
+    for t in &r.timing.stages {
+        md += &format!("| {} | {} | {} | {} | {} |\n", t.stage, t.instances, duration(t.total_s), duration(t.max_s), duration(t.cpu_s));
+    }
+    md += &format!("\nSum of every instance's wall time: {}. ", duration(r.timing.total_s));
+    md += &if r.timing.one_run {
+        format!("Elapsed from the first instance's start to the last one's end: {} (build excluded).\n", duration(r.timing.span_s))
+    } else {
+        "The instances come from several runs (some were cached from earlier ones), so no elapsed time is given.\n".to_string()
+    };
+    md += &format!("{TIMING_END}\n\n");
+    md += "## Provenance\n\n";
+    md += &format!("Built at commit `{}`. Libraries: {}.\n\n", s.build.commit_text(), s.build.crates.iter().map(|(n, v)| format!("{n} {v}")).collect::<Vec<_>>().join(", "));
+    if let Some(p) = s.instances.first() {
+        md += &format!("Environment: {}.\n\n", p.record.env.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(", "));
+    }
+    for p in &s.instances {
+        md += &format!("<a id=\"{}\"></a>\n### `{}`\n\n", p.anchor(), p.instance);
+        md += &format!("- stage `{}`, cache key `{}`\n- output hash `{}`\n- code identity `{}`\n", p.record.stage, p.key, p.output_hash, p.record.code.hash);
+        for (name, hash) in &p.record.inputs {
+            md += &format!("- input `{name}`: `{hash}`\n");
+        }
+        md += &format!("- parameters: `{}`\n\n", serde_json::to_string(&p.record.params).unwrap_or_default());
+    }
+    md
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn timing_blocks_are_cut_out() {
+        let t = format!("a\n{TIMING_BEGIN}\n1 s\n{TIMING_END}\nb {TIMING_BEGIN} 2 s {TIMING_END} c");
+        assert_eq!(without_timing(&t), "a\n\nb  c");
+        assert_eq!(without_timing("plain"), "plain");
+    }
+}

@@ -1,0 +1,86 @@
+//! The report from a hand-made study: the paper's order, gaps named, nothing dropped, the
+//! differences read from the configuration, and only the timing block changing with wall times.
+
+use flypipe_report::build_info::BuildInfo;
+use flypipe_report::markdown::without_timing;
+use flypipe_report::provenance::Provenance;
+use flypipe_report::{html, markdown, Figure, Report, Study, TableItem};
+use flypipe_tables::{Better, Group, MetricRow, Table, Value};
+use serde_json::json;
+
+fn instance(name: &str, stage: &str, params: serde_json::Value, wall: f64) -> Provenance {
+    serde_json::from_value(json!({
+        "instance": name, "key": format!("{stage}0123456789abcdef"), "output_hash": "aa".repeat(32),
+        "record": {"stage": stage, "matrix": {"model": "flygm", "seed": 0}, "code": {"hash": "cc".repeat(32)}, "params": params,
+                   "inputs": {"rollouts": "bb".repeat(32)}, "env": {"flygym": "1.2.1", "mujoco": "3.17.0"}},
+        "started_unix": 100.0, "finished_unix": 100.0 + wall, "wall_s": wall, "metrics": {"data_source": "neuromechfly-hybrid-cpg-expert"}
+    }))
+    .unwrap()
+}
+
+fn study(wall: f64) -> Study {
+    let png = b"\x89PNG\r\n\x1a\nnot really".to_vec();
+    let table = Table {
+        name: "table1_topologies".into(),
+        columns: vec!["v = 2".into()],
+        column_better: vec![],
+        groups: vec![Group { label: "FlyGM".into(), rows: vec![MetricRow { metric: "Angle err ↓".into(), cells: vec![Some(Value { mean: 12.5, std: None })], compare: None, better: Better::Lower, digits: 1 }] }],
+        caption: "Table 1 <synthetic>".into(),
+    };
+    Study {
+        profile: "toy".into(),
+        instances: vec![
+            instance("il[model=flygm,seed=0]", "il", json!({"flygm": {"channels": 8, "rounds": 4, "enc_dim": 8}, "mlp": {"hidden": [64]}, "train": {"lr": 0.003, "epochs": 8}}), wall),
+            instance("figures", "figures", json!({}), 1.0),
+        ],
+        figures: vec![
+            Figure { stem: "fig3a_il_total_loss".into(), what: "IL loss".into(), png: png.clone(), made_by: "figures".into() },
+            Figure { stem: "extra_plot".into(), what: "something new".into(), png, made_by: "figures".into() },
+        ],
+        tables: vec![TableItem { table, made_by: "tables".into() }],
+        connectome_stats: json!({"data_source": "synthetic", "neurons": 300, "edges": 1246}),
+        calibration: json!({"speed_scale": 0.5, "yaw_scale": 0.25, "grid": [[1.0, 0.0], [1.5, 1.0]]}),
+        build: BuildInfo { commit: Some("abc".into()), dirty: true, crates: vec![("tch".into(), "0.26.0".into())] },
+    }
+}
+
+#[test]
+fn sections_follow_the_paper_and_name_their_gaps() {
+    let s = study(10.0);
+    let r = Report::new(&s);
+    let ids: Vec<&str> = r.sections.iter().map(|s| s.spec.id).collect();
+    assert_eq!(&ids[..4], ["connectome", "imitation", "ppo", "control"]);
+    assert_eq!(ids.last(), Some(&"other"), "a figure outside the outline is kept");
+    let connectome = &r.sections[0];
+    assert_eq!(connectome.missing, ["figure fig2a_superclass_graph", "figure fig2b_layout"]);
+    assert!(connectome.facts[0].contains("synthetic; 300 neurons, 1,246 edges"), "{:?}", connectome.facts);
+    let control = r.sections.iter().find(|s| s.spec.id == "control").unwrap();
+    assert_eq!((control.tables.len(), control.missing.clone()), (1, vec!["table table1_topologies_il".to_string()]));
+}
+
+#[test]
+fn differences_come_from_the_configuration() {
+    let s = study(10.0);
+    let r = Report::new(&s);
+    let get = |a: &str| r.differences.iter().find(|d| d.aspect == a).unwrap_or_else(|| panic!("no {a}"));
+    assert!(!get("Connectome").same && get("Connectome").ours.contains("never FlyWire"));
+    assert_eq!(get("FlyGM size").ours, "8 channels, 4 rounds, d_enc = 8");
+    assert!(get("Command grid").ours.contains("v x 0.500, psi x 0.250) = (1.00, 0.00), (1.50, 1.00)"), "{}", get("Command grid").ours);
+    assert!(get("Body and simulator").ours.contains("flygym 1.2.1 in MuJoCo 3.17.0"));
+}
+
+#[test]
+fn html_is_self_contained_and_only_timings_vary() {
+    let (a, b) = (study(10.0), study(99.0));
+    let (ra, rb) = (Report::new(&a), Report::new(&b));
+    let (ha, hb) = (html::render(&ra), html::render(&rb));
+    assert!(ha.contains("<img alt=\"IL loss\" src=\"data:image/png;base64,iVBORw0KGgpub3QgcmVhbGx5\""), "figures are inlined");
+    assert!(ha.contains("Table 1 &lt;synthetic&gt;") && !ha.contains("<synthetic>"), "text is escaped");
+    assert!(ha.contains("abc (with uncommitted changes)"));
+    assert!(!ha.contains("http://") && !ha.contains("https://"));
+    assert_ne!(ha, hb);
+    assert_eq!(without_timing(&ha), without_timing(&hb));
+    let (ma, mb) = (markdown::render(&ra), markdown::render(&rb));
+    assert!(ma.contains("![IL loss](figures/fig3a_il_total_loss.png)") && ma.contains("| il | 1 | 10.0 s |"), "{ma}");
+    assert_eq!(without_timing(&ma), without_timing(&mb));
+}
