@@ -11,10 +11,14 @@
 //! - `fig3c_ppo_return`: the PPO curves beside them (mean episode return per iteration, every model);
 //! - `trajectories_il`, `trajectories_ppo`: top-down thorax paths against the reference, one panel
 //!   per evaluation condition (its first episode; the first seed), FlyGM, MLP and the expert;
+//! - `fig8_coxa_flygm`, `fig8_coxa_expert`: Fig. 8, coxa angles and commands of the six legs over
+//!   the first episode of the slow straight condition (FlyGM after IL + PPO, first seed; the
+//!   expert), phase lines at the left front coxa's troughs;
 //! - `figures.json`: what each figure shows and its data source.
 
 use anyhow::{Context, Result};
 use flypipe_figures::curves::{smooth, Chart, Curve};
+use flypipe_figures::gait::{Coxa, DOFS_PER_LEG, LEGS};
 use flypipe_figures::style::{save, SIZE};
 use flypipe_figures::table::Columns;
 use flypipe_figures::trajectory::{Path2, Trajectories};
@@ -71,6 +75,29 @@ fn paths(file: &Path, checkpoint: &str, horizon: usize) -> Result<BTreeMap<Strin
         e.2 = e.0.len() >= horizon;
     }
     Ok(out)
+}
+
+/// The condition Fig. 8 shows (paper: "stable walking"), and at most how many steps of it.
+const COXA_CONDITION: &str = "table1_v2_psi0";
+const COXA_MAX_STEPS: usize = 250;
+
+/// Fig. 8's signals: the first episode of `condition` for `checkpoint` in a `trajectories.parquet`
+/// (`None` if it has none), the first `max_steps` steps.
+fn coxa(file: &Path, checkpoint: &str, condition: &str, control_dt_s: f64, max_steps: usize, title: String, note: String) -> Result<Option<Coxa>> {
+    let c = Columns::read(file)?;
+    let (ck, cond, ep, t) = (c.text("checkpoint")?, c.text("condition")?, c.get("episode")?, c.get("t")?);
+    let rows: Vec<usize> = (0..ck.len()).filter(|&k| ck[k] == checkpoint && cond[k] == condition).collect();
+    let Some(&first) = rows.first() else { return Ok(None) };
+    let rows: Vec<usize> = rows.into_iter().filter(|&k| ep[k] == ep[first]).take(max_steps).collect();
+    let mut angle = Vec::new();
+    let mut command = Vec::new();
+    for (l, leg) in LEGS.iter().enumerate() {
+        let q = c.get(&format!("q_joint_{leg}Coxa")).with_context(|| file.display().to_string())?;
+        let a = c.get(&format!("a_{}", l * DOFS_PER_LEG)).with_context(|| file.display().to_string())?;
+        angle.push(rows.iter().map(|&k| q[k]).collect());
+        command.push(rows.iter().map(|&k| a[k]).collect());
+    }
+    Ok(Some(Coxa { title, t_ms: rows.iter().map(|&k| (t[k] + 1.0) * control_dt_s * 1000.0).collect(), angle, command, note }))
 }
 
 fn main() {
@@ -135,6 +162,22 @@ fn main() {
             let fig = Trajectories { title: format!("Thorax paths after {} (grey: reference; x: termination; {note})", if checkpoint == "il" { "IL" } else { "IL + PPO" }), panels };
             save(&fig, out, &stem, (1200, 800))?;
             made.insert(stem, json!({"what": "top-down thorax paths against the reference, first episode of each condition, first seed"}));
+        }
+        // Fig. 8: coxa kinematics of FlyGM (after IL + PPO, first seed) and the expert.
+        let dt = expert["control_dt_s"].as_f64().context("eval_expert's eval.json has no control_dt_s")?;
+        let flygm = job.inputs("eval").iter().filter(|i| model(i) == "flygm").min_by_key(|i| seed(i));
+        let mut drivers = vec![("expert", expert_dir.join("trajectories.parquet"), "expert", "Expert".to_string())];
+        if let Some(i) = flygm {
+            drivers.insert(0, ("flygm", i.dir.join("trajectories.parquet"), "ppo", format!("FlyGM after IL + PPO (seed {})", seed(i))));
+        }
+        for (name, file, checkpoint, who) in drivers {
+            let title = format!("Coxa angles and commands: {who}, {COXA_CONDITION}");
+            let fig_note = format!("first episode, phase lines at LF coxa troughs; {note}");
+            if let Some(fig) = coxa(&file, checkpoint, COXA_CONDITION, dt, COXA_MAX_STEPS, title, fig_note)? {
+                let stem = format!("fig8_coxa_{name}");
+                save(&fig, out, &stem, (1000, 700))?;
+                made.insert(stem, json!({"what": format!("paper Fig. 8: coxa joint angles and actuator commands of the six legs, {who}, first episode of {COXA_CONDITION} (first {} ms at most), phase lines at the left front coxa's troughs", (COXA_MAX_STEPS as f64 * dt * 1000.0).round())}));
+            }
         }
         write_json(&out.join("figures.json"), &json!({"figures": made, "data_sources": sources}))?;
         job.write_metrics(&json!({"data_source": sources.into_iter().collect::<Vec<_>>().join("; "), "figures": made.keys().collect::<Vec<_>>()}))
