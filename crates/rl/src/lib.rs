@@ -22,6 +22,7 @@ pub mod evaluation;
 pub mod gae;
 pub mod logs;
 pub mod loss;
+pub mod neuron_states;
 pub mod ppo;
 pub mod reward_norm;
 pub mod walking;

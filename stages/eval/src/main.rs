@@ -14,11 +14,14 @@
 //! `trajectories.parquet` (the first episode of each condition and checkpoint, step by step:
 //! thorax and reference, joint angles, commands, MuJoCo's qpos) and
 //! `eval.json` (the resolved conditions, and per checkpoint and condition the mean and std over
-//! episodes, with the expert's beside them).
+//! episodes, with the expert's beside them), and for the models `states.models` lists,
+//! `neuron_states.safetensors` + `neuron_states.json` (the neurons' states over the first episode of
+//! `states.condition` after IL + PPO; `flypipe_rl::neuron_states`).
 
 use anyhow::{ensure, Context};
 use flypipe_nn::checkpoint;
 use flypipe_rl::evaluation::{self, EvalSpec, Row};
+use flypipe_rl::neuron_states;
 use flypipe_sim::calibrate::Calibration;
 use flypipe_sim::world::{BankConfig, EnvSpec, World};
 use flypipe_sim::Body;
@@ -31,6 +34,15 @@ use std::time::Instant;
 struct Params {
     torch_threads: usize,
     num_envs: usize,
+    states: StatesParams,
+}
+
+/// Which instances record their neurons' states, over which condition's first episode.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StatesParams {
+    models: Vec<String>,
+    condition: String,
 }
 
 
@@ -89,6 +101,19 @@ fn main() {
         }
 
         let out = job.out_dir();
+        // The neurons' states after IL + PPO over one episode (App. E), for the listed models.
+        let mut states_record = serde_json::Value::Null;
+        if p.states.models.contains(&name) {
+            let planned = plan.iter().find(|pl| pl.condition == p.states.condition).with_context(|| format!("eval: states.condition {} is not an evaluation condition", p.states.condition))?;
+            let mut pol = trained.load(job.input("ppo")?, "policy").context("the ppo policy")?;
+            if let Some(st) = neuron_states::record(&world, pol.as_mut(), planned, threads)? {
+                st.write(&out.join("neuron_states.safetensors"))?;
+                states_record = json!({"checkpoint": "ppo", "condition": planned.condition, "seed": planned.seed, "steps": st.steps, "neurons": st.neurons, "channels": st.channels,
+                    "survived": st.steps >= world.spec.walk.episode_steps, "control_dt_s": world.spec.walk.control_dt, "data_source": data_source,
+                    "layout": "states [T, N, C] F16; N in the connectome's nodes.parquet order"});
+                write_json(&out.join("neuron_states.json"), &states_record)?;
+            }
+        }
         let rows: Vec<Row> = results
             .iter()
             .flat_map(|(label, r, _, _)| plan.iter().zip(r).map(move |(pl, res)| Row { checkpoint: label, planned: *pl, result: res }))
@@ -104,7 +129,7 @@ fn main() {
                 "grid": {"speed_scale": world.cal.speed_scale, "yaw_scale": world.cal.yaw_scale},
                 "horizon_steps": world.spec.walk.episode_steps, "control_dt_s": world.spec.walk.control_dt,
                 "conditions": resolved, "episodes_per_condition": spec.episodes,
-                "summary": summary, "expert": expert["summary"],
+                "summary": summary, "expert": expert["summary"], "neuron_states": states_record,
             }),
         )?;
         let all = |l: &str| results.iter().find(|r| r.0 == l).map(|r| r.2["all"].clone()).expect("both checkpoints ran");
