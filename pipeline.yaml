@@ -72,6 +72,23 @@ stages:
       swaps_per_edge: 10       # our choice (paper: "randomly shuffled edges preserving in/out-degree", count not stated): 10 x |E| double-edge swaps
 
   # ---------------------------------------------------------------- body and expert (paper Sec. 4 opening, App. B)
+  layout:
+    desc: ForceAtlas2 positions of every neuron over the connections with more than 25 synapses (Fig. 2b, Fig. 6a), layout.parquet (index, x, y, degree) and layout.json
+    bin: layout
+    deps: [connectome]
+    params:
+      min_synapses: 25         # paper App. (Fig. 2b): "more than 25 synapses" (syn_total > 25); direction ignored, (i,j) and (j,i) merged with summed syn_total
+      forceatlas2:             # Jacomy et al. 2014 with a Barnes-Hut quadtree (crates/layout); the same bytes on any thread count
+        iterations: 400        # our choice: measured 98 s at the full v783 size (139,255 nodes, 350,000 edges; cargo bench -p flypipe-layout, 2 cores under load)
+        theta: 1.2             # Gephi default
+        scaling_ratio: 2.0     # Gephi default (>= 100 nodes)
+        gravity: 1.0           # Gephi default
+        strong_gravity: false  # Gephi default
+        edge_weight_influence: 1.0  # Gephi default: attraction proportional to syn_total
+        jitter_tolerance: 1.0  # Gephi default
+        lin_log: false         # Gephi default
+        seed: 0                # our choice: initial positions
+
   calibrate:
     desc: the expert's drive -> (forward speed, yaw rate) map per CPG frequency, its envelope, and the command grid nearest to the paper's (calibration.json)
     bin: calibrate
@@ -326,6 +343,9 @@ stages:
     params:
       torch_threads: 1         # = il.torch_threads
       num_envs: 8              # our choice: episodes stepped together (the conditions, bank and episode seeds: eval_expert.params)
+      states:                  # paper App. E (Figs. 6-7): the neurons' states T x N x C after IL + PPO, neuron_states.safetensors (F16)
+        models: [flygm, erdos_renyi]   # paper: FlyGM and the Erdos-Renyi control
+        condition: gait_initiation     # our choice until a command schedule exists (paper: one composite walk / decelerate / pause / speed-up / turn sequence of 680 ms): the first episode of gait initiation from rest, the one condition with a behavioural transition
 
   # ---------------------------------------------------------------- tables (paper Table 1, App. F, G, H)
   tables:
@@ -334,18 +354,27 @@ stages:
     deps: [eval, eval_expert, il]   # every instance of eval and il
     publish: paper-tables
 
-  # ---------------------------------------------------------------- figures (paper Fig. 3; trajectories)
+  # ---------------------------------------------------------------- figures (paper Figs. 2, 3, 6-8; trajectories)
   figures:
-    desc: the paper's figures the outputs support so far (Fig. 3 IL curves across topologies, PPO curves, top-down thorax paths per evaluation condition), PNG and SVG with the same bytes on every run
+    desc: the paper's figures the outputs support (Fig. 2a/2b the aggregated graph and the layout, Fig. 3 IL curves across topologies, PPO curves, top-down thorax paths per evaluation condition, Figs. 6a/6c/7 the App. E representation analysis, Fig. 8 coxa kinematics), PNG and SVG with the same bytes on every run
     bin: figures
-    deps: [il, ppo, eval, eval_expert]   # every instance
+    deps: [il, ppo, eval, eval_expert, connectome, layout]   # every instance; connectome: the graph (Fig. 2) and the neurons' super_class (Figs. 6-7); layout: Fig. 2b's positions
+    params:
+      representation:          # paper App. E (flypipe_repr::Params)
+        clip_low: 5.0          # paper App. E: clip to the 5th-95th percentile
+        clip_high: 95.0
+        caps: {sensory: 400, ascending: 200, optic: 1500, central: 400, visual_projection: 120, visual_centrifugal: 120, descending: 120, motor: 100, endocrine: 60}   # paper App. E: stratified downsampling thresholds
+        default_cap: 120       # our choice: a class the paper does not list (none in v783) keeps at most the median cap
+        beta: 0.7              # paper App. E: S = beta cos + (1 - beta) d
+        similarity: literal    # paper App. E as written (adds the normalised distance d); also affinity (adds 1 - d): measured on planted data, literal cannot order neurons that differ in level rather than shape (|rho| 0.02 vs 1.00)
+        seed: 0                # our choice: the downsampling's seed
     publish: figures
 
   # ---------------------------------------------------------------- report (the study in the paper's order)
   report:
     desc: the literate report, self-contained HTML (figures inlined, no network) and Markdown, every figure and table with its provenance (stage, cache key, parameters, input hashes, code identity, library versions), what differs from the paper (generated from this configuration) and the wall time per stage
     bin: report
-    deps: [connectome, controls, calibrate, rollouts, il, ppo, eval_expert, eval, tables, figures]   # every instance: their manifests are the provenance
+    deps: [connectome, controls, layout, calibrate, rollouts, il, ppo, eval_expert, eval, tables, figures]   # every instance: their manifests are the provenance
     publish: report
 
 profiles:
@@ -376,6 +405,7 @@ profiles:
     eval_expert.num_envs: 4
     eval.matrix.seed: [0]
     eval.num_envs: 4
+    layout.forceatlas2: {iterations: 50}   # CI: the toy graph keeps ~100 edges over 25 synapses
   # Demo sizing (measured with `FLYPIPE_BENCH_THREADS=1 cargo bench -p flypipe-nn --bench flygm_step`
   # on the 2-core machine, load average ~1.1; synthetic 2,000-neuron demo graph, 36,790 edges,
   # C = 32, K = 4, obs 224, act 48; medians of 3 runs):

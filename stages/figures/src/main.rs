@@ -6,6 +6,9 @@
 //! `eval_expert` (its trajectories). Links neither libtorch nor MuJoCo.
 //!
 //! Outputs:
+//! - `fig2a_superclass_graph`, `fig2b_layout`: Fig. 2, the aggregated synapse graph by
+//!   (flow, super_class, hemisphere) and the `layout` stage's ForceAtlas2 positions with the
+//!   connections over 25 synapses, coloured by flow;
 //! - `fig3a_il_total_loss`, `fig3b_il_mu_mse`: Fig. 3, the IL curves across topologies (FlyGM,
 //!   DP rewiring, Erdos-Renyi, MLP; per update, smoothed over 25 updates; mean and std over seeds);
 //! - `fig3c_ppo_return`: the PPO curves beside them (mean episode return per iteration, every model);
@@ -14,11 +17,19 @@
 //! - `fig8_coxa_flygm`, `fig8_coxa_expert`: Fig. 8, coxa angles and commands of the six legs over
 //!   the first episode of the slow straight condition (FlyGM after IL + PPO, first seed; the
 //!   expert), phase lines at the left front coxa's troughs;
+//! - `fig6c_representation_flygm`, `fig7_representation_erdos_renyi`: Figs. 6c and 7, the reduced
+//!   representation intensity of the sampled neurons over the episode `eval` recorded
+//!   (`neuron_states.safetensors`; `flypipe_repr::analyse` with `params.representation`);
+//! - `fig6a_layout_intensity`: Fig. 6a, the layout with FlyGM's neurons shaded by their
+//!   representation intensity at 200 ms (or the episode's last step, if it ended before);
 //! - `figures.json`: what each figure shows and its data source.
 
 use anyhow::{Context, Result};
 use flypipe_figures::curves::{smooth, Chart, Curve};
+use flypipe_figures::connectome::{aggregate, load_neurons, load_positions, load_synapses, ForceLayout, SynapseGraph, LAYOUT_MIN_SYNAPSES};
 use flypipe_figures::gait::{Coxa, DOFS_PER_LEG, LEGS};
+use flypipe_figures::representation::{read_states, Representation};
+use serde::Deserialize;
 use flypipe_figures::style::{save, SIZE};
 use flypipe_figures::table::Columns;
 use flypipe_figures::trajectory::{Path2, Trajectories};
@@ -77,6 +88,17 @@ fn paths(file: &Path, checkpoint: &str, horizon: usize) -> Result<BTreeMap<Strin
     Ok(out)
 }
 
+/// The stage's parameters.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Params {
+    /// App. E's analysis (Figs. 6-7).
+    representation: flypipe_repr::Params,
+}
+
+/// Figs. 6c and 7: which model makes which figure.
+const REPRESENTATIONS: [(&str, &str, &str); 2] = [("flygm", "fig6c_representation_flygm", "FlyGM"), ("erdos_renyi", "fig7_representation_erdos_renyi", "Erdos-Renyi control")];
+
 /// The condition Fig. 8 shows (paper: "stable walking"), and at most how many steps of it.
 const COXA_CONDITION: &str = "table1_v2_psi0";
 const COXA_MAX_STEPS: usize = 250;
@@ -102,6 +124,7 @@ fn coxa(file: &Path, checkpoint: &str, condition: &str, control_dt_s: f64, max_s
 
 fn main() {
     flypipe_stage::run(|job| {
+        let params: Params = job.params()?;
         let out = job.out_dir();
         let mut made = serde_json::Map::new();
         let mut sources = std::collections::BTreeSet::new();
@@ -111,6 +134,23 @@ fn main() {
             }
         }
         let note = format!("profile {}", job.profile);
+
+        // Fig. 2: the aggregated synapse graph and the force-directed layout.
+        let connectome_dir = job.input("connectome")?;
+        let stats = read_json(&connectome_dir.join("stats.json"))?;
+        let graph_source = stats["data_source"].as_str().unwrap_or("not recorded").to_string();
+        let neurons = load_neurons(connectome_dir)?;
+        let synapses = load_synapses(connectome_dir)?;
+        let graph_note = format!("{graph_source} connectome, {} neurons; {note}", neurons.len());
+        SynapseGraph::new(aggregate(&neurons, &synapses)?, &graph_note).save(out, "fig2a_superclass_graph", (1400, 1000))?;
+        made.insert("fig2a_superclass_graph".into(), json!({"what": format!("paper Fig. 2a: the aggregated synapse graph, groups by flow, super_class and hemisphere (node area: neurons; edge width and shade: synapses), {graph_source} connectome")}));
+        let layout_in = job.inputs("layout").first().context("stage figures: deps must include layout")?;
+        let positions = load_positions(&layout_in.dir.join("layout.parquet"))?;
+        let kept = synapses.above(LAYOUT_MIN_SYNAPSES);
+        let mut fig2b = ForceLayout::new(&positions, &neurons.flow, &kept);
+        fig2b.note = format!("{graph_source} connectome; connections over {LAYOUT_MIN_SYNAPSES} synapses: {}; {note}", kept.len());
+        fig2b.save(out, "fig2b_layout", 1600)?;
+        made.insert("fig2b_layout".into(), json!({"what": format!("paper Fig. 2b: ForceAtlas2 layout of every neuron (stage layout), the {} connections over {LAYOUT_MIN_SYNAPSES} synapses coloured by the presynaptic neuron's flow, {graph_source} connectome", kept.len())}));
 
         // Fig. 3: IL curves across topologies.
         for (stem, column, what) in [("fig3a_il_total_loss", "loss", "IL total loss"), ("fig3b_il_mu_mse", "mu_mse", "IL mu MSE")] {
@@ -178,6 +218,37 @@ fn main() {
                 save(&fig, out, &stem, (1000, 700))?;
                 made.insert(stem, json!({"what": format!("paper Fig. 8: coxa joint angles and actuator commands of the six legs, {who}, first episode of {COXA_CONDITION} (first {} ms at most), phase lines at the left front coxa's troughs", (COXA_MAX_STEPS as f64 * dt * 1000.0).round())}));
             }
+        }
+        // Figs. 6c and 7: the neurons' reduced representation over the recorded episode.
+        let nodes = connectome_dir.join("nodes.parquet");
+        let super_class = Columns::read(&nodes)?.text("super_class").with_context(|| nodes.display().to_string())?.to_vec();
+        for (m, stem, who) in REPRESENTATIONS {
+            let Some(i) = job.inputs("eval").iter().filter(|i| model(i) == m && i.dir.join("neuron_states.safetensors").exists()).min_by_key(|i| seed(i)) else { continue };
+            let facts = read_json(&i.dir.join("neuron_states.json"))?;
+            let (states, [t, n, c]) = read_states(&i.dir.join("neuron_states.safetensors"))?;
+            let analysis = flypipe_repr::analyse(&states, t, n, c, &super_class, &params.representation).with_context(|| format!("{}: the App. E analysis", i.instance))?;
+            let dt_ms = facts["control_dt_s"].as_f64().context("neuron_states.json: control_dt_s")? * 1000.0;
+            let condition = facts["condition"].as_str().unwrap_or("?");
+            let ended = if facts["survived"].as_bool() == Some(true) { "reached the horizon".to_string() } else { format!("fell after {t} steps") };
+            let fig = Representation {
+                title: format!("Representation intensity: {who} after IL + PPO (seed {}), {condition}", seed(i)),
+                note: format!("PCA over {c} channels (explained variance {:.2}), 5-95th percentile clip, {} of {n} neurons by super_class, Fiedler order; {ended}; {note}", analysis.explained_variance, analysis.neurons.len()),
+                analysis,
+                dt_ms,
+            };
+            if m == "flygm" {
+                // Fig. 6a: the layout shaded by every neuron's intensity at 200 ms. The analysis'
+                // intensity covers every neuron (the sampling only picks the heatmap's rows).
+                let at = ((0.2 / (dt_ms / 1000.0)).round() as usize).min(t) - 1;
+                let shade: Vec<f32> = fig.analysis.intensity[at * n..(at + 1) * n].to_vec();
+                let mut fig6a = ForceLayout::new(&positions, &neurons.flow, &kept);
+                fig6a.intensity = Some(&shade);
+                fig6a.note = format!("FlyGM after IL + PPO, {condition}, intensity at {:.0} ms; {note}", (at + 1) as f64 * dt_ms);
+                fig6a.save(out, "fig6a_layout_intensity", 1600)?;
+                made.insert("fig6a_layout_intensity".into(), json!({"what": format!("paper Fig. 6a: the layout of Fig. 2b with FlyGM's neurons coloured by flow and shaded by their representation intensity at {:.0} ms of {condition}", (at + 1) as f64 * dt_ms)}));
+            }
+            save(&fig, out, stem, (1100, 800))?;
+            made.insert(stem.into(), json!({"what": format!("paper Fig. {}: reduced neural representation intensity (App. E) of {who} over the first episode of {condition} ({ended}), neurons grouped by super_class and ordered by the Fiedler vector", if m == "flygm" { "6c" } else { "7" })}));
         }
         write_json(&out.join("figures.json"), &json!({"figures": made, "data_sources": sources}))?;
         job.write_metrics(&json!({"data_source": sources.into_iter().collect::<Vec<_>>().join("; "), "figures": made.keys().collect::<Vec<_>>()}))
