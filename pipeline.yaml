@@ -346,6 +346,7 @@ stages:
       states:                  # paper App. E (Figs. 6-7): the neurons' states T x N x C after IL + PPO, neuron_states.safetensors (F16)
         models: [flygm, erdos_renyi]   # paper: FlyGM and the Erdos-Renyi control
         condition: gait_initiation     # our choice until a command schedule exists (paper: one composite walk / decelerate / pause / speed-up / turn sequence of 680 ms): the first episode of gait initiation from rest, the one condition with a behavioural transition
+        max_steps: 340                 # paper Fig. 6b: 0-680 ms at the 2 ms control step; at v783 size 139,255 x 32 x 340 F16 = 3.0 GB per instance
 
   # ---------------------------------------------------------------- tables (paper Table 1, App. F, G, H)
   tables:

@@ -89,10 +89,10 @@ pub fn render(r: &Report) -> String {
         h += &format!("<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>\n", esc(&t.stage), t.instances, duration(t.total_s), duration(t.max_s), duration(t.cpu_s));
     }
     h += &format!("</tbody></table>\n<p>Sum of every instance's wall time: {}. ", duration(r.timing.total_s));
-    h += &if r.timing.one_run {
-        format!("Elapsed from the first instance's start to the last one's end: {} (build excluded).</p>\n", duration(r.timing.span_s))
+    h += &if r.timing.stretches == 1 {
+        format!("Elapsed while the instances ran: {} (one run; build excluded).</p>\n", duration(r.timing.busy_s))
     } else {
-        "The instances come from several runs (some were cached from earlier ones), so no elapsed time is given.</p>\n".to_string()
+        format!("The instances come from {} separate runs (the others were cached); together they ran for {}.</p>\n", r.timing.stretches, duration(r.timing.busy_s))
     };
     h += &format!("{TIMING_END}\n</section>\n");
     h += &format!(

@@ -77,10 +77,10 @@ pub fn render(r: &Report) -> String {
         md += &format!("| {} | {} | {} | {} | {} |\n", t.stage, t.instances, duration(t.total_s), duration(t.max_s), duration(t.cpu_s));
     }
     md += &format!("\nSum of every instance's wall time: {}. ", duration(r.timing.total_s));
-    md += &if r.timing.one_run {
-        format!("Elapsed from the first instance's start to the last one's end: {} (build excluded).\n", duration(r.timing.span_s))
+    md += &if r.timing.stretches == 1 {
+        format!("Elapsed while the instances ran: {} (one run; build excluded).\n", duration(r.timing.busy_s))
     } else {
-        "The instances come from several runs (some were cached from earlier ones), so no elapsed time is given.\n".to_string()
+        format!("The instances come from {} separate runs (the others were cached); together they ran for {}.\n", r.timing.stretches, duration(r.timing.busy_s))
     };
     md += &format!("{TIMING_END}\n\n");
     md += "## Provenance\n\n";

@@ -5,6 +5,10 @@
 
 use crate::provenance::Provenance;
 
+/// The longest pause between one instance's end and the next one's start that still counts as
+/// one run (seconds).
+pub const GAP_S: f64 = 60.0;
+
 /// One stage's instances.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StageTime {
@@ -27,13 +31,13 @@ pub struct Timing {
     pub stages: Vec<StageTime>,
     /// Sum of every instance's wall time: the study's cost run one instance at a time.
     pub total_s: f64,
-    /// From the earliest start to the latest end: the elapsed time of the run that made them,
-    /// meaningful when they were all made by one `flypipe run` (see [`Timing::one_run`]).
-    pub span_s: f64,
-    /// Whether the instances' runs overlap or follow each other without a gap of more than an
-    /// hour, i.e. plausibly one `flypipe run` (cached instances from older runs make the span
-    /// meaningless).
-    pub one_run: bool,
+    /// Time during which at least one instance ran (the union of their run intervals): the
+    /// elapsed time of a single `flypipe run` that made them all, without the gaps between
+    /// separate runs when some instances were cached from earlier ones.
+    pub busy_s: f64,
+    /// Separate stretches of running (1 for one `flypipe run`; more where instances come from
+    /// several runs).
+    pub stretches: usize,
 }
 
 impl Timing {
@@ -53,21 +57,28 @@ impl Timing {
             }
         }
         let total_s = instances.iter().map(|p| p.wall_s).sum();
-        let start = instances.iter().map(|p| p.started_unix).fold(f64::INFINITY, f64::min);
-        let end = instances.iter().map(|p| p.finished_unix).fold(f64::NEG_INFINITY, f64::max);
-        let span_s = if instances.is_empty() { 0.0 } else { end - start };
-        // Gaps: sort by start, track the latest end so far.
-        let mut by_start: Vec<(f64, f64)> = instances.iter().map(|p| (p.started_unix, p.finished_unix)).collect();
-        by_start.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let mut latest = f64::NEG_INFINITY;
-        let mut one_run = true;
-        for (s, e) in by_start {
-            if latest.is_finite() && s - latest > 3600.0 {
-                one_run = false;
-            }
-            latest = latest.max(e);
+        // The union of [start, end] intervals, sorted by start; a gap of up to GAP_S (the
+        // runner starting the next instance, hashing outputs) stays within one stretch.
+        let mut runs: Vec<(f64, f64)> = instances.iter().map(|p| (p.started_unix, p.finished_unix)).collect();
+        runs.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let (mut busy_s, mut stretches) = (0.0, 0usize);
+        let mut current: Option<(f64, f64)> = None;
+        for (s, e) in runs {
+            current = match current {
+                Some((a, b)) if s <= b + GAP_S => Some((a, b.max(e))),
+                Some((a, b)) => {
+                    busy_s += b - a;
+                    stretches += 1;
+                    Some((s, e))
+                }
+                None => Some((s, e)),
+            };
         }
-        Timing { stages, total_s, span_s, one_run }
+        if let Some((a, b)) = current {
+            busy_s += b - a;
+            stretches += 1;
+        }
+        Timing { stages, total_s, busy_s, stretches }
     }
 }
 
@@ -98,12 +109,14 @@ mod tests {
 
     #[test]
     fn sums_per_stage_and_spans_the_run() {
-        let t = Timing::of(&[p("il", 0.0, 10.0), p("il", 2.0, 30.0), p("ppo", 32.0, 5.0)]);
+        // ppo starts 0.5 s after the last il ends: still one run.
+        let t = Timing::of(&[p("il", 0.0, 10.0), p("il", 2.0, 30.0), p("ppo", 32.5, 4.5)]);
         assert_eq!(t.stages.len(), 2);
         assert_eq!((t.stages[0].instances, t.stages[0].total_s, t.stages[0].max_s), (2, 40.0, 30.0));
-        assert_eq!((t.total_s, t.span_s, t.one_run), (45.0, 37.0, true));
-        // An instance cached from a run two hours later is not one run.
-        assert!(!Timing::of(&[p("il", 0.0, 10.0), p("ppo", 7210.0, 5.0)]).one_run);
+        assert_eq!((t.total_s, t.busy_s, t.stretches), (44.5, 37.0, 1));
+        // An instance cached from a run two hours later: two stretches, the gap not counted.
+        let two = Timing::of(&[p("il", 0.0, 10.0), p("il", 5.0, 10.0), p("ppo", 7210.0, 5.0)]);
+        assert_eq!((two.busy_s, two.stretches), (20.0, 2));
         assert_eq!((duration(4.25), duration(200.0), duration(3720.0)), ("4.2 s".to_string(), "3 min 20 s".to_string(), "1 h 02 min".to_string()));
     }
 }

@@ -15,7 +15,7 @@ use tch::{Kind, Tensor};
 /// `T x N x C` states of one episode.
 #[derive(Debug, Clone, PartialEq)]
 pub struct NeuronStates {
-    /// Control steps run (the episode's length: shorter than the horizon if the fly fell).
+    /// Control steps recorded (shorter than asked if the fly fell).
     pub steps: usize,
     /// Neurons.
     pub neurons: usize,
@@ -25,10 +25,10 @@ pub struct NeuronStates {
     pub values: Vec<f32>,
 }
 
-/// Runs `policy` (deterministic mean action) for the one episode `planned` and records its
-/// state after each step. `None` for a model whose state is not one `[N, B, C]` tensor (the
-/// MLP has none, the SNN one tensor per layer).
-pub fn record(world: &World, policy: &mut dyn Policy, planned: &Planned, threads: usize) -> Result<Option<NeuronStates>> {
+/// Runs `policy` (deterministic mean action) for the one episode `planned`, at most `max_steps`
+/// control steps, and records its state after each step. `None` for a model whose state is not
+/// one `[N, B, C]` tensor (the MLP has none, the SNN one tensor per layer).
+pub fn record(world: &World, policy: &mut dyn Policy, planned: &Planned, max_steps: usize, threads: usize) -> Result<Option<NeuronStates>> {
     if policy.state_batch_dims() != [1] {
         return Ok(None);
     }
@@ -37,7 +37,7 @@ pub fn record(world: &World, policy: &mut dyn Policy, planned: &Planned, threads
     policy.reset();
     let (od, mut values, mut shape) = (env.obs_dim(), Vec::new(), None);
     let mut steps = 0usize;
-    while env.active(0) {
+    while env.active(0) && steps < max_steps {
         let obs = Tensor::from_slice(&env.observe_all()).view([1, od as i64]);
         let g = tch::no_grad(|| policy.step(&obs));
         let state = policy.state();

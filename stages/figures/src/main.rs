@@ -229,7 +229,7 @@ fn main() {
             let analysis = flypipe_repr::analyse(&states, t, n, c, &super_class, &params.representation).with_context(|| format!("{}: the App. E analysis", i.instance))?;
             let dt_ms = facts["control_dt_s"].as_f64().context("neuron_states.json: control_dt_s")? * 1000.0;
             let condition = facts["condition"].as_str().unwrap_or("?");
-            let ended = if facts["survived"].as_bool() == Some(true) { "reached the horizon".to_string() } else { format!("fell after {t} steps") };
+            let ended = if facts["survived"].as_bool() == Some(true) { format!("{t} steps, no fall") } else { format!("fell after {t} steps") };
             let fig = Representation {
                 title: format!("Representation intensity: {who} after IL + PPO (seed {}), {condition}", seed(i)),
                 note: format!("PCA over {c} channels (explained variance {:.2}), 5-95th percentile clip, {} of {n} neurons by super_class, Fiedler order; {ended}; {note}", analysis.explained_variance, analysis.neurons.len()),
