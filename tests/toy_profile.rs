@@ -107,7 +107,8 @@ fn report_opens_in_a_browser(dir: &Path) {
     let url = format!("file://{}", dir.join("report.html").display());
     let Some((dom, _)) = chromium(&["--virtual-time-budget=10000", "--dump-dom", &url]) else { return };
     assert!(dom.contains(&format!("data-figures-rendered=\"{}\"", figures.len())), "not every figure rendered: {}", dom.split("<body").nth(1).unwrap_or("").chars().take(200).collect::<String>());
-    assert!(!dom.contains("This figure failed to load"));
+    // The page's script adds this paragraph after a figure that did not decode.
+    assert!(!dom.contains("<p class=\"broken\">"), "a figure failed to load");
     for f in &figures {
         assert!(dom.contains(&format!("id=\"fig-{f}\"")), "figure {f} not in the rendered page");
     }
