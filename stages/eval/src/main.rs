@@ -110,7 +110,8 @@ fn main() {
             if let Some(st) = neuron_states::record(&world, pol.as_mut(), planned, p.states.max_steps, threads)? {
                 st.write(&out.join("neuron_states.safetensors"))?;
                 states_record = json!({"checkpoint": "ppo", "condition": planned.condition, "seed": planned.seed, "steps": st.steps, "neurons": st.neurons, "channels": st.channels,
-                    "survived": st.steps >= p.states.max_steps.min(world.spec.walk.episode_steps), // no fall within the recorded steps "control_dt_s": world.spec.walk.control_dt, "data_source": data_source,
+                    // survived: no fall within the recorded steps
+                    "survived": st.steps >= p.states.max_steps.min(world.spec.walk.episode_steps), "control_dt_s": world.spec.walk.control_dt, "data_source": data_source,
                     "layout": "states [T, N, C] F16; N in the connectome's nodes.parquet order"});
                 write_json(&out.join("neuron_states.json"), &states_record)?;
             }
