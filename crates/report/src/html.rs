@@ -88,12 +88,7 @@ pub fn render(r: &Report) -> String {
     for t in &r.timing.stages {
         h += &format!("<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>\n", esc(&t.stage), t.instances, duration(t.total_s), duration(t.max_s), duration(t.cpu_s));
     }
-    h += &format!("</tbody></table>\n<p>Sum of every instance's wall time: {}. ", duration(r.timing.total_s));
-    h += &if r.timing.stretches == 1 {
-        format!("Elapsed while the instances ran: {} (one run; build excluded).</p>\n", duration(r.timing.busy_s))
-    } else {
-        format!("The instances come from {} separate runs (the others were cached); together they ran for {}.</p>\n", r.timing.stretches, duration(r.timing.busy_s))
-    };
+    h += &format!("</tbody></table>\n<p>{}</p>\n", esc(&r.timing.summary()));
     h += &format!("{TIMING_END}\n</section>\n");
     h += &format!(
         "<section id=\"provenance\">\n<h2>Provenance</h2>\n<p>Built at commit <code>{}</code>. Libraries: {}.</p>\n",

@@ -70,7 +70,7 @@ impl Study {
         self.instances.iter().find(|p| p.instance == name)
     }
 
-    /// The data sources the graph-model instances name (`synthetic connectome (...)` or FlyWire).
+    /// The connectome's data source as its `stats.json` names it (`synthetic`, or FlyWire's).
     pub fn data_source(&self) -> String {
         self.connectome_stats["data_source"].as_str().unwrap_or("not recorded").to_string()
     }

@@ -76,12 +76,7 @@ pub fn render(r: &Report) -> String {
     for t in &r.timing.stages {
         md += &format!("| {} | {} | {} | {} | {} |\n", t.stage, t.instances, duration(t.total_s), duration(t.max_s), duration(t.cpu_s));
     }
-    md += &format!("\nSum of every instance's wall time: {}. ", duration(r.timing.total_s));
-    md += &if r.timing.stretches == 1 {
-        format!("Elapsed while the instances ran: {} (one run; build excluded).\n", duration(r.timing.busy_s))
-    } else {
-        format!("The instances come from {} separate runs (the others were cached); together they ran for {}.\n", r.timing.stretches, duration(r.timing.busy_s))
-    };
+    md += &format!("\n{}\n", r.timing.summary());
     md += &format!("{TIMING_END}\n\n");
     md += "## Provenance\n\n";
     md += &format!("Built at commit `{}`. Libraries: {}.\n\n", s.build.commit_text(), s.build.crates.iter().map(|(n, v)| format!("{n} {v}")).collect::<Vec<_>>().join(", "));

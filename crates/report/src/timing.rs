@@ -80,6 +80,17 @@ impl Timing {
         }
         Timing { stages, total_s, busy_s, stretches }
     }
+
+    /// The sentences under the run-time table (both renderings): the summed wall time, and the
+    /// elapsed time of one run or how many separate runs the instances come from.
+    pub fn summary(&self) -> String {
+        let total = format!("Sum of every instance's wall time: {}.", duration(self.total_s));
+        if self.stretches == 1 {
+            format!("{total} Elapsed while the instances ran: {} (one run; build excluded).", duration(self.busy_s))
+        } else {
+            format!("{total} The instances come from {} separate runs (the others were cached); together they ran for {}.", self.stretches, duration(self.busy_s))
+        }
+    }
 }
 
 /// "1 h 02 min", "3 min 20 s", "4.2 s".
