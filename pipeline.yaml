@@ -328,6 +328,12 @@ stages:
           - {name: table1_v3_psi7, v: 3, psi: 7, start: walking}
           - {name: turning_demo, v: 3, psi: 10, start: walking}
           - {name: gait_initiation, v: 2, psi: 0, start: rest}
+          # paper Fig. 6b (0-680 ms: straight walking, decelerating, pausing, speeding up, turning), then
+          # straight walking again to the horizon's end (walk, turn, walk); segments [duration s, v cm/s,
+          # psi rad/s], scaled as above; durations our choice (the paper shows the phases, not their
+          # lengths). "Pausing" is the slowest command the expert's drive map reaches on this body
+          # (its smallest CPG magnitude still walks: v = 0.75 scales to ~0.5 cm/s, the demo map's floor)
+          - {name: composite, start: walking, schedule: [[0.16, 3, 0], [0.12, 1.5, 0], [0.12, 0.75, 0], [0.12, 3, 0], [0.16, 3, 7], [0.32, 3, 0]]}
         mirror_turns: true     # our choice: each turn also to the right (psi -> -psi), as trained (rollouts.mirror_turns)
         episodes: 4            # our choice: per condition and checkpoint (paper: not stated); the horizon is rollouts.walk.episode_steps (1 s)
         seed: 5000             # our choice: episode seeds apart from training (ppo.eval 1000, il.closed_loop 1000-3000)
@@ -345,8 +351,22 @@ stages:
       num_envs: 8              # our choice: episodes stepped together (the conditions, bank and episode seeds: eval_expert.params)
       states:                  # paper App. E (Figs. 6-7): the neurons' states T x N x C after IL + PPO, neuron_states.safetensors (F16)
         models: [flygm, erdos_renyi]   # paper: FlyGM and the Erdos-Renyi control
-        condition: gait_initiation     # our choice until a command schedule exists (paper: one composite walk / decelerate / pause / speed-up / turn sequence of 680 ms): the first episode of gait initiation from rest, the one condition with a behavioural transition
+        condition: composite           # paper App. E: one long composite sequence (eval_expert.spec's `composite`: walk, slow down, "pause", speed up, turn, walk), its first episode
         max_steps: 340                 # paper Fig. 6b: 0-680 ms at the 2 ms control step; at v783 size 139,255 x 32 x 340 F16 = 3.0 GB per instance
+
+  # ---------------------------------------------------------------- snapshots (paper Figs. 4-6: the fly at chosen moments)
+  snapshots:
+    desc: the fly rendered offscreen (MuJoCo through EGL; Mesa's software renderer without a GPU) at evenly spaced moments of the first episode of chosen evaluation conditions, for the listed models and the expert; the figures stage lays out the strips
+    bin: snapshots
+    deps: [eval, eval_expert, rollouts]   # every eval instance (trajectories.parquet: qpos per step); rollouts: the body's physics options
+    env: [flygym]
+    params:
+      models: [flygm, mlp]     # our choice: FlyGM and the MLP (first seed each), beside the expert
+      checkpoint: ppo          # after IL + PPO, what the paper shows
+      conditions: [table1_v3_psi0, gait_initiation, turning_demo, composite]   # paper Figs. 4-5 (walking, gait initiation, turning) and 6b (the composite sequence)
+      frames: 6                # our choice: moments per strip, evenly spaced over the horizon (first to last step)
+      size: [320, 240]         # our choice: pixels per frame (MuJoCo's default offscreen buffer is 640 x 480)
+      camera: {distance: 7.0, azimuth_deg: 120, elevation_deg: -30}   # our choice: mm from the thorax, degrees from the episode's initial reference heading (fixed over a strip), looking down
 
   # ---------------------------------------------------------------- tables (paper Table 1, App. F, G, H)
   tables:
@@ -359,7 +379,7 @@ stages:
   figures:
     desc: the paper's figures the outputs support (Fig. 2a/2b the aggregated graph and the layout, Fig. 3 IL curves across topologies, PPO curves, top-down thorax paths per evaluation condition, Figs. 6a/6c/7 the App. E representation analysis, Fig. 8 coxa kinematics), PNG and SVG with the same bytes on every run
     bin: figures
-    deps: [il, ppo, eval, eval_expert, connectome, layout]   # every instance; connectome: the graph (Fig. 2) and the neurons' super_class (Figs. 6-7); layout: Fig. 2b's positions
+    deps: [il, ppo, eval, eval_expert, connectome, layout, snapshots]   # every instance; connectome: the graph (Fig. 2) and the neurons' super_class (Figs. 6-7); layout: Fig. 2b's positions; snapshots: the rendered frames of the strips
     params:
       representation:          # paper App. E (flypipe_repr::Params)
         clip_low: 5.0          # paper App. E: clip to the 5th-95th percentile
@@ -375,7 +395,7 @@ stages:
   report:
     desc: the literate report, self-contained HTML (figures inlined, no network) and Markdown, every figure and table with its provenance (stage, cache key, parameters, input hashes, code identity, library versions), what differs from the paper (generated from this configuration) and the wall time per stage
     bin: report
-    deps: [connectome, controls, layout, calibrate, rollouts, il, ppo, eval_expert, eval, tables, figures]   # every instance: their manifests are the provenance
+    deps: [connectome, controls, layout, calibrate, rollouts, il, ppo, eval_expert, eval, snapshots, tables, figures]   # every instance: their manifests are the provenance
     publish: report
 
 profiles:
@@ -452,7 +472,7 @@ profiles:
     ppo.train: {actor_lr: 2.0e-5, iterations: 6, segment_iterations: 3}   # 3,072 environment steps per instance: what the hour leaves on a machine without AVX-512 (FlyGM inference 5x slower than the 24-iteration measurement below); actor_lr: measured on six demo instances (flygm, mlp x seeds 0-1, erdos_renyi seed 1, snn seed 0), closed-loop return after - before PPO: mean -5.7 at 1e-4, -0.3 at 2e-5  # our choice for the demo's 12,288-step budget (paper: 1e-4). Measured on six demo instances (flygm, mlp x seeds 0-1, erdos_renyi seed 1, snn seed 0), closed-loop return after - before PPO: mean -5.7 at 1e-4 (mlp -11.7 and -12.6, erdos_renyi -11.7), -0.3 at 2e-5; the IL policies' sigma ~0.05 makes every step of the mean a large change of the ratio
     eval.matrix.model: [flygm, flygm_unweighted, rewired, erdos_renyi, mlp, snn]   # = il.matrix.model
     eval.matrix.seed: [0]
-    eval_expert.spec: {episodes: 2}   # 20 episodes per checkpoint (10 conditions with the mirrored turns): ~2.5 min per FlyGM instance on this CPU
+    eval_expert.spec: {episodes: 2}   # 22 episodes per checkpoint (11 conditions with the mirrored turns and the composite): ~2.8 min per FlyGM instance on this CPU
   paper:                       # real FlyWire v783 at the paper's sizes, meant for a CUDA GPU machine; il itself still trains on the CPU (no device parameter yet): the full v783-size graph costs ~0.5 s per training step at B = 1 on the 2-core dev machine (forward + backward 0.37 s, AdamW 0.11 s)
     fetch.enabled: true
     synthetic.enabled: false

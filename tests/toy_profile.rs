@@ -83,6 +83,30 @@ print(n)
     assert!(md.contains("Data: synthetic connectome for the graph models; no connectome for MLP") && md.contains("profile: toy"), "the caption must name the data source and profile: {md}");
     insta::assert_snapshot!("toy_table1_structure", mask_ours(&md));
 
+    // The rendered snapshots: every frame shows the fly (not a blank buffer), a moment after a
+    // fall has no frame, and each condition's strip is published.
+    let snap_key = p.lock()["instances"]["snapshots"]["key"].as_str().unwrap().to_string();
+    let snap_dir = p.entry(&snap_key).join("out");
+    let rec: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(snap_dir.join("snapshots.json")).unwrap()).unwrap();
+    let strips = rec["strips"].as_array().unwrap();
+    assert!(strips.iter().any(|s| s["who"] == "expert" && s["condition"] == "composite"), "the expert's composite strip");
+    for s in strips {
+        let run = s["steps_run"].as_u64().unwrap();
+        for f in s["frames"].as_array().unwrap() {
+            let step = f["step"].as_u64().unwrap();
+            match f["file"].as_str() {
+                Some(file) => {
+                    assert!(step < run && snap_dir.join(file).exists(), "{f}");
+                    assert!(f["coverage"].as_f64().unwrap() > 0.03, "a frame without the fly: {f}");
+                }
+                None => assert!(step >= run && f["ended"] == true, "{f}"),
+            }
+        }
+    }
+    for c in ["table1_v3_psi0", "gait_initiation", "turning_demo", "composite"] {
+        assert!(p.path().join("figures").join(format!("snapshots_{c}.png")).exists(), "snapshots_{c} not published");
+    }
+
     report_opens_in_a_browser(&p.path().join("report"));
 }
 

@@ -3,12 +3,13 @@
 //! [`curves`] (lines with shaded bands: the IL and PPO curves of Fig. 3), [`trajectory`]
 //! (top-down paths against the reference), [`connectome`] (Fig. 2: the aggregated synapse graph
 //! and the force-directed layout), [`gait`] (Fig. 8: coxa angles and commands with phase lines), [`representation`] (Figs. 6c, 7:
-//! the neurons' reduced representation over an episode).
+//! the neurons' reduced representation over an episode), [`snapshots`] (strips of rendered frames).
 
 pub mod connectome;
 pub mod curves;
 pub mod gait;
 pub mod representation;
+pub mod snapshots;
 pub mod style;
 pub mod table;
 pub mod trajectory;

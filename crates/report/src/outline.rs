@@ -61,15 +61,15 @@ pub const OUTLINE: &[SectionSpec] = &[
         title: "Walking, gait initiation and turning",
         paper: "Sec. 4.2, Figs. 4-5",
         what: "Top-down paths of the thorax against the reference for each evaluation condition (straight walking, turning, gait initiation from rest), and snapshots of the fly.",
-        figures: &["trajectories_il", "trajectories_ppo", "snapshots_walking", "snapshots_gait_initiation", "snapshots_turning"],
+        figures: &["trajectories_il", "trajectories_ppo", "snapshots_table1_v3_psi0", "snapshots_gait_initiation", "snapshots_turning_demo"],
         tables: &[],
     },
     SectionSpec {
         id: "representation",
         title: "Neural representation",
         paper: "Sec. 4.3, Figs. 6-7, App. E",
-        what: "The reduced representation intensity of every neuron over a composite walk-turn-walk episode (PCA over channels, clipped and normalised, stratified by super_class, ordered by the Fiedler vector), for FlyGM and the Erdos-Renyi control, and the layout shaded by intensity at 200 ms.",
-        figures: &["fig6a_layout_intensity", "fig6c_representation_flygm", "fig7_representation_erdos_renyi"],
+        what: "The composite episode (walk, slow down, the slowest walk the expert's drive reaches for the paper's pause, speed up, turn, walk) in rendered snapshots, and the reduced representation intensity of every neuron over it (PCA over channels, clipped and normalised, stratified by super_class, ordered by the Fiedler vector), for FlyGM and the Erdos-Renyi control, and the layout shaded by intensity at 200 ms.",
+        figures: &["snapshots_composite", "fig6a_layout_intensity", "fig6c_representation_flygm", "fig7_representation_erdos_renyi"],
         tables: &[],
     },
     SectionSpec {

@@ -117,7 +117,7 @@ fn main() -> anyhow::Result<()> {
     let inverse = DriveMap::new(12.0, ms, ds, pts)?.inverse();
     let cmds = [Command { v: 10.0, psi: 0.0 }, Command { v: 8.0, psi: 1.5 }];
     let bank = Arc::new(StartBank::build(&fly, &steps, &ex, &ep, &walk, &inverse, &gains, &cmds, 8, 10, 0, 2)?);
-    let tasks: Vec<Task> = cmds.iter().flat_map(|&cmd| [StartKind::Rest, StartKind::Walking].map(|start| Task { cmd, start })).collect();
+    let tasks: Vec<Task> = cmds.iter().flat_map(|&cmd| [StartKind::Rest, StartKind::Walking].map(|start| Task::new(cmd, start))).collect();
     let l = fly.layout();
     let (obs, act) = (obs_layout(&walk, l.n_joints(), l.n_adhesion()).iter().map(|b| b.1).sum::<usize>(), l.n_action());
 
@@ -141,7 +141,7 @@ fn main() -> anyhow::Result<()> {
                     let seed = 7 + seg as u64;
                     let mut v = VecEnv::new(&fly, steps.clone(), ex.clone(), inverse.clone(), gains.clone(), bank.clone(), walk.clone(), p.num_envs, threads, true, AutoReset::Sample { tasks: tasks.clone(), seed })?;
                     let first: Vec<(Task, u64)> = (0..p.num_envs).map(|i| sample_task(&tasks, seed ^ 1, i, 0)).collect();
-                    v.reset_all(&first.iter().map(|f| f.0).collect::<Vec<_>>(), &first.iter().map(|f| f.1).collect::<Vec<_>>())?;
+                    v.reset_all(&first.iter().map(|f| f.0.clone()).collect::<Vec<_>>(), &first.iter().map(|f| f.1).collect::<Vec<_>>())?;
                     Ok(Box::new(v))
                 };
                 let (c0, s0) = cpu_jiffies();

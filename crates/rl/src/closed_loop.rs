@@ -143,8 +143,8 @@ pub fn run_with(mut driver: Driver, env: &mut VecEnv, episodes: &[(Task, u64)], 
     let mut steps = Vec::new();
     for (b, batch) in episodes.chunks(n).enumerate() {
         let base = b * n;
-        for (i, &(task, seed)) in batch.iter().enumerate() {
-            env.reset(i, task, seed)?;
+        for (i, (task, seed)) in batch.iter().enumerate() {
+            env.reset(i, task.clone(), *seed)?;
         }
         if let Driver::Policy(p) = &mut driver {
             p.reset();
@@ -153,7 +153,7 @@ pub fn run_with(mut driver: Driver, env: &mut VecEnv, episodes: &[(Task, u64)], 
         let mut sq = vec![0f64; batch.len()];
         let mut t = vec![0usize; batch.len()];
         let mut mix: Vec<flypipe_sim::rng::Rng> = (0..batch.len()).map(|i| flypipe_sim::rng::Rng::stream(opts.mix_seed, (base + i) as u64)).collect();
-        let mut lab: Vec<Labelled> = batch.iter().enumerate().map(|(i, &(task, seed))| Labelled { episode: base + i, task, seed, obs: vec![], expert: vec![], applied: vec![] }).collect();
+        let mut lab: Vec<Labelled> = batch.iter().enumerate().map(|(i, (task, seed))| Labelled { episode: base + i, task: task.clone(), seed: *seed, obs: vec![], expert: vec![], applied: vec![] }).collect();
         while (0..batch.len()).any(|i| env.active(i)) {
             let stepped: Vec<bool> = (0..batch.len()).map(|i| env.active(i)).collect();
             let obs_now = if opts.label { env.observe_all() } else { Vec::new() };
@@ -213,10 +213,13 @@ pub fn run_with(mut driver: Driver, env: &mut VecEnv, episodes: &[(Task, u64)], 
                         bail!("closed_loop::run needs a VecEnv with AutoReset::Off (env {i} was reset after its episode ended)");
                     }
                     let m = e.metrics.clone();
-                    let cfg = &env.env(i).cfg;
-                    let horizon = HorizonMetrics::new(&m, cfg.episode_steps, e.task.cmd.v / 10.0, e.task.cmd.psi, cfg.max_distance);
+                    let w = env.env(i);
+                    let cfg = &w.cfg;
+                    // The command over the horizon: the task's own, or a schedule's mean.
+                    let c = w.reference.mean_command(cfg.episode_steps as f64 * w.control_dt());
+                    let horizon = HorizonMetrics::new(&m, cfg.episode_steps, c.v / 10.0, c.psi, cfg.max_distance);
                     results[base + i] = Some(EpisodeResult {
-                        task: e.task,
+                        task: e.task.clone(),
                         seed: e.seed,
                         ret: ret[i],
                         horizon_angle_error_deg: horizon.angle_error_deg,
@@ -225,7 +228,7 @@ pub fn run_with(mut driver: Driver, env: &mut VecEnv, episodes: &[(Task, u64)], 
                         metrics: m,
                     });
                     if opts.label {
-                        labelled[base + i] = Some(std::mem::replace(&mut lab[i], Labelled { episode: 0, task: e.task, seed: 0, obs: vec![], expert: vec![], applied: vec![] }));
+                        labelled[base + i] = Some(std::mem::replace(&mut lab[i], Labelled { episode: 0, task: e.task.clone(), seed: 0, obs: vec![], expert: vec![], applied: vec![] }));
                     }
                 }
             }

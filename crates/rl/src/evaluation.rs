@@ -21,25 +21,59 @@ use flypipe_nn::Policy;
 use flypipe_sim::calibrate::Calibration;
 use flypipe_sim::rollout::StartKind;
 use flypipe_sim::vec_env::{AutoReset, Task};
-use flypipe_sim::walk::Command;
+use flypipe_sim::walk::{Command, Segment};
 use flypipe_sim::world::World;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::Arc;
 
-/// One evaluation condition, as `pipeline.yaml` states it (the paper's units).
+/// One evaluation condition, as `pipeline.yaml` states it (the paper's units): a constant
+/// command (`v`, `psi`) or a command schedule (`schedule`), and a start.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Condition {
     /// Row label in every output (e.g. `table1_v3_psi4`).
     pub name: String,
-    /// Forward speed in the paper's units (cm/s), before scaling.
-    pub v: f64,
-    /// Yaw rate in the paper's units (rad/s, > 0 counter-clockwise), before scaling.
-    pub psi: f64,
+    /// Forward speed in the paper's units (cm/s), before scaling (constant command only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub v: Option<f64>,
+    /// Yaw rate in the paper's units (rad/s, > 0 counter-clockwise), before scaling (constant
+    /// command only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub psi: Option<f64>,
     /// How the episode starts.
     pub start: StartKind,
+    /// Instead of `v` and `psi`: a command schedule, segments `[duration s, v cm/s, psi rad/s]`
+    /// in the paper's units (each scaled as `v` and `psi` are; the last one holds to the
+    /// horizon's end). Never mirrored: it is one demonstration sequence, not a grid cell.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub schedule: Option<Vec<[f64; 3]>>,
+}
+
+impl Condition {
+    /// A constant command.
+    pub fn constant(name: &str, v: f64, psi: f64, start: StartKind) -> Condition {
+        Condition { name: name.to_string(), v: Some(v), psi: Some(psi), start, schedule: None }
+    }
+
+    /// The paper's segments `[duration, v, psi]`: the schedule, or one open-ended segment.
+    fn segments(&self) -> Result<Vec<[f64; 3]>> {
+        let c = &self.name;
+        let segs = match (self.v, self.psi, &self.schedule) {
+            (Some(v), Some(psi), None) => vec![[f64::INFINITY, v, psi]],
+            (None, None, Some(s)) => {
+                ensure!(!s.is_empty(), "eval condition {c}: the schedule has no segment");
+                ensure!(s.iter().all(|x| x[0].is_finite() && x[0] > 0.0), "eval condition {c}: every segment's duration must be finite and > 0");
+                s.clone()
+            }
+            _ => anyhow::bail!("eval condition {c}: give either v and psi, or a schedule (not both)"),
+        };
+        for x in &segs {
+            ensure!(x[1].is_finite() && x[2].is_finite() && x[1] >= 0.0, "eval condition {c}: v {} and psi {} must be finite, v >= 0", x[1], x[2]);
+        }
+        Ok(segs)
+    }
 }
 
 /// What is evaluated and how often (the `eval` and `eval_expert` stages' shared parameters).
@@ -57,7 +91,7 @@ pub struct EvalSpec {
 }
 
 /// One episode of the evaluation list.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Planned<'a> {
     /// Its condition's resolved name.
     pub condition: &'a str,
@@ -74,10 +108,25 @@ pub struct Resolved {
     pub name: String,
     /// The paper's command (cm/s, rad/s).
     pub paper: [f64; 2],
-    /// The command used (cm/s, rad/s): the paper's times the calibration's scales.
+    /// The command used (cm/s, rad/s): the paper's times the calibration's scales. Under a
+    /// schedule, both are its first segment's.
     pub scaled: [f64; 2],
     /// The start.
     pub start: StartKind,
+    /// A schedule's segments on this body, `[duration s, v cm/s, psi rad/s]` (scaled).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub schedule: Option<Vec<[f64; 3]>>,
+}
+
+impl Resolved {
+    /// The episode's task on this body (mm/s, rad/s).
+    pub fn task(&self) -> Task {
+        let cmd = |v: f64, psi: f64| Command { v: v * 10.0, psi };
+        match &self.schedule {
+            None => Task::new(cmd(self.scaled[0], self.scaled[1]), self.start),
+            Some(s) => Task::scheduled(s.iter().map(|x| Segment { duration_s: x[0], cmd: cmd(x[1], x[2]) }).collect(), self.start),
+        }
+    }
 }
 
 impl EvalSpec {
@@ -92,11 +141,14 @@ impl EvalSpec {
         ensure!(self.episodes > 0, "eval: episodes must be positive");
         let mut out = Vec::new();
         for c in &self.conditions {
-            ensure!(c.v.is_finite() && c.psi.is_finite() && c.v >= 0.0, "eval condition {}: v {} and psi {} must be finite, v >= 0", c.name, c.v, c.psi);
-            let scaled = [c.v * speed_scale, c.psi * yaw_scale];
-            out.push(Resolved { name: c.name.clone(), paper: [c.v, c.psi], scaled, start: c.start });
-            if self.mirror_turns && c.psi != 0.0 {
-                out.push(Resolved { name: format!("{}_mirrored", c.name), paper: [c.v, -c.psi], scaled: [scaled[0], -scaled[1]], start: c.start });
+            let segs = c.segments()?;
+            let (v, psi) = (segs[0][1], segs[0][2]);
+            let scaled = [v * speed_scale, psi * yaw_scale];
+            let schedule = c.schedule.as_ref().map(|_| segs.iter().map(|x| [x[0], x[1] * speed_scale, x[2] * yaw_scale]).collect());
+            let mirror = self.mirror_turns && c.schedule.is_none() && psi != 0.0;
+            out.push(Resolved { name: c.name.clone(), paper: [v, psi], scaled, start: c.start, schedule });
+            if mirror {
+                out.push(Resolved { name: format!("{}_mirrored", c.name), paper: [v, -psi], scaled: [scaled[0], -scaled[1]], start: c.start, schedule: None });
             }
         }
         let mut names: Vec<&str> = out.iter().map(|r| r.name.as_str()).collect();
@@ -110,12 +162,12 @@ impl EvalSpec {
     /// The episode list: every condition `episodes` times, condition-major; the seeds of
     /// [`World::eval_list`] (the same list for every policy and the expert).
     pub fn plan<'a>(&self, resolved: &'a [Resolved]) -> Vec<Planned<'a>> {
-        let tasks: Vec<Task> = resolved.iter().map(|r| Task { cmd: Command { v: r.scaled[0] * 10.0, psi: r.scaled[1] }, start: r.start }).collect();
+        let tasks: Vec<Task> = resolved.iter().map(Resolved::task).collect();
         let list = World::eval_list(&tasks, self.episodes, self.seed);
         let mut out: Vec<Planned> = list
-            .iter()
+            .into_iter()
             .enumerate()
-            .map(|(k, &(task, seed))| Planned { condition: resolved[k % resolved.len()].name.as_str(), task, seed })
+            .map(|(k, (task, seed))| Planned { condition: resolved[k % resolved.len()].name.as_str(), task, seed })
             .collect();
         out.sort_by_key(|p| resolved.iter().position(|r| r.name == p.condition));
         out
@@ -127,7 +179,7 @@ impl EvalSpec {
 /// draw: trajectories, joint angles and commands, rendered snapshots).
 pub fn run(world: &World, driver: Driver, plan: &[Planned], num_envs: usize, threads: usize) -> Result<(Vec<EpisodeResult>, Vec<StepRecord>)> {
     let mut env = world.env(num_envs.min(plan.len()).max(1), threads, AutoReset::Off)?;
-    let list: Vec<(Task, u64)> = plan.iter().map(|p| (p.task, p.seed)).collect();
+    let list: Vec<(Task, u64)> = plan.iter().map(|p| (p.task.clone(), p.seed)).collect();
     let (results, steps) = closed_loop::run(driver, &mut env, &list, true)?;
     let first: Vec<bool> = (0..plan.len()).map(|k| plan[..k].iter().all(|p| p.condition != plan[k].condition)).collect();
     Ok((results, steps.into_iter().filter(|s| first[s.episode]).collect()))
@@ -306,9 +358,9 @@ mod tests {
     fn spec() -> EvalSpec {
         EvalSpec {
             conditions: vec![
-                Condition { name: "straight".into(), v: 2.0, psi: 0.0, start: StartKind::Walking },
-                Condition { name: "turn".into(), v: 3.0, psi: 4.0, start: StartKind::Walking },
-                Condition { name: "init".into(), v: 2.0, psi: 0.0, start: StartKind::Rest },
+                Condition::constant("straight", 2.0, 0.0, StartKind::Walking),
+                Condition::constant("turn", 3.0, 4.0, StartKind::Walking),
+                Condition::constant("init", 2.0, 0.0, StartKind::Rest),
             ],
             mirror_turns: true,
             episodes: 3,
@@ -336,6 +388,31 @@ mod tests {
         assert_eq!(plan_json(&plan), plan_json(&spec().plan(&r)));
         let dup = EvalSpec { conditions: vec![spec().conditions[0].clone(), spec().conditions[0].clone()], ..spec() };
         assert!(dup.resolve_scaled(0.5, 0.25).is_err());
+    }
+
+    /// A schedule condition: scaled segment by segment, never mirrored, its task the schedule
+    /// (first segment's command for the start); a condition with both forms, or neither, is an
+    /// error naming it.
+    #[test]
+    fn schedule_conditions() {
+        let comp = Condition { name: "composite".into(), v: None, psi: None, start: StartKind::Walking, schedule: Some(vec![[0.2, 2.0, 0.0], [0.3, 3.0, 4.0]]) };
+        let spec = EvalSpec { conditions: vec![comp.clone()], ..spec() };
+        let r = spec.resolve_scaled(0.5, 0.25).unwrap();
+        assert_eq!(r.len(), 1, "a schedule is not mirrored");
+        assert_eq!(r[0].schedule, Some(vec![[0.2, 1.0, 0.0], [0.3, 1.5, 1.0]]));
+        assert_eq!((r[0].paper, r[0].scaled), ([2.0, 0.0], [1.0, 0.0]));
+        let t = r[0].task();
+        assert_eq!(t.cmd, Command { v: 10.0, psi: 0.0 });
+        assert_eq!(t.schedule.as_ref().unwrap()[1], Segment { duration_s: 0.3, cmd: Command { v: 15.0, psi: 1.0 } });
+        let plan = spec.plan(&r);
+        assert!(plan.iter().all(|p| p.task == t) && plan.len() == 3);
+        let both = Condition { v: Some(2.0), psi: Some(0.0), ..comp.clone() };
+        let err = EvalSpec { conditions: vec![both], ..spec.clone() }.resolve_scaled(0.5, 0.25).unwrap_err().to_string();
+        assert!(err.contains("composite") && err.contains("not both"), "{err}");
+        let neither = Condition { schedule: None, ..comp.clone() };
+        assert!(EvalSpec { conditions: vec![neither], ..spec.clone() }.resolve_scaled(1.0, 1.0).is_err());
+        let zero = Condition { schedule: Some(vec![[0.0, 2.0, 0.0]]), ..comp };
+        assert!(EvalSpec { conditions: vec![zero], ..spec }.resolve_scaled(1.0, 1.0).unwrap_err().to_string().contains("duration"));
     }
 
     #[test]

@@ -33,7 +33,7 @@ pub fn record(world: &World, policy: &mut dyn Policy, planned: &Planned, max_ste
         return Ok(None);
     }
     let mut env = world.env(1, threads, AutoReset::Off)?;
-    env.reset(0, planned.task, planned.seed)?;
+    env.reset(0, planned.task.clone(), planned.seed)?;
     policy.reset();
     let (od, mut values, mut shape) = (env.obs_dim(), Vec::new(), None);
     let mut steps = 0usize;

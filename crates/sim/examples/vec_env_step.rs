@@ -36,7 +36,7 @@ fn main() {
         for threads in [1, 2] {
             let mut v = VecEnv::new(&fly, steps.clone(), ex.clone(), inverse.clone(), gains.clone(), bank.clone(), walk.clone(), n_envs, threads, true, AutoReset::Off).unwrap();
             // Seeds 0..8 pick captures spread over the gait cycle (index from the seed).
-            let tasks = vec![Task { cmd, start: StartKind::Walking }; n_envs];
+            let tasks = vec![Task::new(cmd, StartKind::Walking); n_envs];
             v.reset_all(&tasks, &(0..n_envs as u64).collect::<Vec<_>>()).unwrap();
             let t = std::time::Instant::now();
             for _ in 0..n_steps {

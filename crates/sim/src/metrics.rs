@@ -18,7 +18,8 @@
 //!   below it at every step; a `too_far` fly has just crossed it);
 //! - `forward_speed_cm_s`: at 0 (the fly no longer walks), and `yaw_rate_rad_s` likewise: the
 //!   heading change up to the termination over the horizon's duration;
-//! - `speed_error_cm_s`, `yaw_rate_error_rad_s`: |measured - commanded| of those two;
+//! - `speed_error_cm_s`, `yaw_rate_error_rad_s`: |measured - commanded| of those two (under a command
+//!   schedule, the commanded mean over the horizon: [`crate::walk::Reference::mean_command`]);
 //! - `survived`: the episode reached `H`.
 //!
 //! So a fly that falls at step 2 scores about 180 degrees, not about 0 as a survived-steps mean

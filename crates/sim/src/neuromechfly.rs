@@ -117,11 +117,15 @@ pub struct NeuroMechFly {
     layout: BodyLayout,
 }
 
+/// The world the fly is attached to: a ground plane (its contacts are explicit pairs with the
+/// leg geoms, added below; its colour only shows in rendered snapshots) and an overhead light
+/// (rendering only).
 const PARENT_XML: &str = r#"<mujoco model="neuromechfly">
   <compiler autolimits="true" boundmass="1e-06" boundinertia="1e-12" angle="radian" eulerseq="XYZ" fusestatic="true"/>
   <option gravity="0 0 -9810"/>
   <worldbody>
-    <geom name="ground" type="plane" size="100 100 1" conaffinity="0" contype="0"/>
+    <geom name="ground" type="plane" size="100 100 1" conaffinity="0" contype="0" rgba="0.82 0.82 0.78 1"/>
+    <light name="overhead" directional="true" pos="0 0 100" dir="0 0 -1" diffuse="0.7 0.7 0.7" ambient="0.25 0.25 0.25" castshadow="false"/>
     <body name="fly_root">
       <freejoint name="fly_root_free"/>
     </body>

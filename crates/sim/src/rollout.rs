@@ -30,7 +30,7 @@ impl Drive<'_> {
                 let (rp, rh) = env.reference.at(env.time());
                 let (dx, dy) = (rp[0] - p[0], rp[1] - p[1]);
                 let (ex, ey) = (dx * h.cos() + dy * h.sin(), -dx * h.sin() + dy * h.cos());
-                let c = env.reference.cmd;
+                let c = env.reference.command_at(env.time());
                 let (v, psi) = tracked_command(c.v * 0.1, c.psi, ex, ey, wrap(rh - h), g);
                 let (m, delta, _, _) = map.invert(v, psi);
                 drive_of(m, delta)

@@ -42,16 +42,35 @@ use crate::rng::Rng;
 use crate::rollout::{Drive, StartKind};
 use crate::start_bank::StartBank;
 use crate::steps::PreprogrammedSteps;
-use crate::walk::{obs_layout, Command, EndReason, EpisodeMetrics, WalkConfig, WalkEnv};
+use crate::walk::{obs_layout, Command, EndReason, EpisodeMetrics, Segment, WalkConfig, WalkEnv};
 use anyhow::{bail, Context, Result};
 use rayon::prelude::*;
 use std::sync::Arc;
 
-/// What an episode is asked to do: a command and how it starts.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+/// What an episode is asked to do: a command and how it starts; optionally a command schedule
+/// instead of the constant command.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Task {
+    /// The command; under a schedule, its first segment's (what the start is drawn for).
     pub cmd: Command,
     pub start: StartKind,
+    /// A piecewise-constant command ([`crate::walk::Reference::scheduled`]); `None`: `cmd`
+    /// throughout.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub schedule: Option<Vec<Segment>>,
+}
+
+impl Task {
+    /// A constant command.
+    pub fn new(cmd: Command, start: StartKind) -> Task {
+        Task { cmd, start, schedule: None }
+    }
+
+    /// A command schedule (at least one segment; `cmd` is the first segment's).
+    pub fn scheduled(segments: Vec<Segment>, start: StartKind) -> Task {
+        assert!(!segments.is_empty(), "a schedule needs at least one segment");
+        Task { cmd: segments[0].cmd, start, schedule: Some(segments) }
+    }
 }
 
 /// What happens to an env whose episode ended (module docs).
@@ -141,7 +160,10 @@ impl<'a> Slot<'a> {
             self.active = false;
             return Err(e);
         }
-        let mut env = WalkEnv::new(ctx.body, ctx.walk.clone(), data, task.cmd);
+        let mut env = match &task.schedule {
+            Some(segments) => WalkEnv::scheduled(ctx.body, ctx.walk.clone(), data, segments),
+            None => WalkEnv::new(ctx.body, ctx.walk.clone(), data, task.cmd),
+        };
         env.set_clock(&st.expert.cpg);
         self.env = Some(env);
         self.expert = Some(st.expert);
@@ -186,7 +208,7 @@ impl<'a> Slot<'a> {
         let Some(reason) = env.done else { return Ok(out) };
         out.terminated = reason != EndReason::TimeLimit;
         out.truncated = reason == EndReason::TimeLimit;
-        out.ended = Some(EpisodeEnd { task: self.task.expect("active slot has a task"), seed: self.seed, metrics: env.metrics() });
+        out.ended = Some(EpisodeEnd { task: self.task.clone().expect("active slot has a task"), seed: self.seed, metrics: env.metrics() });
         out.final_obs = Some(obs);
         match ctx.auto_reset {
             AutoReset::Off => self.active = false,
@@ -204,7 +226,7 @@ impl<'a> Slot<'a> {
 pub fn sample_task(tasks: &[Task], seed: u64, index: usize, k: u64) -> (Task, u64) {
     let mut r = Rng::stream(Rng::stream(seed, index as u64).next_u64(), k);
     let i = ((r.uniform() * tasks.len() as f64) as usize).min(tasks.len() - 1);
-    (tasks[i], r.next_u64())
+    (tasks[i].clone(), r.next_u64())
 }
 
 /// N walking environments stepped together (module docs).
@@ -285,7 +307,7 @@ impl<'a> VecEnv<'a> {
             bail!("reset_all: {} tasks and {} seeds for {} envs", tasks.len(), seeds.len(), self.slots.len());
         }
         for i in 0..self.slots.len() {
-            self.reset(i, tasks[i], seeds[i])?;
+            self.reset(i, tasks[i].clone(), seeds[i])?;
         }
         Ok(())
     }
@@ -332,13 +354,13 @@ impl<'a> VecEnv<'a> {
     }
 
     /// Task of env `i`'s current (or last) episode; `None` before its first reset.
-    pub fn task(&self, i: usize) -> Option<Task> {
-        self.slots[i].task
+    pub fn task(&self, i: usize) -> Option<&Task> {
+        self.slots[i].task.as_ref()
     }
 
     /// Seed of env `i`'s current (or last) episode; `None` before its first reset.
     pub fn episode_seed(&self, i: usize) -> Option<u64> {
-        self.slots[i].task.map(|_| self.slots[i].seed)
+        self.slots[i].task.as_ref().map(|_| self.slots[i].seed)
     }
 
     /// Episodes started in env `i` so far (resets and auto-resets).

@@ -2,7 +2,9 @@
 //!
 //! **Reference.** Starts at the thorax's position and heading at episode start:
 //! heading(t) = h0 + psi t; position(t) = p0 + integral of v (cos, sin)(heading), i.e. a
-//! straight line (psi = 0) or a circle of radius v / |psi|.
+//! straight line (psi = 0) or a circle of radius v / |psi|. Under a command schedule
+//! ([`Segment`]s, e.g. the paper's composite walk / slow down / speed up / turn sequence) the
+//! same holds piece by piece, each piece starting where the last ended.
 //!
 //! **Control step.** `control_dt` (default 2 ms, flybody's) = `n_substeps` physics steps; the
 //! action is held over the step.
@@ -100,25 +102,105 @@ pub struct Command {
     pub psi: f64,
 }
 
-/// The reference trajectory.
-#[derive(Debug, Clone, Copy)]
-pub struct Reference {
+/// One piece of a command schedule: `cmd` held for `duration_s` seconds.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Segment {
+    /// How long the command holds (s); the last segment of a schedule holds to the episode's end.
+    pub duration_s: f64,
+    /// The command (mm/s, rad/s).
     pub cmd: Command,
-    pub p0: [f64; 2],
-    pub h0: f64,
 }
 
-impl Reference {
-    /// Position and heading at time t.
-    pub fn at(&self, t: f64) -> ([f64; 2], f64) {
+/// One piece of the reference: from time `t0`, position `p0` and heading `h0`, command `cmd`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Piece {
+    t0: f64,
+    cmd: Command,
+    p0: [f64; 2],
+    h0: f64,
+}
+
+impl Piece {
+    /// Position and heading `dt` seconds into the piece (a line or an arc).
+    fn at(&self, dt: f64) -> ([f64; 2], f64) {
         let Command { v, psi } = self.cmd;
-        let h = self.h0 + psi * t;
+        let h = self.h0 + psi * dt;
         let (dx, dy) = if psi.abs() < 1e-9 {
-            (v * t * self.h0.cos(), v * t * self.h0.sin())
+            (v * dt * self.h0.cos(), v * dt * self.h0.sin())
         } else {
             (v / psi * (h.sin() - self.h0.sin()), -v / psi * (h.cos() - self.h0.cos()))
         };
         ([self.p0[0] + dx, self.p0[1] + dy], h)
+    }
+}
+
+/// The reference trajectory: a piecewise-constant command (one piece for a constant command)
+/// integrated from the thorax's position and heading at the episode's start. Each piece starts
+/// where the previous one ended, so the path is continuous in position and heading.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reference {
+    pieces: Vec<Piece>,
+}
+
+impl Reference {
+    /// A constant command from `p0`, `h0`.
+    pub fn constant(cmd: Command, p0: [f64; 2], h0: f64) -> Reference {
+        Reference { pieces: vec![Piece { t0: 0.0, cmd, p0, h0 }] }
+    }
+
+    /// The schedule `segments` (at least one; each duration finite and > 0) from `p0`, `h0`; the
+    /// last segment holds beyond its duration.
+    pub fn scheduled(segments: &[Segment], p0: [f64; 2], h0: f64) -> Reference {
+        assert!(!segments.is_empty(), "a schedule needs at least one segment");
+        let mut pieces = Vec::with_capacity(segments.len());
+        let (mut t0, mut p, mut h) = (0.0, p0, h0);
+        for s in segments {
+            assert!(s.duration_s.is_finite() && s.duration_s > 0.0, "segment duration {} must be finite and > 0", s.duration_s);
+            let piece = Piece { t0, cmd: s.cmd, p0: p, h0: h };
+            (p, h) = piece.at(s.duration_s);
+            t0 += s.duration_s;
+            pieces.push(piece);
+        }
+        Reference { pieces }
+    }
+
+    /// The piece in force at time t.
+    fn piece(&self, t: f64) -> &Piece {
+        let k = self.pieces.partition_point(|p| p.t0 <= t).max(1);
+        &self.pieces[k - 1]
+    }
+
+    /// Position and heading at time t.
+    pub fn at(&self, t: f64) -> ([f64; 2], f64) {
+        let p = self.piece(t);
+        p.at(t - p.t0)
+    }
+
+    /// The command in force at time t.
+    pub fn command_at(&self, t: f64) -> Command {
+        self.piece(t).cmd
+    }
+
+    /// The first command (the one an episode starts under).
+    pub fn first_command(&self) -> Command {
+        self.pieces[0].cmd
+    }
+
+    /// The command averaged over [0, t_end]: mean speed, and the mean yaw rate (net heading
+    /// change / t_end). For a constant command, that command exactly.
+    pub fn mean_command(&self, t_end: f64) -> Command {
+        if self.pieces.len() == 1 || t_end <= 0.0 {
+            return self.pieces[0].cmd;
+        }
+        let (mut sv, mut spsi) = (0.0, 0.0);
+        for (k, p) in self.pieces.iter().enumerate() {
+            let end = self.pieces.get(k + 1).map_or(t_end, |q| q.t0.min(t_end));
+            let d = (end - p.t0).max(0.0);
+            sv += p.cmd.v * d;
+            spsi += p.cmd.psi * d;
+        }
+        Command { v: sv / t_end, psi: spsi / t_end }
     }
 }
 
@@ -208,6 +290,12 @@ impl<'a> WalkEnv<'a> {
     /// Starts an episode from the state `data` (at rest or walking) under `cmd`; the reference
     /// starts at the current thorax position and heading.
     pub fn new(body: &'a dyn Body, cfg: WalkConfig, data: Data, cmd: Command) -> Self {
+        Self::scheduled(body, cfg, data, &[Segment { duration_s: f64::INFINITY, cmd }])
+    }
+
+    /// [`WalkEnv::new`] under a command schedule (the reference of [`Reference::scheduled`]; a
+    /// single segment of any duration is a constant command).
+    pub fn scheduled(body: &'a dyn Body, cfg: WalkConfig, data: Data, segments: &[Segment]) -> Self {
         let ts = body.model().opt().timestep;
         let n_substeps = ((cfg.control_dt / ts).round() as usize).max(1);
         let l = body.layout();
@@ -219,7 +307,7 @@ impl<'a> WalkEnv<'a> {
             body,
             cfg,
             data,
-            reference: Reference { cmd, p0: [p[0], p[1]], h0 },
+            reference: if segments.len() == 1 { Reference::constant(segments[0].cmd, [p[0], p[1]], h0) } else { Reference::scheduled(segments, [p[0], p[1]], h0) },
             n_substeps,
             step_i: 0,
             adhesion,

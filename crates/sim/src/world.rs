@@ -111,7 +111,7 @@ impl World {
         let inverse = cal.map().inverse();
         let expert = ExpertConfig { cpg_freq: cal.cpg_freq, action_std: spec.action_std, ..ExpertConfig::default() };
         let commands = grid_commands(&cal, spec.mirror_turns);
-        let tasks = commands.iter().flat_map(|&cmd| spec.starts.iter().map(move |&start| Task { cmd, start })).collect();
+        let tasks = commands.iter().flat_map(|&cmd| spec.starts.iter().map(move |&start| Task::new(cmd, start))).collect();
         let bank = StartBank::build(&fly, &steps, &expert, &spec.episode, &spec.walk, &inverse, &spec.tracking, &commands, bank.per_command, bank.spacing, bank.seed, threads)?;
         Ok(World { fly, steps, cal, inverse, expert, spec, commands, tasks, bank: Arc::new(bank) })
     }
@@ -137,8 +137,8 @@ impl World {
     pub fn eval_list(tasks: &[Task], episodes_per_task: usize, seed: u64) -> Vec<(Task, u64)> {
         let mut out = Vec::with_capacity(tasks.len() * episodes_per_task);
         for k in 0..episodes_per_task {
-            for (i, &t) in tasks.iter().enumerate() {
-                out.push((t, seed.wrapping_mul(1_000_003).wrapping_add((k * tasks.len() + i) as u64)));
+            for (i, t) in tasks.iter().enumerate() {
+                out.push((t.clone(), seed.wrapping_mul(1_000_003).wrapping_add((k * tasks.len() + i) as u64)));
             }
         }
         out

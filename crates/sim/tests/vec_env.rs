@@ -88,8 +88,8 @@ fn bank_starts_are_run_episodes_starts() {
     let drive = Drive::Tracking(&s.inverse, &gains);
     let mut v = venv(walk(), 2, 1, true, AutoReset::Off);
     let k0 = seed_for_capture(0);
-    v.reset(0, Task { cmd: TURN, start: StartKind::Walking }, k0).unwrap();
-    v.reset(1, Task { cmd: STRAIGHT, start: StartKind::Rest }, 42).unwrap();
+    v.reset(0, Task::new(TURN, StartKind::Walking), k0).unwrap();
+    v.reset(1, Task::new(STRAIGHT, StartKind::Rest), 42).unwrap();
     let obs = v.observe_all();
     let labels = v.teacher_actions().unwrap();
     let (od, ad) = (v.obs_dim(), v.act_dim());
@@ -116,8 +116,8 @@ fn bank_starts_are_run_episodes_starts() {
 fn expert_drives_walking_starts_forward() {
     let w = WalkConfig { episode_steps: 200, ..walk() };
     let mut v = venv(w, 2, 2, true, AutoReset::Off);
-    let task = Task { cmd: STRAIGHT, start: StartKind::Walking };
-    v.reset_all(&[task, task], &[seed_for_capture(0), seed_for_capture(2)]).unwrap();
+    let task = Task::new(STRAIGHT, StartKind::Walking);
+    v.reset_all(&[task.clone(), task.clone()], &[seed_for_capture(0), seed_for_capture(2)]).unwrap();
     let mut ends = vec![None, None];
     let mut steps = 0;
     while (0..2).any(|i| v.active(i)) {
@@ -146,11 +146,11 @@ fn expert_drives_walking_starts_forward() {
 /// calling `teacher_actions` twice does not advance the expert twice.
 #[test]
 fn teacher_labels_are_the_same_asked_before_or_inside_the_step() {
-    let task = Task { cmd: TURN, start: StartKind::Walking };
+    let task = Task::new(TURN, StartKind::Walking);
     let mut a = venv(walk(), 1, 1, true, AutoReset::Off);
     let mut b = venv(walk(), 1, 1, true, AutoReset::Off);
-    a.reset(0, task, 3).unwrap();
-    b.reset(0, task, 3).unwrap();
+    a.reset(0, task.clone(), 3).unwrap();
+    b.reset(0, task.clone(), 3).unwrap();
     for _ in 0..20 {
         let la = a.teacher_actions().unwrap();
         assert_eq!(a.teacher_actions().unwrap(), la);
@@ -160,7 +160,7 @@ fn teacher_labels_are_the_same_asked_before_or_inside_the_step() {
         assert_eq!(oa.obs, ob.obs);
     }
     let mut off = venv(walk(), 1, 1, false, AutoReset::Off);
-    off.reset(0, task, 3).unwrap();
+    off.reset(0, task.clone(), 3).unwrap();
     assert!(off.teacher_actions().is_err());
     assert!(off.step(&vec![0.0; off.act_dim()]).unwrap().teacher.is_none());
 }
@@ -170,9 +170,9 @@ fn teacher_labels_are_the_same_asked_before_or_inside_the_step() {
 fn run_mixed(threads: usize) -> Vec<StepOut> {
     let w = WalkConfig { episode_steps: 15, ..walk() };
     let tasks = vec![
-        Task { cmd: STRAIGHT, start: StartKind::Walking },
-        Task { cmd: TURN, start: StartKind::Walking },
-        Task { cmd: STRAIGHT, start: StartKind::Rest },
+        Task::new(STRAIGHT, StartKind::Walking),
+        Task::new(TURN, StartKind::Walking),
+        Task::new(STRAIGHT, StartKind::Rest),
     ];
     let mut v = venv(w, 3, threads, true, AutoReset::Sample { tasks: tasks.clone(), seed: 5 });
     v.reset_all(&tasks, &[1, 2, 3]).unwrap();
@@ -209,7 +209,7 @@ fn truncation_termination_and_auto_reset() {
     // Time limit, AutoReset::Off.
     let w = WalkConfig { episode_steps: 5, ..walk() };
     let mut v = venv(w, 1, 1, true, AutoReset::Off);
-    v.reset(0, Task { cmd: STRAIGHT, start: StartKind::Walking }, 0).unwrap();
+    v.reset(0, Task::new(STRAIGHT, StartKind::Walking), 0).unwrap();
     for k in 1..=5 {
         let a = v.teacher_actions().unwrap();
         let out = v.step(&a).unwrap();
@@ -222,10 +222,10 @@ fn truncation_termination_and_auto_reset() {
     assert!(!v.active(0));
 
     // Bad action, auto-reset.
-    let tasks = vec![Task { cmd: TURN, start: StartKind::Walking }, Task { cmd: STRAIGHT, start: StartKind::Rest }];
+    let tasks = vec![Task::new(TURN, StartKind::Walking), Task::new(STRAIGHT, StartKind::Rest)];
     let w = WalkConfig { max_distance: 0.5, ..walk() };
     let mut v = venv(w.clone(), 2, 2, false, AutoReset::Sample { tasks: tasks.clone(), seed: 9 });
-    v.reset_all(&[tasks[0], tasks[0]], &[4, 5]).unwrap();
+    v.reset_all(&[tasks[0].clone(), tasks[0].clone()], &[4, 5]).unwrap();
     let (ad, od) = (v.act_dim(), v.obs_dim());
     let mut bad = vec![-1.0f32; 2 * ad];
     // Env 1 holds its joints mid-range with adhesion on instead (still no walking).
@@ -242,15 +242,15 @@ fn truncation_termination_and_auto_reset() {
     let e = out.ended[0].as_ref().unwrap();
     println!("bad action ended after {k} steps: {}", e.metrics.end_reason);
     assert!(out.terminated[0] && !out.truncated[0], "{:?}", e.metrics);
-    assert_eq!((e.task, e.seed, e.metrics.length), (tasks[0], 4, k));
+    assert_eq!((&e.task, e.seed, e.metrics.length), (&tasks[0], 4, k));
     let fin = out.final_obs[0].as_ref().unwrap();
     assert_ne!(fin.as_slice(), row(&out.obs, 0, od), "the obs row is the new episode's");
     assert!(v.active(0) && v.episodes(0) == 2 && v.env(0).step_i == 0);
     // The new episode is the sampled task's, from the bank: as a fresh reset of it gives.
     let (task, seed) = sample_task(&tasks, 9, 0, 1);
-    assert_eq!((v.task(0), v.episode_seed(0)), (Some(task), Some(seed)));
+    assert_eq!((v.task(0), v.episode_seed(0)), (Some(&task), Some(seed)));
     let mut fresh = venv(w, 1, 1, false, AutoReset::Off);
-    fresh.reset(0, task, seed).unwrap();
+    fresh.reset(0, task.clone(), seed).unwrap();
     assert_eq!(row(&out.obs, 0, od), &fresh.observe_all()[..]);
 }
 
@@ -260,8 +260,8 @@ fn truncation_termination_and_auto_reset() {
 fn ended_envs_are_inactive_without_auto_reset() {
     let w = WalkConfig { max_distance: 0.5, ..walk() };
     let mut v = venv(w, 2, 2, true, AutoReset::Off);
-    let task = Task { cmd: STRAIGHT, start: StartKind::Walking };
-    v.reset_all(&[task, task], &[1, 2]).unwrap();
+    let task = Task::new(STRAIGHT, StartKind::Walking);
+    v.reset_all(&[task.clone(), task.clone()], &[1, 2]).unwrap();
     let (ad, od) = (v.act_dim(), v.obs_dim());
     let mut fin = None;
     for _ in 0..200 {
@@ -295,8 +295,8 @@ fn ended_envs_are_inactive_without_auto_reset() {
 #[test]
 fn actions_are_clipped_and_checked() {
     let mut v = venv(walk(), 2, 1, false, AutoReset::Off);
-    let task = Task { cmd: STRAIGHT, start: StartKind::Rest };
-    v.reset_all(&[task, task], &[0, 0]).unwrap();
+    let task = Task::new(STRAIGHT, StartKind::Rest);
+    v.reset_all(&[task.clone(), task.clone()], &[0, 0]).unwrap();
     let ad = v.act_dim();
     let mut a = vec![0.0f32; 2 * ad];
     a[ad + 3] = f32::INFINITY;
@@ -321,8 +321,8 @@ fn bank_resets_are_deterministic_and_cheap() {
     let s = setup();
     let mut v = venv(walk(), 2, 1, true, AutoReset::Off);
     let od = v.obs_dim();
-    let task = Task { cmd: TURN, start: StartKind::Walking };
-    v.reset(0, task, 17).unwrap();
+    let task = Task::new(TURN, StartKind::Walking);
+    v.reset(0, task.clone(), 17).unwrap();
     let first = v.observe_all()[..od].to_vec();
     // Move on, then reset again at the same seed (into a used Data), and in the other slot.
     for _ in 0..5 {
@@ -332,10 +332,10 @@ fn bank_resets_are_deterministic_and_cheap() {
     let t = std::time::Instant::now();
     let n = 50;
     for _ in 0..n {
-        v.reset(0, task, 17).unwrap();
+        v.reset(0, task.clone(), 17).unwrap();
     }
     println!("reset from the bank: {:.3} ms", t.elapsed().as_secs_f64() * 1e3 / n as f64);
-    v.reset(1, task, 17).unwrap();
+    v.reset(1, task.clone(), 17).unwrap();
     let obs = v.observe_all();
     assert_eq!(&obs[..od], &first[..]);
     assert_eq!(&obs[od..], &first[..]);
@@ -345,12 +345,12 @@ fn bank_resets_are_deterministic_and_cheap() {
     assert_eq!(v.env(0).adhesion(), &picked.adhesion[..]);
     // Another capture: another state.
     let other = (0..).find(|&x| (Rng::new(x).next_u64() % PER_COMMAND as u64) != (Rng::new(17).next_u64() % PER_COMMAND as u64)).unwrap();
-    v.reset(1, task, other).unwrap();
+    v.reset(1, task.clone(), other).unwrap();
     assert_ne!(&v.observe_all()[od..], &first[..]);
     // A rest start: the settled state, expert phases from the seed.
-    let rest = Task { cmd: STRAIGHT, start: StartKind::Rest };
-    v.reset(0, rest, 1).unwrap();
-    v.reset(1, rest, 2).unwrap();
+    let rest = Task::new(STRAIGHT, StartKind::Rest);
+    v.reset(0, rest.clone(), 1).unwrap();
+    v.reset(1, rest.clone(), 2).unwrap();
     let obs = v.observe_all();
     assert_eq!(&obs[..od], &obs[od..]);
     assert_eq!(v.env(0).data.time(), s.bank.rest().time);
@@ -377,7 +377,7 @@ fn the_clock_is_the_teachers_cpg_and_runs_without_the_teacher() {
         &s.fly, &s.steps, &WalkConfig { episode_steps: 1, ..clock }, &ExpertConfig::default(), &EpisodeConfig::default(), TURN,
         Drive::Tracking(&s.inverse, &gains), StartKind::Walking, BANK_SEED + 1,
     );
-    v.reset(0, Task { cmd: TURN, start: StartKind::Walking }, seed_for_capture(0)).unwrap();
+    v.reset(0, Task::new(TURN, StartKind::Walking), seed_for_capture(0)).unwrap();
     assert_eq!(v.observe_all(), first.obs[0], "the first observation, clock included");
     let block = |o: &[f32]| o[od - 18..].to_vec();
     let mut last = block(&v.observe_all());

@@ -1,7 +1,7 @@
 //! The walking task: observation layout, action mapping, reference geometry, and terminations
 //! (including a numerical blow-up, which is reported, never a crash).
 
-use flypipe_sim::walk::{default_obs_size, obs_layout, wrap, Command, EndReason, Reference, WalkConfig, WalkEnv};
+use flypipe_sim::walk::{default_obs_size, obs_layout, wrap, Command, EndReason, Reference, Segment, WalkConfig, WalkEnv};
 use flypipe_sim::{Body, FlyConfig, NeuroMechFly, Physics};
 use std::f64::consts::PI;
 use std::path::PathBuf;
@@ -13,16 +13,49 @@ fn fly() -> NeuroMechFly {
 
 #[test]
 fn reference_geometry() {
-    let r = Reference { cmd: Command { v: 10.0, psi: 0.0 }, p0: [1.0, 2.0], h0: PI / 2.0 };
+    let r = Reference::constant(Command { v: 10.0, psi: 0.0 }, [1.0, 2.0], PI / 2.0);
     let (p, h) = r.at(0.5);
     assert!((p[0] - 1.0).abs() < 1e-9 && (p[1] - 7.0).abs() < 1e-9 && h == PI / 2.0);
     // A full circle: radius v / psi, back at the start after 2 pi / psi.
-    let r = Reference { cmd: Command { v: 20.0, psi: 4.0 }, p0: [0.0, 0.0], h0: 0.3 };
+    let r = Reference::constant(Command { v: 20.0, psi: 4.0 }, [0.0, 0.0], 0.3);
     let (p, h) = r.at(2.0 * PI / 4.0);
     assert!(p[0].abs() < 1e-9 && p[1].abs() < 1e-9 && (h - 0.3 - 2.0 * PI).abs() < 1e-9);
     let (q, _) = r.at(PI / 4.0); // half a turn: the opposite point, 2 radii away
     assert!(((q[0].powi(2) + q[1].powi(2)).sqrt() - 2.0 * 20.0 / 4.0).abs() < 1e-9);
     assert!((wrap(3.0 * PI) - PI).abs() < 1e-12 && (wrap(-0.5) + 0.5).abs() < 1e-12);
+}
+
+/// A schedule by hand: 0.5 s straight along +y at 10 mm/s, then a quarter circle to the left
+/// at 20 mm/s and pi rad/s (0.5 s, radius 20 / pi), then straight again along -x.
+#[test]
+fn scheduled_reference() {
+    let seg = |d: f64, v: f64, psi: f64| Segment { duration_s: d, cmd: Command { v, psi } };
+    let r = Reference::scheduled(&[seg(0.5, 10.0, 0.0), seg(0.5, 20.0, PI), seg(0.5, 10.0, 0.0)], [1.0, 2.0], PI / 2.0);
+    let close = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).abs() < 1e-9 && (a[1] - b[1]).abs() < 1e-9;
+    let (p, h) = r.at(0.5);
+    assert!(close(p, [1.0, 7.0]) && (h - PI / 2.0).abs() < 1e-12, "{p:?} {h}");
+    // The quarter circle ends one radius left and one radius ahead, heading -x.
+    let rad = 20.0 / PI;
+    let (p, h) = r.at(1.0);
+    assert!(close(p, [1.0 - rad, 7.0 + rad]) && (h - PI).abs() < 1e-9, "{p:?} {h}");
+    // Continuous at each switch, and the last segment holds beyond its duration.
+    for t in [0.5, 1.0] {
+        let (a, ha) = r.at(t - 1e-9);
+        let (b, hb) = r.at(t + 1e-9);
+        assert!((a[0] - b[0]).abs() < 1e-6 && (a[1] - b[1]).abs() < 1e-6 && (ha - hb).abs() < 1e-6);
+    }
+    let (p, _) = r.at(2.0);
+    assert!(close(p, [1.0 - rad - 10.0, 7.0 + rad]), "{p:?}");
+    assert_eq!(r.command_at(0.2), Command { v: 10.0, psi: 0.0 });
+    assert_eq!(r.command_at(0.7), Command { v: 20.0, psi: PI });
+    assert_eq!(r.first_command(), Command { v: 10.0, psi: 0.0 });
+    // Over 1.5 s: mean speed (5 + 10 + 5) / 1.5, mean yaw rate (pi / 2) / 1.5.
+    let m = r.mean_command(1.5);
+    assert!((m.v - 20.0 / 1.5).abs() < 1e-12 && (m.psi - PI / 2.0 / 1.5).abs() < 1e-12, "{m:?}");
+    // A horizon shorter than the schedule counts only what it covers.
+    assert!((r.mean_command(0.25).v - 10.0).abs() < 1e-12);
+    let c = Command { v: 7.0, psi: 0.3 };
+    assert_eq!(Reference::constant(c, [0.0, 0.0], 0.0).mean_command(1.0), c);
 }
 
 #[test]

@@ -27,7 +27,7 @@ fn f(v: &Json, what: &str) -> Result<f64> {
 
 impl Records {
     /// The resolved condition name of each Table 1 column (the walking start at the paper's
-    /// command, not mirrored), from the expert's record.
+    /// command, constant (not a schedule), not mirrored), from the expert's record.
     fn columns(&self) -> Result<Vec<Option<String>>> {
         let conds = self.expert["conditions"].as_array().context("eval_expert eval.json: no `conditions`")?;
         Ok(CONDITIONS
@@ -35,7 +35,7 @@ impl Records {
             .map(|&(v, psi)| {
                 conds
                     .iter()
-                    .find(|c| c["paper"][0].as_f64() == Some(v) && c["paper"][1].as_f64() == Some(psi) && c["start"] == "walking")
+                    .find(|c| c["paper"][0].as_f64() == Some(v) && c["paper"][1].as_f64() == Some(psi) && c["start"] == "walking" && c.get("schedule").is_none_or(Json::is_null))
                     .and_then(|c| c["name"].as_str().map(str::to_string))
             })
             .collect())

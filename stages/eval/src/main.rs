@@ -118,7 +118,7 @@ fn main() {
         }
         let rows: Vec<Row> = results
             .iter()
-            .flat_map(|(label, r, _, _)| plan.iter().zip(r).map(move |(pl, res)| Row { checkpoint: label, planned: *pl, result: res }))
+            .flat_map(|(label, r, _, _)| plan.iter().zip(r).map(move |(pl, res)| Row { checkpoint: label, planned: pl.clone(), result: res }))
             .collect();
         evaluation::write_episodes(&out.join("episodes.parquet"), &rows)?;
         let runs: Vec<(&str, &[flypipe_rl::closed_loop::StepRecord])> = results.iter().map(|(l, _, _, st)| (*l, st.as_slice())).collect();

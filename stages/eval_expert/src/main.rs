@@ -42,7 +42,7 @@ fn main() {
         let s = evaluation::summarize(&plan, &r);
         eprintln!("eval_expert: survival {:.2}, angle error {:.1} deg over the horizon", s["all"].survival_rate, s["all"].angle_error_deg.mean);
         let out = job.out_dir();
-        let rows: Vec<Row> = plan.iter().zip(&r).map(|(pl, res)| Row { checkpoint: "expert", planned: *pl, result: res }).collect();
+        let rows: Vec<Row> = plan.iter().zip(&r).map(|(pl, res)| Row { checkpoint: "expert", planned: pl.clone(), result: res }).collect();
         evaluation::write_episodes(&out.join("episodes.parquet"), &rows)?;
         evaluation::write_trajectories(&out.join("trajectories.parquet"), &plan, &world.fly.layout().joint_names, &[("expert", &steps)])?;
         let record = json!({

@@ -22,6 +22,9 @@
 //!   (`neuron_states.safetensors`; `flypipe_repr::analyse` with `params.representation`);
 //! - `fig6a_layout_intensity`: Fig. 6a, the layout with FlyGM's neurons shaded by their
 //!   representation intensity at 200 ms (or the episode's last step, if it ended before);
+//! - `snapshots_{condition}`: strips of the fly rendered offscreen by the `snapshots` stage at
+//!   evenly spaced moments of each listed condition's first episode (the expert and the listed
+//!   policies; paper Figs. 4-6b);
 //! - `figures.json`: what each figure shows and its data source.
 
 use anyhow::{Context, Result};
@@ -29,6 +32,7 @@ use flypipe_figures::curves::{smooth, Chart, Curve};
 use flypipe_figures::connectome::{aggregate, load_neurons, load_positions, load_synapses, ForceLayout, SynapseGraph, LAYOUT_MIN_SYNAPSES};
 use flypipe_figures::gait::{Coxa, DOFS_PER_LEG, LEGS};
 use flypipe_figures::representation::{read_states, Representation};
+use flypipe_figures::snapshots::{Cell, Row as SnapRow, Strips};
 use serde::Deserialize;
 use flypipe_figures::style::{save, SIZE};
 use flypipe_figures::table::Columns;
@@ -86,6 +90,47 @@ fn paths(file: &Path, checkpoint: &str, horizon: usize) -> Result<BTreeMap<Strin
         e.2 = e.0.len() >= horizon;
     }
     Ok(out)
+}
+
+/// Lays out `snapshots.json`'s strips (stage `snapshots`), one figure `snapshots_{condition}` per
+/// condition, rows in the stage's order; returns each stem and what it shows.
+fn snapshot_strips(dir: &Path, out: &Path, note: &str) -> Result<Vec<(String, String)>> {
+    let rec = read_json(&dir.join("snapshots.json"))?;
+    let size = (rec["size"][0].as_u64().unwrap_or(0) as u32, rec["size"][1].as_u64().unwrap_or(0) as u32);
+    let strips = rec["strips"].as_array().context("snapshots.json: no `strips`")?;
+    let mut conditions: Vec<&str> = Vec::new();
+    for s in strips {
+        let c = s["condition"].as_str().context("snapshots.json: a strip without `condition`")?;
+        if !conditions.contains(&c) {
+            conditions.push(c);
+        }
+    }
+    let dt_ms = rec["control_dt_s"].as_f64().context("snapshots.json: control_dt_s")? * 1000.0;
+    let source = rec["data_source"].as_str().unwrap_or("not recorded");
+    let mut made = Vec::new();
+    for c in conditions {
+        let mut t_ms = Vec::new();
+        let mut rows = Vec::new();
+        for s in strips.iter().filter(|s| s["condition"] == c) {
+            let frames = s["frames"].as_array().context("snapshots.json: a strip without `frames`")?;
+            t_ms = frames.iter().map(|f| f["t_ms"].as_f64().unwrap_or(0.0)).collect();
+            let cells = frames
+                .iter()
+                .map(|f| match f["file"].as_str() {
+                    Some(file) => flypipe_figures::snapshots::read_png_rgb(&dir.join(file)).map(|(width, height, rgb)| Cell::Frame { width, height, rgb }),
+                    None => Ok(Cell::Ended),
+                })
+                .collect::<Result<Vec<_>>>()?;
+            let survived = s["survived"].as_bool().unwrap_or(false);
+            let ended_at_ms = (!survived).then(|| s["steps_run"].as_f64().unwrap_or(0.0) * dt_ms);
+            rows.push(SnapRow { label: s["label"].as_str().unwrap_or("?").to_string(), ended_at_ms, cells });
+        }
+        let stem = format!("snapshots_{c}");
+        let fig = Strips { title: format!("Snapshots: {c}, first episode"), t_ms, rows, note: format!("rendered offscreen (MuJoCo through EGL); {source}; {note}"), frame: size };
+        save(&fig, out, &stem, fig.size())?;
+        made.push((stem, format!("rendered snapshots of the fly at evenly spaced moments of the first episode of {c}: the expert and each listed policy")));
+    }
+    Ok(made)
 }
 
 /// The stage's parameters.
@@ -249,6 +294,12 @@ fn main() {
             }
             save(&fig, out, stem, (1100, 800))?;
             made.insert(stem.into(), json!({"what": format!("paper Fig. {}: reduced neural representation intensity (App. E) of {who} over the first episode of {condition} ({ended}), neurons grouped by super_class and ordered by the Fiedler vector", if m == "flygm" { "6c" } else { "7" })}));
+        }
+        // Snapshot strips: the frames the `snapshots` stage rendered, one figure per condition.
+        if let Some(snap_in) = job.inputs("snapshots").first() {
+            for (stem, what) in snapshot_strips(&snap_in.dir, out, &note)? {
+                made.insert(stem, json!({"what": what}));
+            }
         }
         write_json(&out.join("figures.json"), &json!({"figures": made, "data_sources": sources}))?;
         job.write_metrics(&json!({"data_source": sources.into_iter().collect::<Vec<_>>().join("; "), "figures": made.keys().collect::<Vec<_>>()}))

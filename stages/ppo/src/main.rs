@@ -144,7 +144,7 @@ fn main() {
             let seg_seed = train_seed ^ (segment as u64).wrapping_mul(0xd1b5_4a32_d192_ed03);
             let mut env = new_env(n, AutoReset::Sample { tasks: tasks.clone(), seed: seg_seed })?;
             let first: Vec<(Task, u64)> = (0..n).map(|i| sample_task(&tasks, seg_seed ^ 0xa5a5, i, 0)).collect();
-            env.reset_all(&first.iter().map(|f| f.0).collect::<Vec<_>>(), &first.iter().map(|f| f.1).collect::<Vec<_>>())?;
+            env.reset_all(&first.iter().map(|f| f.0.clone()).collect::<Vec<_>>(), &first.iter().map(|f| f.1).collect::<Vec<_>>())?;
             Ok(Box::new(env))
         };
         let t1 = Instant::now();
