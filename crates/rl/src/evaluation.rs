@@ -1,7 +1,9 @@
 //! The study's evaluation (paper Sec. 4, Table 1): a policy or the expert in closed loop on a
 //! fixed list of conditions, each a command in the paper's units scaled onto this body's grid
-//! (the calibration's `speed_scale`, `yaw_scale`) and a start (walking or rest), several
-//! episodes each, the policy's deterministic mean action. The `eval` and `eval_expert` stages
+//! (the calibration's `speed_scale`, `yaw_scale`), or a command schedule scaled segment by
+//! segment (the composite sequence of Fig. 6b), and a start (walking or rest), several episodes
+//! each, the policy's deterministic mean action. Under a schedule the speed and yaw-rate errors
+//! compare with the schedule's mean command over the horizon. The `eval` and `eval_expert` stages
 //! are thin binaries over this module.
 //!
 //! The first episode of every condition is also kept step by step (`trajectories.parquet`,

@@ -1,7 +1,8 @@
 //! Stage `eval`: one trained model and seed (the `il` and `ppo` instances with the same `model`
 //! and `seed`), each checkpoint in closed loop on the study's evaluation conditions
-//! (`flypipe_rl::evaluation`: the paper's Table 1 commands, the turning demonstration and gait
-//! initiation from rest, scaled onto this body's grid), the policy's deterministic mean action.
+//! (`flypipe_rl::evaluation`: the paper's Table 1 commands, the turning demonstration, gait
+//! initiation from rest and the composite command schedule, scaled onto this body's grid), the
+//! policy's deterministic mean action.
 //!
 //! Inputs: `il` and `ppo` (`policy.safetensors` + `policy.json` each), `connectome` and
 //! `controls` (the graph a FlyGM variant runs on), `calibrate` (grid scales, action interface,
