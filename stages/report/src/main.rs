@@ -19,7 +19,7 @@ use flypipe_tables::Table;
 use serde_json::json;
 
 /// The study's stages, in pipeline order: the provenance section lists their instances so.
-const STAGES: [&str; 12] = ["fetch", "synthetic", "connectome", "controls", "layout", "calibrate", "rollouts", "il", "ppo", "eval_expert", "eval", "tables"];
+const STAGES: [&str; 13] = ["fetch", "synthetic", "connectome", "controls", "layout", "calibrate", "rollouts", "il", "ppo", "eval_expert", "eval", "snapshots", "tables"];
 
 fn main() {
     flypipe_stage::run(|job| {
