@@ -56,6 +56,30 @@ impl EnvFacts {
     }
 }
 
+/// This machine's `cpu_isa` fact, by the rule `scripts/setup.sh` uses: which clone of the CSR
+/// kernels (`avx512f`, `fma`, `default`) the CPU runs. A Slurm task checks it against its key.
+pub fn host_cpu_isa() -> String {
+    let flags = std::fs::read_to_string("/proc/cpuinfo").ok().and_then(|t| {
+        t.lines().find(|l| l.starts_with("flags")).and_then(|l| l.split_once(':')).map(|(_, f)| f.split_whitespace().map(str::to_string).collect::<Vec<_>>())
+    });
+    let flags = flags.unwrap_or_default();
+    let has = |f: &str| flags.iter().any(|x| x == f);
+    if has("avx512f") { "avx512f" } else if has("fma") { "fma" } else { "default" }.to_string()
+}
+
+/// This machine's short host name (for messages and lock files).
+pub fn hostname() -> String {
+    let mut buf = [0u8; 256];
+    // SAFETY: gethostname writes at most buf.len() bytes into our buffer.
+    let r = unsafe { libc::gethostname(buf.as_mut_ptr() as *mut libc::c_char, buf.len()) };
+    if r != 0 {
+        return "unknown-host".into();
+    }
+    let end = buf.iter().position(|&b| b == 0).unwrap_or(buf.len());
+    let name = String::from_utf8_lossy(&buf[..end]).into_owned();
+    name.split('.').next().unwrap_or(&name).to_string()
+}
+
 /// The fact names a stage depends on, from its kind, its linked crates and its `env:` list.
 pub fn fact_names(is_bin: bool, crates: &BTreeMap<String, String>, declared: &[String]) -> Vec<String> {
     let mut names: Vec<String> = Vec::new();

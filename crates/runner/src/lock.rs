@@ -1,6 +1,10 @@
 //! Per-instance locks: `flock(2)` on a file under `cache/locks/`. The kernel drops the lock when
 //! its holder dies, however it dies, so a lock left by a killed process is never "stale": the
-//! next run simply gets it. The holder's pid is written into the file for messages.
+//! next run simply gets it. The holder's pid and host are written into the file for messages.
+//!
+//! Two runners on different login nodes that share a cache need a filesystem whose `flock` is
+//! coherent across clients: NFSv4 (Linux emulates flock with NFS byte-range locks), Lustre
+//! mounted with `-o flock` (not `localflock`), GPFS, BeeGFS.
 
 use std::fs::{File, OpenOptions};
 use std::io::{self, Read, Seek, Write};
@@ -51,7 +55,7 @@ impl InstanceLock {
         }
         file.set_len(0)?;
         file.rewind()?;
-        write!(file, "{}", std::process::id())?;
+        write!(file, "{} {}", std::process::id(), crate::env_facts::hostname())?;
         Ok(Some(InstanceLock { file, path: path.to_path_buf() }))
     }
 
@@ -67,8 +71,8 @@ impl Drop for InstanceLock {
     }
 }
 
-/// The pid of the live process holding the lock at `path`, if one does.
-pub fn holder(path: &Path) -> Option<u32> {
+/// Who holds the lock at `path` ("pid 123 on node7"), if a live process does.
+pub fn holder(path: &Path) -> Option<String> {
     let mut file = File::open(path).ok()?;
     if flock(&file, libc::LOCK_SH | libc::LOCK_NB).ok()? {
         let _ = flock(&file, libc::LOCK_UN);
@@ -76,7 +80,12 @@ pub fn holder(path: &Path) -> Option<u32> {
     }
     let mut s = String::new();
     file.read_to_string(&mut s).ok()?;
-    s.trim().parse().ok()
+    let mut f = s.split_whitespace();
+    let pid: u32 = f.next()?.parse().ok()?;
+    Some(match f.next() {
+        Some(host) => format!("pid {pid} on {host}"),
+        None => format!("pid {pid}"),
+    })
 }
 
 #[cfg(test)]
@@ -89,7 +98,7 @@ mod tests {
         let p = d.path().join("x.lock");
         let l = InstanceLock::try_acquire(&p).unwrap().unwrap();
         assert!(InstanceLock::try_acquire(&p).unwrap().is_none());
-        assert_eq!(holder(&p), Some(std::process::id()));
+        assert_eq!(holder(&p), Some(format!("pid {} on {}", std::process::id(), crate::env_facts::hostname())));
         drop(l);
         assert_eq!(holder(&p), None);
         assert!(InstanceLock::try_acquire(&p).unwrap().is_some());

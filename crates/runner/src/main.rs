@@ -3,6 +3,7 @@
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 use flypipe::commands;
+use flypipe::executor::ExecutorKind;
 use flypipe::project::Project;
 use flypipe::run::{run, Outcome, RunOptions};
 use flypipe::status::{assess, status_lines, why_lines};
@@ -50,6 +51,16 @@ enum Command {
         /// Plain lines even on a terminal.
         #[arg(long)]
         plain: bool,
+        /// Where the stages run: `local` (child processes here) or `slurm` (one job per stale
+        /// instance, job arrays per stage); default: `executor.kind` of pipeline.yaml.
+        #[arg(long, value_name = "local|slurm")]
+        executor: Option<String>,
+    },
+    /// Build one instance from its task spec (what a Slurm job runs; not for interactive use).
+    #[command(hide = true)]
+    Task {
+        /// The task spec (`cache/jobs/KEY.task.json`).
+        spec: PathBuf,
     },
     /// Every instance: fresh or stale, and why.
     Status,
@@ -100,12 +111,20 @@ fn print(lines: &[String]) {
 }
 
 fn real_main(cli: Cli) -> Result<ExitCode> {
+    if let Command::Task { spec } = &cli.command {
+        // On a compute node: no project to open, only the spec the runner wrote.
+        return Ok(ExitCode::from(flypipe::task::run_task(spec)? as u8));
+    }
     let project = Project::open(&cli.file, cli.profile.as_deref(), &cli.set)?;
     match cli.command {
-        Command::Run { targets, dry_run, force, until, jobs, plain } => {
+        Command::Task { .. } => unreachable!("handled above"),
+        Command::Run { targets, dry_run, force, until, jobs, plain, executor } => {
             let ui = Ui::new(plain);
-            let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|c| c.get()).unwrap_or(1));
-            let opts = RunOptions { targets, dry_run, force, until, jobs };
+            let executor = executor.map(|e| ExecutorKind::parse(&e)).transpose().map_err(anyhow::Error::msg)?;
+            let slurm = executor.unwrap_or(project.pipeline().executor.kind) == ExecutorKind::Slurm;
+            // Locally one instance per core; through Slurm, whatever is ready (Slurm queues it).
+            let jobs = jobs.unwrap_or_else(|| if slurm { usize::MAX } else { std::thread::available_parallelism().map(|c| c.get()).unwrap_or(1) });
+            let opts = RunOptions { targets, dry_run, force, until, jobs, executor };
             let report = run(&project, &opts, &ui)?;
             let failed = report.count(|o| matches!(o, Outcome::Failed(_)));
             let skipped = report.count(|o| matches!(o, Outcome::Skipped(_)));

@@ -13,10 +13,13 @@
 //!     matrix: {model: [flygm, mlp], seed: [1, 2]}
 //!     env: [flygym]                # environment facts beyond the automatic ones
 //!     publish: figures             # copy outputs there after a run
+//!     resources: {cpus: 2, mem: 6G}  # what a Slurm job of it asks for (never in a key)
+//! executor: {kind: local}          # or slurm (see [`crate::executor`])
 //! profiles:
 //!   toy: {il.lr: 1.0e-3, il.matrix.seed: [1], connectome.deps: [synthetic]}
 //! ```
 
+use crate::executor::ExecutorConfig;
 use crate::value::Value;
 use indexmap::IndexMap;
 use serde::Deserialize;
@@ -97,6 +100,9 @@ pub struct Stage {
     pub publish: Option<String>,
     /// Whether the stage is part of the pipeline in this profile (`enabled: false` drops it).
     pub enabled: bool,
+    /// Its `resources:` mapping, laid over the executor's defaults by [`Pipeline::resources`].
+    pub resources: BTreeMap<String, Value>,
+    resources_span: Span,
     /// Where the stage is declared.
     pub span: Span,
     deps_spans: Vec<Span>,
@@ -118,6 +124,8 @@ pub struct Pipeline {
     pub default_profile: Option<String>,
     /// Stages in file order.
     pub stages: Vec<Stage>,
+    /// The `executor:` block after profile and overrides.
+    pub executor: ExecutorConfig,
 }
 
 #[derive(Deserialize)]
@@ -127,6 +135,8 @@ struct RawFile {
     #[serde(default)]
     default_profile: Option<Spanned<String>>,
     stages: IndexMap<String, Spanned<RawStage>>,
+    #[serde(default)]
+    executor: Option<Spanned<IndexMap<String, Spanned<Value>>>>,
     #[serde(default)]
     profiles: IndexMap<String, Spanned<IndexMap<String, Spanned<Value>>>>,
 }
@@ -154,6 +164,8 @@ struct RawStage {
     publish: Option<Spanned<String>>,
     #[serde(default)]
     enabled: Option<bool>,
+    #[serde(default)]
+    resources: Option<Spanned<IndexMap<String, Spanned<Value>>>>,
 }
 
 impl Pipeline {
@@ -179,6 +191,12 @@ impl Pipeline {
         for (sname, rs) in &raw.stages {
             stages.push(convert_stage(sname, rs).map_err(|(span, m)| err(Some(span), m))?);
         }
+        let mut executor = ExecutorConfig::default();
+        if let Some(block) = &raw.executor {
+            for (k, v) in &block.value {
+                executor.set(k, &v.value).map_err(|m| err(Some(v.into()), format!("executor: {m}")))?;
+            }
+        }
         let profiles: Vec<String> = raw.profiles.keys().cloned().collect();
         let profile = match profile.map(str::to_string).or_else(|| raw.default_profile.as_ref().map(|p| p.value.clone())) {
             Some(p) => p,
@@ -191,6 +209,10 @@ impl Pipeline {
                 return Err(err(span, format!("unknown profile `{profile}` (declared: {})", profiles.join(", "))));
             };
             for (key, v) in &overs.value {
+                if let Some(path) = key.strip_prefix("executor.") {
+                    executor.set(path, &v.value).map_err(|m| err(Some(v.into()), format!("`{key}`: {m}")))?;
+                    continue;
+                }
                 apply_override(&mut stages, key, v.value.clone(), Some(v.into())).map_err(|(span, m)| err(span, m))?;
             }
         }
@@ -199,6 +221,10 @@ impl Pipeline {
                 .split_once('=')
                 .ok_or_else(|| ConfigError { file: "-S".into(), span: None, message: format!("`{o}`: expected STAGE.KEY=VALUE") })?;
             let v = Value::parse_cli(val).map_err(|m| ConfigError { file: "-S".into(), span: None, message: m })?;
+            if let Some(path) = key.strip_prefix("executor.") {
+                executor.set(path, &v).map_err(|m| ConfigError { file: "-S".into(), span: None, message: format!("`{o}`: {m}") })?;
+                continue;
+            }
             apply_override(&mut stages, key, v, None)
                 .map_err(|(_, m)| ConfigError { file: "-S".into(), span: None, message: format!("`{o}`: {m}") })?;
         }
@@ -215,7 +241,10 @@ impl Pipeline {
         let root = file.parent().map(Path::to_path_buf).unwrap_or_default();
         let root = if root.as_os_str().is_empty() { PathBuf::from(".") } else { root };
         let default_profile = raw.default_profile.as_ref().map(|p| p.value.clone());
-        let p = Pipeline { file: file.to_path_buf(), root, profile, profiles, default_profile, stages };
+        for s in &stages {
+            executor.resources.with(&s.resources).map_err(|m| err(Some(s.resources_span), format!("stage `{}`: resources: {m}", s.name)))?;
+        }
+        let p = Pipeline { file: file.to_path_buf(), root, profile, profiles, default_profile, stages, executor };
         p.validate_graph().map_err(|(span, m)| err(Some(span), m))?;
         Ok(p)
     }
@@ -223,6 +252,12 @@ impl Pipeline {
     /// The stage called `name`.
     pub fn stage(&self, name: &str) -> Option<&Stage> {
         self.stages.iter().find(|s| s.name == name)
+    }
+
+    /// What a job of `stage` asks of the cluster: the executor's defaults with the stage's
+    /// `resources:` laid over them (checked when the file was read).
+    pub fn resources(&self, stage: &Stage) -> crate::executor::JobResources {
+        self.executor.resources.with(&stage.resources).expect("resources are checked when the pipeline is read")
     }
 
     /// Index of the stage called `name`.
@@ -316,7 +351,7 @@ fn yaml_message(e: &serde_saphyr::Error) -> String {
     }
 }
 
-const STAGE_KEYS: &[&str] = &["desc", "bin", "cmd", "code", "deps", "params", "matrix", "env", "publish", "enabled"];
+const STAGE_KEYS: &[&str] = &["desc", "bin", "cmd", "code", "deps", "params", "matrix", "env", "publish", "enabled", "resources"];
 
 fn convert_stage(name: &str, rs: &Spanned<RawStage>) -> Result<Stage, (Span, String)> {
     let span = Span::from(rs);
@@ -371,6 +406,8 @@ fn convert_stage(name: &str, rs: &Spanned<RawStage>) -> Result<Stage, (Span, Str
         env: r.env.clone(),
         publish: r.publish.as_ref().map(|p| p.value.clone()),
         enabled: r.enabled.unwrap_or(true),
+        resources: r.resources.as_ref().map(|m| m.value.iter().map(|(k, v)| (k.clone(), v.value.clone())).collect()).unwrap_or_default(),
+        resources_span: r.resources.as_ref().map(Span::from).unwrap_or(span),
         span,
         matrix_span,
     })
@@ -418,6 +455,14 @@ fn apply_override(stages: &mut [Stage], key: &str, v: Value, span: Option<Span>)
         slot.1 = values;
         return Ok(());
     }
+    if let Some(field) = rest.strip_prefix("resources.") {
+        // Checked against the executor's defaults once every override is in.
+        stage.resources.insert(field.to_string(), v);
+        if span.is_some() {
+            stage.resources_span = span.unwrap_or(stage.span);
+        }
+        return Ok(());
+    }
     if rest == "enabled" {
         let Value::Bool(b) = v else { return Err((span, format!("`{key}`: expected true or false"))) };
         stage.enabled = b;
@@ -435,7 +480,7 @@ fn apply_override(stages: &mut [Stage], key: &str, v: Value, span: Option<Span>)
         return Ok(());
     }
     if STAGE_KEYS.contains(&rest) {
-        return Err((span, format!("`{key}`: only parameters, `matrix.AXIS`, `deps` and `enabled` can be overridden")));
+        return Err((span, format!("`{key}`: only parameters, `matrix.AXIS`, `resources.FIELD`, `deps` and `enabled` can be overridden")));
     }
     let declared: Vec<String> = stage.params.keys().cloned().collect();
     let slot = stage.params.get_mut(rest).ok_or_else(|| {
@@ -476,7 +521,7 @@ mod tests {
         for (text, want) in [
             (
                 "version: 1\nstages:\n  a:\n    bin: a\n    dpes: [b]\n",
-                "pipeline.yaml:5:5: unknown field `dpes`, expected one of desc, bin, cmd, code, deps, params, matrix, env, publish, enabled",
+                "pipeline.yaml:5:5: unknown field `dpes`, expected one of desc, bin, cmd, code, deps, params, matrix, env, publish, enabled, resources",
             ),
             ("version: 1\nstages:\n  a:\n    bin: a\n    deps: 3\n", "pipeline.yaml:5:11: expected sequence start"),
             ("version: one\nstages: {}\n", "pipeline.yaml:1:10: invalid u32"),

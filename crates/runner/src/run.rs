@@ -7,12 +7,15 @@
 //! the run, `pipeline.lock` is updated and published stages are copied out.
 
 use crate::exec::run_stage;
+use crate::executor::ExecutorKind;
+use crate::slurm::{install_interrupt_handler, interrupted, Slurm};
+use crate::slurm_run::{build_group, Item};
 use crate::graph::Graph;
 use crate::lock::{holder, InstanceLock};
 use crate::lockfile::{LockFile, LockedInstance};
 use crate::project::Project;
 use crate::publish::publish;
-use crate::store::{remove_tree, Lookup, Manifest, Resources, RunTiming};
+use crate::store::{remove_tree, Lookup, Manifest, Resources, RunTiming, TmpEntry};
 use crate::ui::{tail, Ui};
 use anyhow::{bail, Context, Result};
 use flypipe_stage::{Input, Job, JOB_FORMAT};
@@ -31,8 +34,10 @@ pub struct RunOptions {
     pub force: Vec<String>,
     /// Stop after this selector (run only it and what it needs).
     pub until: Option<String>,
-    /// Instances at once.
+    /// Instances at once (with the slurm executor: instances submitted and not yet resolved).
     pub jobs: usize,
+    /// The executor, overriding `pipeline.yaml`'s `executor.kind`.
+    pub executor: Option<ExecutorKind>,
 }
 
 /// What happened to each instance of the plan.
@@ -122,6 +127,17 @@ pub fn run(project: &Project, opts: &RunOptions, ui: &Ui) -> Result<RunReport> {
         }
     }
     let jobs = opts.jobs.max(1);
+    let kind = opts.executor.unwrap_or(project.pipeline().executor.kind);
+    let slurm = match kind {
+        ExecutorKind::Slurm if !opts.dry_run => {
+            let s = Slurm::connect(project.pipeline().executor.slurm.clone())?;
+            // Ctrl-C, SIGTERM, SIGHUP: cancel this run's jobs, then leave.
+            install_interrupt_handler();
+            Some(s)
+        }
+        _ => None,
+    };
+    let slurm = slurm.as_ref();
     let cores = std::thread::available_parallelism().map(|c| c.get()).unwrap_or(1);
     // Threads follow the work: an instance gets the cores the running ones leave, shared with
     // the others that start with it (a lone instance gets every core; -j 2 on 2 cores with many
@@ -194,8 +210,34 @@ pub fn run(project: &Project, opts: &RunOptions, ui: &Ui) -> Result<RunReport> {
                 state[i] = State::Waiting(Box::new(record));
                 progressed = true;
             }
+            // Slurm: submit the waiting instances, one submission per stage.
+            if let Some(sl) = slurm.filter(|_| !interrupted()) {
+                let mut groups: BTreeMap<usize, Vec<Item>> = BTreeMap::new();
+                for i in 0..n {
+                    if running >= jobs {
+                        break;
+                    }
+                    if !matches!(state[i], State::Waiting(_)) {
+                        continue;
+                    }
+                    let State::Waiting(record) = std::mem::replace(&mut state[i], State::Running) else { unreachable!() };
+                    running += 1;
+                    threads_of[i] = 0;
+                    let inputs = job_inputs(project, &state, i);
+                    groups.entry(graph.instances[i].stage).or_default().push(Item { i, record: *record, inputs, force: forced[i] });
+                }
+                for (_, items) in groups {
+                    let tx = tx.clone();
+                    scope.spawn(move || build_group(project, sl, items, ui, &|i, r| {
+                        let _ = tx.send((i, r));
+                    }));
+                }
+            }
             // Start waiting instances, in graph order, while workers are free.
             for i in 0..n {
+                if slurm.is_some() {
+                    break;
+                }
                 if running >= jobs {
                     break;
                 }
@@ -217,7 +259,7 @@ pub fn run(project: &Project, opts: &RunOptions, ui: &Ui) -> Result<RunReport> {
                 });
             }
             if running == 0 {
-                if progressed {
+                if progressed && !interrupted() {
                     continue;
                 }
                 break;
@@ -263,6 +305,9 @@ pub fn run(project: &Project, opts: &RunOptions, ui: &Ui) -> Result<RunReport> {
             }
         }
     }
+    if interrupted() {
+        bail!("interrupted: this run's Slurm jobs were cancelled (a rerun picks up what finished)");
+    }
     let outcomes = (0..n).filter(|&i| in_plan[i]).map(|i| (graph.instances[i].name.clone(), outcome[i].clone().unwrap_or(Outcome::Skipped("not reached".into())))).collect();
     Ok(RunReport { outcomes })
 }
@@ -296,7 +341,6 @@ fn job_inputs(project: &Project, state: &[State], i: usize) -> BTreeMap<String, 
     map
 }
 
-/// Builds one instance under its lock. Returns the manifest and whether the stage actually ran.
 /// Threads for an instance that starts now: the cores the running instances do not use
 /// (`cores - in_use`), split evenly among the instances that can start together (`free_slots`
 /// workers, `waiting` ready instances, this one included); at least 1.
@@ -305,26 +349,28 @@ pub fn share_of_cores(cores: usize, in_use: usize, free_slots: usize, waiting: u
     (cores.saturating_sub(in_use) / together).max(1)
 }
 
-fn build(project: &Project, i: usize, record: &crate::key::KeyRecord, inputs: BTreeMap<String, Vec<Input>>, force: bool, threads: usize, ui: &Ui) -> Result<(Manifest, bool)> {
-    let inst = &project.graph.instances[i];
-    let stage = &project.pipeline().stages[inst.stage];
-    let key = record.key();
-    let store = &project.store;
-    let lock_path = store.lock_path(&key);
-    let _lock = match InstanceLock::try_acquire(&lock_path)? {
+/// Takes the instance lock of `key`, waiting (with a line saying for whom) while another run
+/// holds it.
+pub(crate) fn lock_instance(project: &Project, key: &str, instance: &str, ui: &Ui) -> Result<InstanceLock> {
+    let lock_path = project.store.lock_path(key);
+    Ok(match InstanceLock::try_acquire(&lock_path)? {
         Some(l) => l,
         None => {
-            let who = holder(&lock_path).map(|p| format!("pid {p}")).unwrap_or_else(|| "another run".into());
-            ui.line(&format!("wait    {} ({who} is building it)", inst.name));
+            let who = holder(&lock_path).unwrap_or_else(|| "another run".into());
+            ui.line(&format!("wait    {instance} ({who} is building it)"));
             InstanceLock::acquire(&lock_path)?
         }
-    };
-    if !force {
-        if let Lookup::Hit(m) = store.lookup(&key)? {
-            ui.line(&format!("cached  {} (built by a concurrent run)", inst.name));
-            return Ok((*m, false));
-        }
-    }
+    })
+}
+
+/// A fresh temporary entry for instance `i` with its job file written, and the stage's command
+/// line (arguments naming a file of the project made absolute: the stage runs in its own folder).
+/// Call with the instance lock held.
+pub(crate) fn prepare(project: &Project, i: usize, record: &crate::key::KeyRecord, inputs: BTreeMap<String, Vec<Input>>, threads: usize) -> Result<(TmpEntry, Vec<String>)> {
+    let inst = &project.graph.instances[i];
+    let stage = &project.pipeline().stages[inst.stage];
+    let store = &project.store;
+    let key = record.key();
     let sc = project.stage_code(inst.stage)?;
     if let Some(why) = &sc.not_runnable {
         bail!("{why}");
@@ -332,7 +378,6 @@ fn build(project: &Project, i: usize, record: &crate::key::KeyRecord, inputs: BT
     let tmp = store.new_tmp(&key)?;
     let scratch = store.scratch_dir(&key);
     std::fs::create_dir_all(&scratch)?;
-    let abs = |p: &std::path::Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
     let job = Job {
         format: JOB_FORMAT,
         stage: stage.name.clone(),
@@ -349,7 +394,6 @@ fn build(project: &Project, i: usize, record: &crate::key::KeyRecord, inputs: BT
         threads,
     };
     std::fs::write(&tmp.job, serde_json::to_vec_pretty(&job)?)?;
-    // Arguments naming a file of the project are made absolute: the stage runs in its own folder.
     let argv: Vec<String> = sc
         .argv
         .iter()
@@ -358,9 +402,46 @@ fn build(project: &Project, i: usize, record: &crate::key::KeyRecord, inputs: BT
             if !a.starts_with('/') && !a.starts_with('-') && p.exists() { abs(&p).display().to_string() } else { a.clone() }
         })
         .collect();
+    let tmp = TmpEntry { dir: abs(&tmp.dir), out: abs(&tmp.out), log: abs(&tmp.log), job: abs(&tmp.job), metrics: abs(&tmp.metrics), work: abs(&tmp.work) };
+    Ok((tmp, argv))
+}
+
+/// An absolute form of `p` (unchanged where that fails).
+pub(crate) fn abs(p: &std::path::Path) -> std::path::PathBuf {
+    std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf())
+}
+
+/// Keeps a failed attempt under `cache/failed/` and returns the message: what happened, where
+/// the log is, and its last lines.
+pub(crate) fn failure(project: &Project, tmp: TmpEntry, instance: &str, what: &str) -> Result<String> {
+    let log_tail = tail(&tmp.log, 15);
+    let kept = project.store.keep_failed(tmp, instance)?;
+    let mut msg = format!("{what}; log: {}", kept.join("log.txt").display());
+    for l in &log_tail {
+        msg.push_str("\n    | ");
+        msg.push_str(l);
+    }
+    Ok(msg)
+}
+
+/// Builds one instance under its lock on this machine. Returns the manifest and whether the stage
+/// actually ran.
+fn build(project: &Project, i: usize, record: &crate::key::KeyRecord, inputs: BTreeMap<String, Vec<Input>>, force: bool, threads: usize, ui: &Ui) -> Result<(Manifest, bool)> {
+    let inst = &project.graph.instances[i];
+    let key = record.key();
+    let store = &project.store;
+    let _lock = lock_instance(project, &key, &inst.name, ui)?;
+    if !force {
+        if let Lookup::Hit(m) = store.lookup(&key)? {
+            ui.line(&format!("cached  {} (built by a concurrent run)", inst.name));
+            return Ok((*m, false));
+        }
+    }
+    crate::slurm_run::refuse_if_a_job_builds(project, &key, &inst.name)?;
+    let (tmp, argv) = prepare(project, i, record, inputs, threads)?;
     let shown = ui.start(&inst.name, tmp.log.clone());
     let started = now_unix();
-    let result = run_stage(&argv, &abs(&tmp.job), &tmp.work, &tmp.log, threads);
+    let result = run_stage(&argv, &tmp.job, &tmp.work, &tmp.log, threads);
     let finished = now_unix();
     match result {
         Ok(o) if o.success() => {
@@ -378,13 +459,7 @@ fn build(project: &Project, i: usize, record: &crate::key::KeyRecord, inputs: BT
             }
         }
         Ok(o) => {
-            let log_tail = tail(&tmp.log, 15);
-            let kept = store.keep_failed(tmp, &inst.name)?;
-            let mut msg = format!("{} after {:.1} s; log: {}", o.describe(), o.wall_s, kept.join("log.txt").display());
-            for l in &log_tail {
-                msg.push_str("\n    | ");
-                msg.push_str(l);
-            }
+            let msg = failure(project, tmp, &inst.name, &format!("{} after {:.1} s", o.describe(), o.wall_s))?;
             shown.clear();
             bail!("{msg}")
         }

@@ -128,7 +128,7 @@ pub enum Lookup {
 }
 
 /// A folder being filled by a stage.
-#[derive(Debug)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct TmpEntry {
     /// The temporary entry folder.
     pub dir: PathBuf,

@@ -1,0 +1,440 @@
+//! The runner's side of the slurm executor: submitting stale instances as jobs and waiting for
+//! them.
+//!
+//! The ready instances of one stage go in one submission (a job array where
+//! `executor.slurm.arrays`; they share the stage's resources), each under its instance lock,
+//! with a task spec and a job record in `cache/jobs/`. The thread of a submission waits on the
+//! shared `squeue` poll and resolves each task once it leaves Slurm's active states: an entry in
+//! the cache (waited for up to `latency_wait_s`, for shared-filesystem latency) is a success;
+//! otherwise the task's `outcome.json`, the job's final state and the stage's log make the
+//! failure message, as for a local failure. NODE_FAIL resubmits with the failed node excluded.
+//! A job whose runner died is adopted by the next run that needs its instance; the local
+//! executor refuses to build over it.
+
+use crate::executor::JobResources;
+use crate::lock::InstanceLock;
+use crate::project::Project;
+use crate::run::{failure, lock_instance, prepare};
+use crate::slurm::{batch_script, interrupted, phase, sbatch_args, Phase, Row, Slurm};
+use crate::store::{write_atomic, Lookup, Manifest, Store, TmpEntry};
+use crate::task::{outcome_path, TaskOutcome, TaskSpec, TASK_FORMAT};
+use crate::ui::{tail, Running, Ui};
+use anyhow::{bail, Context, Result};
+use flypipe_stage::Input;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+/// One instance to build.
+pub struct Item {
+    /// Instance index in the graph.
+    pub i: usize,
+    /// Its key record.
+    pub record: crate::key::KeyRecord,
+    /// Its resolved inputs.
+    pub inputs: BTreeMap<String, Vec<Input>>,
+    /// Rebuild even when cached.
+    pub force: bool,
+}
+
+/// How a submission thread reports each instance: (index, manifest and whether it ran, or the
+/// failure message).
+pub type Report<'a> = &'a dyn Fn(usize, std::result::Result<(Manifest, bool), String>);
+
+/// `cache/jobs/KEY.job.json`: the job building an instance, so that a later run can adopt it
+/// when this runner is gone.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JobRecord {
+    /// Slurm job id (`123` or `123_4`).
+    pub job: String,
+    /// Instance name.
+    pub instance: String,
+    /// "pid 4711 on login1": the runner that submitted it.
+    pub runner: String,
+    /// When it was submitted, seconds since the epoch.
+    pub submitted_unix: f64,
+}
+
+/// `cache/jobs/KEY.task.json`: the spec the job runs.
+pub fn spec_path(store: &Store, key: &str) -> PathBuf {
+    store.root.join("jobs").join(format!("{key}.task.json"))
+}
+
+/// `cache/jobs/KEY.job.json`.
+pub fn record_path(store: &Store, key: &str) -> PathBuf {
+    store.root.join("jobs").join(format!("{key}.job.json"))
+}
+
+/// `cache/slurm/`: Slurm's own log of each job (`ID.out`), beside each stage's `log.txt`.
+pub fn slurm_log_dir(store: &Store) -> PathBuf {
+    store.root.join("slurm")
+}
+
+fn read_record(store: &Store, key: &str) -> Option<JobRecord> {
+    serde_json::from_slice(&std::fs::read(record_path(store, key)).ok()?).ok()
+}
+
+fn clear_job(store: &Store, key: &str) {
+    let _ = std::fs::remove_file(record_path(store, key));
+    let _ = std::fs::remove_file(spec_path(store, key));
+}
+
+fn now_unix() -> f64 {
+    SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0)
+}
+
+/// For the local executor, with the instance lock held: refuses to build over a Slurm job of an
+/// earlier run that may still be writing this instance's temporary folder; forgets a record
+/// whose job is over.
+pub fn refuse_if_a_job_builds(project: &Project, key: &str, instance: &str) -> Result<()> {
+    let Some(rec) = read_record(&project.store, key) else { return Ok(()) };
+    let alive = std::process::Command::new("squeue")
+        .args(["--noheader", "--states=all", "--format=%T", &format!("--jobs={}", rec.job)])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).lines().any(|l| phase(l.trim()) == Phase::Active))
+        .unwrap_or(false);
+    if alive {
+        bail!(
+            "Slurm job {} (submitted by {}) is still building {instance}: wait for it, cancel it (`scancel {}`), or adopt it with `flypipe run --executor slurm`",
+            rec.job,
+            rec.runner,
+            rec.job
+        );
+    }
+    clear_job(&project.store, key);
+    Ok(())
+}
+
+/// A task this thread waits for.
+struct Tracked {
+    i: usize,
+    name: String,
+    key: String,
+    tmp: TmpEntry,
+    job: String,
+    /// When it was submitted (a listing older than this may not show it yet).
+    since: Instant,
+    exclude: Vec<String>,
+    resubmits: u32,
+    state: String,
+    shown: Option<Running>,
+    _lock: InstanceLock,
+}
+
+fn sleep_unless_interrupted(d: Duration) {
+    let end = Instant::now() + d;
+    while !interrupted() {
+        let left = end.saturating_duration_since(Instant::now());
+        if left.is_zero() {
+            break;
+        }
+        std::thread::sleep(left.min(Duration::from_millis(200)));
+    }
+}
+
+/// Builds `items` (ready instances of one stage) through Slurm; reports each instance once.
+pub fn build_group(project: &Project, slurm: &Slurm, items: Vec<Item>, ui: &Ui, report: Report) {
+    let Some(first) = items.first() else { return };
+    let stage = &project.pipeline().stages[project.graph.instances[first.i].stage];
+    let res = project.pipeline().resources(stage);
+    let mut tracked = Vec::new();
+    let mut fresh = Vec::new();
+    for item in items {
+        let name = project.graph.instances[item.i].name.clone();
+        match claim(project, slurm, &item, &name, ui) {
+            Ok(Claim::Cached(m)) => report(item.i, Ok((m, false))),
+            Ok(Claim::Adopted(t)) => tracked.push(*t),
+            Ok(Claim::Fresh(lock)) => fresh.push((item, name, lock)),
+            Err(e) => report(item.i, Err(format!("{e:#}"))),
+        }
+    }
+    if !fresh.is_empty() {
+        let (submitted, failed) = submit(project, slurm, &res, &stage.name, fresh, ui);
+        tracked.extend(submitted);
+        for (i, msg) in failed {
+            report(i, Err(msg));
+        }
+    }
+    wait(project, slurm, &res, tracked, ui, report);
+}
+
+enum Claim {
+    Cached(Manifest),
+    Adopted(Box<Tracked>),
+    Fresh(InstanceLock),
+}
+
+/// Takes the instance's lock; finds it cached, or a live job of an earlier run to adopt.
+fn claim(project: &Project, slurm: &Slurm, item: &Item, name: &str, ui: &Ui) -> Result<Claim> {
+    let store = &project.store;
+    let key = item.record.key();
+    let lock = lock_instance(project, &key, name, ui)?;
+    if !item.force {
+        if let Lookup::Hit(m) = store.lookup(&key)? {
+            return Ok(Claim::Cached(*m));
+        }
+    }
+    if let Some(rec) = read_record(store, &key) {
+        let row = slurm.poll()?.and_then(|s| s.rows.get(&rec.job).cloned());
+        let spec: Option<TaskSpec> = std::fs::read(spec_path(store, &key)).ok().and_then(|b| serde_json::from_slice(&b).ok());
+        if let (Some(row), Some(spec)) = (row, spec) {
+            if phase(&row.state) == Phase::Active {
+                ui.line(&format!("adopt   {name} (Slurm job {} of {}, {})", rec.job, rec.runner, row.state));
+                slurm.track(&rec.job);
+                return Ok(Claim::Adopted(Box::new(Tracked {
+                    i: item.i,
+                    name: name.to_string(),
+                    key,
+                    tmp: spec.tmp,
+                    job: rec.job,
+                    since: Instant::now(),
+                    exclude: Vec::new(),
+                    resubmits: 0,
+                    state: String::new(),
+                    shown: None,
+                    _lock: lock,
+                })));
+            }
+        }
+        clear_job(store, &key);
+    }
+    Ok(Claim::Fresh(lock))
+}
+
+type Fresh = Vec<(Item, String, InstanceLock)>;
+
+/// Writes each instance's temporary folder and task spec, submits them together and records
+/// the jobs. Returns the submitted tasks and the instances that failed, with their messages.
+fn submit(project: &Project, slurm: &Slurm, res: &JobResources, stage: &str, fresh: Fresh, ui: &Ui) -> (Vec<Tracked>, Vec<(usize, String)>) {
+    let store = &project.store;
+    let mut failed = Vec::new();
+    let runner = match std::env::current_exe() {
+        Ok(r) => r,
+        Err(e) => return (Vec::new(), fresh.iter().map(|f| (f.0.i, format!("cannot find the flypipe binary: {e}"))).collect()),
+    };
+    let mut ready = Vec::new();
+    let mut specs = Vec::new();
+    for (item, name, lock) in fresh {
+        let key = item.record.key();
+        let made = (|| -> Result<TmpEntry> {
+            let (tmp, argv) = prepare(project, item.i, &item.record, item.inputs, res.cpus as usize)?;
+            let spec = TaskSpec { format: TASK_FORMAT, instance: name.clone(), store: crate::run::abs(&store.root), tmp: tmp.clone(), argv, threads: res.cpus as usize, record: item.record.clone() };
+            write_atomic(&spec_path(store, &key), &serde_json::to_vec_pretty(&spec)?)?;
+            Ok(tmp)
+        })();
+        match made {
+            Ok(tmp) => {
+                specs.push(crate::run::abs(&spec_path(store, &key)));
+                ready.push((item.i, name, key, tmp, lock));
+            }
+            Err(e) => failed.push((item.i, format!("{e:#}"))),
+        }
+    }
+    if ready.is_empty() {
+        return (Vec::new(), failed);
+    }
+    let array = slurm.settings.arrays && ready.len() > 1;
+    let log_dir = crate::run::abs(&slurm_log_dir(store));
+    let ids = std::fs::create_dir_all(&log_dir)
+        .context("creating cache/slurm")
+        .and_then(|_| slurm.submit(&sbatch_args(res, &format!("flypipe:{stage}"), &log_dir, ready.len(), array, &[]), &batch_script(&runner, &specs), ready.len(), array));
+    let ids = match ids {
+        Ok(ids) => ids,
+        Err(e) => {
+            for (i, _, key, tmp, _) in &ready {
+                clear_job(store, key);
+                let _ = crate::store::remove_tree(&tmp.dir);
+                failed.push((*i, format!("submitting to Slurm: {e:#}")));
+            }
+            return (Vec::new(), failed);
+        }
+    };
+    let runner_id = format!("pid {} on {}", std::process::id(), crate::env_facts::hostname());
+    let mut out = Vec::new();
+    for ((i, name, key, tmp, lock), job) in ready.into_iter().zip(ids) {
+        let rec = JobRecord { job: job.clone(), instance: name.clone(), runner: runner_id.clone(), submitted_unix: now_unix() };
+        if let Err(e) = write_atomic(&record_path(store, &key), &serde_json::to_vec_pretty(&rec).expect("serialisable")) {
+            ui.line(&format!("warning: cannot record Slurm job {job} of {name} (a later run cannot adopt it): {e:#}"));
+        }
+        ui.line(&format!("submit  {name} (Slurm job {job})"));
+        out.push(Tracked { i, name, key, tmp, job, since: Instant::now(), exclude: Vec::new(), resubmits: 0, state: String::new(), shown: None, _lock: lock });
+    }
+    (out, failed)
+}
+
+fn wait(project: &Project, slurm: &Slurm, res: &JobResources, mut tracked: Vec<Tracked>, ui: &Ui, report: Report) {
+    let store = &project.store;
+    while !tracked.is_empty() {
+        if interrupted() {
+            slurm.cancel_all();
+            for t in tracked.drain(..) {
+                clear_job(store, &t.key);
+                if let Some(s) = t.shown {
+                    s.clear();
+                }
+                report(t.i, Err(format!("interrupted: Slurm job {} cancelled", t.job)));
+            }
+            return;
+        }
+        sleep_unless_interrupted(slurm.interval());
+        if interrupted() {
+            continue;
+        }
+        let snap = match slurm.poll() {
+            Ok(Some(s)) => s,
+            Ok(None) => continue,
+            Err(e) => {
+                for t in tracked.drain(..) {
+                    slurm.forget(&t.job);
+                    if let Some(s) = t.shown {
+                        s.clear();
+                    }
+                    report(t.i, Err(format!("{e:#}; Slurm job {} may still be running: a rerun adopts it", t.job)));
+                }
+                return;
+            }
+        };
+        let mut k = 0;
+        while k < tracked.len() {
+            let t = &mut tracked[k];
+            let row = snap.rows.get(&t.job).cloned();
+            let ph = match &row {
+                Some(r) => phase(&r.state),
+                // Not listed: over (and purged), unless the listing predates the submission.
+                None if snap.taken > t.since => Phase::Ended,
+                None => Phase::Active,
+            };
+            if let Some(r) = &row {
+                if r.state != t.state {
+                    if r.state == "RUNNING" && t.shown.is_none() {
+                        t.shown = Some(ui.start(&format!("{} (Slurm job {} on {})", t.name, t.job, r.nodes), t.tmp.log.clone()));
+                    } else if matches!(r.state.as_str(), "REQUEUED" | "PREEMPTED" | "REQUEUE_HOLD") || (t.state == "RUNNING" && r.state == "PENDING") {
+                        if let Some(s) = t.shown.take() {
+                            s.clear();
+                        }
+                        ui.line(&format!("requeue {} (Slurm job {} {}, {})", t.name, t.job, r.state, r.reason));
+                    }
+                    t.state = r.state.clone();
+                }
+            }
+            match ph {
+                Phase::Active => k += 1,
+                Phase::NodeFail if t.resubmits < slurm.settings.max_resubmits => {
+                    let nodes = row.as_ref().map(|r| r.nodes.clone()).unwrap_or_default();
+                    match resubmit(project, slurm, res, t, &nodes) {
+                        Ok(()) => {
+                            ui.line(&format!("resubmit {} (node {nodes} failed; Slurm job {}, excluding {})", t.name, t.job, t.exclude.join(",")));
+                            k += 1;
+                        }
+                        Err(e) => {
+                            let t = tracked.remove(k);
+                            finish_failed(project, slurm, t, &format!("node {nodes} failed and resubmitting failed: {e:#}"), report);
+                        }
+                    }
+                }
+                _ => {
+                    let t = tracked.remove(k);
+                    resolve(project, slurm, t, row, ui, report);
+                }
+            }
+        }
+    }
+}
+
+fn resubmit(project: &Project, slurm: &Slurm, res: &JobResources, t: &mut Tracked, nodes: &str) -> Result<()> {
+    let store = &project.store;
+    if !nodes.is_empty() && !t.exclude.iter().any(|n| n == nodes) {
+        t.exclude.push(nodes.to_string());
+    }
+    let runner = std::env::current_exe()?;
+    let spec = crate::run::abs(&spec_path(store, &t.key));
+    let args = sbatch_args(res, &format!("flypipe:{}", project.graph.pipeline.stages[project.graph.instances[t.i].stage].name), &crate::run::abs(&slurm_log_dir(store)), 1, false, &t.exclude);
+    let ids = slurm.submit(&args, &batch_script(&runner, &[spec]), 1, false)?;
+    slurm.forget(&t.job);
+    t.job = ids[0].clone();
+    t.since = Instant::now();
+    t.resubmits += 1;
+    t.state.clear();
+    if let Some(s) = t.shown.take() {
+        s.clear();
+    }
+    let rec = JobRecord { job: t.job.clone(), instance: t.name.clone(), runner: format!("pid {} on {}", std::process::id(), crate::env_facts::hostname()), submitted_unix: now_unix() };
+    write_atomic(&record_path(store, &t.key), &serde_json::to_vec_pretty(&rec)?)?;
+    Ok(())
+}
+
+/// A task left Slurm's active states: find its entry (waiting out filesystem latency where
+/// one is expected) or report how it failed.
+fn resolve(project: &Project, slurm: &Slurm, t: Tracked, row: Option<Row>, ui: &Ui, report: Report) {
+    let store = &project.store;
+    let state = row.as_ref().map(|r| r.state.clone()).unwrap_or_default();
+    // Completed (or gone without a trace): the entry is expected; FAILED: the outcome is.
+    let expect_files = matches!(state.as_str(), "COMPLETED" | "FAILED" | "");
+    let wait_for = if expect_files { Duration::from_secs_f64(slurm.settings.latency_wait_s) } else { Duration::ZERO };
+    let start = Instant::now();
+    loop {
+        match store.lookup(&t.key) {
+            Ok(Lookup::Hit(m)) => {
+                clear_job(store, &t.key);
+                slurm.forget(&t.job);
+                let msg = format!("done    {} ({}; Slurm job {})", t.name, m.run_summary(), t.job);
+                match t.shown {
+                    Some(s) => s.done(ui, &msg),
+                    None => ui.line(&msg),
+                }
+                report(t.i, Ok((*m, true)));
+                return;
+            }
+            Ok(_) => {}
+            Err(e) => {
+                finish_failed(project, slurm, t, &format!("reading the cache entry: {e:#}"), report);
+                return;
+            }
+        }
+        if outcome_path(&t.tmp).exists() || start.elapsed() >= wait_for || interrupted() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(250));
+    }
+    let outcome: Option<TaskOutcome> = std::fs::read(outcome_path(&t.tmp)).ok().and_then(|b| serde_json::from_slice(&b).ok());
+    let what = match (&outcome, state.as_str()) {
+        (Some(o), _) => format!("{} after {:.1} s on {} (Slurm job {})", o.describe, o.wall_s, o.host, t.job),
+        (None, "COMPLETED") => format!(
+            "Slurm job {} COMPLETED but its cache entry did not appear within {} s (raise executor.slurm.latency_wait_s for a slow shared filesystem)",
+            t.job, slurm.settings.latency_wait_s
+        ),
+        (None, "") => format!("Slurm job {} left the queue without a result", t.job),
+        (None, s) => {
+            let reason = row.as_ref().map(|r| r.reason.as_str()).filter(|r| !r.is_empty() && *r != "None").map(|r| format!(", {r}")).unwrap_or_default();
+            format!("Slurm job {} ended {s}{reason}", t.job)
+        }
+    };
+    finish_failed(project, slurm, t, &what, report);
+}
+
+fn finish_failed(project: &Project, slurm: &Slurm, t: Tracked, what: &str, report: Report) {
+    let store = &project.store;
+    clear_job(store, &t.key);
+    slurm.forget(&t.job);
+    if let Some(s) = t.shown {
+        s.clear();
+    }
+    let slurm_log = slurm_log_dir(store).join(format!("{}.out", t.job));
+    let mut msg = if t.tmp.dir.exists() {
+        failure(project, t.tmp, &t.name, what).unwrap_or_else(|e| format!("{what} (and keeping its folder failed: {e:#})"))
+    } else {
+        what.to_string()
+    };
+    let own = tail(&slurm_log, 5);
+    if !own.is_empty() {
+        msg.push_str(&format!("\n    Slurm's log {}:", slurm_log.display()));
+        for l in own {
+            msg.push_str("\n    | ");
+            msg.push_str(&l);
+        }
+    }
+    report(t.i, Err(msg));
+}
