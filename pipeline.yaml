@@ -10,15 +10,41 @@
 #   stages.NAME: bin (a workspace binary under stages/), deps (upstream stages), params (the
 #     stage reads exactly these; their canonical values enter its cache key), matrix (one stage,
 #     many instances, addressed as NAME[axis=value,...]), env (environment facts beyond the
-#     automatic rustc/platform/libtorch/mujoco ones), publish (copy outputs to a folder), enabled.
+#     automatic rustc/platform/libtorch/mujoco ones), publish (copy outputs to a folder), enabled,
+#     resources (what a Slurm job of the stage asks for; never part of a key).
+#   executor: where stages run (local | slurm), Slurm polling, every stage's default resources.
 #   profiles.NAME: `STAGE.PARAM: value`, `STAGE.matrix.AXIS: [...]`, `STAGE.deps: [...]`,
-#     `STAGE.enabled: bool`. An override must match the default's type.
+#     `STAGE.enabled: bool`, `STAGE.resources: {...}`, `executor.FIELD: value`. An override must
+#     match the default's type.
 #
 # Stages of the study, in order: connectome (fetch or synthetic -> connectome -> controls),
 # expert rollouts, IL, PPO, evaluation over the v/psi grid (eval_expert, eval), tables, figures,
 # report.
 version: 1
 default_profile: demo
+
+# Where the stage processes run (crates/runner/src/executor.rs). `local`: child processes of the
+# runner on this machine. `slurm`: each stale instance becomes a Slurm job (the ready instances of
+# one stage one job array), into this project's cache/ on a shared filesystem; the job runs the
+# same stage binary with the same job file and commits its entry itself. Override per run with
+# `flypipe run --executor slurm`, per profile with `executor.kind: slurm`. Nothing here enters a
+# cache key: either executor gives the same keys and bytes (tests/slurm.rs, tests/toy_profile.rs).
+executor:
+  kind: local
+  slurm:
+    poll_s: 1                  # our choice: first squeue interval; x1.5 while nothing changes...
+    poll_max_s: 30             # ... up to this (squeue is one call for all of this run's jobs)
+    latency_wait_s: 60         # our choice: how long a finished job's entry may take to appear here (NFS attribute caching)
+    max_resubmits: 2           # NODE_FAIL: resubmit with the failed nodes excluded, at most this often
+    arrays: true               # one job array per stage's ready instances (they share resources)
+    squeue_retries: 10         # consecutive failed squeue calls tolerated (back-off) before giving up waiting; the jobs go on and a rerun adopts them
+  resources:                   # every stage's defaults; a stage's `resources:` lays over them
+    cpus: 1                    # --cpus-per-task, and the stage's FLYPIPE_THREADS
+    mem: 2G                    # --mem (measured demo peaks: calibrate 435 MiB, rollouts 476 MiB, il 868 MiB, ppo 1.2 GiB)
+    gpus: 0                    # --gres=gpu:N
+    time: "2:00:00"            # --time
+    partition: null            # --partition (null: the cluster's default)
+    extra: []                  # further sbatch flags as written, e.g. [--account=mylab, --constraint=avx512]
 
 stages:
   # ---------------------------------------------------------------- connectome (paper Sec. 3.1, App. D)
@@ -75,6 +101,7 @@ stages:
   layout:
     desc: ForceAtlas2 positions of every neuron over the connections with more than 25 synapses (Fig. 2b, Fig. 6a), layout.parquet (index, x, y, degree) and layout.json
     bin: layout
+    resources: {cpus: 2}         # Barnes-Hut repulsion in parallel
     deps: [connectome]
     params:
       min_synapses: 25         # paper App. (Fig. 2b): "more than 25 synapses" (syn_total > 25); direction ignored, (i,j) and (j,i) merged with summed syn_total
@@ -92,6 +119,7 @@ stages:
   calibrate:
     desc: the expert's drive -> (forward speed, yaw rate) map per CPG frequency, its envelope, and the command grid nearest to the paper's (calibration.json)
     bin: calibrate
+    resources: {cpus: 2}         # parallel physics probes
     deps: []
     env: [flygym]
     params:
@@ -164,6 +192,7 @@ stages:
   il:
     desc: imitation learning of one model variant and seed from the expert rollouts (KL + annealed MSE, AdamW, ReduceLROnPlateau); training curves = Fig. 3 data
     bin: il
+    resources: {cpus: 2, mem: 3G, time: "4:00:00"}   # libtorch keeps torch_threads (1); the closed-loop episodes use the job's CPUs
     deps: [connectome, controls, rollouts, calibrate]   # calibrate: the teacher's drive map and action interface, for the closed loop
     env: [flygym, cpu_isa]   # cpu_isa: which clone of the CSR kernels runs (avx512f / fma / default; they differ in the last bits)
     matrix:
@@ -254,6 +283,7 @@ stages:
   ppo:
     desc: PPO fine-tuning of each IL instance in closed loop (the policy drives the body; MLP critic); per-update and per-episode logs, checkpoints, closed-loop returns before and after
     bin: ppo
+    resources: {cpus: 2, mem: 3G, time: "4:00:00"}
     deps: [il, connectome, controls, calibrate, rollouts]   # one instance per il instance (same matrix values); rollouts for env.json
     env: [flygym, cpu_isa]
     matrix:
@@ -311,6 +341,7 @@ stages:
   eval_expert:
     desc: the expert (hybrid turning controller + tracking loop) in closed loop on the evaluation conditions, once; the reference row of every table
     bin: eval_expert
+    resources: {cpus: 2}
     deps: [calibrate, rollouts]
     env: [flygym]
     params:                    # the evaluation's one definition: eval reads spec and bank from this stage's eval.json, so both run the same episodes
@@ -341,6 +372,7 @@ stages:
   eval:
     desc: every trained model and seed, after IL and after PPO, in closed loop on the evaluation conditions (deterministic mean action); per-episode rows and per-condition summaries beside the expert's
     bin: eval
+    resources: {cpus: 2, mem: 3G}
     deps: [il, ppo, connectome, controls, calibrate, rollouts, eval_expert]   # il, ppo: the instance with the same matrix values; eval_expert: the conditions, the bank, the episode list and the reference row
     env: [flygym, cpu_isa]
     matrix:
@@ -427,6 +459,9 @@ profiles:
     eval.matrix.seed: [0]
     eval.num_envs: 4
     layout.forceatlas2: {iterations: 50}   # CI: the toy graph keeps ~100 edges over 25 synapses
+    il.resources: {cpus: 1}      # under Slurm: two one-CPU jobs at a time on a 2-CPU node, as the local runner's -j 2
+    ppo.resources: {cpus: 1}
+    eval.resources: {cpus: 1}
   # Demo sizing (measured with `FLYPIPE_BENCH_THREADS=1 cargo bench -p flypipe-nn --bench flygm_step`
   # on the 2-core machine, load average ~1.1; synthetic 2,000-neuron demo graph, 36,790 edges,
   # C = 32, K = 4, obs 224, act 48; medians of 3 runs):
@@ -481,3 +516,12 @@ profiles:
     rollouts.physics: {noslip_iterations: 100}
     rollouts.episodes_per_command: 16  # our choice: more data on a bigger machine
     rollouts.walk: {episode_steps: 1000}  # our choice: 2 s
+    # Slurm resources at v783 size: our estimates, not measured at this size (the demo's peaks are
+    # in executor.resources). No GPUs yet: the model stages compute on the CPU until they have a
+    # device parameter, and a GPU they cannot use would only wait in the queue.
+    connectome.resources: {mem: 16G}             # the 16.8M-row no-threshold edge table, parsed and aggregated
+    controls.resources: {mem: 16G}
+    layout.resources: {cpus: 8, mem: 8G}
+    il.resources: {cpus: 8, mem: 32G, time: "2-00:00:00"}
+    ppo.resources: {cpus: 8, mem: 32G, time: "2-00:00:00"}
+    eval.resources: {cpus: 8, mem: 16G, time: "1-00:00:00"}

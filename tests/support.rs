@@ -79,6 +79,18 @@ impl Default for Project {
     }
 }
 
+/// Whether a Slurm cluster answers (`scontrol ping`). Without one, a test that needs it says it
+/// was skipped, unless `FLYPIPE_SLURM=required` (CI, after `scripts/slurm-local up`): then a
+/// missing cluster fails it.
+pub fn slurm_cluster() -> bool {
+    let up = Command::new("scontrol").arg("ping").output().is_ok_and(|o| o.status.success() && String::from_utf8_lossy(&o.stdout).contains("UP"));
+    if !up {
+        assert_ne!(std::env::var("FLYPIPE_SLURM").as_deref(), Ok("required"), "FLYPIPE_SLURM=required but no Slurm cluster answers `scontrol ping`");
+        eprintln!("no Slurm cluster answers `scontrol ping`: the Slurm part is skipped (scripts/slurm-local up makes one)");
+    }
+    up
+}
+
 /// The project's Python (the set-up venv), for checking outputs open with pyarrow / safetensors.
 pub fn python() -> PathBuf {
     repo().join(".venv/bin/python")

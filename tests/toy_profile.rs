@@ -1,6 +1,7 @@
-//! The toy profile end to end: every stage binary, run by the runner, twice, in two places.
+//! The toy profile end to end: every stage binary, run by the runner, twice, in two places; the
+//! second time through Slurm where a cluster answers (CI brings one up).
 
-use flypipe_e2e::{chromium, python, Project};
+use flypipe_e2e::{chromium, python, slurm_cluster, Project};
 use std::path::Path;
 use std::process::Command;
 
@@ -25,9 +26,15 @@ fn toy_study_runs_is_cached_and_reproducible() {
     // An unchanged rerun costs nothing.
     let again = a.ok(&["-p", "toy", "run", "all"]);
     assert!(again.contains(&format!("0 ran, {} cached", instances.len())), "{again}");
-    // The same seed and config give the same bytes, wherever the project is.
+    // The same seed and config give the same bytes, wherever the project is, and whichever
+    // executor runs the stages: with a cluster, the second project is built by Slurm jobs.
     let b = Project::new();
-    b.ok(&["-p", "toy", "run", "all"]);
+    let slurm = slurm_cluster();
+    let built = b.ok(if slurm { &["-p", "toy", "run", "all", "--executor", "slurm"] } else { &["-p", "toy", "run", "all"] });
+    if slurm {
+        assert_eq!(built.lines().filter(|l| l.starts_with("submit  ")).count(), instances.len(), "every instance a job:\n{built}");
+    }
+    assert_eq!(b.lock()["instances"].as_object().unwrap().keys().collect::<Vec<_>>(), instances.keys().collect::<Vec<_>>());
     for (name, inst) in instances {
         if name == "report" {
             // The report states the run's wall times; the rest of it is the same.
@@ -37,6 +44,7 @@ fn toy_study_runs_is_cached_and_reproducible() {
             }
             continue;
         }
+        assert_eq!(inst["key"], b.lock()["instances"][name]["key"], "{name}: another key");
         assert_eq!(inst["output_hash"], b.lock()["instances"][name]["output_hash"], "{name} is not reproducible");
     }
     assert!(a.ok(&["verify"]).contains(" 0 corrupt"));

@@ -78,8 +78,8 @@ pub fn verify(project: &Project) -> Result<(Vec<String>, usize)> {
 }
 
 /// `flypipe gc`: removes entries no profile's lock file (`pipeline.lock`, `pipeline.*.lock`)
-/// references, dead temporary folders and quarantined entries (with `all`, also failed-run logs
-/// and resumable scratch state).
+/// references, dead temporary folders and quarantined entries (with `all`, also failed-run logs,
+/// resumable scratch state and Slurm's own job logs).
 pub fn gc(project: &Project, dry_run: bool, all: bool) -> Result<Vec<String>> {
     let store = &project.store;
     let mut locks = vec![project.lock_file()?];
@@ -108,7 +108,7 @@ pub fn gc(project: &Project, dry_run: bool, all: bool) -> Result<Vec<String>> {
     }
     let mut dirs = vec!["tmp", "quarantine"];
     if all {
-        dirs.extend(["failed", "scratch"]);
+        dirs.extend(["failed", "scratch", "slurm"]);
     }
     for d in dirs {
         let Ok(rd) = std::fs::read_dir(store.root.join(d)) else { continue };
@@ -118,6 +118,11 @@ pub fn gc(project: &Project, dry_run: bool, all: bool) -> Result<Vec<String>> {
             if (d == "tmp" || d == "scratch") && !key.is_empty() {
                 // A temporary folder whose instance lock is held belongs to a live run.
                 if InstanceLock::try_acquire(&store.lock_path(key))?.is_none() {
+                    continue;
+                }
+                // So does one a Slurm job of a dead runner may still be writing (a later run
+                // adopts the job or clears its record).
+                if crate::slurm_run::record_path(store, key).exists() {
                     continue;
                 }
             }

@@ -82,7 +82,7 @@ enum Command {
         /// Show what would be removed.
         #[arg(long, short = 'n')]
         dry_run: bool,
-        /// Also remove failed-run logs and resumable scratch state.
+        /// Also remove failed-run logs, resumable scratch state and Slurm's own job logs.
         #[arg(long)]
         all: bool,
     },

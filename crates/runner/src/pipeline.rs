@@ -455,12 +455,17 @@ fn apply_override(stages: &mut [Stage], key: &str, v: Value, span: Option<Span>)
         slot.1 = values;
         return Ok(());
     }
+    if rest == "resources" {
+        // A mapping merges field by field into the stage's own.
+        let Value::Map(m) = v else { return Err((span, format!("`{key}`: expected a mapping of resources, found {} {v}", v.type_name()))) };
+        stage.resources.extend(m);
+        stage.resources_span = span.unwrap_or(stage.span);
+        return Ok(());
+    }
     if let Some(field) = rest.strip_prefix("resources.") {
         // Checked against the executor's defaults once every override is in.
         stage.resources.insert(field.to_string(), v);
-        if span.is_some() {
-            stage.resources_span = span.unwrap_or(stage.span);
-        }
+        stage.resources_span = span.unwrap_or(stage.span);
         return Ok(());
     }
     if rest == "enabled" {
@@ -480,7 +485,7 @@ fn apply_override(stages: &mut [Stage], key: &str, v: Value, span: Option<Span>)
         return Ok(());
     }
     if STAGE_KEYS.contains(&rest) {
-        return Err((span, format!("`{key}`: only parameters, `matrix.AXIS`, `resources.FIELD`, `deps` and `enabled` can be overridden")));
+        return Err((span, format!("`{key}`: only parameters, `matrix.AXIS`, `resources` (or `resources.FIELD`), `deps` and `enabled` can be overridden")));
     }
     let declared: Vec<String> = stage.params.keys().cloned().collect();
     let slot = stage.params.get_mut(rest).ok_or_else(|| {
@@ -540,6 +545,29 @@ mod tests {
         assert_eq!(paper.names(), ["fetch", "build"]);
         let e = Pipeline::parse(t, "pipeline.yaml", Path::new("p.yaml"), Some("demo"), &["build.deps=[fetch]".into()]).unwrap_err();
         assert_eq!(e.to_string(), "pipeline.yaml:9:5: stage `build` depends on `fetch`, which is disabled in profile `demo`");
+    }
+
+    #[test]
+    fn executor_and_resources_from_file_profile_and_cli() {
+        let t = "version: 1\nexecutor:\n  kind: local\n  resources: {cpus: 1, mem: 2G}\nstages:\n  a:\n    bin: a\n    resources: {cpus: 2}\n  b:\n    bin: b\nprofiles:\n  demo: {}\n  paper: {executor.kind: slurm, a.resources: {gpus: 1, mem: 64G}, b.resources.time: \"4:00:00\"}\n";
+        let demo = Pipeline::parse(t, "pipeline.yaml", Path::new("p.yaml"), Some("demo"), &[]).unwrap();
+        assert_eq!(demo.executor.kind, crate::executor::ExecutorKind::Local);
+        let a = demo.resources(demo.stage("a").unwrap());
+        assert_eq!((a.cpus, a.gpus, a.mem.as_deref()), (2, 0, Some("2G")));
+        let paper = Pipeline::parse(t, "pipeline.yaml", Path::new("p.yaml"), Some("paper"), &["executor.slurm.poll_s=5".into(), "b.resources.cpus=4".into()]).unwrap();
+        assert_eq!(paper.executor.kind, crate::executor::ExecutorKind::Slurm);
+        assert_eq!(paper.executor.slurm.poll_s, 5.0);
+        let (a, b) = (paper.resources(paper.stage("a").unwrap()), paper.resources(paper.stage("b").unwrap()));
+        assert_eq!((a.cpus, a.gpus, a.mem.as_deref()), (2, 1, Some("64G")));
+        assert_eq!((b.cpus, b.time.as_deref(), b.mem.as_deref()), (4, Some("4:00:00"), Some("2G")));
+        // Errors name the place: the file's line, the profile's entry, the -S override.
+        let bad = t.replace("resources: {cpus: 2}", "resources: {cpus: 2, mem: lots}");
+        assert_eq!(Pipeline::parse(&bad, "pipeline.yaml", Path::new("p.yaml"), Some("demo"), &[]).unwrap_err().to_string(),
+            "pipeline.yaml:8:16: stage `a`: resources: `mem`: `lots` is not a Slurm memory size (an integer with an optional K, M, G or T suffix, like 6G)");
+        let e = Pipeline::parse(t, "pipeline.yaml", Path::new("p.yaml"), Some("demo"), &["executor.kind=k8s".into()]).unwrap_err();
+        assert_eq!(e.to_string(), "-S: `executor.kind=k8s`: unknown executor `k8s` (executors: local, slurm)");
+        let e = Pipeline::parse(&t.replace("kind: local", "kind: lokal"), "pipeline.yaml", Path::new("p.yaml"), Some("demo"), &[]).unwrap_err();
+        assert_eq!(e.to_string(), "pipeline.yaml:3:9: executor: unknown executor `lokal` (executors: local, slurm)");
     }
 
     #[test]

@@ -445,7 +445,7 @@ fn build(project: &Project, i: usize, record: &crate::key::KeyRecord, inputs: BT
     let finished = now_unix();
     match result {
         Ok(o) if o.success() => {
-            let resources = Resources { threads, cpu_s: o.cpu_s, steal_share: o.steal_share };
+            let resources = Resources { threads, cpu_s: o.cpu_s, steal_share: o.steal_share, host: Some(crate::env_facts::hostname()), slurm_job: None };
             let timing = RunTiming { started_unix: started, finished_unix: finished, wall_s: o.wall_s, peak_rss_bytes: o.peak_rss_bytes, resources };
             match store.commit(tmp, &inst.name, record, timing) {
                 Ok(m) => {

@@ -50,16 +50,19 @@ pub struct Row {
     pub reason: String,
     /// The node(s) it runs or ran on (empty while pending).
     pub nodes: String,
+    /// When it started (or is expected to start); a running job whose start time changed was
+    /// requeued and started again in between two polls.
+    pub start: String,
 }
 
 /// The `--format` the rows are parsed from.
-pub const SQUEUE_FORMAT: &str = "%i|%T|%r|%N";
+pub const SQUEUE_FORMAT: &str = "%i|%T|%r|%N|%S";
 
 /// Parses `squeue --noheader --format=SQUEUE_FORMAT` output (unparseable lines are skipped).
 pub fn parse_squeue(text: &str) -> HashMap<String, Row> {
     text.lines()
         .filter_map(|l| {
-            let mut f = l.trim().splitn(4, '|');
+            let mut f = l.trim().splitn(5, '|');
             let id = f.next()?.trim();
             let state = f.next()?.trim();
             if id.is_empty() || state.is_empty() {
@@ -67,7 +70,8 @@ pub fn parse_squeue(text: &str) -> HashMap<String, Row> {
             }
             let reason = f.next().unwrap_or("").trim().to_string();
             let nodes = f.next().unwrap_or("").trim().to_string();
-            Some((id.to_string(), Row { id: id.to_string(), state: state.to_string(), reason, nodes }))
+            let start = f.next().unwrap_or("").trim().to_string();
+            Some((id.to_string(), Row { id: id.to_string(), state: state.to_string(), reason, nodes, start }))
         })
         .collect()
 }
@@ -195,6 +199,8 @@ pub struct Slurm {
     pub settings: SlurmSettings,
     poller: Mutex<Poller>,
     live: Mutex<BTreeSet<String>>,
+    /// Set once `sacct` failed: the cluster keeps no accounting (many do not).
+    no_accounting: AtomicBool,
 }
 
 fn run_cmd(prog: &str, args: &[String], stdin: Option<&str>) -> Result<String> {
@@ -218,6 +224,7 @@ impl Slurm {
             poller: Mutex::new(Poller { last: None, interval: settings.poll_s, failures: 0, last_error: String::new() }),
             settings,
             live: Mutex::new(BTreeSet::new()),
+            no_accounting: AtomicBool::new(false),
         };
         s.list().context("the slurm executor needs a cluster that answers `squeue`")?;
         Ok(s)
@@ -256,9 +263,20 @@ impl Slurm {
         ids
     }
 
-    /// Cancels one job.
-    pub fn cancel(&self, id: &str) -> Result<()> {
-        run_cmd("scancel", &[id.to_string()], None).map(|_| ())
+    /// The final state of a job that has left `squeue`'s listing, from `sacct` where the cluster
+    /// keeps accounting; `None` where it keeps none (then the shared filesystem tells).
+    pub fn accounting_state(&self, id: &str) -> Option<String> {
+        if self.no_accounting.load(Ordering::Relaxed) {
+            return None;
+        }
+        let args: Vec<String> = ["--noheader", "--parsable2", "--allocations", "--format=State", &format!("--jobs={id}")].iter().map(|s| s.to_string()).collect();
+        match run_cmd("sacct", &args, None) {
+            Ok(out) => out.lines().map(str::trim).find(|l| !l.is_empty()).map(str::to_string),
+            Err(_) => {
+                self.no_accounting.store(true, Ordering::Relaxed);
+                None
+            }
+        }
     }
 
     /// How long to sleep before the next look at the queue.
@@ -323,10 +341,11 @@ mod tests {
         ] {
             assert_eq!(phase(s), p, "{s}");
         }
-        let rows = parse_squeue("12|COMPLETED|None|vm\n13_0|RUNNING|None|node[1-2]\n13_1|PENDING|Resources|\n\ngarbage\n");
+        let rows = parse_squeue("12|COMPLETED|None|vm|2026-12-17T21:33:44\n13_0|RUNNING|None|node[1-2]|N/A\n13_1|PENDING|Resources|\n\ngarbage\n");
         assert_eq!(rows.len(), 3);
         assert_eq!(rows["13_0"].nodes, "node[1-2]");
-        assert_eq!(rows["13_1"], Row { id: "13_1".into(), state: "PENDING".into(), reason: "Resources".into(), nodes: String::new() });
+        assert_eq!(rows["13_1"], Row { id: "13_1".into(), state: "PENDING".into(), reason: "Resources".into(), nodes: String::new(), start: String::new() });
+        assert_eq!(rows["12"].start, "2026-12-17T21:33:44");
         assert_eq!(parse_parsable("4711\n").unwrap(), "4711");
         assert_eq!(parse_parsable("4711;cluster2").unwrap(), "4711");
         assert!(parse_parsable("sbatch: error: Batch job submission failed").is_err());

@@ -120,6 +120,8 @@ struct Tracked {
     exclude: Vec<String>,
     resubmits: u32,
     state: String,
+    /// Start time of the current run (to see a requeue that happened between two polls).
+    started: String,
     shown: Option<Running>,
     _lock: InstanceLock,
 }
@@ -194,6 +196,7 @@ fn claim(project: &Project, slurm: &Slurm, item: &Item, name: &str, ui: &Ui) -> 
                     exclude: Vec::new(),
                     resubmits: 0,
                     state: String::new(),
+                    started: String::new(),
                     shown: None,
                     _lock: lock,
                 })));
@@ -260,7 +263,7 @@ fn submit(project: &Project, slurm: &Slurm, res: &JobResources, stage: &str, fre
             ui.line(&format!("warning: cannot record Slurm job {job} of {name} (a later run cannot adopt it): {e:#}"));
         }
         ui.line(&format!("submit  {name} (Slurm job {job})"));
-        out.push(Tracked { i, name, key, tmp, job, since: Instant::now(), exclude: Vec::new(), resubmits: 0, state: String::new(), shown: None, _lock: lock });
+        out.push(Tracked { i, name, key, tmp, job, since: Instant::now(), exclude: Vec::new(), resubmits: 0, state: String::new(), started: String::new(), shown: None, _lock: lock });
     }
     (out, failed)
 }
@@ -308,6 +311,16 @@ fn wait(project: &Project, slurm: &Slurm, res: &JobResources, mut tracked: Vec<T
                 None => Phase::Active,
             };
             if let Some(r) = &row {
+                if r.state == "RUNNING" && t.state == "RUNNING" && !t.started.is_empty() && r.start != t.started {
+                    ui.line(&format!("requeue {} (Slurm job {} was requeued and started again)", t.name, t.job));
+                    if let Some(s) = t.shown.take() {
+                        s.clear();
+                    }
+                    t.shown = Some(ui.start(&format!("{} (Slurm job {} on {})", t.name, t.job, r.nodes), t.tmp.log.clone()));
+                }
+                if r.state == "RUNNING" {
+                    t.started = r.start.clone();
+                }
                 if r.state != t.state {
                     if r.state == "RUNNING" && t.shown.is_none() {
                         t.shown = Some(ui.start(&format!("{} (Slurm job {} on {})", t.name, t.job, r.nodes), t.tmp.log.clone()));
@@ -370,9 +383,10 @@ fn resubmit(project: &Project, slurm: &Slurm, res: &JobResources, t: &mut Tracke
 /// one is expected) or report how it failed.
 fn resolve(project: &Project, slurm: &Slurm, t: Tracked, row: Option<Row>, ui: &Ui, report: Report) {
     let store = &project.store;
-    let state = row.as_ref().map(|r| r.state.clone()).unwrap_or_default();
+    // A job purged from squeue's listing: sacct knows how it ended, where there is accounting.
+    let state = row.as_ref().map(|r| r.state.clone()).or_else(|| slurm.accounting_state(&t.job)).unwrap_or_default();
     // Completed (or gone without a trace): the entry is expected; FAILED: the outcome is.
-    let expect_files = matches!(state.as_str(), "COMPLETED" | "FAILED" | "");
+    let expect_files = matches!(phase(&state), Phase::Completed) || state.is_empty() || state.starts_with("FAILED");
     let wait_for = if expect_files { Duration::from_secs_f64(slurm.settings.latency_wait_s) } else { Duration::ZERO };
     let start = Instant::now();
     loop {
@@ -380,7 +394,12 @@ fn resolve(project: &Project, slurm: &Slurm, t: Tracked, row: Option<Row>, ui: &
             Ok(Lookup::Hit(m)) => {
                 clear_job(store, &t.key);
                 slurm.forget(&t.job);
-                let msg = format!("done    {} ({}; Slurm job {})", t.name, m.run_summary(), t.job);
+                // Slurm's own log of a job that went well is empty: drop it.
+                let own = slurm_log_dir(store).join(format!("{}.out", t.job));
+                if std::fs::metadata(&own).is_ok_and(|m| m.len() == 0) {
+                    let _ = std::fs::remove_file(&own);
+                }
+                let msg = format!("done    {} ({})", t.name, m.run_summary());
                 match t.shown {
                     Some(s) => s.done(ui, &msg),
                     None => ui.line(&msg),

@@ -78,13 +78,16 @@ pub struct Manifest {
 
 impl Manifest {
     /// "116.2 s, peak 463 MiB, 2 threads, CPU 205.9 s, 7% stolen by the hypervisor": how the
-    /// run went (the steal only where it was at least 1%).
+    /// run went (the steal only where it was at least 1%; the Slurm job and node where one built it).
     pub fn run_summary(&self) -> String {
         let mut s = format!("{:.1} s, peak {:.0} MiB", self.wall_s, self.peak_rss_bytes as f64 / 1048576.0);
         if let Some(r) = &self.resources {
             s.push_str(&format!(", {} thread{}, CPU {:.1} s", r.threads, if r.threads == 1 { "" } else { "s" }, r.cpu_s));
             if let Some(x) = r.steal_share.filter(|&x| x >= 0.01) {
                 s.push_str(&format!(", {:.0}% stolen by the hypervisor", 100.0 * x));
+            }
+            if let Some(job) = &r.slurm_job {
+                s.push_str(&format!(", Slurm job {job} on {}", r.host.as_deref().unwrap_or("?")));
             }
         }
         s
@@ -100,6 +103,12 @@ pub struct Resources {
     pub cpu_s: f64,
     /// Share of the machine's CPU time stolen by the hypervisor during the run, if known.
     pub steal_share: Option<f64>,
+    /// The machine it ran on (absent in entries written before it was recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub host: Option<String>,
+    /// The Slurm job that built it (`123` or `123_4`), when the slurm executor did.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub slurm_job: Option<String>,
 }
 
 /// When and how a stage ran, as [`Store::commit`] records it.

@@ -56,6 +56,15 @@ pub fn outcome_path(tmp: &TmpEntry) -> PathBuf {
     tmp.dir.join("outcome.json")
 }
 
+/// This job's id as squeue shows it: `ARRAY_TASK` (`123_4`) in an array, else `SLURM_JOB_ID`.
+fn slurm_task_id() -> String {
+    let var = |n: &str| std::env::var(n).ok().filter(|v| !v.is_empty());
+    match (var("SLURM_ARRAY_JOB_ID"), var("SLURM_ARRAY_TASK_ID")) {
+        (Some(a), Some(t)) => format!("{a}_{t}"),
+        _ => var("SLURM_JOB_ID").unwrap_or_else(|| "?".into()),
+    }
+}
+
 fn now_unix() -> f64 {
     SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0)
 }
@@ -88,7 +97,7 @@ pub fn run_task(spec_path: &Path) -> Result<i32> {
     let store = Store::new(&spec.store);
     let key = spec.record.key();
     let host = hostname();
-    let job = std::env::var("SLURM_JOB_ID").unwrap_or_else(|_| "?".into());
+    let job = slurm_task_id();
     let restarts = std::env::var("SLURM_RESTART_COUNT").unwrap_or_else(|_| "0".into());
     // A job requeued after it committed has nothing left to do.
     if let Lookup::Hit(_) = store.lookup(&key)? {
@@ -122,7 +131,7 @@ pub fn run_task(spec_path: &Path) -> Result<i32> {
     if !o.success() {
         return fail(o.describe(), o.wall_s);
     }
-    let resources = Resources { threads: spec.threads, cpu_s: o.cpu_s, steal_share: o.steal_share };
+    let resources = Resources { threads: spec.threads, cpu_s: o.cpu_s, steal_share: o.steal_share, host: Some(host.clone()), slurm_job: Some(slurm_task_id()) };
     let timing = RunTiming { started_unix: started, finished_unix: finished, wall_s: o.wall_s, peak_rss_bytes: o.peak_rss_bytes, resources };
     store.commit(tmp, &spec.instance, &spec.record, timing).with_context(|| format!("committing {} into {}", spec.instance, spec.store.display()))?;
     Ok(0)
