@@ -180,7 +180,15 @@ fn claim(project: &Project, slurm: &Slurm, item: &Item, name: &str, ui: &Ui) -> 
         }
     }
     if let Some(rec) = read_record(store, &key) {
-        let row = slurm.poll()?.and_then(|s| s.rows.get(&rec.job).cloned());
+        // A listing is needed to tell a live job from a finished one (poll gives up with an
+        // error after `squeue_retries` failures).
+        let snap = loop {
+            match slurm.poll()? {
+                Some(s) => break s,
+                None => std::thread::sleep(slurm.interval()),
+            }
+        };
+        let row = snap.rows.get(&rec.job).cloned();
         let spec: Option<TaskSpec> = std::fs::read(spec_path(store, &key)).ok().and_then(|b| serde_json::from_slice(&b).ok());
         if let (Some(row), Some(spec)) = (row, spec) {
             if phase(&row.state) == Phase::Active {
