@@ -4,8 +4,10 @@
 //! jobs, an orphaned job adopted by the next run, two runners sharing one cache.
 //!
 //! Without a cluster these tests say so and pass, unless `FLYPIPE_SLURM=required` (CI sets it,
-//! after bringing the cluster up): then a missing cluster fails them.
+//! after bringing the cluster up): then a missing cluster fails them. One test needs no cluster:
+//! stand-in Slurm commands show a node failure and a job purged from the listing.
 
+use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
@@ -226,3 +228,90 @@ fn two_runners_sharing_a_cache_submit_each_instance_once() {
     no_leftovers(&p);
 }
 
+
+/// A stand-in for Slurm's commands on PATH, for what a one-node cluster cannot show: `sbatch`
+/// records its arguments and runs the script in the background (the first submission's node
+/// "fails" instead: NODE_FAIL on `node1`); `squeue` lists RUNNING until the script is done,
+/// then COMPLETED, except the jobs named in `purged` (gone from the listing, as after
+/// MinJobAge); `sacct` says TIMEOUT for those.
+fn fake_slurm(dir: &Path, purged: &[&str]) -> std::path::PathBuf {
+    let bin = dir.join("fakebin");
+    std::fs::create_dir_all(&bin).unwrap();
+    let st = dir.join("fakestate");
+    std::fs::create_dir_all(&st).unwrap();
+    let st = st.display().to_string();
+    let write = |name: &str, text: String| {
+        let p = bin.join(name);
+        std::fs::write(&p, text).unwrap();
+        std::fs::set_permissions(&p, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+    };
+    write(
+        "sbatch",
+        format!(
+            r#"#!/bin/sh
+n=$(cat {st}/counter 2>/dev/null || echo 0); n=$((n + 1)); echo $n > {st}/counter
+echo "$@" >> {st}/sbatch.log
+cat > {st}/script.$n
+if [ $n -gt 1 ]; then
+  (SLURM_JOB_ID=$n sh {st}/script.$n > /dev/null 2>&1; touch {st}/done.$n) &
+fi
+echo $n
+"#
+        ),
+    );
+    let purged = purged.join(" ");
+    write(
+        "squeue",
+        format!(
+            r#"#!/bin/sh
+n=$(cat {st}/counter 2>/dev/null || echo 0)
+i=1
+while [ $i -le $n ]; do
+  if [ $i -eq 1 ]; then echo "1|NODE_FAIL|NodeDown|node1|N/A"
+  elif [ -e {st}/done.$i ]; then
+    case " {purged} " in *" $i "*) ;; *) echo "$i|COMPLETED|None|node2|N/A" ;; esac
+  else echo "$i|RUNNING|None|node2|2026-12-17T00:00:0$i"; fi
+  i=$((i + 1))
+done
+"#
+        ),
+    );
+    write("sacct", "#!/bin/sh\necho TIMEOUT\n".to_string());
+    write("scancel", "#!/bin/sh\nexit 0\n".to_string());
+    bin
+}
+
+fn with_path(cmd: &mut Command, bin: &Path) {
+    cmd.env("PATH", format!("{}:{}", bin.display(), std::env::var("PATH").unwrap_or_default()));
+}
+
+#[test]
+fn a_failed_node_is_resubmitted_without_it_and_a_purged_job_is_asked_of_sacct() {
+    // No cluster needed: the stand-in commands above.
+    let p = Project::new(&pipeline("sleep: 0"));
+    let bin = fake_slurm(p.path(), &[]);
+    let mut cmd = p.cmd(&["run", "a", "--until", "a", "--executor", "slurm"]);
+    with_path(&mut cmd, &bin);
+    let o = cmd.output().unwrap();
+    let out = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert!(o.status.success(), "{out}");
+    assert!(out.contains("resubmit a (node node1 failed; Slurm job 2, excluding node1)"), "{out}");
+    let log = std::fs::read_to_string(p.path().join("fakestate/sbatch.log")).unwrap();
+    let calls: Vec<&str> = log.lines().collect();
+    assert_eq!(calls.len(), 2, "{log}");
+    assert!(!calls[0].contains("--exclude") && calls[1].contains("--exclude=node1"), "{log}");
+    assert!(out.contains("Slurm job 2 on "), "{out}");
+    no_leftovers(&p);
+
+    // A job gone from squeue's listing without an entry: sacct's state names the failure. Here
+    // the stage cannot even start (its spec is gone), so no entry appears.
+    let q = Project::new(&pipeline("sleep: 0").replace("latency_wait_s: 10", "latency_wait_s: 1"));
+    let bin = fake_slurm(q.path(), &["2"]);
+    std::fs::write(bin.join("sbatch"), std::fs::read_to_string(bin.join("sbatch")).unwrap().replace("(SLURM_JOB_ID=$n sh", "(rm -f \"$(grep -o \"/[^']*task.json\" {st}/script.$n)\"; SLURM_JOB_ID=$n sh".replace("{st}", &q.path().join("fakestate").display().to_string()).as_str())).unwrap();
+    let mut cmd = q.cmd(&["run", "a", "--until", "a", "--executor", "slurm"]);
+    with_path(&mut cmd, &bin);
+    let o = cmd.output().unwrap();
+    let out = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert_eq!(o.status.code(), Some(1), "{out}");
+    assert!(out.contains("FAILED  a: Slurm job 2 ended TIMEOUT"), "{out}");
+}
