@@ -71,7 +71,8 @@ pub fn slurm_log_dir(store: &Store) -> PathBuf {
     store.root.join("slurm")
 }
 
-fn read_record(store: &Store, key: &str) -> Option<JobRecord> {
+/// The job record of `key`, if a Slurm job was submitted for it and not yet resolved.
+pub fn read_record(store: &Store, key: &str) -> Option<JobRecord> {
     serde_json::from_slice(&std::fs::read(record_path(store, key)).ok()?).ok()
 }
 

@@ -58,7 +58,13 @@ pub fn assess(project: &Project) -> Result<Vec<Assessment>> {
                 Lookup::Corrupt { reason, moved_to } => {
                     Freshness::Stale(vec![format!("cache entry was corrupt ({reason}); moved to {}", moved_to.display())])
                 }
-                Lookup::Miss => Freshness::Stale(reasons(locked.map(|l| (&l.key, &l.record)), &key, &record, &[])),
+                Lookup::Miss => {
+                    let mut r = reasons(locked.map(|l| (&l.key, &l.record)), &key, &record, &[]);
+                    if let Some(job) = crate::slurm_run::read_record(&project.store, &key) {
+                        r.insert(0, format!("being built by Slurm job {} (submitted by {})", job.job, job.runner));
+                    }
+                    Freshness::Stale(r)
+                }
             };
             out.push(Assessment { instance: inst.name.clone(), freshness, key: Some(key) });
         } else {

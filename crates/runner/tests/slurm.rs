@@ -199,6 +199,8 @@ fn interrupt_cancels_and_an_orphaned_job_is_adopted() {
     // SAFETY: as above.
     unsafe { libc::kill(child.id() as i32, libc::SIGKILL) };
     child.wait().unwrap();
+    let status = q.ok(&["status"]);
+    assert!(status.contains(&format!("stale   a: being built by Slurm job {job} (submitted by pid")), "{status}");
     let (code, out) = q.out(&["run", "a", "--until", "a"]);
     assert_eq!(code, 1, "{out}");
     assert!(out.contains(&format!("Slurm job {job} (submitted by pid")) && out.contains("is still building a"), "{out}");
