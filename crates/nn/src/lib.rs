@@ -6,6 +6,7 @@
 //! - [`graph`]: a graph folder (from the `connectome` or `controls` stage) made ready for the model;
 //! - [`running_norm`], [`layers`]: observation normalisation; linear layers and the Gaussian head;
 //! - [`flygm`]: the connectome graph model (paper Sec. 3.1, Alg. 1);
+//! - [`gnn`]: the standard GNN layers of App. H (GCN, EdgeConv, GAT, GraphSAGE, PNA) and their memory budget;
 //! - [`mlp`], [`snn`]: the baselines (paper Sec. 4.1, App. F);
 //! - [`policy`]: the one interface all of them expose, their configs and the study's variants;
 //! - [`gaussian`]: the policies' output distribution (log-density, entropy, seeded sampling);
@@ -33,6 +34,7 @@ mod fnv;
 pub mod flygm;
 pub mod fused;
 pub mod gaussian;
+pub mod gnn;
 pub mod graph;
 pub mod il;
 pub mod layers;
