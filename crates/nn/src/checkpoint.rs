@@ -121,6 +121,8 @@ impl Trained {
         let config = read_config(dir, stem)?;
         let graph = match &config.model {
             crate::policy::ModelConfig::Flygm(g) => Some((crate::graph::folder(g.topology, connectome, controls), g.weights, g.operator.clone())),
+            // A GNN reads the graph's edges only (unit weights, as stored).
+            crate::policy::ModelConfig::Gnn(g) => Some((crate::graph::folder(g.topology, connectome, controls), crate::graph::Weights::Unweighted, crate::graph::OperatorScale::AsStored)),
             _ => None,
         };
         Ok(Trained { config, graph })

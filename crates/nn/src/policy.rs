@@ -124,6 +124,8 @@ pub enum ModelConfig {
     Mlp(MlpConfig),
     /// The spiking baseline (paper App. F).
     Snn(SnnConfig),
+    /// A standard GNN on the connectome's edges (paper App. H).
+    Gnn(crate::gnn::GnnConfig),
 }
 
 /// Everything needed to build (or rebuild) a policy, except a FlyGM model's graph.
@@ -154,7 +156,7 @@ pub fn global_rng_lock() -> std::sync::MutexGuard<'static, ()> {
 
 /// Builds a fresh policy; parameters are drawn from libtorch's generator, seeded with `seed`
 /// (under [`global_rng_lock`], so the same seed gives the same parameters in any thread).
-/// FlyGM needs `graph`.
+/// FlyGM and the GNNs need `graph`.
 pub fn build(cfg: &PolicyConfig, graph: Option<ModelGraph>, seed: u64) -> Result<Box<dyn Policy>> {
     let _rng = global_rng_lock();
     tch::manual_seed(seed as i64);
@@ -162,6 +164,8 @@ pub fn build(cfg: &PolicyConfig, graph: Option<ModelGraph>, seed: u64) -> Result
     Ok(match (&cfg.model, graph) {
         (ModelConfig::Flygm(_), Some(g)) => Box::new(FlyGm::new(cfg.clone(), g, norm)?),
         (ModelConfig::Flygm(_), None) => bail!("a FlyGM policy needs its graph"),
+        (ModelConfig::Gnn(_), Some(g)) => Box::new(crate::gnn::GnnPolicy::new(cfg.clone(), g, norm)?),
+        (ModelConfig::Gnn(_), None) => bail!("a GNN policy needs its graph"),
         (ModelConfig::Mlp(_), _) => Box::new(Mlp::new(cfg.clone(), norm)?),
         (ModelConfig::Snn(_), _) => Box::new(Snn::new(cfg.clone(), norm)?),
     })
@@ -200,12 +204,15 @@ pub enum Variant {
     Mlp,
     /// The SNN baseline.
     Snn,
+    /// A standard GNN on the connectome's (unweighted) edges.
+    Gnn(crate::gnn::GnnLayer),
 }
 
 /// `(name, variant)` for every model the study trains: paper Table 1 (FlyGM, DP rewiring,
-/// Erdos-Renyi, MLP), App. F (SNN) and App. G (the weight x descriptor ablations). The graph
-/// controls are unit-weighted with per-neuron descriptors (paper Sec. 4.1).
-pub const VARIANTS: [(&str, Variant); 10] = [
+/// Erdos-Renyi, MLP), App. F (SNN), App. G (the weight x descriptor ablations) and App. H (the
+/// standard GNNs). The graph controls are unit-weighted with per-neuron descriptors (paper
+/// Sec. 4.1).
+pub const VARIANTS: [(&str, Variant); 15] = [
     ("flygm", graph(Topology::Connectome, Weights::Weighted, Descriptors::PerNeuron)),
     ("flygm_unweighted", graph(Topology::Connectome, Weights::Unweighted, Descriptors::PerNeuron)),
     ("flygm_shared_desc", graph(Topology::Connectome, Weights::Weighted, Descriptors::PerSuperClass)),
@@ -216,6 +223,11 @@ pub const VARIANTS: [(&str, Variant); 10] = [
     ("erdos_renyi", graph(Topology::ErdosRenyi, Weights::Unweighted, Descriptors::PerNeuron)),
     ("mlp", Variant::Mlp),
     ("snn", Variant::Snn),
+    ("gcn", Variant::Gnn(crate::gnn::GnnLayer::Gcn)),
+    ("edgecnn", Variant::Gnn(crate::gnn::GnnLayer::Edgeconv)),
+    ("gat", Variant::Gnn(crate::gnn::GnnLayer::Gat)),
+    ("sage", Variant::Gnn(crate::gnn::GnnLayer::Sage)),
+    ("pna", Variant::Gnn(crate::gnn::GnnLayer::Pna)),
 ];
 
 const fn graph(topology: Topology, weights: Weights, descriptors: Descriptors) -> Variant {

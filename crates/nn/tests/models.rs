@@ -35,11 +35,16 @@ fn configs() -> Vec<(&'static str, PolicyConfig, bool)> {
         ("mlp", mlp_cfg(), false),
         ("snn", snn_cfg(), false),
     ]
+    .into_iter()
+    .chain(gnn_layers().into_iter().map(|(name, l)| (name, gnn_cfg(l), true)))
+    .collect()
 }
 
 fn graph_for(cfg: &PolicyConfig, needs: bool) -> Option<flypipe_nn::graph::ModelGraph> {
     let w = match &cfg.model {
         policy::ModelConfig::Flygm(g) => g.weights,
+        // A GNN reads the edges only, as `checkpoint::Trained` loads its graph.
+        policy::ModelConfig::Gnn(_) => Weights::Unweighted,
         _ => Weights::Weighted,
     };
     needs.then(|| graph(40, w))

@@ -82,6 +82,20 @@ pub fn snn_cfg() -> PolicyConfig {
     }
 }
 
+/// A standard-GNN config (App. H) of `layer`, small.
+pub fn gnn_cfg(layer: flypipe_nn::gnn::GnnLayer) -> PolicyConfig {
+    PolicyConfig {
+        model: ModelConfig::Gnn(flypipe_nn::gnn::GnnConfig { layer, dim: 4, depth: 2, enc_dim: 8, dec_hidden: vec![16], topology: Topology::Connectome }),
+        ..flygm_cfg(Descriptors::None, Update::Replace, Weights::Weighted)
+    }
+}
+
+/// Every standard GNN layer with its variant name.
+pub fn gnn_layers() -> [(&'static str, flypipe_nn::gnn::GnnLayer); 5] {
+    use flypipe_nn::gnn::GnnLayer::*;
+    [("gcn", Gcn), ("edgecnn", Edgeconv), ("gat", Gat), ("sage", Sage), ("pna", Pna)]
+}
+
 /// TEST DATA: `episodes` episodes of `len` steps; observations are sinusoids with
 /// per-episode phases and an offset/scale that RunningNorm has to learn; the expert is a fixed
 /// smooth function of the current observation: mean = tanh(A obs), std = 0.15 + 0.1 sigmoid(B obs).

@@ -1,0 +1,232 @@
+//! A standard-GNN policy (paper App. H): FlyGM's body with a standard GNN in place of FlyGM's
+//! message passing, so that the comparison isolates the layer. The same node partition and
+//! edges (the connectome's, unweighted), the same encoder, afferent gate, efferent decoder and
+//! Gaussian head; no neuron descriptors (they are FlyGM's own):
+//!
+//! ```text
+//! x~   = ReLU(Enc(RunningNorm(x_t)))
+//! H[Va] <- tanh(W_g [H[Va] || x~] + b_g)            once per control step
+//! for each of the `depth` layers: H <- tanh(Layer(H))   (GCN | SAGE | GAT | EdgeConv | PNA)
+//! a_t ~ N(mu, sigma), (mu, sigma) = heads(ReLU-MLP(flatten(H[Ve])))
+//! ```
+//!
+//! `H` (`[N, B, dim]`) is the recurrent state, carried between control steps and cleared at an
+//! episode's start, as FlyGM's. The `tanh` after every layer is our choice: it bounds the
+//! recurrent state as FlyGM's `f_psi` does (PyG's models put a ReLU between layers and nothing
+//! after the last, for a feed-forward use).
+
+use super::conv::{EdgeConv, GatConv, GcnConv, PnaConv, SageConv};
+use super::structure::GnnGraph;
+use crate::graph::ModelGraph;
+use crate::layers::{GaussianHead, Linear};
+use crate::policy::{Gaussian, ModelConfig, Policy, PolicyConfig, PolicyCore, Topology};
+use crate::running_norm::RunningNorm;
+use anyhow::{bail, ensure, Result};
+use serde::{Deserialize, Serialize};
+use tch::{Device, Kind, Tensor};
+
+/// Which standard GNN layer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GnnLayer {
+    /// GCN (Kipf & Welling).
+    Gcn,
+    /// EdgeConv, the layer of PyG's EdgeCNN (Wang et al.).
+    Edgeconv,
+    /// GAT, one head (Velickovic et al.).
+    Gat,
+    /// GraphSAGE with mean aggregation (Hamilton et al.).
+    Sage,
+    /// PNA (Corso et al.).
+    Pna,
+}
+
+impl GnnLayer {
+    /// The memory-budget kind of this layer.
+    pub fn kind(self) -> super::LayerKind {
+        match self {
+            GnnLayer::Gcn => super::LayerKind::Gcn,
+            GnnLayer::Edgeconv => super::LayerKind::EdgeConv,
+            GnnLayer::Gat => super::LayerKind::Gat,
+            GnnLayer::Sage => super::LayerKind::Sage,
+            GnnLayer::Pna => super::LayerKind::Pna,
+        }
+    }
+}
+
+/// A standard-GNN policy's architecture.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GnnConfig {
+    /// The layer.
+    pub layer: GnnLayer,
+    /// Node embedding dimension (paper App. H: GCN 16, EdgeCNN 4, GAT 8, SAGE 16, PNA 4).
+    pub dim: usize,
+    /// Layers per control step (paper App. H: GCN 4, EdgeCNN 2, GAT 2, SAGE 4, PNA 2).
+    pub depth: usize,
+    /// Encoder width (FlyGM's `enc_dim`).
+    pub enc_dim: usize,
+    /// Hidden widths of the decoder MLP (FlyGM's `dec_hidden`).
+    pub dec_hidden: Vec<usize>,
+    /// Which graph's edges (recorded; the stage picks the folder). Always read unweighted.
+    pub topology: Topology,
+}
+
+enum Layer {
+    Gcn(GcnConv),
+    Sage(SageConv),
+    Gat(GatConv),
+    Edge(EdgeConv),
+    Pna(PnaConv),
+}
+
+impl Layer {
+    fn forward(&self, g: &GnnGraph, x: &Tensor) -> Tensor {
+        match self {
+            Layer::Gcn(l) => l.forward(g, x),
+            Layer::Sage(l) => l.forward(g, x),
+            Layer::Gat(l) => l.forward(g, x),
+            Layer::Edge(l) => l.forward(g, x),
+            Layer::Pna(l) => l.forward(g, x),
+        }
+    }
+}
+
+/// A standard-GNN policy on one graph.
+pub struct GnnPolicy {
+    core: PolicyCore,
+    g: GnnConfig,
+    graph: ModelGraph,
+    gnn: GnnGraph,
+    aff: Tensor,
+    eff: Tensor,
+    enc: Linear,
+    gate: Linear,
+    layers: Vec<Layer>,
+    dec: Vec<Linear>,
+    head: GaussianHead,
+    h: Option<Tensor>,
+}
+
+impl GnnPolicy {
+    /// Builds the model on `graph`'s edges and partition (parameters from libtorch's current
+    /// generator state).
+    pub fn new(cfg: PolicyConfig, graph: ModelGraph, norm: RunningNorm) -> Result<Self> {
+        let ModelConfig::Gnn(g) = &cfg.model else { bail!("GnnPolicy::new: not a GNN config") };
+        let g = g.clone();
+        ensure!(g.dim > 0 && g.depth > 0 && g.enc_dim > 0, "GNN: dim, depth and enc_dim must be positive");
+        let (row_ptr, col) = csr_pattern(&graph)?;
+        let gnn = GnnGraph::from_csr(graph.n(), &row_ptr, &col)?;
+        let core = PolicyCore::new(cfg.clone(), norm);
+        let root = core.vs.root();
+        let he = |p: tch::nn::Path, i: usize, o: usize| Linear::with_gain(p, i, o, std::f64::consts::SQRT_2);
+        let enc = he(&root / "encoder", cfg.obs_dim, g.enc_dim);
+        let gate = he(&root / "afferent_gate", g.dim + g.enc_dim, g.dim);
+        let layers = (0..g.depth)
+            .map(|k| {
+                let p = &root / "gnn" / k;
+                match g.layer {
+                    GnnLayer::Gcn => Layer::Gcn(GcnConv::new(&p, g.dim, g.dim)),
+                    GnnLayer::Sage => Layer::Sage(SageConv::new(&p, g.dim, g.dim)),
+                    GnnLayer::Gat => Layer::Gat(GatConv::new(&p, g.dim, g.dim)),
+                    GnnLayer::Edgeconv => Layer::Edge(EdgeConv::new(&p, g.dim, g.dim)),
+                    GnnLayer::Pna => Layer::Pna(PnaConv::new(&p, g.dim, g.dim)),
+                }
+            })
+            .collect();
+        let mut dec = Vec::new();
+        let mut fan_in = graph.efferent.len() * g.dim;
+        for (i, &w) in g.dec_hidden.iter().enumerate() {
+            dec.push(he(&root / "decoder" / i, fan_in, w));
+            fan_in = w;
+        }
+        let head = GaussianHead::new(&root / "head", fan_in, cfg.act_dim, cfg.min_std);
+        Ok(GnnPolicy { aff: Tensor::from_slice(&graph.afferent), eff: Tensor::from_slice(&graph.efferent), core, g, graph, gnn, enc, gate, layers, dec, head, h: None })
+    }
+
+    /// The graph as the layers see it.
+    pub fn gnn_graph(&self) -> &GnnGraph {
+        &self.gnn
+    }
+}
+
+/// The row pointers and column indices of the graph's operator (the pattern; values unused).
+fn csr_pattern(graph: &ModelGraph) -> Result<(Vec<i32>, Vec<i32>)> {
+    let w = graph.w.w();
+    let ptr: Vec<i32> = Vec::try_from(w.crow_indices().to_kind(Kind::Int))?;
+    let col: Vec<i32> = Vec::try_from(w.col_indices().to_kind(Kind::Int))?;
+    Ok((ptr, col))
+}
+
+impl Policy for GnnPolicy {
+    fn step(&mut self, obs: &Tensor) -> Gaussian {
+        let kind = self.enc.ws.kind();
+        let b = obs.size()[0];
+        let (n, c) = (self.graph.n() as i64, self.g.dim as i64);
+        let x = self.core.norm.normalize(&obs.to_kind(kind));
+        let xe = self.enc.forward(&x).relu();
+        let gx = self.gate.part(&xe, c as usize, self.g.enc_dim) + &self.gate.bs;
+        let mut h = match &self.h {
+            Some(h) if h.size()[1] == b => h.shallow_clone(),
+            _ => Tensor::zeros([n, b, c], (kind, Device::Cpu)),
+        };
+        let ha = h.index_select(0, &self.aff);
+        let ga = (self.gate.part(&ha, 0, c as usize) + gx.unsqueeze(0)).tanh();
+        h = h.index_copy(0, &self.aff, &ga);
+        for l in &self.layers {
+            h = l.forward(&self.gnn, &h).tanh();
+        }
+        let ne = self.graph.efferent.len() as i64;
+        let mut y = h.index_select(0, &self.eff).permute([1, 0, 2]).reshape([b, ne * c]);
+        self.h = Some(h);
+        for l in &self.dec {
+            y = l.forward(&y).relu();
+        }
+        let (mean, std) = self.head.forward(&y);
+        Gaussian { mean, std }
+    }
+
+    fn reset(&mut self) {
+        self.h = None;
+    }
+
+    fn reset_where(&mut self, done: &[bool]) {
+        if let Some(h) = &self.h {
+            assert_eq!(done.len() as i64, h.size()[1], "reset_where: one flag per environment");
+            let done = Tensor::from_slice(done).view([1, -1, 1]);
+            self.h = Some(h.masked_fill(&done, 0.0));
+        }
+    }
+
+    fn detach_state(&mut self) {
+        self.h = self.h.as_ref().map(|h| h.detach());
+    }
+
+    fn state(&self) -> Vec<Tensor> {
+        self.h.iter().map(|h| h.shallow_clone()).collect()
+    }
+
+    fn set_state(&mut self, s: Vec<Tensor>) {
+        self.h = s.into_iter().next();
+    }
+
+    fn initial_state(&self, b: usize) -> Vec<Tensor> {
+        vec![Tensor::zeros([self.graph.n() as i64, b as i64, self.g.dim as i64], (self.enc.ws.kind(), Device::Cpu))]
+    }
+
+    fn state_batch_dims(&self) -> Vec<i64> {
+        vec![1]
+    }
+
+    fn core(&self) -> &PolicyCore {
+        &self.core
+    }
+
+    fn core_mut(&mut self) -> &mut PolicyCore {
+        &mut self.core
+    }
+
+    fn graph_fingerprint(&self) -> Option<String> {
+        Some(self.graph.fingerprint.clone())
+    }
+}
