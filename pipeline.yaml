@@ -207,6 +207,11 @@ stages:
         - erdos_renyi                    # Sec. 4.1: matched node and edge counts, unit weights, per-neuron descriptors
         - mlp                            # Sec. 4.1: 4 x 512
         - snn                            # App. F
+        - gcn                            # App. H: the standard GNNs on the connectome's edges (il.params.gnn)
+        - edgecnn                        # App. H
+        - gat                            # App. H
+        - sage                           # App. H
+        - pna                            # App. H
       seed: [0, 1, 2]          # our choice: the paper reports mean +- std over "multiple runs" (count not stated)
     params:
       torch_threads: 1         # our choice: libtorch intra-op threads per instance; a parameter because results depend on it (dense-product reduction order; measured: MLP checkpoints differ at 1 vs 2), and 1 is also the fastest at demo sizes on a loaded 2-core machine (run instances in parallel with -j instead)
@@ -238,6 +243,13 @@ stages:
         v_threshold: 1.0       # SpikingJelly default
         v_reset: 0.0           # SpikingJelly default (hard reset)
         surrogate_alpha: 2.0   # SpikingJelly ATan default
+      gnn:                     # the standard GNNs of paper App. H (flypipe_nn::gnn, checked against PyG 2.8.0): FlyGM's encoder (enc_dim), afferent gate, decoder (dec_hidden) and head around `depth` layers of `dim` channels, tanh after each (our choice: a bounded recurrent state like FlyGM's), on the connectome's edges with unit weights (our choice: GCN's normalisation needs non-negative weights; PyG's SAGE, EdgeConv and PNA take none); EdgeConv's MLP without batch norm (our choice: it would couple the environments of a batch)
+        gcn: {dim: 16, depth: 4}       # paper App. H, Table: the largest that fit one A100 80 GB
+        edgecnn: {dim: 4, depth: 2}    # paper App. H
+        gat: {dim: 8, depth: 2}        # paper App. H (one head)
+        sage: {dim: 16, depth: 4}      # paper App. H (mean aggregation, root weight)
+        pna: {dim: 4, depth: 2}        # paper App. H (mean/min/max/std x identity/amplification/attenuation)
+        memory_budget_gib: 16          # our choice: what one update may keep for backward (batch_size x seq_len steps, estimated before the model is built); the paper sized for 80 GB
       train:                   # the IL loop (flypipe_nn::il)
         epochs: 100            # our choice (paper: "trained to convergence"); the best-validation epoch is kept
         batch_size: 16         # our choice: sequences per update (= environments batched along FlyGM's channels)
@@ -287,7 +299,7 @@ stages:
     deps: [il, connectome, controls, calibrate, rollouts]   # one instance per il instance (same matrix values); rollouts for env.json
     env: [flygym, cpu_isa]
     matrix:
-      model: [flygm, flygm_unweighted, flygm_shared_desc, flygm_shared_desc_unweighted, flygm_no_desc, flygm_no_desc_unweighted, rewired, erdos_renyi, mlp, snn]   # = il.matrix.model
+      model: [flygm, flygm_unweighted, flygm_shared_desc, flygm_shared_desc_unweighted, flygm_no_desc, flygm_no_desc_unweighted, rewired, erdos_renyi, mlp, snn, gcn, edgecnn, gat, sage, pna]   # = il.matrix.model
       seed: [0, 1, 2]          # = il.matrix.seed
     params:
       torch_threads: 1         # our choice: as il.torch_threads (results depend on it); the environments use the runner's threads
@@ -376,7 +388,7 @@ stages:
     deps: [il, ppo, connectome, controls, calibrate, rollouts, eval_expert]   # il, ppo: the instance with the same matrix values; eval_expert: the conditions, the bank, the episode list and the reference row
     env: [flygym, cpu_isa]
     matrix:
-      model: [flygm, flygm_unweighted, flygm_shared_desc, flygm_shared_desc_unweighted, flygm_no_desc, flygm_no_desc_unweighted, rewired, erdos_renyi, mlp, snn]   # = il.matrix.model
+      model: [flygm, flygm_unweighted, flygm_shared_desc, flygm_shared_desc_unweighted, flygm_no_desc, flygm_no_desc_unweighted, rewired, erdos_renyi, mlp, snn, gcn, edgecnn, gat, sage, pna]   # = il.matrix.model
       seed: [0, 1, 2]          # = il.matrix.seed
     params:
       torch_threads: 1         # = il.torch_threads

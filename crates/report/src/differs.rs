@@ -108,8 +108,14 @@ pub fn differences(study: &Study) -> Vec<Difference> {
     seeds.dedup();
     out.push(diff(
         "Models",
-        "FlyGM and its ablations, DP rewiring, Erdos-Renyi, MLP, SNN, four standard GNNs (Table 1, App. F-H)",
-        if models.is_empty() { "none evaluated".into() } else { format!("{}; no standard GNN baselines yet", models.join(", ")) },
+        "FlyGM and its ablations, DP rewiring, Erdos-Renyi, MLP, SNN, five standard GNNs (Table 1, App. F-H)",
+        if models.is_empty() {
+            "none evaluated".into()
+        } else if models.iter().any(|m| ["gcn", "edgecnn", "gat", "sage", "pna"].contains(&m.as_str())) {
+            models.join(", ")
+        } else {
+            format!("{}; no standard GNN in this profile's model list", models.join(", "))
+        },
         false,
     ));
     out.push(diff("Seeds", "mean +- std over \"multiple runs\" (count not stated)", format!("seeds {seeds:?}"), false));

@@ -39,6 +39,11 @@ pub const GNN: [(&str, u32, u32, f64, f64); 6] = [
     ("FlyGM", 32, 4, 2.34, 334.34),
 ];
 
+/// The row of [`GNN`] for a model key (`gcn`, `edgecnn`, `gat`, `sage`, `pna`, `flygm`).
+pub fn gnn_row(model: &str) -> Option<usize> {
+    ["gcn", "edgecnn", "gat", "sage", "pna", "flygm"].iter().position(|&k| k == model)
+}
+
 /// The paper's display name of a model key.
 pub fn display_name(model: &str) -> &str {
     match model {
@@ -52,6 +57,11 @@ pub fn display_name(model: &str) -> &str {
         "erdos_renyi" => "Erdős–Rényi",
         "mlp" => "MLP",
         "snn" => "SNN",
+        "gcn" => "GCN",
+        "edgecnn" => "EdgeCNN",
+        "gat" => "GAT",
+        "sage" => "GraphSAGE",
+        "pna" => "PNA",
         "expert" => "Expert (reference)",
         other => other,
     }

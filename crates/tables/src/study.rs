@@ -152,7 +152,7 @@ impl Records {
 
     /// App. H's two numbers per model: IL's Eval KL (the kept epoch's validation KL) and the
     /// mean closed-loop return after IL + PPO, over seeds; the paper's GNN rows beside them.
-    fn kl_return_table(&self, models: &[&str]) -> Result<Table> {
+    fn kl_return_table(&self, name: &str, models: &[&str]) -> Result<Table> {
         let mut groups = Vec::new();
         for &m in models {
             let kls: Vec<f64> = self.ils.iter().filter(|r| r["model"] == m).map(|r| f(&r["val_best"]["kl"], "il.json val_best.kl")).collect::<Result<_>>()?;
@@ -161,13 +161,14 @@ impl Records {
                 Ok(Value::over(&xs))
             };
             let mut rows = vec![MetricRow { metric: "ours".into(), cells: vec![Value::over(&kls), ret("ppo")?, ret("il")?], compare: Some("ours".into()), better: Better::Lower, digits: 2 }];
-            if m == "flygm" {
-                let (_, _, _, kl, r) = paper::GNN[5];
+            if let Some(i) = paper::gnn_row(m) {
+                let (_, _, _, kl, r) = paper::GNN[i];
                 rows.push(MetricRow { metric: "paper".into(), cells: vec![Some(Value { mean: kl, std: None }), Some(Value { mean: r, std: None }), None], compare: None, better: Better::Neither, digits: 2 });
             }
             groups.push(Group { label: display_name(m).to_string(), rows });
         }
-        for (g, d, k, kl, r) in paper::GNN.iter().take(5) {
+        // The paper's GNN rows this run did not train.
+        for (g, d, k, kl, r) in paper::GNN.iter().take(5).filter(|row| !models.iter().any(|m| paper::gnn_row(m).is_some_and(|i| paper::GNN[i].0 == row.0))) {
             groups.push(Group {
                 label: format!("{g} (dim {d}, depth {k})"),
                 rows: vec![MetricRow { metric: "paper".into(), cells: vec![Some(Value { mean: *kl, std: None }), Some(Value { mean: *r, std: None }), None], compare: None, better: Better::Neither, digits: 2 }],
@@ -176,13 +177,13 @@ impl Records {
         let episodes = self.expert["episodes_per_condition"].as_u64().unwrap_or(0);
         let caption = format!(
             "Eval KL: KL(policy ‖ expert) summed over action dimensions on the held-out validation windows, at the kept IL epoch. Avg. return: the mean closed-loop return (sum of the DeepMimic-style reward over the horizon) over every evaluation episode ({episodes} per condition), after IL + PPO and after IL alone; mean ± sample std over seeds {}. \
-             Data: {}; profile: {}. Paper rows: App. H (FlyWire v783, flybody, the paper's reward), not comparable in scale to ours. The GNN baselines are not built yet.",
+             Data: {}; profile: {}. Paper rows: App. H (FlyWire v783, flybody, the paper's reward), not comparable in scale to ours; a GNN with a paper row only was not trained in this profile (il.matrix.model). Our GNNs: il.gnn's dimension and depth on this run's connectome edges.",
             self.seeds(models),
             self.sources(models),
             self.profile,
         );
         Ok(Table {
-            name: "table_il_kl_return".into(),
+            name: name.into(),
             columns: vec!["Eval KL ↓".into(), "Avg. return ↑ (IL + PPO)".into(), "Avg. return ↑ (IL)".into()],
             column_better: vec![Better::Lower, Better::Higher, Better::Higher],
             groups,
@@ -210,7 +211,9 @@ impl Records {
             self.condition_table("table1_topologies_il", "Table 1's conditions after IL alone (before PPO; the paper reports IL + PPO only).", &topologies, "il", &[])?,
             self.condition_table("table_snn", "The SNN baseline (paper App. F, Table 3) under Table 1's conditions after IL + PPO.", &["snn"], "ppo", &paper::SNN)?,
             self.condition_table("table_ablation", "Ablation of edge weights and intrinsic descriptors in FlyGM (paper App. G) after IL + PPO.", &ablation, "ppo", &paper::ABLATION)?,
-            self.kl_return_table(&all)?,
+            self.kl_return_table("table_il_kl_return", &all)?,
+            // App. H's table: FlyGM and the standard GNNs this run trained, the paper's rows beside.
+            self.kl_return_table("table_gnn", &all.iter().copied().filter(|m| paper::gnn_row(m).is_some()).collect::<Vec<_>>())?,
         ])
     }
 }

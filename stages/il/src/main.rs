@@ -38,7 +38,9 @@ use flypipe_nn::flygm::{FlyGmConfig, Inject, LayerInit, PsiOutput, PsiWeights, U
 use flypipe_nn::graph::{ModelGraph, OperatorScale};
 use flypipe_nn::il::{self, ClosedLoopScore, IlParams};
 use flypipe_nn::mlp::MlpConfig;
-use flypipe_nn::policy::{self, ModelConfig, PolicyConfig, Variant};
+use flypipe_nn::gnn::{Budget, GnnConfig, GnnLayer};
+use flypipe_nn::graph::Weights;
+use flypipe_nn::policy::{self, ModelConfig, PolicyConfig, Topology, Variant};
 use flypipe_nn::{checkpoint, Policy};
 use flypipe_nn::snn::SnnConfig;
 use serde::Deserialize;
@@ -67,6 +69,40 @@ struct FlyGmParams {
     operator: OperatorScale,
 }
 
+/// A standard GNN's size (paper App. H: node dimension and depth).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct GnnSize {
+    dim: usize,
+    depth: usize,
+}
+
+/// The standard GNNs (paper App. H); encoder and decoder widths are FlyGM's.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct GnnParams {
+    gcn: GnnSize,
+    edgecnn: GnnSize,
+    gat: GnnSize,
+    sage: GnnSize,
+    pna: GnnSize,
+    /// What one training update may keep for the backward pass (GiB), estimated before the
+    /// model is built (`flypipe_nn::gnn::budget`): over it the instance fails with a message.
+    memory_budget_gib: f64,
+}
+
+impl GnnParams {
+    fn size(&self, layer: GnnLayer) -> &GnnSize {
+        match layer {
+            GnnLayer::Gcn => &self.gcn,
+            GnnLayer::Edgeconv => &self.edgecnn,
+            GnnLayer::Gat => &self.gat,
+            GnnLayer::Sage => &self.sage,
+            GnnLayer::Pna => &self.pna,
+        }
+    }
+}
+
 /// Shared by every model.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -87,6 +123,7 @@ struct Params {
     flygm: FlyGmParams,
     mlp: MlpConfig,
     snn: SnnConfig,
+    gnn: GnnParams,
     train: IlParams,
     dagger: DaggerParams,
     closed_loop: ClosedLoopParams,
@@ -199,6 +236,10 @@ fn main() {
             }),
             Variant::Mlp => ModelConfig::Mlp(p.mlp.clone()),
             Variant::Snn => ModelConfig::Snn(p.snn.clone()),
+            Variant::Gnn(layer) => {
+                let size = p.gnn.size(layer);
+                ModelConfig::Gnn(GnnConfig { layer, dim: size.dim, depth: size.depth, enc_dim: p.flygm.enc_dim, dec_hidden: p.flygm.dec_hidden.clone(), topology: Topology::Connectome })
+            }
         };
         let cfg = PolicyConfig {
             obs_dim: data.summary.obs_dim,
@@ -220,6 +261,30 @@ fn main() {
                 });
                 let ds = format!("{src} connectome ({}); {}", serde_json::to_value(topology)?.as_str().unwrap_or(""), data.summary.data_source);
                 (Some(g), info, ds)
+            }
+            Variant::Gnn(layer) => {
+                // The connectome's edges, unit weights (checkpoint::Trained reads it the same way).
+                let dir = flypipe_nn::graph::folder(Topology::Connectome, job.input("connectome")?, job.input("controls")?);
+                let g = ModelGraph::read_with(&dir, Weights::Unweighted, &OperatorScale::AsStored)?;
+                let size = p.gnn.size(layer);
+                let budget = Budget {
+                    kind: layer.kind(),
+                    nodes: g.n() as u64,
+                    edges: g.w.nnz() as u64,
+                    dim: size.dim as u64,
+                    depth: size.depth as u64,
+                    batch: p.train.batch_size as u64,
+                    steps: p.train.seq_len as u64,
+                    bytes_per_element: 4,
+                };
+                let bytes = budget.check((p.gnn.memory_budget_gib * (1u64 << 30) as f64) as u64)?;
+                let src = flypipe_nn::graph::data_source(&dir)?;
+                let info = json!({
+                    "topology": Topology::Connectome, "weights": Weights::Unweighted, "neurons": g.n(), "edges": g.w.nnz(),
+                    "afferent": g.afferent.len(), "efferent": g.efferent.len(), "fingerprint": g.fingerprint,
+                    "layer": layer, "dim": size.dim, "depth": size.depth, "estimated_backward_bytes": bytes,
+                });
+                (Some(g), info, format!("{src} connectome (edges only); {}", data.summary.data_source))
             }
             _ => (None, serde_json::Value::Null, format!("{} (no connectome)", data.summary.data_source)),
         };

@@ -40,7 +40,8 @@ fn profile_params(profile: &str) -> BTreeMap<String, Value> {
     }
     for (k, v) in f["profiles"][profile].as_object().unwrap() {
         if let Some(key) = k.strip_prefix("il.") {
-            if !key.starts_with("matrix.") {
+            // Matrix values and Slurm resources are not parameters.
+            if !key.starts_with("matrix.") && key != "resources" && !key.starts_with("resources.") {
                 merge(params.get_mut(key).unwrap_or_else(|| panic!("toy overrides unknown il.{key}")), v);
             }
         }
@@ -133,7 +134,7 @@ fn every_profile_gives_parameters_the_stage_accepts_and_unknown_models_are_refus
 fn every_model_trains_on_its_graph_and_checkpoints_reproduce() {
     let fx = fixture();
     // Two instances at a time (separate processes, one libtorch thread each), as `-j 2` would.
-    let models = ["flygm", "flygm_shared_desc_unweighted", "rewired", "erdos_renyi", "mlp", "snn"];
+    let models = ["flygm", "flygm_shared_desc_unweighted", "rewired", "erdos_renyi", "mlp", "snn", "gcn", "pna"];
     let results: Vec<(PathBuf, Value)> = models
         .chunks(2)
         .flat_map(|pair| {
@@ -160,6 +161,14 @@ fn every_model_trains_on_its_graph_and_checkpoints_reproduce() {
             continue;
         }
         assert!(ds.starts_with("synthetic connectome") && ds.ends_with("; test teacher"), "{model}: data_source {ds}");
+        if model == "gcn" || model == "pna" {
+            // A standard GNN (App. H) runs on the connectome's edges, unit weights, unscaled.
+            let want = ModelGraph::read_with(&fx.root.join("connectome"), Weights::Unweighted, &OperatorScale::AsStored).unwrap().fingerprint;
+            assert_eq!(cfg["graph_fingerprint"], json!(want), "{model}: trained on the wrong graph");
+            let info: Value = serde_json::from_str(&std::fs::read_to_string(out.join("il.json")).unwrap()).unwrap();
+            assert!(info["graph"]["estimated_backward_bytes"].as_u64().unwrap() > 0, "{model}: no memory estimate");
+            continue;
+        }
         let (dir, w) = match model {
             "rewired" => (fx.root.join("controls/rewired"), Weights::Unweighted),
             "erdos_renyi" => (fx.root.join("controls/erdos_renyi"), Weights::Unweighted),
