@@ -37,6 +37,7 @@ use crate::layers::{GaussianHead, Linear};
 use crate::graph::{OperatorScale, Weights};
 use crate::policy::{Descriptors, Gaussian, ModelConfig, Policy, PolicyConfig, PolicyCore, Topology};
 use crate::running_norm::RunningNorm;
+use crate::state::NodeState;
 use anyhow::{bail, ensure, Result};
 use serde::{Deserialize, Serialize};
 use tch::nn::Init;
@@ -154,7 +155,7 @@ pub struct FlyGm {
     zgate: Option<Linear>,
     dec: Vec<Linear>,
     head: GaussianHead,
-    h: Option<Tensor>,
+    h: NodeState,
 }
 
 impl FlyGm {
@@ -220,7 +221,7 @@ impl FlyGm {
             zgate,
             dec,
             head,
-            h: None,
+            h: NodeState::default(),
         })
     }
 
@@ -228,7 +229,7 @@ impl FlyGm {
     pub fn to_double(&mut self) {
         self.core.vs.double();
         self.graph.w = self.graph.w.to_kind(Kind::Double);
-        self.h = None;
+        self.h.clear();
     }
 
     /// The graph the model runs on.
@@ -328,10 +329,7 @@ impl Policy for FlyGm {
             };
             (bias, zg.ws.narrow(1, 0, c), zg.ws.narrow(1, c + d as i64, c))
         });
-        let mut h = match &self.h {
-            Some(h) if h.size()[1] == b => h.shallow_clone(),
-            _ => Tensor::zeros([n, b, c], (kind, Device::Cpu)),
-        };
+        let mut h = self.h.current(n, b, c, kind);
         for k in 0..self.g.rounds {
             if k == 0 || self.g.inject == Inject::EveryRound {
                 h = self.inject(&h, &gx);
@@ -341,7 +339,7 @@ impl Policy for FlyGm {
         }
         let ne = self.graph.efferent.len() as i64;
         let mut y = h.index_select(0, &self.eff).permute([1, 0, 2]).reshape([b, ne * c]);
-        self.h = Some(h);
+        self.h.keep(h);
         for l in &self.dec {
             y = l.forward(&y).relu();
         }
@@ -350,28 +348,23 @@ impl Policy for FlyGm {
     }
 
     fn reset(&mut self) {
-        self.h = None;
+        self.h.clear();
     }
 
     fn reset_where(&mut self, done: &[bool]) {
-        if let Some(h) = &self.h {
-            assert_eq!(done.len() as i64, h.size()[1], "reset_where: one flag per environment");
-            // Filled, not multiplied by 0: exact zeros even where a state went non-finite.
-            let done = Tensor::from_slice(done).view([1, -1, 1]);
-            self.h = Some(h.masked_fill(&done, 0.0));
-        }
+        self.h.clear_where(done);
     }
 
     fn detach_state(&mut self) {
-        self.h = self.h.as_ref().map(|h| h.detach());
+        self.h.detach();
     }
 
     fn state(&self) -> Vec<Tensor> {
-        self.h.iter().map(|h| h.shallow_clone()).collect()
+        self.h.get()
     }
 
     fn set_state(&mut self, s: Vec<Tensor>) {
-        self.h = s.into_iter().next();
+        self.h.put(s);
     }
 
     fn initial_state(&self, b: usize) -> Vec<Tensor> {

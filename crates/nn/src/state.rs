@@ -56,3 +56,57 @@ pub fn cat(parts: &[Vec<Tensor>], dims: &[i64]) -> Vec<Tensor> {
     }
     dims.iter().enumerate().map(|(i, &d)| Tensor::cat(&parts.iter().map(|p| &p[i]).collect::<Vec<_>>(), d)).collect()
 }
+
+/// A graph model's recurrent node state `H` (`[N, B, C]`: nodes x environments x channels),
+/// held between control steps: FlyGM's and the standard GNN policies'. Absent = cleared (zeros
+/// at the next step).
+#[derive(Debug, Default)]
+pub struct NodeState {
+    h: Option<Tensor>,
+}
+
+impl NodeState {
+    /// The state for a step of `b` environments: the carried one, or zeros `[n, b, c]` when it
+    /// was cleared or held another batch size.
+    pub fn current(&self, n: i64, b: i64, c: i64, kind: tch::Kind) -> Tensor {
+        match &self.h {
+            Some(h) if h.size()[1] == b => h.shallow_clone(),
+            _ => Tensor::zeros([n, b, c], (kind, tch::Device::Cpu)),
+        }
+    }
+
+    /// Keeps `h` for the next step.
+    pub fn keep(&mut self, h: Tensor) {
+        self.h = Some(h);
+    }
+
+    /// Clears every environment ([`crate::policy::Policy::reset`]).
+    pub fn clear(&mut self) {
+        self.h = None;
+    }
+
+    /// Clears the environments where `done` is true: filled with exact zeros (not multiplied
+    /// by 0, which would keep a non-finite value).
+    pub fn clear_where(&mut self, done: &[bool]) {
+        if let Some(h) = &self.h {
+            assert_eq!(done.len() as i64, h.size()[1], "reset_where: one flag per environment");
+            let done = Tensor::from_slice(done).view([1, -1, 1]);
+            self.h = Some(h.masked_fill(&done, 0.0));
+        }
+    }
+
+    /// Cuts the autograd history (truncated backpropagation through time).
+    pub fn detach(&mut self) {
+        self.h = self.h.as_ref().map(|h| h.detach());
+    }
+
+    /// The state as [`crate::policy::Policy::state`] gives it (empty when cleared).
+    pub fn get(&self) -> Vec<Tensor> {
+        self.h.iter().map(|h| h.shallow_clone()).collect()
+    }
+
+    /// Restores a state from [`NodeState::get`] (empty = cleared).
+    pub fn put(&mut self, s: Vec<Tensor>) {
+        self.h = s.into_iter().next();
+    }
+}

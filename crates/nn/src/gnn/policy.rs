@@ -21,6 +21,7 @@ use crate::graph::ModelGraph;
 use crate::layers::{GaussianHead, Linear};
 use crate::policy::{Gaussian, ModelConfig, Policy, PolicyConfig, PolicyCore, Topology};
 use crate::running_norm::RunningNorm;
+use crate::state::NodeState;
 use anyhow::{bail, ensure, Result};
 use serde::{Deserialize, Serialize};
 use tch::{Device, Kind, Tensor};
@@ -105,7 +106,7 @@ pub struct GnnPolicy {
     layers: Vec<Layer>,
     dec: Vec<Linear>,
     head: GaussianHead,
-    h: Option<Tensor>,
+    h: NodeState,
 }
 
 impl GnnPolicy {
@@ -141,7 +142,7 @@ impl GnnPolicy {
             fan_in = w;
         }
         let head = GaussianHead::new(&root / "head", fan_in, cfg.act_dim, cfg.min_std);
-        Ok(GnnPolicy { aff: Tensor::from_slice(&graph.afferent), eff: Tensor::from_slice(&graph.efferent), core, g, graph, gnn, enc, gate, layers, dec, head, h: None })
+        Ok(GnnPolicy { aff: Tensor::from_slice(&graph.afferent), eff: Tensor::from_slice(&graph.efferent), core, g, graph, gnn, enc, gate, layers, dec, head, h: NodeState::default() })
     }
 
     /// The graph as the layers see it.
@@ -166,10 +167,7 @@ impl Policy for GnnPolicy {
         let x = self.core.norm.normalize(&obs.to_kind(kind));
         let xe = self.enc.forward(&x).relu();
         let gx = self.gate.part(&xe, c as usize, self.g.enc_dim) + &self.gate.bs;
-        let mut h = match &self.h {
-            Some(h) if h.size()[1] == b => h.shallow_clone(),
-            _ => Tensor::zeros([n, b, c], (kind, Device::Cpu)),
-        };
+        let mut h = self.h.current(n, b, c, kind);
         let ha = h.index_select(0, &self.aff);
         let ga = (self.gate.part(&ha, 0, c as usize) + gx.unsqueeze(0)).tanh();
         h = h.index_copy(0, &self.aff, &ga);
@@ -178,7 +176,7 @@ impl Policy for GnnPolicy {
         }
         let ne = self.graph.efferent.len() as i64;
         let mut y = h.index_select(0, &self.eff).permute([1, 0, 2]).reshape([b, ne * c]);
-        self.h = Some(h);
+        self.h.keep(h);
         for l in &self.dec {
             y = l.forward(&y).relu();
         }
@@ -187,27 +185,23 @@ impl Policy for GnnPolicy {
     }
 
     fn reset(&mut self) {
-        self.h = None;
+        self.h.clear();
     }
 
     fn reset_where(&mut self, done: &[bool]) {
-        if let Some(h) = &self.h {
-            assert_eq!(done.len() as i64, h.size()[1], "reset_where: one flag per environment");
-            let done = Tensor::from_slice(done).view([1, -1, 1]);
-            self.h = Some(h.masked_fill(&done, 0.0));
-        }
+        self.h.clear_where(done);
     }
 
     fn detach_state(&mut self) {
-        self.h = self.h.as_ref().map(|h| h.detach());
+        self.h.detach();
     }
 
     fn state(&self) -> Vec<Tensor> {
-        self.h.iter().map(|h| h.shallow_clone()).collect()
+        self.h.get()
     }
 
     fn set_state(&mut self, s: Vec<Tensor>) {
-        self.h = s.into_iter().next();
+        self.h.put(s);
     }
 
     fn initial_state(&self, b: usize) -> Vec<Tensor> {
