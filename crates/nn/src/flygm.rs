@@ -251,10 +251,7 @@ impl FlyGm {
 
     /// The afferent gate: `H[Va] <- tanh(W_g [H[Va] || x~] + b_g)`; `gx` = `W_g,x x~ + b_g` `[B, C]`.
     fn inject(&self, h: &Tensor, gx: &Tensor) -> Tensor {
-        let c = self.g.channels;
-        let ha = h.index_select(0, &self.aff);
-        let ga = (self.gate.part(&ha, 0, c) + gx.unsqueeze(0)).tanh();
-        h.index_copy(0, &self.aff, &ga)
+        crate::layers::inject_afferent(h, &self.aff, &self.gate, gx, self.g.channels)
     }
 
     /// One round: `M = W H`, then the per-neuron update with `f_psi` set `psi` (its first layer
@@ -337,14 +334,9 @@ impl Policy for FlyGm {
             let set = k.min(self.psi.len() - 1);
             h = self.round(&h.view([n * b, c]), n, b, &self.psi[set], &terms[set], &zgate).view([n, b, c]);
         }
-        let ne = self.graph.efferent.len() as i64;
-        let mut y = h.index_select(0, &self.eff).permute([1, 0, 2]).reshape([b, ne * c]);
+        let out = crate::layers::decode_efferent(&h, &self.eff, &self.dec, &self.head);
         self.h.keep(h);
-        for l in &self.dec {
-            y = l.forward(&y).relu();
-        }
-        let (mean, std) = self.head.forward(&y);
-        Gaussian { mean, std }
+        out
     }
 
     fn reset(&mut self) {

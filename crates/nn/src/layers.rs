@@ -88,3 +88,25 @@ impl GaussianHead {
         (self.mean.forward(x), self.std.forward(x).softplus() + self.min_std)
     }
 }
+
+/// The efferent read-out of a graph model (FlyGM, the standard GNNs): the efferent rows of `h`
+/// (`[N, B, C]`, indices `eff`) flattened per environment, through the ReLU decoder `dec`, into
+/// the Gaussian head.
+pub fn decode_efferent(h: &Tensor, eff: &Tensor, dec: &[Linear], head: &GaussianHead) -> crate::gaussian::Gaussian {
+    let s = h.size();
+    let ne = eff.size()[0];
+    let mut y = h.index_select(0, eff).permute([1, 0, 2]).reshape([s[1], ne * s[2]]);
+    for l in dec {
+        y = l.forward(&y).relu();
+    }
+    let (mean, std) = head.forward(&y);
+    crate::gaussian::Gaussian { mean, std }
+}
+
+/// The afferent gate of a graph model: `H[Va] <- tanh(W_g [H[Va] || x~] + b_g)`, where
+/// `gx = W_g,x x~ + b_g` (`[B, C]`) is computed once per step and `c` is the channel count.
+pub fn inject_afferent(h: &Tensor, aff: &Tensor, gate: &Linear, gx: &Tensor, c: usize) -> Tensor {
+    let ha = h.index_select(0, aff);
+    let ga = (gate.part(&ha, 0, c) + gx.unsqueeze(0)).tanh();
+    h.index_copy(0, aff, &ga)
+}

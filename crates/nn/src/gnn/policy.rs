@@ -168,20 +168,13 @@ impl Policy for GnnPolicy {
         let xe = self.enc.forward(&x).relu();
         let gx = self.gate.part(&xe, c as usize, self.g.enc_dim) + &self.gate.bs;
         let mut h = self.h.current(n, b, c, kind);
-        let ha = h.index_select(0, &self.aff);
-        let ga = (self.gate.part(&ha, 0, c as usize) + gx.unsqueeze(0)).tanh();
-        h = h.index_copy(0, &self.aff, &ga);
+        h = crate::layers::inject_afferent(&h, &self.aff, &self.gate, &gx, c as usize);
         for l in &self.layers {
             h = l.forward(&self.gnn, &h).tanh();
         }
-        let ne = self.graph.efferent.len() as i64;
-        let mut y = h.index_select(0, &self.eff).permute([1, 0, 2]).reshape([b, ne * c]);
+        let out = crate::layers::decode_efferent(&h, &self.eff, &self.dec, &self.head);
         self.h.keep(h);
-        for l in &self.dec {
-            y = l.forward(&y).relu();
-        }
-        let (mean, std) = self.head.forward(&y);
-        Gaussian { mean, std }
+        out
     }
 
     fn reset(&mut self) {
