@@ -1,5 +1,6 @@
 //! flypipe's runner as a library: the pipeline file, the instance graph, cache keys, the
-//! content-addressed store, stage execution and the commands built on them.
+//! content-addressed store, stage execution (here, or as Slurm jobs: [`executor`], [`slurm`],
+//! [`slurm_run`], [`task`]) and the commands built on them.
 //!
 //! The binary `flypipe` (src/main.rs) is a thin command-line layer over [`commands`].
 
