@@ -1,12 +1,15 @@
-//! Per-control-step cost of FlyGM and the MLP on a synthetic connectome: inference (forward
-//! only) and training (forward + IL loss + backward over an 8-step sequence, per step), at
-//! batch 1 and 8, with the paper's sizes (C = 32, K = 4, d_enc = 32), and peak RSS.
+//! Per-control-step cost of FlyGM, the MLP, the SNN and the standard GNNs (App. H) on a
+//! synthetic connectome: inference (forward only) and training (forward + IL loss + backward
+//! over an 8-step sequence, per step), at batch 1 and 8, with the paper's sizes (FlyGM C = 32,
+//! K = 4, d_enc = 32; the GNNs' dim / depth: gcn 16/4, edgecnn 4/2, gat 8/2, sage 16/4, pna
+//! 4/2, FlyGM's encoder and decoder), and peak RSS.
 //!
 //! `cargo bench -p flypipe-nn --bench flygm_step` (demo size: 2,000 neurons), or
 //! `FLYPIPE_BENCH_NEURONS=139255 cargo bench -p flypipe-nn --bench flygm_step` for v783 size
 //! (the graph build needs several GB and minutes, once: it is cached under
 //! `$CARGO_TARGET_TMPDIR/flypipe-nn-graph-<n>/`). `FLYPIPE_BENCH_THREADS` (default 2),
-//! `FLYPIPE_BENCH_BATCHES` (default `1,8`), `FLYPIPE_BENCH_MODELS` (default `flygm,mlp,snn`),
+//! `FLYPIPE_BENCH_BATCHES` (default `1,8`), `FLYPIPE_BENCH_MODELS` (default `flygm,mlp,snn`;
+//! also `gcn`, `edgecnn`, `gat`, `sage`, `pna`),
 //! `FLYPIPE_BENCH_SEQ` (control steps per training sequence, default 8; 1 = one control step),
 //! `FLYPIPE_BENCH_REPS` (default 5), `FLYPIPE_BENCH_KEEP_MEMORY=0` (measure without
 //! `flypipe_nn::memory::keep_freed_memory`, which the il stage calls).
@@ -71,13 +74,29 @@ fn cfg(model: &str) -> PolicyConfig {
         }),
         "mlp" => ModelConfig::Mlp(MlpConfig { hidden: vec![512; 4] }),
         "snn" => ModelConfig::Snn(SnnConfig { widths: vec![32, 512, 512, 512, 512], tau: 2.0, v_threshold: 1.0, v_reset: 0.0, surrogate_alpha: 2.0 }),
+        gnn @ ("gcn" | "edgecnn" | "gat" | "sage" | "pna") => {
+            use flypipe_nn::gnn::{GnnConfig, GnnLayer};
+            let (layer, dim, depth) = match gnn {
+                "gcn" => (GnnLayer::Gcn, 16, 4),
+                "edgecnn" => (GnnLayer::Edgeconv, 4, 2),
+                "gat" => (GnnLayer::Gat, 8, 2),
+                "sage" => (GnnLayer::Sage, 16, 4),
+                _ => (GnnLayer::Pna, 4, 2),
+            };
+            ModelConfig::Gnn(GnnConfig { layer, dim, depth, enc_dim: 32, dec_hidden: vec![256], topology: Topology::Connectome })
+        }
         other => panic!("unknown model {other}"),
     };
     PolicyConfig { obs_dim: OBS, act_dim: ACT, norm_clip: 10.0, norm_eps: 1e-8, min_std: 1e-3, model: m }
 }
 
 fn child(dir: PathBuf, model: &str, b: usize, reps: usize, seq: usize) -> anyhow::Result<()> {
-    let graph = if model == "flygm" { Some(ModelGraph::read(&dir, Weights::Weighted)?) } else { None };
+    let graph = match model {
+        "flygm" => Some(ModelGraph::read(&dir, Weights::Weighted)?),
+        "mlp" | "snn" => None,
+        // The GNNs read the edges only.
+        _ => Some(ModelGraph::read(&dir, Weights::Unweighted)?),
+    };
     let info = graph.as_ref().map(|g| format!("{} neurons, {} edges, {} aff, {} eff", g.n(), g.w.nnz(), g.afferent.len(), g.efferent.len()));
     let mut p = policy::build(&cfg(model), graph, 0)?;
     let n_params: i64 = p.var_store().trainable_variables().iter().map(|t| t.numel() as i64).sum();

@@ -17,8 +17,11 @@
 //!
 //! (`F` the node dimension, `N` nodes, `E` stored edges.) Training through time keeps every
 //! control step of a sequence, so the total is that times depth x steps x batch. The figures
-//! are a model of this implementation (not of PyG's, and not yet compared with a measured
-//! peak): parameters, optimizer state and libtorch's workspace come on top.
+//! are a model of this implementation, not of PyG's; parameters, optimizer state and libtorch's
+//! workspace come on top. Against the measured peak RSS (`cargo bench -p flypipe-nn --bench
+//! flygm_step`, 2,000 neurons, 36,790 edges, batch 8 x 8 steps, 2026-12-17; peak minus ~150 MiB
+//! of libtorch and graph): GCN 94 MiB estimated / 87 measured, SAGE 125 / 129, GAT 404 / 543,
+//! EdgeCNN 299 / 340, PNA 408 / 334, i.e. within 0.8-1.35x.
 
 use anyhow::{bail, Result};
 
