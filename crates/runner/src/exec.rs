@@ -34,6 +34,13 @@ impl Outcome {
         self.code == Some(0)
     }
 
+    /// What the cache records of a successful run on this machine: started and finished
+    /// (seconds since the epoch), the threads granted, and the Slurm job that ran it, if one did.
+    pub fn timing(&self, started_unix: f64, finished_unix: f64, threads: usize, slurm_job: Option<String>) -> crate::store::RunTiming {
+        let resources = crate::store::Resources { threads, cpu_s: self.cpu_s, steal_share: self.steal_share, host: Some(crate::env_facts::hostname()), slurm_job };
+        crate::store::RunTiming { started_unix, finished_unix, wall_s: self.wall_s, peak_rss_bytes: self.peak_rss_bytes, resources }
+    }
+
     /// "exit status 3" / "killed by signal 9".
     pub fn describe(&self) -> String {
         match (self.code, self.signal) {

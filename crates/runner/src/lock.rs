@@ -71,6 +71,12 @@ impl Drop for InstanceLock {
     }
 }
 
+/// "pid 123 on node7": this process, as [`holder`] describes a lock's holder and a Slurm job
+/// record its runner.
+pub fn this_process() -> String {
+    format!("pid {} on {}", std::process::id(), crate::env_facts::hostname())
+}
+
 /// Who holds the lock at `path` ("pid 123 on node7"), if a live process does.
 pub fn holder(path: &Path) -> Option<String> {
     let mut file = File::open(path).ok()?;

@@ -15,7 +15,7 @@ use crate::lock::{holder, InstanceLock};
 use crate::lockfile::{LockFile, LockedInstance};
 use crate::project::Project;
 use crate::publish::publish;
-use crate::store::{remove_tree, Lookup, Manifest, Resources, RunTiming, TmpEntry};
+use crate::store::{remove_tree, Lookup, Manifest, TmpEntry};
 use crate::ui::{tail, Ui};
 use anyhow::{bail, Context, Result};
 use flypipe_stage::{Input, Job, JOB_FORMAT};
@@ -222,7 +222,6 @@ pub fn run(project: &Project, opts: &RunOptions, ui: &Ui) -> Result<RunReport> {
                     }
                     let State::Waiting(record) = std::mem::replace(&mut state[i], State::Running) else { unreachable!() };
                     running += 1;
-                    threads_of[i] = 0;
                     let inputs = job_inputs(project, &state, i);
                     groups.entry(graph.instances[i].stage).or_default().push(Item { i, record: *record, inputs, force: forced[i] });
                 }
@@ -233,30 +232,29 @@ pub fn run(project: &Project, opts: &RunOptions, ui: &Ui) -> Result<RunReport> {
                     }));
                 }
             }
-            // Start waiting instances, in graph order, while workers are free.
-            for i in 0..n {
-                if slurm.is_some() {
-                    break;
+            // Locally: start waiting instances, in graph order, while workers are free.
+            if slurm.is_none() {
+                for i in 0..n {
+                    if running >= jobs {
+                        break;
+                    }
+                    if !matches!(state[i], State::Waiting(_)) {
+                        continue;
+                    }
+                    let waiting = state.iter().filter(|s| matches!(s, State::Waiting(_))).count();
+                    let threads = share_of_cores(cores, in_use, jobs - running, waiting);
+                    let State::Waiting(record) = std::mem::replace(&mut state[i], State::Running) else { unreachable!() };
+                    running += 1;
+                    in_use += threads;
+                    threads_of[i] = threads;
+                    let tx = tx.clone();
+                    let force = forced[i];
+                    let job_inputs = job_inputs(project, &state, i);
+                    scope.spawn(move || {
+                        let r = build(project, i, &record, job_inputs, force, threads, ui).map_err(|e| format!("{e:#}"));
+                        let _ = tx.send((i, r));
+                    });
                 }
-                if running >= jobs {
-                    break;
-                }
-                if !matches!(state[i], State::Waiting(_)) {
-                    continue;
-                }
-                let waiting = state.iter().filter(|s| matches!(s, State::Waiting(_))).count();
-                let threads = share_of_cores(cores, in_use, jobs - running, waiting);
-                let State::Waiting(record) = std::mem::replace(&mut state[i], State::Running) else { unreachable!() };
-                running += 1;
-                in_use += threads;
-                threads_of[i] = threads;
-                let tx = tx.clone();
-                let force = forced[i];
-                let job_inputs = job_inputs(project, &state, i);
-                scope.spawn(move || {
-                    let r = build(project, i, &record, job_inputs, force, threads, ui).map_err(|e| format!("{e:#}"));
-                    let _ = tx.send((i, r));
-                });
             }
             if running == 0 {
                 if progressed && !interrupted() {
@@ -445,9 +443,7 @@ fn build(project: &Project, i: usize, record: &crate::key::KeyRecord, inputs: BT
     let finished = now_unix();
     match result {
         Ok(o) if o.success() => {
-            let resources = Resources { threads, cpu_s: o.cpu_s, steal_share: o.steal_share, host: Some(crate::env_facts::hostname()), slurm_job: None };
-            let timing = RunTiming { started_unix: started, finished_unix: finished, wall_s: o.wall_s, peak_rss_bytes: o.peak_rss_bytes, resources };
-            match store.commit(tmp, &inst.name, record, timing) {
+            match store.commit(tmp, &inst.name, record, o.timing(started, finished, threads, None)) {
                 Ok(m) => {
                     shown.done(ui, &format!("done    {} ({})", inst.name, m.run_summary()));
                     Ok((m, true))

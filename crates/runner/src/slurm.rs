@@ -148,6 +148,13 @@ pub fn batch_script(runner: &Path, specs: &[PathBuf]) -> String {
     s
 }
 
+/// Whether job `id` is still in one of Slurm's active states (false where `squeue` is missing,
+/// fails, or no longer lists it).
+pub fn job_active(id: &str) -> bool {
+    let args: Vec<String> = ["--noheader", "--states=all", "--format=%T", &format!("--jobs={id}")].iter().map(|s| s.to_string()).collect();
+    run_cmd("squeue", &args, None).is_ok_and(|out| out.lines().any(|l| phase(l.trim()) == Phase::Active))
+}
+
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 
 extern "C" fn on_signal(_: libc::c_int) {

@@ -12,10 +12,10 @@
 //! executor refuses to build over it.
 
 use crate::executor::JobResources;
-use crate::lock::InstanceLock;
+use crate::lock::{this_process, InstanceLock};
 use crate::project::Project;
 use crate::run::{failure, lock_instance, prepare};
-use crate::slurm::{batch_script, interrupted, phase, sbatch_args, Phase, Row, Slurm};
+use crate::slurm::{batch_script, interrupted, job_active, phase, sbatch_args, Phase, Row, Slurm};
 use crate::store::{write_atomic, Lookup, Manifest, Store, TmpEntry};
 use crate::task::{outcome_path, TaskOutcome, TaskSpec, TASK_FORMAT};
 use crate::ui::{tail, Running, Ui};
@@ -90,14 +90,7 @@ fn now_unix() -> f64 {
 /// whose job is over.
 pub fn refuse_if_a_job_builds(project: &Project, key: &str, instance: &str) -> Result<()> {
     let Some(rec) = read_record(&project.store, key) else { return Ok(()) };
-    let alive = std::process::Command::new("squeue")
-        .args(["--noheader", "--states=all", "--format=%T", &format!("--jobs={}", rec.job)])
-        .output()
-        .ok()
-        .filter(|o| o.status.success())
-        .map(|o| String::from_utf8_lossy(&o.stdout).lines().any(|l| phase(l.trim()) == Phase::Active))
-        .unwrap_or(false);
-    if alive {
+    if job_active(&rec.job) {
         bail!(
             "Slurm job {} (submitted by {}) is still building {instance}: wait for it, cancel it (`scancel {}`), or adopt it with `flypipe run --executor slurm`",
             rec.job,
@@ -125,6 +118,35 @@ struct Tracked {
     started: String,
     shown: Option<Running>,
     _lock: InstanceLock,
+}
+
+impl Tracked {
+    /// A task just submitted (or adopted) under `lock`.
+    fn new(i: usize, name: String, key: String, tmp: TmpEntry, job: String, lock: InstanceLock) -> Tracked {
+        Tracked { i, name, key, tmp, job, since: Instant::now(), exclude: Vec::new(), resubmits: 0, state: String::new(), started: String::new(), shown: None, _lock: lock }
+    }
+
+    /// Shows the task as running on `nodes` (its log's last line follows on a terminal).
+    fn show_running(&mut self, ui: &Ui, nodes: &str) {
+        if let Some(s) = self.shown.take() {
+            s.clear();
+        }
+        self.shown = Some(ui.start(&format!("{} (Slurm job {} on {nodes})", self.name, self.job), self.tmp.log.clone()));
+    }
+}
+
+/// Records that `job` builds `key` (for adoption by a later run).
+fn write_record(store: &Store, key: &str, job: &str, instance: &str) -> Result<()> {
+    let rec = JobRecord { job: job.to_string(), instance: instance.to_string(), runner: this_process(), submitted_unix: now_unix() };
+    write_atomic(&record_path(store, key), &serde_json::to_vec_pretty(&rec)?)
+}
+
+/// Submits the specs as one job (an array when `array`) with `res`, excluding `exclude`.
+fn sbatch(project: &Project, slurm: &Slurm, res: &JobResources, stage: &str, specs: &[PathBuf], array: bool, exclude: &[String]) -> Result<Vec<String>> {
+    let runner = std::env::current_exe().context("finding the flypipe binary the jobs run")?;
+    let log_dir = crate::run::abs(&slurm_log_dir(&project.store));
+    std::fs::create_dir_all(&log_dir).context("creating cache/slurm")?;
+    slurm.submit(&sbatch_args(res, &format!("flypipe:{stage}"), &log_dir, specs.len(), array, exclude), &batch_script(&runner, specs), specs.len(), array)
 }
 
 fn sleep_unless_interrupted(d: Duration) {
@@ -195,20 +217,7 @@ fn claim(project: &Project, slurm: &Slurm, item: &Item, name: &str, ui: &Ui) -> 
             if phase(&row.state) == Phase::Active {
                 ui.line(&format!("adopt   {name} (Slurm job {} of {}, {})", rec.job, rec.runner, row.state));
                 slurm.track(&rec.job);
-                return Ok(Claim::Adopted(Box::new(Tracked {
-                    i: item.i,
-                    name: name.to_string(),
-                    key,
-                    tmp: spec.tmp,
-                    job: rec.job,
-                    since: Instant::now(),
-                    exclude: Vec::new(),
-                    resubmits: 0,
-                    state: String::new(),
-                    started: String::new(),
-                    shown: None,
-                    _lock: lock,
-                })));
+                return Ok(Claim::Adopted(Box::new(Tracked::new(item.i, name.to_string(), key, spec.tmp, rec.job, lock))));
             }
         }
         clear_job(store, &key);
@@ -223,10 +232,6 @@ type Fresh = Vec<(Item, String, InstanceLock)>;
 fn submit(project: &Project, slurm: &Slurm, res: &JobResources, stage: &str, fresh: Fresh, ui: &Ui) -> (Vec<Tracked>, Vec<(usize, String)>) {
     let store = &project.store;
     let mut failed = Vec::new();
-    let runner = match std::env::current_exe() {
-        Ok(r) => r,
-        Err(e) => return (Vec::new(), fresh.iter().map(|f| (f.0.i, format!("cannot find the flypipe binary: {e}"))).collect()),
-    };
     let mut ready = Vec::new();
     let mut specs = Vec::new();
     for (item, name, lock) in fresh {
@@ -249,11 +254,7 @@ fn submit(project: &Project, slurm: &Slurm, res: &JobResources, stage: &str, fre
         return (Vec::new(), failed);
     }
     let array = slurm.settings.arrays && ready.len() > 1;
-    let log_dir = crate::run::abs(&slurm_log_dir(store));
-    let ids = std::fs::create_dir_all(&log_dir)
-        .context("creating cache/slurm")
-        .and_then(|_| slurm.submit(&sbatch_args(res, &format!("flypipe:{stage}"), &log_dir, ready.len(), array, &[]), &batch_script(&runner, &specs), ready.len(), array));
-    let ids = match ids {
+    let ids = match sbatch(project, slurm, res, stage, &specs, array, &[]) {
         Ok(ids) => ids,
         Err(e) => {
             for (i, _, key, tmp, _) in &ready {
@@ -264,15 +265,13 @@ fn submit(project: &Project, slurm: &Slurm, res: &JobResources, stage: &str, fre
             return (Vec::new(), failed);
         }
     };
-    let runner_id = format!("pid {} on {}", std::process::id(), crate::env_facts::hostname());
     let mut out = Vec::new();
     for ((i, name, key, tmp, lock), job) in ready.into_iter().zip(ids) {
-        let rec = JobRecord { job: job.clone(), instance: name.clone(), runner: runner_id.clone(), submitted_unix: now_unix() };
-        if let Err(e) = write_atomic(&record_path(store, &key), &serde_json::to_vec_pretty(&rec).expect("serialisable")) {
+        if let Err(e) = write_record(store, &key, &job, &name) {
             ui.line(&format!("warning: cannot record Slurm job {job} of {name} (a later run cannot adopt it): {e:#}"));
         }
         ui.line(&format!("submit  {name} (Slurm job {job})"));
-        out.push(Tracked { i, name, key, tmp, job, since: Instant::now(), exclude: Vec::new(), resubmits: 0, state: String::new(), started: String::new(), shown: None, _lock: lock });
+        out.push(Tracked::new(i, name, key, tmp, job, lock));
     }
     (out, failed)
 }
@@ -322,17 +321,14 @@ fn wait(project: &Project, slurm: &Slurm, res: &JobResources, mut tracked: Vec<T
             if let Some(r) = &row {
                 if r.state == "RUNNING" && t.state == "RUNNING" && !t.started.is_empty() && r.start != t.started {
                     ui.line(&format!("requeue {} (Slurm job {} was requeued and started again)", t.name, t.job));
-                    if let Some(s) = t.shown.take() {
-                        s.clear();
-                    }
-                    t.shown = Some(ui.start(&format!("{} (Slurm job {} on {})", t.name, t.job, r.nodes), t.tmp.log.clone()));
+                    t.show_running(ui, &r.nodes);
                 }
                 if r.state == "RUNNING" {
                     t.started = r.start.clone();
                 }
                 if r.state != t.state {
                     if r.state == "RUNNING" && t.shown.is_none() {
-                        t.shown = Some(ui.start(&format!("{} (Slurm job {} on {})", t.name, t.job, r.nodes), t.tmp.log.clone()));
+                        t.show_running(ui, &r.nodes);
                     } else if matches!(r.state.as_str(), "REQUEUED" | "PREEMPTED" | "REQUEUE_HOLD") || (t.state == "RUNNING" && r.state == "PENDING") {
                         if let Some(s) = t.shown.take() {
                             s.clear();
@@ -371,10 +367,9 @@ fn resubmit(project: &Project, slurm: &Slurm, res: &JobResources, t: &mut Tracke
     if !nodes.is_empty() && !t.exclude.iter().any(|n| n == nodes) {
         t.exclude.push(nodes.to_string());
     }
-    let runner = std::env::current_exe()?;
     let spec = crate::run::abs(&spec_path(store, &t.key));
-    let args = sbatch_args(res, &format!("flypipe:{}", project.graph.pipeline.stages[project.graph.instances[t.i].stage].name), &crate::run::abs(&slurm_log_dir(store)), 1, false, &t.exclude);
-    let ids = slurm.submit(&args, &batch_script(&runner, &[spec]), 1, false)?;
+    let stage = &project.graph.pipeline.stages[project.graph.instances[t.i].stage].name;
+    let ids = sbatch(project, slurm, res, stage, &[spec], false, &t.exclude)?;
     slurm.forget(&t.job);
     t.job = ids[0].clone();
     t.since = Instant::now();
@@ -383,9 +378,7 @@ fn resubmit(project: &Project, slurm: &Slurm, res: &JobResources, t: &mut Tracke
     if let Some(s) = t.shown.take() {
         s.clear();
     }
-    let rec = JobRecord { job: t.job.clone(), instance: t.name.clone(), runner: format!("pid {} on {}", std::process::id(), crate::env_facts::hostname()), submitted_unix: now_unix() };
-    write_atomic(&record_path(store, &t.key), &serde_json::to_vec_pretty(&rec)?)?;
-    Ok(())
+    write_record(store, &t.key, &t.job, &t.name)
 }
 
 /// A task left Slurm's active states: find its entry (waiting out filesystem latency where

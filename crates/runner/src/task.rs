@@ -11,7 +11,7 @@
 use crate::env_facts::{host_cpu_isa, hostname};
 use crate::exec::run_stage;
 use crate::key::KeyRecord;
-use crate::store::{remove_tree, write_atomic, Lookup, Resources, RunTiming, Store, TmpEntry};
+use crate::store::{remove_tree, write_atomic, Lookup, Store, TmpEntry};
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 use std::io::Write;
@@ -131,8 +131,7 @@ pub fn run_task(spec_path: &Path) -> Result<i32> {
     if !o.success() {
         return fail(o.describe(), o.wall_s);
     }
-    let resources = Resources { threads: spec.threads, cpu_s: o.cpu_s, steal_share: o.steal_share, host: Some(host.clone()), slurm_job: Some(slurm_task_id()) };
-    let timing = RunTiming { started_unix: started, finished_unix: finished, wall_s: o.wall_s, peak_rss_bytes: o.peak_rss_bytes, resources };
+    let timing = o.timing(started, finished, spec.threads, Some(slurm_task_id()));
     store.commit(tmp, &spec.instance, &spec.record, timing).with_context(|| format!("committing {} into {}", spec.instance, spec.store.display()))?;
     Ok(0)
 }
