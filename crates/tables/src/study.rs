@@ -168,7 +168,8 @@ impl Records {
             groups.push(Group { label: display_name(m).to_string(), rows });
         }
         // The paper's GNN rows this run did not train.
-        for (g, d, k, kl, r) in paper::GNN.iter().take(5).filter(|row| !models.iter().any(|m| paper::gnn_row(m).is_some_and(|i| paper::GNN[i].0 == row.0))) {
+        let trained: Vec<usize> = models.iter().filter_map(|m| paper::gnn_row(m)).collect();
+        for (_, (g, d, k, kl, r)) in paper::GNN.iter().enumerate().take(5).filter(|(i, _)| !trained.contains(i)) {
             groups.push(Group {
                 label: format!("{g} (dim {d}, depth {k})"),
                 rows: vec![MetricRow { metric: "paper".into(), cells: vec![Some(Value { mean: *kl, std: None }), Some(Value { mean: *r, std: None }), None], compare: None, better: Better::Neither, digits: 2 }],

@@ -144,11 +144,6 @@ impl GnnPolicy {
         let head = GaussianHead::new(&root / "head", fan_in, cfg.act_dim, cfg.min_std);
         Ok(GnnPolicy { aff: Tensor::from_slice(&graph.afferent), eff: Tensor::from_slice(&graph.efferent), core, g, graph, gnn, enc, gate, layers, dec, head, h: NodeState::default() })
     }
-
-    /// The graph as the layers see it.
-    pub fn gnn_graph(&self) -> &GnnGraph {
-        &self.gnn
-    }
 }
 
 /// The row pointers and column indices of the graph's operator (the pattern; values unused).

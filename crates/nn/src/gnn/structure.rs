@@ -58,7 +58,12 @@ impl GnnGraph {
             }
         }
         // GCN: A without its self-loops, plus I; D = its in-degrees.
-        let d_hat: Vec<f64> = (0..n).map(|i| 1.0 + (0..in_degree[i]).filter(|&k| src[row_ptr[i] as usize + k] != i as i64).count() as f64).collect();
+        let mut d_hat = vec![1.0f64; n];
+        for (&j, &i) in src.iter().zip(&dst) {
+            if i != j {
+                d_hat[i as usize] += 1.0;
+            }
+        }
         let (mut gr, mut gc, mut gv) = (Vec::new(), Vec::new(), Vec::new());
         for (&j, &i) in src.iter().zip(&dst) {
             if i != j {
