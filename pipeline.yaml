@@ -509,15 +509,15 @@ profiles:
     # comparison (connectome weighted / unweighted, rewired, Erdos-Renyi, MLP, SNN) with one seed,
     # and leaves the descriptor ablations (App. G) and more seeds to the paper profile (or
     # -S il.matrix.model=[...] -S il.matrix.seed=[...] with the same for ppo).
-    il.matrix.model: [flygm, flygm_unweighted, rewired, erdos_renyi, mlp, snn]
+    il.matrix.model: [flygm, flygm_unweighted, rewired, erdos_renyi, mlp, snn, gcn, edgecnn, gat, sage, pna]
     il.matrix.seed: [0]
     il.train: {epochs: 3, batch_size: 8, lr: 1.0e-3, max_sequences_per_epoch: 1200, max_val_sequences: 64}   # 450 updates + 150 per DAgger round, the same for every model
     il.dagger: {rounds: 1, epochs_per_round: 1}
     il.closed_loop: {report: {episodes_per_task: 1}}
-    ppo.matrix.model: [flygm, flygm_unweighted, rewired, erdos_renyi, mlp, snn]   # = il.matrix.model
+    ppo.matrix.model: [flygm, flygm_unweighted, rewired, erdos_renyi, mlp, snn, gcn, edgecnn, gat, sage, pna]   # = il.matrix.model
     ppo.matrix.seed: [0]
     ppo.train: {actor_lr: 2.0e-5, iterations: 6, segment_iterations: 3}   # 3,072 environment steps per instance: what the hour leaves on a machine without AVX-512 (FlyGM inference 5x slower than the 24-iteration measurement below); actor_lr: measured on six demo instances (flygm, mlp x seeds 0-1, erdos_renyi seed 1, snn seed 0), closed-loop return after - before PPO: mean -5.7 at 1e-4, -0.3 at 2e-5  # our choice for the demo's 12,288-step budget (paper: 1e-4). Measured on six demo instances (flygm, mlp x seeds 0-1, erdos_renyi seed 1, snn seed 0), closed-loop return after - before PPO: mean -5.7 at 1e-4 (mlp -11.7 and -12.6, erdos_renyi -11.7), -0.3 at 2e-5; the IL policies' sigma ~0.05 makes every step of the mean a large change of the ratio
-    eval.matrix.model: [flygm, flygm_unweighted, rewired, erdos_renyi, mlp, snn]   # = il.matrix.model
+    eval.matrix.model: [flygm, flygm_unweighted, rewired, erdos_renyi, mlp, snn, gcn, edgecnn, gat, sage, pna]   # = il.matrix.model
     eval.matrix.seed: [0]
     eval_expert.spec: {episodes: 2}   # 22 episodes per checkpoint (11 conditions with the mirrored turns and the composite): ~2.8 min per FlyGM instance on this CPU
   paper:                       # real FlyWire v783 at the paper's sizes, meant for a CUDA GPU machine; il itself still trains on the CPU (no device parameter yet): the full v783-size graph costs ~0.5 s per training step at B = 1 on the 2-core dev machine (forward + backward 0.37 s, AdamW 0.11 s)

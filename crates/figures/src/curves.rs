@@ -1,7 +1,7 @@
 //! Line charts with a shaded band (mean ± std over seeds): the IL curves of Fig. 3 and the PPO
 //! curves beside them.
 
-use crate::style::{colour, err, Figure};
+use crate::style::{err, series, Figure};
 use anyhow::{ensure, Result};
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -126,7 +126,8 @@ where
         .map_err(err)?;
     let ok = |v: f64| v.is_finite() && (!chart.log_y || v > 0.0);
     for (i, cv) in chart.curves.iter().enumerate() {
-        let col = colour(i);
+        let style = series(i);
+        let col = style.colour;
         let floor = chart.y_range().0;
         let band: Vec<(f64, f64)> = cv
             .x
@@ -140,10 +141,7 @@ where
             c.draw_series(std::iter::once(Polygon::new(band, col.mix(0.2)))).map_err(err)?;
         }
         let line: Vec<(f64, f64)> = cv.x.iter().copied().zip(cv.mean.iter().copied()).filter(|(_, m)| ok(*m)).collect();
-        c.draw_series(LineSeries::new(line, col.stroke_width(2)))
-            .map_err(err)?
-            .label(cv.label.as_str())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));
+        style.line(&mut c, line, 2, &cv.label)?;
     }
     c.configure_series_labels().background_style(WHITE.mix(0.85)).border_style(BLACK).label_font(("sans-serif", 14)).position(SeriesLabelPosition::UpperRight).draw().map_err(err)?;
     Ok(())

@@ -1,6 +1,6 @@
 //! Top-down paths of the thorax against the reference (walking, turning, gait initiation).
 
-use crate::style::{colour, err, Figure};
+use crate::style::{err, series, Figure};
 use anyhow::{ensure, Result};
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -48,12 +48,10 @@ impl Figure for Trajectories {
                 .map_err(err)?;
             c.configure_mesh().x_desc("x (mm)").y_desc("y (mm)").label_style(("sans-serif", 11)).draw().map_err(err)?;
             for (i, p) in paths.iter().enumerate() {
-                let col = colour(i);
+                let style = series(i);
+                let col = style.colour;
                 c.draw_series(LineSeries::new(p.reference.iter().copied(), BLACK.mix(0.4).stroke_width(1))).map_err(err)?;
-                c.draw_series(LineSeries::new(p.xy.iter().copied(), col.stroke_width(2)))
-                    .map_err(err)?
-                    .label(p.label.as_str())
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], col.stroke_width(2)));
+                style.line(&mut c, p.xy.clone(), 2, &p.label)?;
                 if let (false, Some(&end)) = (p.survived, p.xy.last()) {
                     c.draw_series(std::iter::once(Cross::new(end, 6, col.stroke_width(2)))).map_err(err)?;
                 }
