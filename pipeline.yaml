@@ -170,6 +170,10 @@ stages:
         min_height: 0.3        # our choice: thorax below 0.3 mm = fallen (stands at ~1.03 mm)
         max_distance: 3.0      # flybody: terminate beyond 0.3 cm from the reference
         clock_obs: true        # a stated deviation from the paper: the observation ends with the expert's CPG clock (per leg sin theta, cos theta, magnitude; 18 values). The paper's teacher (flybody's MLP) is a function of its observation; ours has hidden state, the CPG, whose phases at a rest start are drawn at random, so without the clock identical observations are followed by different expert actions (a Gaussian fitted to them averages them into standing still). In closed loop the clock is the teacher's CPG, advanced under the command's drive (crates/sim vec_env.rs). false: the paper's observation
+        vision:                # the eye images (paper Sec. 4, App. B; crates/sim vision.rs): flygym 1.2.1's two eye cameras (LEye_cam / REye_cam: pose from its config.yaml, fovy 157 deg per eye), rendered offscreen every control step (EGL; Mesa's llvmpipe on a CPU-only machine) and appended as the last observation block
+          enabled: false       # our choice for the demo (see the measured cost in the demo profile); the paper profile turns it on
+          render_px: 32        # paper App. B: 32 x 32 x 3 RGB per eye ...
+          out_px: 16           # ... downsampled to 16 x 16 gray per eye (BT.601 luma, 2 x 2 block means): 512 values
       episode:
         settle_s: 0.1          # our choice: stand in the neutral pose before an episode
         warmup_s: 0.2          # our choice: walking before a "walking" start
@@ -527,7 +531,7 @@ profiles:
     calibrate.physics: {noslip_iterations: 100}   # flygym's file settings, exactly
     rollouts.physics: {noslip_iterations: 100}
     rollouts.episodes_per_command: 16  # our choice: more data on a bigger machine
-    rollouts.walk: {episode_steps: 1000}  # our choice: 2 s
+    rollouts.walk: {episode_steps: 1000, vision: {enabled: true}}  # our choice: 2 s; the paper's binocular vision
     # Slurm resources at v783 size: our estimates, not measured at this size (the demo's peaks are
     # in executor.resources). No GPUs yet: the model stages compute on the CPU until they have a
     # device parameter, and a GPU they cannot use would only wait in the queue.

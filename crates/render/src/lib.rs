@@ -79,6 +79,9 @@ impl Snapshotter {
         ensure!(width > 0 && height > 0, "snapshot size {width} x {height} must be positive");
         let renderer = MjRenderer::new(model, width as usize, height as usize, 0)
             .map_err(|e| anyhow!("offscreen renderer ({width} x {height}) through EGL: {e} (on a machine without a display this needs libEGL and Mesa: scripts/setup.sh installs libegl1 libegl-mesa0 libgl1-mesa-dri)"))?;
+        let mut renderer = renderer;
+        // The whole fly: the head and thorax geoms the eye images leave out are drawn too.
+        renderer.opts_mut().geomgroup[flypipe_sim::vision::HIDDEN_GROUP] = 1;
         Ok(Snapshotter { renderer, data: MjData::new(model.clone()), width, height })
     }
 

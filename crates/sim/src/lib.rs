@@ -10,7 +10,8 @@
 //!   [`start_bank`] (start states captured once, so a reset simulates nothing), [`vec_env`]
 //!   (N episodes stepped together in parallel, with the expert as an optional teacher and
 //!   auto-reset: what a learned policy and PPO drive), [`world`] (the dataset's task set-up,
-//!   `env.json`, rebuilt into a body, teacher and start bank for the `il` and `ppo` stages);
+//!   `env.json`, rebuilt into a body, teacher and start bank for the `il` and `ppo` stages),
+//!   [`vision`] (the eye cameras, the arena they see and the eye images);
 //! - plumbing: [`par`] (deterministic parallel map), [`rng`] (seeded SplitMix64), and [`Sim`],
 //!   a bare MJCF model plus state.
 //!
@@ -38,6 +39,7 @@ pub mod rollout;
 pub mod start_bank;
 pub mod steps;
 pub mod vec_env;
+pub mod vision;
 pub mod walk;
 pub mod world;
 

@@ -7,6 +7,9 @@
 //! - the fly's `FlyBody` is attached under a new root body carrying a free joint, spawned at
 //!   (0, 0, 0.5) mm (dm_control's `attach` + `freejoint`: this is the 57th body);
 //! - a ground plane `ground` (100 x 100 mm, friction (1, 0.005, 0.0001), conaffinity 0);
+//! - the arena around it (checkered floor, pillars: visual only, [`crate::vision::Arena`]);
+//! - flygym's two eye cameras `LEye_cam` / `REye_cam`, and the head, eye, antenna, front coxa
+//!   and thorax geoms in geom group 4, which the eye images leave out ([`crate::vision`]);
 //! - 42 position actuators `actuator_position_joint_<leg><dof>`: kp 45, ctrlrange +-1e6,
 //!   forcerange +-65 (limited);
 //! - joint stiffness / damping: actuated 0.05 / 0.06; neck (`joint_Head*`) 10 / 1; passive
@@ -25,6 +28,7 @@
 //! The physics options come from [`Physics`] (defaults: the file's own settings).
 
 use crate::body::{Body, BodyLayout, Physics, LEGS};
+use crate::vision::{Arena, EYES, HIDDEN_GROUP, HIDDEN_SEGMENTS};
 use anyhow::{anyhow, bail, Context, Result};
 use mujoco_rs::prelude::*;
 use mujoco_rs::wrappers::mj_editing::{MjtLimited, PositionConfig};
@@ -86,6 +90,17 @@ pub struct FlyConfig {
     pub self_collisions: bool,
     /// Spawn position of the root (mm).
     pub spawn_pos: [f64; 3],
+    /// Vertical field of view of each eye camera (degrees; flygym's 157 per eye,
+    /// [`crate::vision`]).
+    #[serde(default = "default_eye_fovy_deg")]
+    pub eye_fovy_deg: f64,
+    /// What the eyes (and the snapshots) see around the fly: visual only ([`crate::vision::Arena`]).
+    #[serde(default)]
+    pub arena: Arena,
+}
+
+fn default_eye_fovy_deg() -> f64 {
+    157.0
 }
 
 impl Default for FlyConfig {
@@ -107,6 +122,8 @@ impl Default for FlyConfig {
             adhesion_force: 40.0,
             self_collisions: true,
             spawn_pos: [0.0, 0.0, 0.5],
+            eye_fovy_deg: default_eye_fovy_deg(),
+            arena: Arena::default(),
         }
     }
 }
@@ -118,19 +135,27 @@ pub struct NeuroMechFly {
 }
 
 /// The world the fly is attached to: a ground plane (its contacts are explicit pairs with the
-/// leg geoms, added below; its colour only shows in rendered snapshots) and an overhead light
-/// (rendering only).
-const PARENT_XML: &str = r#"<mujoco model="neuromechfly">
+/// leg geoms, added below; its look only shows in rendered images), the arena's pillars (visual
+/// only, [`crate::vision::Arena`]) and an overhead light (rendering only).
+fn parent_xml(arena: &Arena) -> String {
+    let (assets, geoms) = arena.mjcf();
+    let floor = if arena.checker_mm > 0.0 { r#"material="arena_floor""# } else { r#"rgba="0.82 0.82 0.78 1""# };
+    format!(
+        r#"<mujoco model="neuromechfly">
   <compiler autolimits="true" boundmass="1e-06" boundinertia="1e-12" angle="radian" eulerseq="XYZ" fusestatic="true"/>
   <option gravity="0 0 -9810"/>
+  <asset>{assets}</asset>
   <worldbody>
-    <geom name="ground" type="plane" size="100 100 1" conaffinity="0" contype="0" rgba="0.82 0.82 0.78 1"/>
+    <geom name="ground" type="plane" size="100 100 1" conaffinity="0" contype="0" {floor}/>
+    {geoms}
     <light name="overhead" directional="true" pos="0 0 100" dir="0 0 -1" diffuse="0.7 0.7 0.7" ambient="0.25 0.25 0.25" castshadow="false"/>
     <body name="fly_root">
       <freejoint name="fly_root_free"/>
     </body>
   </worldbody>
-</mujoco>"#;
+</mujoco>"#
+    )
+}
 
 fn joint_name(leg: &str, dof: &str) -> String {
     format!("joint_{leg}{dof}")
@@ -145,7 +170,8 @@ impl NeuroMechFly {
             bail!("NeuroMechFly model {} not found (run scripts/setup.sh)", xml.display());
         }
         let mut fly = MjSpec::from_xml(&xml).map_err(|e| anyhow!("{e:?}")).with_context(|| format!("parsing {}", xml.display()))?;
-        let mut spec = MjSpec::from_xml_string(PARENT_XML).map_err(|e| anyhow!("{e:?}"))?;
+        cfg.arena.check()?;
+        let mut spec = MjSpec::from_xml_string(&parent_xml(&cfg.arena)).map_err(|e| anyhow!("{e:?}"))?;
         let dir = xml.parent().unwrap().to_str().ok_or_else(|| anyhow!("non-UTF-8 path {}", xml.display()))?;
         spec.set_modelfiledir(dir);
         // Take the file's options and sizes, so the attach has nothing to reconcile.
@@ -258,6 +284,19 @@ impl NeuroMechFly {
                     }
                 }
             }
+        }
+        // The eye cameras, and the geoms the eyes do not see (crate::vision).
+        for eye in &EYES {
+            let body = spec.body_mut(eye.parent).ok_or_else(|| anyhow!("NeuroMechFly has no body {}", eye.parent))?;
+            let cam = body.add_camera();
+            cam.set_name(eye.name).map_err(|e| anyhow!("{e:?}"))?;
+            *cam.pos_mut() = eye.pos;
+            cam.alt_mut().set_euler(&eye.euler);
+            cam.set_mode(MjtCamLight::mjCAMLIGHT_FIXED);
+            cam.set_fovy(cfg.eye_fovy_deg);
+        }
+        for g in HIDDEN_SEGMENTS {
+            spec.geom_mut(g).ok_or_else(|| anyhow!("NeuroMechFly has no geom {g}"))?.set_group(HIDDEN_GROUP as i32);
         }
         // Sensors.
         for jn in &actuated {

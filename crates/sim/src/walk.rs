@@ -48,6 +48,7 @@
 use crate::body::{leg_contact_forces, Body, Data};
 pub use crate::metrics::EpisodeMetrics;
 use crate::metrics::Tracker;
+use crate::vision::VisionConfig;
 use std::f64::consts::PI;
 
 /// Task parameters.
@@ -74,6 +75,10 @@ pub struct WalkConfig {
     /// command's drive (see [`crate::vec_env`]).
     #[serde(default)]
     pub clock_obs: bool,
+    /// The eye images (paper Sec. 4, App. B: two 16 x 16 grays, [`crate::vision`]); off unless
+    /// set. When on, every control step renders both eyes after its physics.
+    #[serde(default)]
+    pub vision: VisionConfig,
 }
 
 /// Size of the clock block (`clock_obs`): per leg sin theta, cos theta, r.
@@ -91,6 +96,7 @@ impl Default for WalkConfig {
             min_height: 0.3,
             max_distance: 3.0,
             clock_obs: false,
+            vision: VisionConfig::default(),
         }
     }
 }
@@ -253,7 +259,22 @@ pub fn obs_layout(cfg: &WalkConfig, n_joints: usize, n_adh: usize) -> Vec<(&'sta
     if cfg.clock_obs {
         v.push(("cpg_clock", CLOCK_SIZE));
     }
+    if cfg.vision.enabled {
+        v.push(("vision", cfg.vision.obs_len()));
+    }
     v
+}
+
+/// Where block `name` of `layout` ([`obs_layout`]) lies in the observation (`None` when absent).
+pub fn obs_block(layout: &[(&str, usize)], name: &str) -> Option<std::ops::Range<usize>> {
+    let mut at = 0;
+    for &(n, len) in layout {
+        if n == name {
+            return Some(at..at + len);
+        }
+        at += len;
+    }
+    None
 }
 
 /// The observation layout with the defaults and NeuroMechFly (42 joints, 6 adhesion).
@@ -273,6 +294,8 @@ pub struct WalkEnv<'a> {
     warnings0: i64,
     tracker: Tracker,
     clock: [f64; CLOCK_SIZE],
+    /// The eye images of the current state (with `vision` on; empty otherwise).
+    eyes: Vec<f32>,
     pub done: Option<EndReason>,
 }
 
@@ -303,7 +326,7 @@ impl<'a> WalkEnv<'a> {
         let h0 = heading(&data, body);
         let adhesion = l.adhesion_actuator.iter().map(|&a| data.ctrl()[a]).collect();
         let w0 = warnings(&data);
-        WalkEnv {
+        let mut env = WalkEnv {
             body,
             cfg,
             data,
@@ -314,7 +337,22 @@ impl<'a> WalkEnv<'a> {
             warnings0: w0,
             tracker: Tracker::new(h0),
             clock: [0.0; CLOCK_SIZE],
+            eyes: vec![],
             done: None,
+        };
+        env.look();
+        env
+    }
+
+    /// Renders the eye images of the current state (with `vision` on). A failure to render is a
+    /// panic with the renderer's message: [`crate::vision::check_renderer`] is how a stage
+    /// finds out early and as an error.
+    fn look(&mut self) {
+        if self.cfg.vision.enabled {
+            self.eyes.resize(self.cfg.vision.obs_len(), 0.0);
+            if let Err(e) = crate::vision::render_into(self.body.model(), &mut self.data, &self.cfg.vision, &mut self.eyes) {
+                panic!("vision: {e:#}");
+            }
         }
     }
 
@@ -388,7 +426,9 @@ impl<'a> WalkEnv<'a> {
         if self.cfg.clock_obs {
             o.extend_from_slice(&self.clock);
         }
-        o.into_iter().map(|x| x as f32).collect()
+        let mut o: Vec<f32> = o.into_iter().map(|x| x as f32).collect();
+        o.extend_from_slice(&self.eyes);
+        o
     }
 
     /// Sets the clock block of the next observations from the CPG `cpg` (with `clock_obs`).
@@ -475,6 +515,7 @@ impl<'a> WalkEnv<'a> {
         } else if self.step_i >= self.cfg.episode_steps {
             self.done = Some(EndReason::TimeLimit);
         }
+        self.look();
         r
     }
 

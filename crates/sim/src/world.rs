@@ -107,6 +107,8 @@ impl World {
     /// Builds the world on `threads` threads (the bank's expert episodes run in parallel).
     pub fn build(flygym_data_dir: &Path, cal: Calibration, spec: EnvSpec, bank: &BankConfig, threads: usize) -> Result<World> {
         let fly = cal.body(flygym_data_dir, &FlyConfig::default(), &spec.physics)?;
+        spec.walk.vision.check().context("env.json walk.vision")?;
+        crate::vision::check_renderer(fly.model(), &spec.walk.vision)?;
         let steps = PreprogrammedSteps::load(flygym_data_dir)?;
         let inverse = cal.map().inverse();
         let expert = ExpertConfig { cpg_freq: cal.cpg_freq, action_std: spec.action_std, ..ExpertConfig::default() };

@@ -12,8 +12,11 @@ fn compiled_counts_match_flygym() {
     let fly = NeuroMechFly::build(&flygym_data_dir(), &FlyConfig::default(), &Physics::from_file()).unwrap();
     let m = fly.model();
     let counts = (m.nbody(), m.njnt(), m.nq(), m.nv(), m.ngeom(), m.nu(), m.ffi().npair);
-    // Notes (stack.md): nbody 57, njnt 88, nq 94, nv 93, ngeom 70, nu 48, 2220 contact pairs.
-    assert_eq!(counts, (57, 88, 94, 93, 70, 48, 2220));
+    // Notes (stack.md): nbody 57, njnt 88, nq 94, nv 93, ngeom 70, nu 48, 2220 contact pairs;
+    // plus the arena's pillars (visual geoms of the world) and the two eye cameras.
+    let pillars = FlyConfig::default().arena.pillars.len() as i64;
+    assert_eq!(counts, (57, 88, 94, 93, 70 + pillars, 48, 2220));
+    assert_eq!(m.ffi().ncam, 2);
     let l = fly.layout();
     assert_eq!((l.n_joints(), l.n_adhesion()), (42, 6));
     // Options from the file.

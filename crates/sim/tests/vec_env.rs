@@ -168,7 +168,10 @@ fn teacher_labels_are_the_same_asked_before_or_inside_the_step() {
 /// Actions: `[-1, 1]`, with perturbations so the envs leave the expert's path, and short
 /// episodes so that auto-resets happen inside the run.
 fn run_mixed(threads: usize) -> Vec<StepOut> {
-    let w = WalkConfig { episode_steps: 15, ..walk() };
+    run_mixed_with(WalkConfig { episode_steps: 15, ..walk() }, threads, 50)
+}
+
+fn run_mixed_with(w: WalkConfig, threads: usize, steps: usize) -> Vec<StepOut> {
     let tasks = vec![
         Task::new(STRAIGHT, StartKind::Walking),
         Task::new(TURN, StartKind::Walking),
@@ -177,7 +180,7 @@ fn run_mixed(threads: usize) -> Vec<StepOut> {
     let mut v = venv(w, 3, threads, true, AutoReset::Sample { tasks: tasks.clone(), seed: 5 });
     v.reset_all(&tasks, &[1, 2, 3]).unwrap();
     let mut outs = vec![];
-    for t in 0..50 {
+    for t in 0..steps {
         let mut a = v.teacher_actions().unwrap();
         for (j, x) in a.iter_mut().enumerate() {
             *x += 0.2 * ((t * 7 + j) as f32 * 0.37).sin();
@@ -199,6 +202,25 @@ fn results_do_not_depend_on_the_thread_count() {
         n_ended += x.ended.iter().flatten().count();
     }
     assert!(n_ended >= 6, "the run must cover auto-resets ({n_ended} episodes ended)");
+}
+
+/// With the eye images on (each worker thread renders with its own EGL context), the
+/// observations are the same bytes on 1 and 2 threads, and the vision block is the last one
+/// and changes as the flies move.
+#[test]
+fn vision_does_not_depend_on_the_thread_count() {
+    let w = WalkConfig { episode_steps: 15, vision: flypipe_sim::vision::VisionConfig { enabled: true, ..Default::default() }, ..walk() };
+    let od = flypipe_sim::walk::obs_layout(&w, 42, 6).iter().map(|b| b.1).sum::<usize>();
+    let eyes = flypipe_sim::walk::obs_block(&flypipe_sim::walk::obs_layout(&w, 42, 6), "vision").unwrap();
+    assert_eq!(eyes, od - 512..od);
+    let (a, b) = (run_mixed_with(w.clone(), 1, 20), run_mixed_with(w, 2, 20));
+    for (t, (x, y)) in a.iter().zip(&b).enumerate() {
+        assert!(x.obs.iter().zip(&y.obs).all(|(p, q)| p.to_bits() == q.to_bits()), "obs differ at step {t}");
+        assert_eq!(x.final_obs, y.final_obs, "final observations differ at step {t}");
+    }
+    let first = &a[0].obs[eyes.clone()];
+    let later = &a[10].obs[eyes.clone()];
+    assert!(first.iter().zip(later).any(|(p, q)| p != q), "the eye images did not change over 10 steps");
 }
 
 /// Time limit: truncated, not terminated, final_obs given; a bad constant action (all joints

@@ -17,7 +17,7 @@
 //! including a numerical blow-up) is recorded in episodes.parquet with its reason and its steps
 //! are not written.
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use flypipe_dataset::{Dataset, Episode, ObsField, Steps, Summary};
 use flypipe_sim::calibrate::{Calibration, TrackingGains};
 use flypipe_sim::expert::ExpertConfig;
@@ -78,7 +78,7 @@ pub fn between_commands(grid: &[[f64; 2]], mirror: bool) -> Vec<[f64; 2]> {
     out
 }
 
-const OBS_DOCS: [(&str, &str); 11] = [
+const OBS_DOCS: [(&str, &str); 12] = [
     ("joint_angles", "rad, legs LF LM LH RF RM RH x Coxa Coxa_roll Coxa_yaw Femur Femur_roll Tibia Tarsus1"),
     ("joint_velocities", "rad/s x 0.01"),
     ("actuator_forces", "actuator force / force range"),
@@ -90,12 +90,15 @@ const OBS_DOCS: [(&str, &str); 11] = [
     ("leg_contact_forces_body", "per leg, Tibia..Tarsus5 summed, adhesion pull removed, body frame, x 0.1"),
     ("reference", "n_ref frames: (dx, dy) mm in the body frame, sin and cos of the heading difference"),
     ("cpg_clock", "the expert's CPG per leg: sin theta, cos theta, magnitude r (walk.clock_obs; a stated deviation from the paper)"),
+    ("vision", "walk.vision: left then right eye, render_px^2 RGB downsampled to out_px^2 gray (BT.601 luma in [0, 1], rows top to bottom)"),
 ];
 
 /// Runs the stage into `out`; returns the metrics record.
 pub fn run(flygym_dir: &Path, cal: &Calibration, p: &Params, threads: usize, out: &Path) -> Result<serde_json::Value> {
     anyhow::ensure!(p.heldout_seeds < p.episodes_per_command || p.episodes_per_command == 0, "heldout_seeds {} leaves no training repetition of {} per command", p.heldout_seeds, p.episodes_per_command);
     let fly = cal.body(flygym_dir, &FlyConfig::default(), &p.physics)?;
+    p.walk.vision.check().context("rollouts.params.walk.vision")?;
+    flypipe_sim::vision::check_renderer(fly.model(), &p.walk.vision)?;
     let steps = PreprogrammedSteps::load(flygym_dir)?;
     let inverse = cal.map().inverse();
     let expert = ExpertConfig { cpg_freq: cal.cpg_freq, action_std: p.action_std, ..ExpertConfig::default() };
@@ -225,7 +228,7 @@ pub fn run(flygym_dir: &Path, cal: &Calibration, p: &Params, threads: usize, out
     // The teacher's ambiguity (flypipe_dataset::ambiguity): with the clock block in the
     // observation and without it (the paper's observation).
     let blocks: Vec<(String, usize)> = summary.act_layout.iter().map(|b| (b.name.clone(), b.size)).collect();
-    let clock_cols = if p.walk.clock_obs { obs_dim - flypipe_sim::walk::CLOCK_SIZE..obs_dim } else { obs_dim..obs_dim };
+    let clock_cols = flypipe_sim::walk::obs_block(&layout, "cpg_clock").unwrap_or(obs_dim..obs_dim);
     let amb = |ignore, from: &[usize]| flypipe_dataset::ambiguity::teacher_ambiguity(&st, obs_dim, act_dim, &blocks, ignore, from, p.ambiguity_queries, 5, p.seed);
     let every: Vec<usize> = (0..st.len()).collect();
     // Gait initiation: the first 25 control steps (50 ms) of rest starts, where the body shows
