@@ -58,7 +58,21 @@ pub fn differences(study: &Study) -> Vec<Difference> {
     ));
     let expert = study.of_stage("rollouts").next().and_then(|p| p.metrics["data_source"].as_str()).unwrap_or("not recorded").to_string();
     out.push(diff("Expert", "flybody's pre-trained MLP walking policy and its imitation dataset walk_100_in_100_1007 (App. F)", format!("{expert}: the hybrid CPG + turning controller with a tracking loop, its successful episodes over 100 steps"), false));
-    out.push(diff("Sensory input", "proprioception, mechanosensation and binocular vision (Sec. 4)", "proprioception and mechanosensation; no vision".into(), false));
+    let rollouts = study.of_stage("rollouts").next();
+    let vision = rollouts.and_then(|p| p.param("walk/vision"));
+    let seeing = vision.and_then(|v| v["enabled"].as_bool());
+    let ours = match (seeing, vision) {
+        (Some(true), Some(v)) => format!(
+            "proprioception, mechanosensation and binocular vision: flygym's two eye cameras ({} x {} RGB per eye, fovy 157 degrees) downsampled to {} x {} gray each, in a checkered arena with four pillars",
+            text(v.get("render_px")),
+            text(v.get("render_px")),
+            text(v.get("out_px")),
+            text(v.get("out_px"))
+        ),
+        (Some(false), _) => "proprioception and mechanosensation; vision off (walk.vision.enabled: false)".into(),
+        _ => "not recorded".into(),
+    };
+    out.push(diff("Sensory input", "proprioception, mechanosensation and binocular vision (Sec. 4; 2 x 16 x 16 gray from 32 x 32 RGB per eye, App. B)", ours, false));
     let cal = &study.calibration;
     let grid = cal["grid"].as_array().map(|g| g.iter().map(|c| format!("({:.2}, {:.2})", c[0].as_f64().unwrap_or(f64::NAN), c[1].as_f64().unwrap_or(f64::NAN))).collect::<Vec<_>>().join(", "));
     out.push(diff(

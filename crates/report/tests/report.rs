@@ -67,6 +67,17 @@ fn differences_come_from_the_configuration() {
     assert_eq!(get("FlyGM size").ours, "8 channels, 4 rounds, d_enc = 8");
     assert!(get("Command grid").ours.contains("v x 0.500, psi x 0.250) = (1.00, 0.00), (1.50, 1.00)"), "{}", get("Command grid").ours);
     assert!(get("Body and simulator").ours.contains("flygym 1.2.1 in MuJoCo 3.17.0"));
+    assert_eq!(get("Sensory input").ours, "not recorded", "no rollouts instance, no claim about vision");
+    // The eye images, on and off, as the rollouts instance ran them.
+    let mut s = study(10.0);
+    let vision = |on: bool| json!({"walk": {"vision": {"enabled": on, "render_px": 32, "out_px": 16}}});
+    s.instances.push(instance("rollouts", "rollouts", vision(true), 1.0));
+    let r = Report::new(&s);
+    let seen = &r.differences.iter().find(|d| d.aspect == "Sensory input").unwrap().ours;
+    assert!(seen.contains("binocular vision") && seen.contains("32 x 32 RGB per eye") && seen.contains("16 x 16 gray"), "{seen}");
+    s.instances.last_mut().unwrap().record.params = serde_json::from_value(vision(false)).unwrap();
+    let r = Report::new(&s);
+    assert!(r.differences.iter().find(|d| d.aspect == "Sensory input").unwrap().ours.contains("vision off"));
 }
 
 #[test]
