@@ -87,7 +87,7 @@ fn cfg(model: &str) -> PolicyConfig {
         }
         other => panic!("unknown model {other}"),
     };
-    PolicyConfig { obs_dim: OBS, act_dim: ACT, norm_clip: 10.0, norm_eps: 1e-8, min_std: 1e-3, model: m }
+    PolicyConfig { obs_dim: OBS, act_dim: ACT, norm_clip: 10.0, norm_eps: 1e-8, min_std: 1e-3, blind: vec![], model: m }
 }
 
 fn child(dir: PathBuf, model: &str, b: usize, reps: usize, seq: usize) -> anyhow::Result<()> {

@@ -47,7 +47,7 @@ impl Mlp {
 
 impl Policy for Mlp {
     fn step(&mut self, obs: &Tensor) -> Gaussian {
-        let x = self.core.norm.normalize(&obs.to_kind(self.layers[0].ws.kind()));
+        let x = self.core.observe(obs, self.layers[0].ws.kind());
         let mut y = self.ln.forward(&self.layers[0].forward(&x)).tanh();
         for l in &self.layers[1..] {
             y = l.forward(&y).elu();

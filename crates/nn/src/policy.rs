@@ -88,13 +88,33 @@ pub struct PolicyCore {
     pub norm: RunningNorm,
     /// The parameters, by path.
     pub vs: VarStore,
+    /// 0 over the observation values the model does not see ([`PolicyConfig::blind`]), 1
+    /// elsewhere; `None` when it sees them all.
+    blind_mask: Option<Tensor>,
 }
 
 impl PolicyCore {
     /// A core with an empty CPU parameter store.
     pub fn new(cfg: PolicyConfig, norm: RunningNorm) -> Self {
         warm_up_kernels();
-        PolicyCore { cfg, norm, vs: VarStore::new(tch::Device::Cpu) }
+        let blind_mask = (!cfg.blind.is_empty()).then(|| {
+            let mut m = vec![1f32; cfg.obs_dim];
+            for &[a, b] in &cfg.blind {
+                m[a.min(cfg.obs_dim)..b.min(cfg.obs_dim)].fill(0.0);
+            }
+            Tensor::from_slice(&m)
+        });
+        PolicyCore { cfg, norm, vs: VarStore::new(tch::Device::Cpu), blind_mask }
+    }
+
+    /// What the model's layers see of a raw observation batch `[B, obs_dim]`: normalised by the
+    /// RunningNorm, in `kind`, with the blind ranges set to 0.
+    pub fn observe(&self, obs: &Tensor, kind: tch::Kind) -> Tensor {
+        let x = self.norm.normalize(&obs.to_kind(kind));
+        match &self.blind_mask {
+            Some(m) => x * m.to_kind(kind),
+            None => x,
+        }
     }
 }
 
@@ -142,6 +162,11 @@ pub struct PolicyConfig {
     pub norm_eps: f64,
     /// Standard-deviation floor added after the softplus head (our choice).
     pub min_std: f64,
+    /// Ranges `[start, end)` of observation values the model never sees: set to 0 after
+    /// normalisation, so no weight gets a signal from them (an ablation: the `flygm_no_vision`
+    /// variant is blind to the eye images). Empty: it sees everything.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub blind: Vec<[usize; 2]>,
     /// The model.
     pub model: ModelConfig,
 }
@@ -158,6 +183,9 @@ pub fn global_rng_lock() -> std::sync::MutexGuard<'static, ()> {
 /// (under [`global_rng_lock`], so the same seed gives the same parameters in any thread).
 /// FlyGM and the GNNs need `graph`.
 pub fn build(cfg: &PolicyConfig, graph: Option<ModelGraph>, seed: u64) -> Result<Box<dyn Policy>> {
+    if let Some(r) = cfg.blind.iter().find(|r| !(r[0] < r[1] && r[1] <= cfg.obs_dim)) {
+        bail!("blind range {:?} is not a non-empty range within the {} observation values", r, cfg.obs_dim);
+    }
     let _rng = global_rng_lock();
     tch::manual_seed(seed as i64);
     let norm = RunningNorm::new(cfg.obs_dim, cfg.norm_eps, cfg.norm_clip);
@@ -198,8 +226,8 @@ pub enum Descriptors {
 /// The model variants of the study (the `il` stage's `model` matrix axis), by name.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Variant {
-    /// A FlyGM variant.
-    Graph { topology: Topology, weights: Weights, descriptors: Descriptors },
+    /// A FlyGM variant; `vision: false` is blind to the observation's eye images (an ablation).
+    Graph { topology: Topology, weights: Weights, descriptors: Descriptors, vision: bool },
     /// The MLP baseline.
     Mlp,
     /// The SNN baseline.
@@ -209,10 +237,11 @@ pub enum Variant {
 }
 
 /// `(name, variant)` for every model the study trains: paper Table 1 (FlyGM, DP rewiring,
-/// Erdos-Renyi, MLP), App. F (SNN), App. G (the weight x descriptor ablations) and App. H (the
-/// standard GNNs). The graph controls are unit-weighted with per-neuron descriptors (paper
+/// Erdos-Renyi, MLP), App. F (SNN), App. G (the weight x descriptor ablations), App. H (the
+/// standard GNNs), and FlyGM blind to the eye images (`flygm_no_vision`, our ablation of the
+/// observation's vision block, which needs a dataset made with `walk.vision` on). The graph controls are unit-weighted with per-neuron descriptors (paper
 /// Sec. 4.1).
-pub const VARIANTS: [(&str, Variant); 15] = [
+pub const VARIANTS: [(&str, Variant); 16] = [
     ("flygm", graph(Topology::Connectome, Weights::Weighted, Descriptors::PerNeuron)),
     ("flygm_unweighted", graph(Topology::Connectome, Weights::Unweighted, Descriptors::PerNeuron)),
     ("flygm_shared_desc", graph(Topology::Connectome, Weights::Weighted, Descriptors::PerSuperClass)),
@@ -221,6 +250,7 @@ pub const VARIANTS: [(&str, Variant); 15] = [
     ("flygm_no_desc_unweighted", graph(Topology::Connectome, Weights::Unweighted, Descriptors::None)),
     ("rewired", graph(Topology::Rewired, Weights::Unweighted, Descriptors::PerNeuron)),
     ("erdos_renyi", graph(Topology::ErdosRenyi, Weights::Unweighted, Descriptors::PerNeuron)),
+    ("flygm_no_vision", Variant::Graph { topology: Topology::Connectome, weights: Weights::Weighted, descriptors: Descriptors::PerNeuron, vision: false }),
     ("mlp", Variant::Mlp),
     ("snn", Variant::Snn),
     ("gcn", Variant::Gnn(crate::gnn::GnnLayer::Gcn)),
@@ -231,7 +261,7 @@ pub const VARIANTS: [(&str, Variant); 15] = [
 ];
 
 const fn graph(topology: Topology, weights: Weights, descriptors: Descriptors) -> Variant {
-    Variant::Graph { topology, weights, descriptors }
+    Variant::Graph { topology, weights, descriptors, vision: true }
 }
 
 impl Variant {

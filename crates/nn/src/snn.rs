@@ -71,7 +71,7 @@ impl Snn {
 
 impl Policy for Snn {
     fn step(&mut self, obs: &Tensor) -> Gaussian {
-        let mut x = self.core.norm.normalize(&obs.to_kind(self.layers[0].ws.kind()));
+        let mut x = self.core.observe(obs, self.layers[0].ws.kind());
         let b = x.size()[0];
         if self.v.len() != self.layers.len() || self.v[0].size()[0] != b {
             self.v = self.s.widths.iter().map(|&w| Tensor::full([b, w as i64], self.s.v_reset, (x.kind(), Device::Cpu))).collect();

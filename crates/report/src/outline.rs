@@ -89,6 +89,14 @@ pub const OUTLINE: &[SectionSpec] = &[
         tables: &["table_ablation"],
     },
     SectionSpec {
+        id: "vision",
+        title: "Binocular vision",
+        paper: "Sec. 4 and App. B (the observation's eye images)",
+        what: "FlyGM with and without the eye images under the conditions of Table 1 (our ablation; the paper reports vision on only). Made where the dataset has the eye images (rollouts.walk.vision.enabled) and il trains flygm_no_vision.",
+        figures: &[],
+        tables: &["table_vision"],
+    },
+    SectionSpec {
         id: "gnn",
         title: "Standard GNN baselines",
         paper: "App. H",

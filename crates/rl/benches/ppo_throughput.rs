@@ -62,7 +62,7 @@ fn policy_cfg(model: &str, obs: usize, act: usize) -> PolicyConfig {
         }),
         _ => ModelConfig::Mlp(MlpConfig { hidden: vec![512; 4] }),
     };
-    PolicyConfig { obs_dim: obs, act_dim: act, norm_clip: 10.0, norm_eps: 1e-8, min_std: 1e-3, model: m }
+    PolicyConfig { obs_dim: obs, act_dim: act, norm_clip: 10.0, norm_eps: 1e-8, min_std: 1e-3, blind: vec![], model: m }
 }
 
 /// The demo profile's loop sizes (pipeline.yaml `ppo.train`), two iterations, no warm-up.

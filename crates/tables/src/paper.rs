@@ -53,6 +53,7 @@ pub fn display_name(model: &str) -> &str {
         "flygm_shared_desc_unweighted" => "FlyGM, shared desc + unweighted",
         "flygm_no_desc" => "FlyGM, no desc",
         "flygm_no_desc_unweighted" => "FlyGM, no desc + unweighted",
+        "flygm_no_vision" => "FlyGM, no vision",
         "rewired" => "DP Rewiring",
         "erdos_renyi" => "Erdős–Rényi",
         "mlp" => "MLP",

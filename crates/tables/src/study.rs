@@ -207,7 +207,7 @@ impl Records {
                 }
             }
         }
-        Ok(vec![
+        let mut tables = vec![
             self.condition_table("table1_topologies", "Table 1 (paper Sec. 4.1): control performance across speed and yaw conditions after IL + PPO, by graph topology.", &topologies, "ppo", &paper::TABLE1)?,
             self.condition_table("table1_topologies_il", "Table 1's conditions after IL alone (before PPO; the paper reports IL + PPO only).", &topologies, "il", &[])?,
             self.condition_table("table_snn", "The SNN baseline (paper App. F, Table 3) under Table 1's conditions after IL + PPO.", &["snn"], "ppo", &paper::SNN)?,
@@ -215,6 +215,17 @@ impl Records {
             self.kl_return_table("table_il_kl_return", &all)?,
             // App. H's table: FlyGM and the standard GNNs this run trained, the paper's rows beside.
             self.kl_return_table("table_gnn", &all.iter().copied().filter(|m| paper::gnn_row(m).is_some()).collect::<Vec<_>>())?,
-        ])
+        ];
+        // Our ablation of the observation's eye images, where the run trained the blind FlyGM.
+        if all.contains(&"flygm_no_vision") {
+            tables.push(self.condition_table(
+                "table_vision",
+                "FlyGM with and without binocular vision (the eye images of the paper's observation, Sec. 4 and App. B; an ablation the paper does not report) after IL + PPO: the same dataset, the blind model's eye inputs set to 0.",
+                &["flygm", "flygm_no_vision"],
+                "ppo",
+                &[],
+            )?);
+        }
+        Ok(tables)
     }
 }

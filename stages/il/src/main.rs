@@ -217,7 +217,7 @@ fn main() {
         let data = Dataset::read(data_dir).with_context(|| format!("reading the expert dataset in {}", data_dir.display()))?;
 
         let model = match variant {
-            Variant::Graph { topology, weights, descriptors } => ModelConfig::Flygm(FlyGmConfig {
+            Variant::Graph { topology, weights, descriptors, .. } => ModelConfig::Flygm(FlyGmConfig {
                 channels: p.flygm.channels,
                 rounds: p.flygm.rounds,
                 enc_dim: p.flygm.enc_dim,
@@ -247,6 +247,7 @@ fn main() {
             norm_clip: p.policy.norm_clip,
             norm_eps: p.policy.norm_eps,
             min_std: p.policy.min_std,
+            blind: blind_ranges(variant, &data.summary, data_dir)?,
             model,
         };
         let (graph, graph_info, data_source) = match variant {
@@ -432,3 +433,21 @@ fn main() {
         }))
     })
 }
+
+/// The observation ranges `variant` is blind to: the eye images for `flygm_no_vision` (the
+/// dataset's `vision` block, which must exist), none otherwise.
+fn blind_ranges(variant: Variant, summary: &flypipe_dataset::Summary, data_dir: &std::path::Path) -> Result<Vec<[usize; 2]>> {
+    let Variant::Graph { vision: false, .. } = variant else { return Ok(vec![]) };
+    let mut at = 0;
+    for f in &summary.obs_layout {
+        if f.name == "vision" {
+            return Ok(vec![[at, at + f.size]]);
+        }
+        at += f.size;
+    }
+    anyhow::bail!(
+        "model flygm_no_vision is FlyGM blind to the eye images, but the dataset in {} has no `vision` observation block: make it with rollouts.params.walk.vision.enabled: true",
+        data_dir.display()
+    )
+}
+

@@ -159,7 +159,7 @@ impl Policy for GnnPolicy {
         let kind = self.enc.ws.kind();
         let b = obs.size()[0];
         let (n, c) = (self.graph.n() as i64, self.g.dim as i64);
-        let x = self.core.norm.normalize(&obs.to_kind(kind));
+        let x = self.core.observe(obs, kind);
         let xe = self.enc.forward(&x).relu();
         let gx = self.gate.part(&xe, c as usize, self.g.enc_dim) + &self.gate.bs;
         let mut h = self.h.current(n, b, c, kind);

@@ -50,7 +50,7 @@ pub fn flygm_cfg(descriptors: Descriptors, update: Update, weights: Weights) -> 
         act_dim: ACT,
         norm_clip: 10.0,
         norm_eps: 1e-8,
-        min_std: 1e-3,
+        min_std: 1e-3, blind: vec![],
         model: ModelConfig::Flygm(FlyGmConfig {
             channels: 8,
             rounds: 2,
