@@ -171,7 +171,7 @@ stages:
         max_distance: 3.0      # flybody: terminate beyond 0.3 cm from the reference
         clock_obs: true        # a stated deviation from the paper: the observation ends with the expert's CPG clock (per leg sin theta, cos theta, magnitude; 18 values). The paper's teacher (flybody's MLP) is a function of its observation; ours has hidden state, the CPG, whose phases at a rest start are drawn at random, so without the clock identical observations are followed by different expert actions (a Gaussian fitted to them averages them into standing still). In closed loop the clock is the teacher's CPG, advanced under the command's drive (crates/sim vec_env.rs). false: the paper's observation
         vision:                # the eye images (paper Sec. 4, App. B; crates/sim vision.rs): flygym 1.2.1's two eye cameras (LEye_cam / REye_cam: pose from its config.yaml, fovy 157 deg per eye), rendered offscreen every control step (EGL; Mesa's llvmpipe on a CPU-only machine) and appended as the last observation block
-          enabled: false       # our choice for the demo (see the measured cost in the demo profile); the paper profile turns it on
+          enabled: false       # off here, in the demo and the toy; on in the paper profile. Measured (cargo bench -p flypipe-sim --bench eyes, 2026-12-18, this 2-core AMD EPYC, Mesa llvmpipe through EGL): both eyes at 32 x 32 cost 35 ms per control step against 3.0 ms for the whole control step without them (physics + observation: 12x); the arena alone 6 ms, the fly's own meshes (legs in view, as in flygym) the rest; 64 x 64 costs about the same. The rule for the demo is on only under about a third of the control step, so it stays off (it would make the demo study several times longer). On a GPU machine MuJoCo's EGL renders on the GPU
           render_px: 32        # paper App. B: 32 x 32 x 3 RGB per eye ...
           out_px: 16           # ... downsampled to 16 x 16 gray per eye (BT.601 luma, 2 x 2 block means): 512 values
       episode:
@@ -532,6 +532,9 @@ profiles:
     rollouts.physics: {noslip_iterations: 100}
     rollouts.episodes_per_command: 16  # our choice: more data on a bigger machine
     rollouts.walk: {episode_steps: 1000, vision: {enabled: true}}  # our choice: 2 s; the paper's binocular vision
+    il.matrix.model: [flygm, flygm_unweighted, flygm_shared_desc, flygm_shared_desc_unweighted, flygm_no_desc, flygm_no_desc_unweighted, rewired, erdos_renyi, mlp, snn, gcn, edgecnn, gat, sage, pna, flygm_no_vision]   # the base list and our vision ablation (FlyGM blind to the eye images: table_vision)
+    ppo.matrix.model: [flygm, flygm_unweighted, flygm_shared_desc, flygm_shared_desc_unweighted, flygm_no_desc, flygm_no_desc_unweighted, rewired, erdos_renyi, mlp, snn, gcn, edgecnn, gat, sage, pna, flygm_no_vision]   # = il.matrix.model
+    eval.matrix.model: [flygm, flygm_unweighted, flygm_shared_desc, flygm_shared_desc_unweighted, flygm_no_desc, flygm_no_desc_unweighted, rewired, erdos_renyi, mlp, snn, gcn, edgecnn, gat, sage, pna, flygm_no_vision]   # = il.matrix.model
     # Slurm resources at v783 size: our estimates, not measured at this size (the demo's peaks are
     # in executor.resources). No GPUs yet: the model stages compute on the CPU until they have a
     # device parameter, and a GPU they cannot use would only wait in the queue.

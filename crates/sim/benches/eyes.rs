@@ -43,6 +43,14 @@ fn main() {
             eyes.observe(&mut d, &mut out).unwrap();
         }
         let render = t.elapsed().as_secs_f64() * 1e3 / n as f64;
+        // The same with the fly's own geoms (groups 1 and 2) not drawn: the arena alone.
+        eyes.hide_groups(&[1, 2]);
+        let t = Instant::now();
+        for _ in 0..n {
+            eyes.observe(&mut d, &mut out).unwrap();
+        }
+        let arena_only = t.elapsed().as_secs_f64() * 1e3 / n as f64;
+        println!("{px} x {px} per eye: both eyes, the arena only (the fly's own geoms not drawn): {arena_only:.3} ms");
         println!(
             "{px} x {px} per eye: control step with vision {on:.3} ms (+{:.0}%); both eyes rendered alone {render:.3} ms = {:.0}% of the step without vision",
             100.0 * (on - off) / off,

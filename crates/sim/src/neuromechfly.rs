@@ -146,7 +146,7 @@ fn parent_xml(arena: &Arena) -> String {
   <option gravity="0 0 -9810"/>
   <asset>{assets}</asset>
   <worldbody>
-    <geom name="ground" type="plane" size="100 100 1" conaffinity="0" contype="0" {floor}/>
+    <geom name="ground" type="plane" size="100 100 25" conaffinity="0" contype="0" {floor}/>
     {geoms}
     <light name="overhead" directional="true" pos="0 0 100" dir="0 0 -1" diffuse="0.7 0.7 0.7" ambient="0.25 0.25 0.25" castshadow="false"/>
     <body name="fly_root">

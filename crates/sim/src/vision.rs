@@ -230,6 +230,13 @@ impl Eyes {
         self.renderer.opts_mut().geomgroup[HIDDEN_GROUP] = show as u8;
     }
 
+    /// Stops drawing the geoms of `groups` (a benchmark's probe of where the time goes).
+    pub fn hide_groups(&mut self, groups: &[usize]) {
+        for &g in groups {
+            self.renderer.opts_mut().geomgroup[g] = 0;
+        }
+    }
+
     /// Both eyes' RGB images (`render_px^2 * 3` bytes each, left first) of the state in `data`
     /// (its kinematics must be current, as after a physics step or `forward`).
     pub fn rgb<M: ModelType>(&mut self, data: &mut MjData<M>) -> Result<[Vec<u8>; 2]> {
