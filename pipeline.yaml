@@ -174,6 +174,13 @@ stages:
           enabled: false       # off here, in the demo and the toy; on in the paper profile. Measured (cargo bench -p flypipe-sim --bench eyes, 2026-12-18, this 2-core AMD EPYC, Mesa llvmpipe through EGL): both eyes at 32 x 32 cost 35 ms per control step against 3.0 ms for the whole control step without them (physics + observation: 12x); the arena alone 6 ms, the fly's own meshes (legs in view, as in flygym) the rest; 64 x 64 costs about the same. The rule for the demo is on only under about a third of the control step, so it stays off (it would make the demo study several times longer). On a GPU machine MuJoCo's EGL renders on the GPU
           render_px: 32        # paper App. B: 32 x 32 x 3 RGB per eye ...
           out_px: 16           # ... downsampled to 16 x 16 gray per eye (BT.601 luma, 2 x 2 block means): 512 values
+          arena:               # our choice: what the eyes (and the snapshots) see; visual only, no contact (the dynamics are bit for bit the same with or without it, crates/sim tests/vision.rs)
+            checker_mm: 2.0    # floor squares (mm; about a body length); 0 = plain grey floor
+            pillars:           # vertical cylinders around the start (mm; the fly starts at the origin facing +x, +y on its left), one per quadrant, each its own colour and height
+              - {x: 17.5, y: 17.5, radius: 3.0, height: 12.0, rgb: [0.84, 0.15, 0.16]}
+              - {x: -17.5, y: 17.5, radius: 3.0, height: 8.0, rgb: [0.12, 0.47, 0.71]}
+              - {x: -17.5, y: -17.5, radius: 3.0, height: 16.0, rgb: [0.17, 0.63, 0.17]}
+              - {x: 17.5, y: -17.5, radius: 3.0, height: 10.0, rgb: [0.95, 0.77, 0.06]}
       episode:
         settle_s: 0.1          # our choice: stand in the neutral pose before an episode
         warmup_s: 0.2          # our choice: walking before a "walking" start

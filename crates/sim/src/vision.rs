@@ -12,7 +12,8 @@
 //!   while it renders the eyes ([`HIDDEN_SEGMENTS`]); here those geoms are put in geom group
 //!   [`HIDDEN_GROUP`], which MuJoCo does not draw unless asked (the snapshots ask).
 //! - **The arena** ([`Arena`]): a checkered floor and coloured pillars around the start, so that
-//!   walking and turning change what the eyes see. Visual only: no geom of it collides (the
+//!   walking and turning change what the eyes see (`walk.vision.arena`, a parameter). Visual
+//!   only: no geom of it collides (the
 //!   ground's contacts are the explicit pairs of [`crate::neuromechfly`]).
 //! - **The observation** ([`Eyes`]): each eye rendered offscreen (EGL; Mesa's software renderer
 //!   on a CPU-only machine) at `render_px` x `render_px` RGB (the paper's 32 x 32), turned into
@@ -80,21 +81,19 @@ pub struct Arena {
 }
 
 impl Default for Arena {
-    /// Our choice: 2 mm squares (about a body length) and four pillars 25 mm from the start, one
-    /// per quadrant, each its own colour and height, so every heading shows a different scene and
-    /// a turn shifts it across both eyes.
+    /// Our choice (`pipeline.yaml` `rollouts.params.walk.vision.arena` says the same): 2 mm
+    /// squares (about a body length) and four pillars about 25 mm from the start, one per
+    /// quadrant, each its own colour and height, so every heading shows a different scene and a
+    /// turn shifts it across both eyes.
     fn default() -> Self {
-        let pillar = |deg: f64, height: f64, rgb: [f64; 3]| {
-            let a = deg.to_radians();
-            Pillar { x: 25.0 * a.cos(), y: 25.0 * a.sin(), radius: 3.0, height, rgb }
-        };
+        let pillar = |x: f64, y: f64, height: f64, rgb: [f64; 3]| Pillar { x, y, radius: 3.0, height, rgb };
         Arena {
             checker_mm: 2.0,
             pillars: vec![
-                pillar(45.0, 12.0, [0.84, 0.15, 0.16]),
-                pillar(135.0, 8.0, [0.12, 0.47, 0.71]),
-                pillar(225.0, 16.0, [0.17, 0.63, 0.17]),
-                pillar(315.0, 10.0, [0.95, 0.77, 0.06]),
+                pillar(17.5, 17.5, 12.0, [0.84, 0.15, 0.16]),
+                pillar(-17.5, 17.5, 8.0, [0.12, 0.47, 0.71]),
+                pillar(-17.5, -17.5, 16.0, [0.17, 0.63, 0.17]),
+                pillar(17.5, -17.5, 10.0, [0.95, 0.77, 0.06]),
             ],
         }
     }
@@ -156,17 +155,22 @@ pub struct VisionConfig {
     pub render_px: usize,
     /// Side after downsampling (pixels; the paper's 16); must divide `render_px`.
     pub out_px: usize,
+    /// What the eyes see (also what the snapshots show): built into the body by every stage
+    /// that runs the walking task, [`crate::world::World::build`].
+    #[serde(default)]
+    pub arena: Arena,
 }
 
 impl Default for VisionConfig {
     fn default() -> Self {
-        VisionConfig { enabled: false, render_px: 32, out_px: 16 }
+        VisionConfig { enabled: false, render_px: 32, out_px: 16, arena: Arena::default() }
     }
 }
 
 impl VisionConfig {
     /// Checks the sizes.
     pub fn check(&self) -> Result<()> {
+        self.arena.check()?;
         ensure!(self.render_px > 0 && self.out_px > 0, "vision: render_px and out_px must be positive");
         ensure!(self.render_px % self.out_px == 0, "vision: out_px ({}) must divide render_px ({})", self.out_px, self.render_px);
         Ok(())
@@ -329,7 +333,7 @@ mod tests {
 
     #[test]
     fn sizes_are_checked() {
-        assert!(VisionConfig { enabled: true, render_px: 32, out_px: 12 }.check().is_err());
+        assert!(VisionConfig { enabled: true, render_px: 32, out_px: 12, ..VisionConfig::default() }.check().is_err());
         assert_eq!(VisionConfig { enabled: true, ..VisionConfig::default() }.obs_len(), 512);
         assert_eq!(VisionConfig::default().obs_len(), 0);
         assert!(Arena { checker_mm: -1.0, pillars: vec![] }.check().is_err());

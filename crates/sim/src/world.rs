@@ -48,6 +48,11 @@ impl EnvSpec {
         serde_json::from_str(&t).with_context(|| format!("parsing {}", p.display()))
     }
 
+    /// The body's settings for this task: flygym's defaults with the task's arena.
+    pub fn fly_config(&self) -> FlyConfig {
+        FlyConfig { arena: self.walk.vision.arena.clone(), ..FlyConfig::default() }
+    }
+
     /// Writes `env.json` into `dir`.
     pub fn write(&self, dir: &Path) -> Result<()> {
         let p = dir.join(Self::FILE);
@@ -106,7 +111,7 @@ pub struct World {
 impl World {
     /// Builds the world on `threads` threads (the bank's expert episodes run in parallel).
     pub fn build(flygym_data_dir: &Path, cal: Calibration, spec: EnvSpec, bank: &BankConfig, threads: usize) -> Result<World> {
-        let fly = cal.body(flygym_data_dir, &FlyConfig::default(), &spec.physics)?;
+        let fly = cal.body(flygym_data_dir, &spec.fly_config(), &spec.physics)?;
         spec.walk.vision.check().context("env.json walk.vision")?;
         crate::vision::check_renderer(fly.model(), &spec.walk.vision)?;
         let steps = PreprogrammedSteps::load(flygym_data_dir)?;

@@ -25,7 +25,7 @@ use flypipe_sim::rollout::{run_episode, Drive, EpisodeConfig, StartKind};
 use flypipe_sim::steps::PreprogrammedSteps;
 use flypipe_sim::walk::{obs_layout, Command, WalkConfig};
 use flypipe_sim::world::EnvSpec;
-use flypipe_sim::{Body, FlyConfig, Physics};
+use flypipe_sim::{Body, Physics};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -96,7 +96,7 @@ const OBS_DOCS: [(&str, &str); 12] = [
 /// Runs the stage into `out`; returns the metrics record.
 pub fn run(flygym_dir: &Path, cal: &Calibration, p: &Params, threads: usize, out: &Path) -> Result<serde_json::Value> {
     anyhow::ensure!(p.heldout_seeds < p.episodes_per_command || p.episodes_per_command == 0, "heldout_seeds {} leaves no training repetition of {} per command", p.heldout_seeds, p.episodes_per_command);
-    let fly = cal.body(flygym_dir, &FlyConfig::default(), &p.physics)?;
+    let fly = cal.body(flygym_dir, &p.env_spec().fly_config(), &p.physics)?;
     p.walk.vision.check().context("rollouts.params.walk.vision")?;
     flypipe_sim::vision::check_renderer(fly.model(), &p.walk.vision)?;
     let steps = PreprogrammedSteps::load(flygym_dir)?;

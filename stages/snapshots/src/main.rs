@@ -16,7 +16,7 @@ use anyhow::{ensure, Context, Result};
 use flypipe_figures::table::Columns;
 use flypipe_render::{Camera, Snapshotter};
 use flypipe_sim::world::EnvSpec;
-use flypipe_sim::{Body, FlyConfig, NeuroMechFly};
+use flypipe_sim::{Body, NeuroMechFly};
 use flypipe_stage::{read_json, write_json, Input};
 use flypipe_tables::paper::display_name;
 use serde::Deserialize;
@@ -75,7 +75,7 @@ fn main() {
         ensure!(p.frames >= 1, "snapshots: frames must be at least 1");
         ensure!(p.checkpoint == "il" || p.checkpoint == "ppo", "snapshots: checkpoint must be il or ppo, not {}", p.checkpoint);
         let env_spec = EnvSpec::read(job.input("rollouts")?)?;
-        let fly = NeuroMechFly::build(&flypipe_sim::flygym_data_dir(&job.project_dir)?, &FlyConfig::default(), &env_spec.physics)?;
+        let fly = NeuroMechFly::build(&flypipe_sim::flygym_data_dir(&job.project_dir)?, &env_spec.fly_config(), &env_spec.physics)?;
         let nq = fly.spawn().qpos().len();
         let expert_dir = job.input("eval_expert")?;
         let expert = read_json(&expert_dir.join("eval.json"))?;
