@@ -105,7 +105,7 @@ print(n)
             match f["file"].as_str() {
                 Some(file) => {
                     assert!(step < run && snap_dir.join(file).exists(), "{f}");
-                    assert!(f["coverage"].as_f64().unwrap() > 0.03, "a frame without the fly: {f}");
+                    assert!(f["fly_coverage"].as_f64().unwrap() > 0.03, "a frame without the fly: {f}");
                 }
                 None => assert!(step >= run && f["ended"] == true, "{f}"),
             }

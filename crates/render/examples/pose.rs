@@ -17,6 +17,6 @@ fn main() -> anyhow::Result<()> {
     let mut s = Snapshotter::new(fly.model(), w, h)?;
     let f = s.frame(data.qpos(), thorax, 0.0, &Camera { distance: 6.0, azimuth_deg: 120.0, elevation_deg: -25.0 })?;
     f.write_png(&out)?;
-    println!("{} ({w} x {h}, coverage {:.3})", out.display(), f.coverage());
+    println!("{} ({w} x {h}, fly coverage {:.3})", out.display(), f.fly_coverage);
     Ok(())
 }

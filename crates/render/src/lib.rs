@@ -8,7 +8,8 @@
 //! A [`Snapshotter`] owns one renderer and one `MjData` on the body's model: [`Snapshotter::frame`]
 //! sets the whole generalised position (`qpos`, as `eval` records it per step), runs MuJoCo's
 //! forward kinematics (no dynamics: a snapshot is a pose) and renders it from a free camera that
-//! looks at the thorax ([`Camera`]). [`Frame::write_png`] writes 8-bit RGB, no compression
+//! looks at the thorax ([`Camera`]), and once more without the fly to measure how much of the
+//! frame it fills ([`Frame::fly_coverage`]). [`Frame::write_png`] writes 8-bit RGB, no compression
 //! options that vary: the same pose gives the same bytes on every run.
 
 use anyhow::{anyhow, ensure, Context, Result};
@@ -37,6 +38,9 @@ pub struct Frame {
     pub height: u32,
     /// `width * height * 3` bytes.
     pub rgb: Vec<u8>,
+    /// Share of the pixels where the fly is: those that differ from the same view rendered
+    /// without the fly's geoms ([`flypipe_sim::vision::FLY_GROUPS`]); 0 when the fly is out of view.
+    pub fly_coverage: f64,
 }
 
 impl Frame {
@@ -53,14 +57,6 @@ impl Frame {
         let tmp = path.with_extension("png.tmp");
         std::fs::write(&tmp, &bytes).with_context(|| format!("writing {}", tmp.display()))?;
         std::fs::rename(&tmp, path).with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))
-    }
-
-    /// Fraction of pixels that differ from the top-left pixel (the background): 0 for a blank
-    /// frame.
-    pub fn coverage(&self) -> f64 {
-        let bg = &self.rgb[..3];
-        let n = self.rgb.len() / 3;
-        self.rgb.chunks_exact(3).filter(|p| *p != bg).count() as f64 / n.max(1) as f64
     }
 }
 
@@ -100,10 +96,24 @@ impl Snapshotter {
         cam.azimuth = heading_rad.to_degrees() + camera.azimuth_deg;
         cam.elevation = camera.elevation_deg;
         self.renderer.set_camera(cam);
+        let rgb = self.render()?;
+        // The same view without the fly: what differs is the fly.
+        let groups = self.renderer.opts().geomgroup;
+        for g in flypipe_sim::vision::FLY_GROUPS {
+            self.renderer.opts_mut().geomgroup[g] = 0;
+        }
+        let empty = self.render();
+        self.renderer.opts_mut().geomgroup = groups;
+        let empty = empty?;
+        let fly = rgb.chunks_exact(3).zip(empty.chunks_exact(3)).filter(|(a, b)| a != b).count();
+        Ok(Frame { width: self.width, height: self.height, fly_coverage: fly as f64 / (rgb.len() / 3).max(1) as f64, rgb })
+    }
+
+    fn render(&mut self) -> Result<Vec<u8>> {
         self.renderer.sync_data(&mut self.data).map_err(|e| anyhow!("syncing the scene: {e}"))?;
         self.renderer.render().map_err(|e| anyhow!("rendering: {e}"))?;
         let rgb = self.renderer.rgb_flat().ok_or_else(|| anyhow!("the renderer returned no RGB image"))?.to_vec();
         ensure!(rgb.len() == (self.width * self.height * 3) as usize, "the renderer returned {} bytes for {} x {}", rgb.len(), self.width, self.height);
-        Ok(Frame { width: self.width, height: self.height, rgb })
+        Ok(rgb)
     }
 }

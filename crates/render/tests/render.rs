@@ -18,9 +18,12 @@ fn frames_show_the_fly_and_repeat_exactly() {
     let b = s.frame(&qpos, thorax, 0.0, &cam).unwrap();
     assert_eq!((a.width, a.height, a.rgb.len()), (160, 120, 160 * 120 * 3));
     assert!(a == b, "the same pose and camera must give the same pixels");
-    let cov = a.coverage();
-    println!("coverage {cov:.3}");
-    assert!(cov > 0.05, "the fly and floor should fill part of the frame, coverage {cov}");
+    let cov = a.fly_coverage;
+    println!("fly coverage {cov:.3}");
+    assert!(cov > 0.05, "the fly should fill part of the frame, coverage {cov}");
+    // Looking away from the fly (the look-at point 50 mm off): no fly in the frame.
+    let away = s.frame(&qpos, [thorax[0] + 50.0, thorax[1], thorax[2]], 0.0, &cam).unwrap();
+    assert_eq!(away.fly_coverage, 0.0, "a frame without the fly");
     // The coxa of the left front leg moved by 0.5 rad: other pixels.
     let mut moved = qpos.clone();
     moved[fly.layout().joint_qpos[0]] += 0.5;

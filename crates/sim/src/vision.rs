@@ -56,6 +56,10 @@ pub const HIDDEN_SEGMENTS: [&str; 14] = [
 /// 0-2 only, so the eyes never see these geoms; a snapshot turns the group on.
 pub const HIDDEN_GROUP: usize = 4;
 
+/// Every geom group the fly's own geoms are in: the body file's groups 1 and 2, and
+/// [`HIDDEN_GROUP`]; the arena and the ground are group 0.
+pub const FLY_GROUPS: [usize; 3] = [1, 2, HIDDEN_GROUP];
+
 /// A pillar of the arena: a vertical cylinder standing on the floor.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

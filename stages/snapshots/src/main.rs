@@ -114,7 +114,7 @@ fn main() {
                     let name = format!("frames/{key}__{condition}__{k}.png");
                     f.write_png(&out.join(&name))?;
                     rendered += 1;
-                    frames.push(json!({"k": k, "step": step, "t_ms": t_ms, "file": name, "ended": false, "coverage": f.coverage()}));
+                    frames.push(json!({"k": k, "step": step, "t_ms": t_ms, "file": name, "ended": false, "fly_coverage": f.fly_coverage}));
                 }
                 strips.push(json!({"who": key, "label": label, "checkpoint": checkpoint, "condition": condition, "steps_run": ep.qpos.len(), "survived": ep.qpos.len() >= horizon, "frames": frames}));
             }
