@@ -32,7 +32,7 @@ fn main() {
     let off = episode(VisionConfig::default());
     println!("control step, vision off: {off:.3} ms (physics + observation)");
     for px in [32, 64] {
-        let vcfg = VisionConfig { enabled: true, render_px: px, out_px: 16 };
+        let vcfg = VisionConfig { enabled: true, render_px: px, out_px: 16, ..VisionConfig::default() };
         let on = episode(vcfg.clone());
         let mut eyes = Eyes::new(fly.model(), &vcfg).unwrap();
         let mut d = fly.spawn();

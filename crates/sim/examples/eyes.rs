@@ -12,7 +12,7 @@ fn main() -> anyhow::Result<()> {
     let px: usize = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(32);
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
     let fly = NeuroMechFly::build(&flypipe_sim::flygym_data_dir(&root)?, &FlyConfig::default(), &Physics::from_file())?;
-    let cfg = VisionConfig { enabled: true, render_px: px, out_px: 1 };
+    let cfg = VisionConfig { enabled: true, render_px: px, out_px: 1, ..VisionConfig::default() };
     let mut eyes = Eyes::new(fly.model(), &cfg)?;
     for deg in [0, 90, 180, 270] {
         let mut d = fly.spawn();
