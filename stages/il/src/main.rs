@@ -438,12 +438,9 @@ fn main() {
 /// dataset's `vision` block, which must exist), none otherwise.
 fn blind_ranges(variant: Variant, summary: &flypipe_dataset::Summary, data_dir: &std::path::Path) -> Result<Vec<[usize; 2]>> {
     let Variant::Graph { vision: false, .. } = variant else { return Ok(vec![]) };
-    let mut at = 0;
-    for f in &summary.obs_layout {
-        if f.name == "vision" {
-            return Ok(vec![[at, at + f.size]]);
-        }
-        at += f.size;
+    let layout: Vec<(&str, usize)> = summary.obs_layout.iter().map(|f| (f.name.as_str(), f.size)).collect();
+    if let Some(r) = flypipe_sim::walk::obs_block(&layout, "vision") {
+        return Ok(vec![[r.start, r.end]]);
     }
     anyhow::bail!(
         "model flygm_no_vision is FlyGM blind to the eye images, but the dataset in {} has no `vision` observation block: make it with rollouts.params.walk.vision.enabled: true",
