@@ -226,6 +226,7 @@ stages:
       seed: [0, 1, 2]          # our choice: the paper reports mean +- std over "multiple runs" (count not stated)
     params:
       torch_threads: 1         # our choice: libtorch intra-op threads per instance; a parameter because results depend on it (dense-product reduction order; measured: MLP checkpoints differ at 1 vs 2), and 1 is also the fastest at demo sizes on a loaded 2-core machine (run instances in parallel with -j instead)
+      device: cpu              # where the model computes: cpu | cuda | cuda:N (flypipe_nn::device). In the cache key, so CPU and GPU results never mix. The model is built on the CPU and moved, so a seed gives the same initial weights anywhere; physics and the dataset stay on the CPU. CUDA needs FLYPIPE_TORCH=cuda ./flypipe setup (torch 2.13 is built for CUDA 13: NVIDIA driver >= 580); on CUDA a rerun is not bit-identical (cuSPARSE, atomic scatters)
       policy:                  # shared by every model
         norm_clip: 10.0        # our choice (paper: RunningNorm, App. A; clip not stated): CleanRL's observation clip
         norm_eps: 1.0e-8       # our choice: variance floor of RunningNorm. Measured on the demo dataset (2026-12-17, 28,000 steps, 242 values): no value is near-constant (smallest std 4.6e-3, world z in the body frame; then actuator forces ~1.4e-2), so the floor binds nowhere below 1e-5; 10 values reach |z| > 10 (the clip) through real outliers (impacts) at any floor up to 1e-4
@@ -314,6 +315,7 @@ stages:
       seed: [0, 1, 2]          # = il.matrix.seed
     params:
       torch_threads: 1         # our choice: as il.torch_threads (results depend on it); the environments use the runner's threads
+      device: cpu              # = il.device: the policy, the IL reference and the value network; one policy call per control step for all environments, physics on the runner's CPU threads
       # The task set-up (physics, walk, episode starts, the teacher's tracking loop and std,
       # mirrored turns) is the rollouts' own: read from their env.json, so the policy meets the
       # observation and body it imitated; tasks = calibrated grid (x mirrored turns) x starts,
@@ -403,6 +405,7 @@ stages:
       seed: [0, 1, 2]          # = il.matrix.seed
     params:
       torch_threads: 1         # = il.torch_threads
+      device: cpu              # = il.device
       num_envs: 8              # our choice: episodes stepped together (the conditions, bank and episode seeds: eval_expert.params)
       states:                  # paper App. E (Figs. 6-7): the neurons' states T x N x C after IL + PPO, neuron_states.safetensors (F16)
         models: [flygm, erdos_renyi]   # paper: FlyGM and the Erdos-Renyi control
@@ -531,7 +534,7 @@ profiles:
     eval.matrix.model: [flygm, flygm_unweighted, rewired, erdos_renyi, mlp, snn, gcn, edgecnn, gat, sage, pna]   # = il.matrix.model
     eval.matrix.seed: [0]
     eval_expert.spec: {episodes: 2}   # 22 episodes per checkpoint (11 conditions with the mirrored turns and the composite): ~2.8 min per FlyGM instance on this CPU
-  paper:                       # real FlyWire v783 at the paper's sizes, meant for a CUDA GPU machine; il itself still trains on the CPU (no device parameter yet): the full v783-size graph costs ~0.5 s per training step at B = 1 on the 2-core dev machine (forward + backward 0.37 s, AdamW 0.11 s)
+  paper:                       # real FlyWire v783 at the paper's sizes, on a CUDA GPU machine (FLYPIPE_TORCH=cuda ./flypipe setup): the model stages compute on cuda; on the 2-core dev machine's CPU the full v783-size FlyGM costs 1.35 s per training step at B = 1 (README, "Full size")
     fetch.enabled: true
     synthetic.enabled: false
     connectome.deps: [fetch]     # real FlyWire v783 tables
@@ -542,12 +545,14 @@ profiles:
     il.matrix.model: [flygm, flygm_unweighted, flygm_shared_desc, flygm_shared_desc_unweighted, flygm_no_desc, flygm_no_desc_unweighted, rewired, erdos_renyi, mlp, snn, gcn, edgecnn, gat, sage, pna, flygm_no_vision]   # the base list and our vision ablation (FlyGM blind to the eye images: table_vision)
     ppo.matrix.model: [flygm, flygm_unweighted, flygm_shared_desc, flygm_shared_desc_unweighted, flygm_no_desc, flygm_no_desc_unweighted, rewired, erdos_renyi, mlp, snn, gcn, edgecnn, gat, sage, pna, flygm_no_vision]   # = il.matrix.model
     eval.matrix.model: [flygm, flygm_unweighted, flygm_shared_desc, flygm_shared_desc_unweighted, flygm_no_desc, flygm_no_desc_unweighted, rewired, erdos_renyi, mlp, snn, gcn, edgecnn, gat, sage, pna, flygm_no_vision]   # = il.matrix.model
+    il.device: cuda              # the model stages on the GPU (scripts/gpu-check measures them first)
+    ppo.device: cuda
+    eval.device: cuda
     # Slurm resources at v783 size: our estimates, not measured at this size (the demo's peaks are
-    # in executor.resources). No GPUs yet: the model stages compute on the CPU until they have a
-    # device parameter, and a GPU they cannot use would only wait in the queue.
+    # in executor.resources); one GPU per model-stage job.
     connectome.resources: {mem: 16G}             # the 16.8M-row no-threshold edge table, parsed and aggregated
     controls.resources: {mem: 16G}
     layout.resources: {cpus: 8, mem: 8G}
-    il.resources: {cpus: 8, mem: 32G, time: "2-00:00:00"}
-    ppo.resources: {cpus: 8, mem: 32G, time: "2-00:00:00"}
-    eval.resources: {cpus: 8, mem: 16G, time: "1-00:00:00"}
+    il.resources: {cpus: 8, mem: 32G, gpus: 1, time: "2-00:00:00"}
+    ppo.resources: {cpus: 8, mem: 32G, gpus: 1, time: "2-00:00:00"}
+    eval.resources: {cpus: 8, mem: 16G, gpus: 1, time: "1-00:00:00"}

@@ -11,8 +11,9 @@
 #
 # FLYPIPE_TORCH=cpu (default): CPU-minimal torch (torch without its Python deps, plus the two
 #   small CUDA runtime wheels libtorch_cpu.so needs at load time). `import torch` does not work.
-# FLYPIPE_TORCH=cuda: the full `pip install torch==2.13.0` (CUDA 13 runtime wheels, ~2.7 GB).
-# Switching the variant recreates the venv.
+# FLYPIPE_TORCH=cuda: the full `pip install torch==2.13.0` (CUDA 13 runtime wheels, ~2.7 GB;
+#   CUDA 13 needs an NVIDIA driver >= 580).
+# Switching the variant recreates the venv; unset, the installed variant stays.
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -26,7 +27,11 @@ MUJOCO_VERSION="3.17.0"
 log() { echo "setup: $*" >&2; }
 die() { echo "setup: error: $*" >&2; exit 1; }
 
-VARIANT="${FLYPIPE_TORCH:-cpu}"
+# Unset: keep the variant already installed (cpu on a fresh machine), so that a plain
+# ./flypipe after FLYPIPE_TORCH=cuda setup does not switch the venv back.
+INSTALLED=""
+[[ -f "$VARIANT_FILE" ]] && INSTALLED="$(cat "$VARIANT_FILE")"
+VARIANT="${FLYPIPE_TORCH:-${INSTALLED:-cpu}}"
 case "$VARIANT" in
   cpu|cuda) ;;
   *) die "FLYPIPE_TORCH must be 'cpu' or 'cuda', not '$VARIANT'" ;;

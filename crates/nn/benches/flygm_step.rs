@@ -12,7 +12,11 @@
 //! also `gcn`, `edgecnn`, `gat`, `sage`, `pna`),
 //! `FLYPIPE_BENCH_SEQ` (control steps per training sequence, default 8; 1 = one control step),
 //! `FLYPIPE_BENCH_REPS` (default 5), `FLYPIPE_BENCH_KEEP_MEMORY=0` (measure without
-//! `flypipe_nn::memory::keep_freed_memory`, which the il stage calls).
+//! `flypipe_nn::memory::keep_freed_memory`, which the il stage calls),
+//! `FLYPIPE_BENCH_DEVICE` (`cpu`, the default, `cuda` or `cuda:N`: where the model computes, as
+//! the stages' `device` parameter; on CUDA every timing ends with a device synchronisation and
+//! the line adds the peak GPU memory of libtorch's caching allocator, allocated / reserved).
+//! `scripts/gpu-check` runs it at full size on a GPU and on the CPU.
 //!
 //! On a 2-core machine shared with other work, run with `FLYPIPE_BENCH_THREADS=1`: libtorch's
 //! intra-op threads then cost more in waiting than they gain (measured: a 2,000-neuron FlyGM
@@ -90,7 +94,7 @@ fn cfg(model: &str) -> PolicyConfig {
     PolicyConfig { obs_dim: OBS, act_dim: ACT, norm_clip: 10.0, norm_eps: 1e-8, min_std: 1e-3, blind: vec![], model: m }
 }
 
-fn child(dir: PathBuf, model: &str, b: usize, reps: usize, seq: usize) -> anyhow::Result<()> {
+fn child(dir: PathBuf, model: &str, b: usize, reps: usize, seq: usize, device: tch::Device) -> anyhow::Result<()> {
     let graph = match model {
         "flygm" => Some(ModelGraph::read(&dir, Weights::Weighted)?),
         "mlp" | "snn" => None,
@@ -99,12 +103,19 @@ fn child(dir: PathBuf, model: &str, b: usize, reps: usize, seq: usize) -> anyhow
     };
     let info = graph.as_ref().map(|g| format!("{} neurons, {} edges, {} aff, {} eff", g.n(), g.w.nnz(), g.afferent.len(), g.efferent.len()));
     let mut p = policy::build(&cfg(model), graph, 0)?;
+    p.to_device(device);
     let n_params: i64 = p.var_store().trainable_variables().iter().map(|t| t.numel() as i64).sum();
     let mut opt = tch::nn::AdamW::default().build(p.var_store(), 1e-4)?;
     tch::manual_seed(1);
+    // Observations are made on the CPU, as the environments make them; the model moves them.
     let obs: Vec<Tensor> = (0..seq).map(|_| Tensor::randn([b as i64, OBS as i64], (Kind::Float, tch::Device::Cpu))).collect();
-    let mu = Tensor::zeros([b as i64, ACT as i64], (Kind::Float, tch::Device::Cpu));
-    let sd = Tensor::ones([b as i64, ACT as i64], (Kind::Float, tch::Device::Cpu)) * 0.1;
+    let mu = Tensor::zeros([b as i64, ACT as i64], (Kind::Float, device));
+    let sd = Tensor::ones([b as i64, ACT as i64], (Kind::Float, device)) * 0.1;
+    let on_gpu = device != tch::Device::Cpu;
+    if on_gpu {
+        flypipe_nn::device::reset_peak_memory(device)?;
+    }
+    let sync = || flypipe_nn::device::synchronize(device);
     let (mut inf, mut fb, mut st) = (vec![], vec![], vec![]);
     for r in 0..reps + 1 {
         p.reset();
@@ -112,22 +123,25 @@ fn child(dir: PathBuf, model: &str, b: usize, reps: usize, seq: usize) -> anyhow
         tch::no_grad(|| {
             for o in &obs {
                 let g = p.step(o);
+                // The action goes back to the CPU every step, as in closed loop.
                 let _ = g.mean.double_value(&[0, 0]);
             }
         });
         let t_inf = t.elapsed().as_secs_f64();
         p.reset();
         let t = Instant::now();
-        let mut loss = Tensor::zeros([], (Kind::Float, tch::Device::Cpu));
+        let mut loss = Tensor::zeros([], (Kind::Float, device));
         for o in &obs {
             let g = p.step(o);
             loss = loss + il_loss(&g, &mu, &sd, 1.0, 1.0, flypipe_nn::il::KlDirection::PolicyExpert).total;
         }
         opt.zero_grad();
         loss.backward();
+        sync();
         let t_fb = t.elapsed().as_secs_f64();
         let t = Instant::now();
         opt.step();
+        sync();
         let t_step = t.elapsed().as_secs_f64();
         if r > 0 {
             inf.push(t_inf);
@@ -136,8 +150,14 @@ fn child(dir: PathBuf, model: &str, b: usize, reps: usize, seq: usize) -> anyhow
         }
     }
     let ms = |v: Vec<f64>| median(v) * 1e3 / seq as f64;
+    let gpu = if on_gpu {
+        let m = flypipe_nn::device::peak_memory(device)?;
+        format!("  peak GPU {:.0} / {:.0} MiB", m.allocated as f64 / 1048576.0, m.reserved as f64 / 1048576.0)
+    } else {
+        String::new()
+    };
     println!(
-        "{model:5} B={b}  params {n_params:>9}  inference {:8.2} ms/step  train fwd+bwd {:8.2} ms/step ({:8.1} ms per {seq}-step sequence)  AdamW {:6.2} ms/update  peak RSS {:6.0} MiB  [{}]",
+        "{model:5} {device:?} B={b}  params {n_params:>9}  inference {:8.2} ms/step  train fwd+bwd {:8.2} ms/step ({:8.1} ms per {seq}-step sequence)  AdamW {:6.2} ms/update  peak RSS {:6.0} MiB{gpu}  [{}]",
         ms(inf),
         ms(fb.clone()),
         median(fb) * 1e3,
@@ -159,7 +179,8 @@ fn main() -> anyhow::Result<()> {
         }
         tch::set_num_threads(threads);
         let f: Vec<&str> = spec.split(',').collect();
-        return child(PathBuf::from(f[0]), f[1], f[2].parse()?, reps, seq);
+        let device: flypipe_nn::device::DeviceSpec = std::env::var("FLYPIPE_BENCH_DEVICE").unwrap_or_else(|_| "cpu".into()).parse()?;
+        return child(PathBuf::from(f[0]), f[1], f[2].parse()?, reps, seq, device.resolve()?);
     }
     let n: usize = std::env::var("FLYPIPE_BENCH_NEURONS").ok().and_then(|s| s.parse().ok()).unwrap_or(2000);
     let batches = std::env::var("FLYPIPE_BENCH_BATCHES").unwrap_or_else(|_| "1,8".into());

@@ -15,6 +15,11 @@
 //    row per group of rows) and activation, blockwise, forward and backward.
 // 3. AdamW's update with caller-owned state (libtorch's own optimizer keeps its state out of
 //    tch's reach, and a resumable run has to save it).
+// 4. The accelerator's memory statistics (peak bytes of libtorch's caching allocator), which
+//    tch does not expose; through ATen's device-generic accelerator API, so no CUDA header is
+//    needed to compile this file. And loading libtorch_cuda.so at run time: torch-sys links it
+//    without --no-as-needed, so a binary that references none of its symbols does not load it,
+//    and libtorch then sees no CUDA device even where one exists.
 //
 // The kernels are compiled in clones for AVX-512, FMA (AVX2-class) and baseline x86-64, picked
 // at load time. Everything is called through a C ABI with the torch::Tensor pointers
@@ -22,6 +27,9 @@
 #include <torch/csrc/autograd/custom_function.h>
 #include <ATen/ATen.h>
 #include <ATen/Parallel.h>
+#include <ATen/DeviceAccelerator.h>
+
+#include <dlfcn.h>
 
 #include <cmath>
 #include <cstdint>
@@ -425,6 +433,39 @@ void flypipe_zero_grad(at::Tensor* const* params, int64_t n) {
       g.reset();
     }
   }
+}
+
+// Peak bytes allocated and reserved on accelerator device `index` since the last reset
+// (torch.cuda.max_memory_allocated / max_memory_reserved). Returns 0, or -1 with *err set (no
+// accelerator in this libtorch, or no such device).
+int flypipe_device_memory(int64_t index, int64_t* peak_allocated, int64_t* peak_reserved, char** err) {
+  return guarded(err, -1, [&] {
+    const auto stats = at::accelerator::getDeviceStats(static_cast<c10::DeviceIndex>(index));
+    const auto all = static_cast<size_t>(c10::CachingAllocator::StatType::AGGREGATE);
+    *peak_allocated = stats.allocated_bytes[all].peak;
+    *peak_reserved = stats.reserved_bytes[all].peak;
+    return 0;
+  });
+}
+
+// Loads libtorch_cuda.so (found through the executable's run path, which points into the venv's
+// torch/lib), whose static initialisers register libtorch's CUDA backend. Returns 0, or -1 with
+// *err set to dlerror()'s message (the CPU-minimal torch install lacks the CUDA libraries it
+// needs).
+int flypipe_load_cuda(char** err) {
+  *err = nullptr;
+  if (dlopen("libtorch_cuda.so", RTLD_NOW | RTLD_GLOBAL) != nullptr) return 0;
+  const char* msg = dlerror();
+  *err = dup_message(msg != nullptr ? msg : "dlopen(libtorch_cuda.so) failed");
+  return -1;
+}
+
+// Starts a new peak for flypipe_device_memory. Returns 0, or -1 with *err set.
+int flypipe_device_reset_peak(int64_t index, char** err) {
+  return guarded(err, -1, [&] {
+    at::accelerator::resetPeakStats(static_cast<c10::DeviceIndex>(index));
+    return 0;
+  });
 }
 
 void flypipe_free_error(char* err) { std::free(err); }

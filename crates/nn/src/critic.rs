@@ -72,6 +72,12 @@ impl ValueNet {
         Ok(ValueNet { cfg: cfg.clone(), obs_dim, vs, layers, ln, out })
     }
 
+    /// Moves the parameters to `device` (in place); [`ValueNet::forward`] then takes its input
+    /// on any device and returns `[B]` on `device`.
+    pub fn to_device(&mut self, device: tch::Device) {
+        self.vs.set_device(device);
+    }
+
     /// The architecture it was built from.
     pub fn config(&self) -> &ValueConfig {
         &self.cfg
@@ -82,9 +88,9 @@ impl ValueNet {
         self.obs_dim
     }
 
-    /// `V` for normalised observations `[B, obs_dim]`: `[B]`.
+    /// `V` for normalised observations `[B, obs_dim]` (moved to the network's device): `[B]`.
     pub fn forward(&self, norm_obs: &Tensor) -> Tensor {
-        let x = norm_obs.to_kind(self.out.ws.kind());
+        let x = norm_obs.to_device(self.vs.device()).to_kind(self.out.ws.kind());
         let mut y = self.layers[0].forward(&x);
         if let Some(ln) = &self.ln {
             y = ln.forward(&y);

@@ -41,7 +41,7 @@ use crate::state::NodeState;
 use anyhow::{bail, ensure, Result};
 use serde::{Deserialize, Serialize};
 use tch::nn::Init;
-use tch::{Device, Kind, Tensor};
+use tch::{Kind, Tensor};
 
 /// How `f_psi` updates a neuron's state.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -326,7 +326,7 @@ impl Policy for FlyGm {
             };
             (bias, zg.ws.narrow(1, 0, c), zg.ws.narrow(1, c + d as i64, c))
         });
-        let mut h = self.h.current(n, b, c, kind);
+        let mut h = self.h.current(n, b, c, kind, self.core.device());
         for k in 0..self.g.rounds {
             if k == 0 || self.g.inject == Inject::EveryRound {
                 h = self.inject(&h, &gx);
@@ -361,11 +361,20 @@ impl Policy for FlyGm {
 
     fn initial_state(&self, b: usize) -> Vec<Tensor> {
         let (n, c) = (self.graph.n() as i64, self.g.channels as i64);
-        vec![Tensor::zeros([n, b as i64, c], (self.enc.ws.kind(), Device::Cpu))]
+        vec![Tensor::zeros([n, b as i64, c], (self.enc.ws.kind(), self.core.device()))]
     }
 
     fn state_batch_dims(&self) -> Vec<i64> {
         vec![1]
+    }
+
+    fn to_device(&mut self, device: tch::Device) {
+        self.core.to_device(device);
+        self.graph.w = self.graph.w.to_device(device);
+        for t in [&mut self.aff, &mut self.eff, &mut self.sc] {
+            *t = t.to_device(device);
+        }
+        self.h.clear();
     }
 
     fn core(&self) -> &PolicyCore {

@@ -37,10 +37,14 @@ pub enum Act {
 
 /// `act(x w^T + bias)` for `x` `[R, I]` and `w` `[O, I]` (any strides, e.g. a column block of a
 /// wider weight); `bias` is `[O]` for every row, or `[R / group, O]` with row `r` using row
-/// `r / group`. Differentiable with respect to `x`, `w` and `bias`; CPU `f32` / `f64`.
+/// `r / group`. Differentiable with respect to `x`, `w` and `bias`. The fused kernel runs on
+/// the CPU (`f32` / `f64`); on another device the same function is composed from libtorch's
+/// operations ([`linear_act_unfused`]).
 pub fn linear_act(x: &Tensor, w: &Tensor, bias: &Tensor, group: usize, act: Act) -> Result<Tensor> {
     ensure!(group > 0, "linear_act: group must be positive");
-    ensure!(x.device() == tch::Device::Cpu, "linear_act runs on the CPU");
+    if x.device() != tch::Device::Cpu {
+        return linear_act_unfused(x, w, bias, group, act);
+    }
     let act = match act {
         Act::Identity => 0,
         Act::Relu => 1,
@@ -53,4 +57,26 @@ pub fn linear_act(x: &Tensor, w: &Tensor, bias: &Tensor, group: usize, act: Act)
         let out = flypipe_linear_act(x.as_ptr(), w.as_ptr(), bias.as_ptr(), group as i64, act, &mut err);
         from_shim(out, err, "linear_act")
     }
+}
+
+/// [`linear_act`] composed from libtorch's operations (what autograd builds for `linear`, the
+/// bias broadcast over each group of rows, then the activation): any device, same result up to
+/// rounding.
+pub fn linear_act_unfused(x: &Tensor, w: &Tensor, bias: &Tensor, group: usize, act: Act) -> Result<Tensor> {
+    ensure!(group > 0, "linear_act: group must be positive");
+    let (xs, ws) = (x.size(), w.size());
+    ensure!(xs.len() == 2 && ws.len() == 2 && xs[1] == ws[1], "linear_act: X is {xs:?}, W is {ws:?}");
+    let pre = x.matmul(&w.tr());
+    let pre = if bias.dim() == 2 {
+        let (r, o, g) = (xs[0], ws[0], group as i64);
+        ensure!(bias.size()[0] * g == r && bias.size()[1] == o, "linear_act: bias {:?} for {r} rows in groups of {g}", bias.size());
+        (pre.view([r / g, g, o]) + bias.unsqueeze(1)).view([r, o])
+    } else {
+        pre + bias
+    };
+    Ok(match act {
+        Act::Identity => pre,
+        Act::Relu => pre.relu(),
+        Act::Tanh => pre.tanh(),
+    })
 }

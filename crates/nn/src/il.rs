@@ -363,26 +363,31 @@ impl Parts {
 }
 
 /// Runs one batch of sequences through the policy and returns the mean loss over its
-/// `seq_len` loss steps (with the autograd graph when not under `no_grad`).
-fn sequence_loss(policy: &mut dyn Policy, data: &Dataset, wins: &[Window], p: &IlParams, lam: f64, w: &Tensor) -> (Tensor, Parts) {
+/// `seq_len` loss steps (with the autograd graph when not under `no_grad`). The batch moves to
+/// the policy's device once; `w` must be there already. The parts are read back once per batch
+/// (one device synchronisation, not four per step).
+fn sequence_loss(policy: &mut dyn Policy, data: &Dataset, wins: &[Window], p: &IlParams, lam: f64, w: &Tensor) -> Result<(Tensor, Parts)> {
     let (od, ad) = (data.summary.obs_dim, data.summary.act_dim);
+    let dev = policy.device();
     let pre = max_burn(wins);
-    let obs = gather(&data.steps.obs, od, wins, pre, p.seq_len);
-    let mu = gather(&data.steps.expert_mean, ad, wins, pre, p.seq_len);
-    let sd = gather(&data.steps.expert_std, ad, wins, pre, p.seq_len);
+    let obs = gather(&data.steps.obs, od, wins, pre, p.seq_len).to_device(dev);
+    let mu = gather(&data.steps.expert_mean, ad, wins, pre, p.seq_len).to_device(dev);
+    let sd = gather(&data.steps.expert_std, ad, wins, pre, p.seq_len).to_device(dev);
     warm_up(policy, &obs, wins, pre);
-    let mut total = Tensor::zeros([], (Kind::Float, tch::Device::Cpu));
-    let mut parts = Parts::default();
+    let mut total = Tensor::zeros([], (Kind::Float, dev));
+    let mut per_step = Vec::with_capacity(p.seq_len);
     for t in pre..pre + p.seq_len {
         let g = policy.step(&obs.get(t as i64));
         let l = il_loss_weighted(&g, &mu.get(t as i64), &sd.get(t as i64), lam, p.alpha, p.kl_direction, Some(w));
-        parts.add(
-            Parts { loss: l.total.double_value(&[]), kl: l.kl.double_value(&[]), mu_mse: l.mu_mse.double_value(&[]), log_std_mse: l.log_std_mse.double_value(&[]) },
-            1.0 / p.seq_len as f64,
-        );
+        per_step.push(Tensor::stack(&[l.total.detach(), l.kl.detach(), l.mu_mse.detach(), l.log_std_mse.detach()], 0));
         total = total + l.total;
     }
-    (total / p.seq_len as f64, parts)
+    let values = Vec::<f64>::try_from(Tensor::stack(&per_step, 0).to_kind(Kind::Double).flatten(0, -1))?;
+    let mut parts = Parts::default();
+    for v in values.chunks_exact(4) {
+        parts.add(Parts { loss: v[0], kl: v[1], mu_mse: v[2], log_std_mse: v[3] }, 1.0 / p.seq_len as f64);
+    }
+    Ok((total / p.seq_len as f64, parts))
 }
 
 /// The per-dimension loss weights of `data`'s action layout under `p.balance`, as a tensor.
@@ -394,14 +399,15 @@ pub fn loss_weights(data: &Dataset, p: &IlParams) -> Result<Tensor> {
 
 /// Mean loss over every validation window, batched like training, without gradient.
 pub fn evaluate(policy: &mut dyn Policy, data: &Dataset, wins: &[Window], p: &IlParams, lam: f64) -> Result<Parts> {
-    let w = loss_weights(data, p)?;
+    let w = loss_weights(data, p)?.to_device(policy.device());
     let mut sum = Parts::default();
-    tch::no_grad(|| {
+    tch::no_grad(|| -> Result<()> {
         for chunk in wins.chunks(p.batch_size) {
-            let (_, parts) = sequence_loss(policy, data, chunk, p, lam, &w);
+            let (_, parts) = sequence_loss(policy, data, chunk, p, lam, &w)?;
             sum.add(parts, chunk.len() as f64 / wins.len() as f64);
         }
-    });
+        Ok(())
+    })?;
     policy.reset();
     Ok(sum)
 }
@@ -585,7 +591,7 @@ pub fn train_with(
     ensure!(policy.config().obs_dim == data.summary.obs_dim && policy.config().act_dim == data.summary.act_dim,
         "the policy is {} -> {}, the dataset {} -> {}", policy.config().obs_dim, policy.config().act_dim, data.summary.obs_dim, data.summary.act_dim);
     ensure!(p.select_by != SelectBy::ClosedLoop || (p.closed_loop_every > 0 && opts.closed_loop.is_some()), "select_by: closed_loop needs closed_loop_every > 0 and a closed-loop check");
-    let w = loss_weights(data, p)?;
+    let w = loss_weights(data, p)?.to_device(policy.device());
     let (train_spans, _) = split_by(data, p.split, p.val_fraction, p.split_seed)?;
     let train_w = windows(&train_spans, p.seq_len, p.burn_in);
     let val_w = validation_windows(data, p)?;
@@ -658,7 +664,7 @@ pub fn train_with(
             }
             policy.obs_norm_mut().update(&seen)?;
             let lam = lambda(p, opts.update_offset + st.update);
-            let (loss, parts) = sequence_loss(policy, data, batch, p, lam, &w);
+            let (loss, parts) = sequence_loss(policy, data, batch, p, lam, &w)?;
             opt.zero_grad();
             loss.backward();
             let gn = clip_grad_norm(&vars, p.grad_clip);

@@ -12,6 +12,7 @@
 //! - [`gaussian`]: the policies' output distribution (log-density, entropy, seeded sampling);
 //! - [`state`]: selecting and joining recurrent states by environment (replaying sequences);
 //! - [`critic`]: PPO's value network;
+//! - [`device`]: the `device` parameter (cpu, cuda, cuda:N), synchronisation and accelerator memory;
 //! - [`checkpoint`]: safetensors weights + JSON config;
 //! - [`optim`]: AdamW with saveable state, gradient-norm clipping;
 //! - [`rng`], [`schedule`], [`logs`], [`snapshot`]: what the training loops share: the seeded
@@ -30,6 +31,7 @@
 
 pub mod checkpoint;
 pub mod critic;
+pub mod device;
 mod fnv;
 pub mod flygm;
 pub mod fused;

@@ -68,6 +68,9 @@ impl Policy for Mlp {
     fn state_batch_dims(&self) -> Vec<i64> {
         Vec::new()
     }
+    fn to_device(&mut self, device: tch::Device) {
+        self.core.to_device(device);
+    }
     fn core(&self) -> &PolicyCore {
         &self.core
     }

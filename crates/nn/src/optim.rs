@@ -153,7 +153,7 @@ impl AdamW {
             for (key, out) in [("exp_avg", &mut m), ("exp_avg_sq", &mut v)] {
                 let t = get(&format!("{prefix}{key}/{n}")).with_context(|| format!("no AdamW {key} for {n}"))?;
                 ensure!(t.size() == self.params[i].size() && t.kind() == self.params[i].kind(), "AdamW {key} for {n}: shape {:?} {:?}, the variable {:?} {:?}", t.size(), t.kind(), self.params[i].size(), self.params[i].kind());
-                out.push(t.copy());
+                out.push(t.to_device(self.params[i].device()).copy());
             }
         }
         self.exp_avg = m;

@@ -73,6 +73,15 @@ pub trait Policy {
     fn config(&self) -> &PolicyConfig {
         &self.core().cfg
     }
+    /// Moves the model to `device`: its parameters (in place, so an optimizer built before or
+    /// after sees them), its normaliser and every fixed tensor it holds (the graph, index
+    /// lists); the recurrent state is cleared. Inputs may stay on the CPU ([`PolicyCore::observe`]
+    /// moves them); outputs are on `device`.
+    fn to_device(&mut self, device: tch::Device);
+    /// Where the model computes.
+    fn device(&self) -> tch::Device {
+        self.core().vs.device()
+    }
     /// The graph fingerprint the model runs on (`None` for graph-free models).
     fn graph_fingerprint(&self) -> Option<String> {
         None
@@ -94,7 +103,7 @@ pub struct PolicyCore {
 }
 
 impl PolicyCore {
-    /// A core with an empty CPU parameter store.
+    /// A core with an empty CPU parameter store ([`PolicyCore::to_device`] moves it).
     pub fn new(cfg: PolicyConfig, norm: RunningNorm) -> Self {
         warm_up_kernels();
         let blind_mask = (!cfg.blind.is_empty()).then(|| {
@@ -107,8 +116,22 @@ impl PolicyCore {
         PolicyCore { cfg, norm, vs: VarStore::new(tch::Device::Cpu), blind_mask }
     }
 
-    /// What the model's layers see of a raw observation batch `[B, obs_dim]`: normalised by the
-    /// RunningNorm, in `kind`, with the blind ranges set to 0.
+    /// Moves the parameters, the normaliser and the blind mask to `device` (the part of
+    /// [`Policy::to_device`] every model shares).
+    pub fn to_device(&mut self, device: tch::Device) {
+        self.vs.set_device(device);
+        self.norm.to_device(device);
+        self.blind_mask = self.blind_mask.as_ref().map(|m| m.to_device(device));
+    }
+
+    /// Where the model computes.
+    pub fn device(&self) -> tch::Device {
+        self.vs.device()
+    }
+
+    /// What the model's layers see of a raw observation batch `[B, obs_dim]` (on any device):
+    /// on the model's device, normalised by the RunningNorm, in `kind`, with the blind ranges
+    /// set to 0.
     pub fn observe(&self, obs: &Tensor, kind: tch::Kind) -> Tensor {
         let x = self.norm.normalize(&obs.to_kind(kind));
         match &self.blind_mask {

@@ -18,9 +18,10 @@ pub struct RunningNorm {
     count: f64,
     eps: f64,
     clip: f64,
-    // f32 copies for the forward pass, refreshed after every update.
+    // f32 copies for the forward pass, on `device`, refreshed after every update.
     mean_t: Tensor,
     inv_std_t: Tensor,
+    device: tch::Device,
 }
 
 impl RunningNorm {
@@ -34,15 +35,27 @@ impl RunningNorm {
             clip,
             mean_t: Tensor::new(),
             inv_std_t: Tensor::new(),
+            device: tch::Device::Cpu,
         };
         n.refresh();
         n
     }
 
     fn refresh(&mut self) {
-        self.mean_t = Tensor::from_slice(&self.mean.iter().map(|&m| m as f32).collect::<Vec<_>>());
+        self.mean_t = Tensor::from_slice(&self.mean.iter().map(|&m| m as f32).collect::<Vec<_>>()).to_device(self.device);
         let inv: Vec<f32> = self.var.iter().map(|&v| (1.0 / (v + self.eps).sqrt()) as f32).collect();
-        self.inv_std_t = Tensor::from_slice(&inv);
+        self.inv_std_t = Tensor::from_slice(&inv).to_device(self.device);
+    }
+
+    /// Keeps the forward-pass copies on `device` (the statistics stay in `f64` on the CPU).
+    pub fn to_device(&mut self, device: tch::Device) {
+        self.device = device;
+        self.refresh();
+    }
+
+    /// Where [`RunningNorm::normalize`] expects its input.
+    pub fn device(&self) -> tch::Device {
+        self.device
     }
 
     /// Number of features.
@@ -95,9 +108,10 @@ impl RunningNorm {
         Ok(())
     }
 
-    /// `clamp((x - mean) / sqrt(var + eps), -clip, clip)` for `x` of shape `[.., dim]`.
+    /// `clamp((x - mean) / sqrt(var + eps), -clip, clip)` for `x` of shape `[.., dim]`, on
+    /// the normaliser's device (`x` is moved there when it is elsewhere).
     pub fn normalize(&self, x: &Tensor) -> Tensor {
-        ((x - &self.mean_t) * &self.inv_std_t).clamp(-self.clip, self.clip)
+        ((x.to_device(self.device) - &self.mean_t) * &self.inv_std_t).clamp(-self.clip, self.clip)
     }
 
     /// The state as named `f64` tensors for a checkpoint: `{prefix}.mean`, `.var`, `.count`.

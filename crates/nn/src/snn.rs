@@ -17,7 +17,7 @@ use crate::running_norm::RunningNorm;
 use anyhow::{bail, ensure, Result};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
-use tch::{Device, Tensor};
+use tch::Tensor;
 
 /// SNN widths and neuron constants.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -74,7 +74,7 @@ impl Policy for Snn {
         let mut x = self.core.observe(obs, self.layers[0].ws.kind());
         let b = x.size()[0];
         if self.v.len() != self.layers.len() || self.v[0].size()[0] != b {
-            self.v = self.s.widths.iter().map(|&w| Tensor::full([b, w as i64], self.s.v_reset, (x.kind(), Device::Cpu))).collect();
+            self.v = self.s.widths.iter().map(|&w| Tensor::full([b, w as i64], self.s.v_reset, (x.kind(), x.device()))).collect();
         }
         for (l, v) in self.layers.iter().zip(self.v.iter_mut()) {
             let i = l.forward(&x);
@@ -92,8 +92,8 @@ impl Policy for Snn {
     fn reset_where(&mut self, done: &[bool]) {
         for v in self.v.iter_mut() {
             assert_eq!(done.len() as i64, v.size()[0], "reset_where: one flag per environment");
-            let d = Tensor::from_slice(done).view([-1, 1]);
-            *v = v.where_self(&d.logical_not(), &Tensor::full([1], self.s.v_reset, (v.kind(), Device::Cpu)));
+            let d = Tensor::from_slice(done).view([-1, 1]).to_device(v.device());
+            *v = v.where_self(&d.logical_not(), &Tensor::full([1], self.s.v_reset, (v.kind(), v.device())));
         }
     }
     fn detach_state(&mut self) {
@@ -107,10 +107,14 @@ impl Policy for Snn {
     }
     fn initial_state(&self, b: usize) -> Vec<Tensor> {
         let kind = self.layers[0].ws.kind();
-        self.s.widths.iter().map(|&w| Tensor::full([b as i64, w as i64], self.s.v_reset, (kind, Device::Cpu))).collect()
+        self.s.widths.iter().map(|&w| Tensor::full([b as i64, w as i64], self.s.v_reset, (kind, self.core.device()))).collect()
     }
     fn state_batch_dims(&self) -> Vec<i64> {
         vec![0; self.layers.len()]
+    }
+    fn to_device(&mut self, device: tch::Device) {
+        self.core.to_device(device);
+        self.v.clear();
     }
     fn core(&self) -> &PolicyCore {
         &self.core

@@ -66,12 +66,12 @@ pub struct NodeState {
 }
 
 impl NodeState {
-    /// The state for a step of `b` environments: the carried one, or zeros `[n, b, c]` when it
-    /// was cleared or held another batch size.
-    pub fn current(&self, n: i64, b: i64, c: i64, kind: tch::Kind) -> Tensor {
+    /// The state for a step of `b` environments: the carried one, or zeros `[n, b, c]` on
+    /// `device` when it was cleared or held another batch size.
+    pub fn current(&self, n: i64, b: i64, c: i64, kind: tch::Kind, device: tch::Device) -> Tensor {
         match &self.h {
             Some(h) if h.size()[1] == b => h.shallow_clone(),
-            _ => Tensor::zeros([n, b, c], (kind, tch::Device::Cpu)),
+            _ => Tensor::zeros([n, b, c], (kind, device)),
         }
     }
 
@@ -90,7 +90,7 @@ impl NodeState {
     pub fn clear_where(&mut self, done: &[bool]) {
         if let Some(h) = &self.h {
             assert_eq!(done.len() as i64, h.size()[1], "reset_where: one flag per environment");
-            let done = Tensor::from_slice(done).view([1, -1, 1]);
+            let done = Tensor::from_slice(done).view([1, -1, 1]).to_device(h.device());
             self.h = Some(h.masked_fill(&done, 0.0));
         }
     }

@@ -1,8 +1,9 @@
 //! The fused linear + bias + activation layer against the same computation in plain libtorch
 //! ops (forward and every gradient), for each activation, a shared and a per-group bias, and
-//! row counts below, at and across the 2,048-row block.
+//! row counts below, at and across the 2,048-row block; and the unfused composition that runs
+//! on other devices against the same reference, on the CPU.
 
-use flypipe_nn::fused::{linear_act, Act};
+use flypipe_nn::fused::{linear_act, linear_act_unfused, Act};
 use tch::{Device, Kind, Tensor};
 
 fn max_abs_diff(a: &Tensor, b: &Tensor) -> f64 {
@@ -34,18 +35,23 @@ fn fused_layer_equals_linear_then_activation_with_gradients() {
                     let wide = Tensor::randn([o, i + 3], (kind, Device::Cpu)).set_requires_grad(true);
                     let b0 = if per_group { Tensor::randn([rows / group, o], (kind, Device::Cpu)) } else { Tensor::randn([o], (kind, Device::Cpu)) };
                     let probe = Tensor::randn([rows, o], (kind, Device::Cpu));
-                    let run = |fused: bool| {
+                    let run = |mode: u8| {
                         let x = x0.copy().set_requires_grad(true);
                         let b = b0.copy().set_requires_grad(true);
                         let w = wide.narrow(1, 0, i);
                         let g = if per_group { group } else { 1 };
-                        let y = if fused { linear_act(&x, &w, &b, g as usize, act).unwrap() } else { reference(&x, &w, &b, g, act) };
+                        let y = match mode {
+                            0 => linear_act(&x, &w, &b, g as usize, act).unwrap(),
+                            1 => linear_act_unfused(&x, &w, &b, g as usize, act).unwrap(),
+                            _ => reference(&x, &w, &b, g, act),
+                        };
                         let _ = wide.grad().defined().then(|| wide.grad().zero_());
                         (&y * &probe).sum(kind).backward();
                         (y.detach(), x.grad(), wide.grad().copy(), b.grad())
                     };
-                    let (yf, gxf, gwf, gbf) = run(true);
-                    let (yr, gxr, gwr, gbr) = run(false);
+                    let (yf, gxf, gwf, gbf) = run(0);
+                    let (yu, gxu, gwu, gbu) = run(1);
+                    let (yr, gxr, gwr, gbr) = run(2);
                     let what = format!("{kind:?} rows {rows} group {group} {act:?} per_group {per_group}");
                     let scale = |t: &Tensor| 1.0 + t.abs().max().double_value(&[]);
                     assert!(max_abs_diff(&yf, &yr) < tol * scale(&yr), "{what}: forward");
@@ -53,6 +59,9 @@ fn fused_layer_equals_linear_then_activation_with_gradients() {
                     assert!(max_abs_diff(&gwf, &gwr) < tol * scale(&gwr), "{what}: dW");
                     assert!(max_abs_diff(&gbf, &gbr) < tol * scale(&gbr), "{what}: dbias");
                     assert_eq!(gwf.narrow(1, i, 3).abs().max().double_value(&[]), 0.0, "{what}: gradient outside the block");
+                    for (u, r, part) in [(&yu, &yr, "forward"), (&gxu, &gxr, "dX"), (&gwu, &gwr, "dW"), (&gbu, &gbr, "dbias")] {
+                        assert!(max_abs_diff(u, r) < tol * scale(r), "{what}: unfused {part}");
+                    }
                 }
             }
         }
@@ -68,4 +77,6 @@ fn fused_layer_rejects_shapes_that_do_not_fit() {
     assert!(linear_act(&x, &w, &Tensor::zeros([4, 3], (Kind::Float, Device::Cpu)), 2, Act::Relu).is_err(), "groups do not cover the rows");
     assert!(linear_act(&x, &Tensor::zeros([3, 5], (Kind::Float, Device::Cpu)), &Tensor::zeros([3], (Kind::Float, Device::Cpu)), 1, Act::Relu).is_err(), "W's width");
     assert!(linear_act(&x, &w, &Tensor::zeros([3], (Kind::Float, Device::Cpu)), 0, Act::Relu).is_err(), "group 0");
+    assert!(linear_act_unfused(&x, &w, &Tensor::zeros([4, 3], (Kind::Float, Device::Cpu)), 2, Act::Relu).is_err(), "unfused: groups do not cover the rows");
+    assert!(linear_act_unfused(&x, &Tensor::zeros([3, 5], (Kind::Float, Device::Cpu)), &Tensor::zeros([3], (Kind::Float, Device::Cpu)), 1, Act::Relu).is_err(), "unfused: W's width");
 }

@@ -614,10 +614,13 @@ fn minibatch(
     ad: usize,
 ) -> Result<Sums> {
     let n = ro.n;
+    // The minibatch moves to the policy's device once (the rollout buffers are on the CPU).
+    let dev = policy.device();
     let rows: Vec<(usize, usize)> = (0..p.seq_len).flat_map(|k| mb.iter().map(move |&(i, ch)| (ch * p.seq_len + k, i))).collect();
-    let pick = |v: &[f32]| Tensor::from_slice(&rows.iter().map(|&(t, i)| v[t * n + i]).collect::<Vec<f32>>());
+    let pick = |v: &[f32]| Tensor::from_slice(&rows.iter().map(|&(t, i)| v[t * n + i]).collect::<Vec<f32>>()).to_device(dev);
     let (old_logp, adv_t, ret_t, old_v) = (pick(&ro.logp), pick(adv), pick(ret), pick(&ro.values));
-    let obs_all = gather(&ro.obs, od, n, &rows);
+    let obs_all = gather(&ro.obs, od, n, &rows).to_device(dev);
+    let actions = gather(&ro.actions, ad, n, &rows).to_device(dev);
     let v_new = value.forward(&policy.obs_norm().normalize(&obs_all));
     let mut out = Sums { count: 1, ..Default::default() };
     if frozen {
@@ -646,7 +649,7 @@ fn minibatch(
         }
         let x = obs_all.narrow(0, k as i64 * m, m);
         let g = policy.step(&x);
-        let a = gather(&ro.actions, ad, n, &rows[k * mb.len()..(k + 1) * mb.len()]);
+        let a = actions.narrow(0, k as i64 * m, m);
         logps.push(g.log_prob(&a));
         ents.push(g.entropy());
         if let Some(r) = reference.as_deref_mut() {

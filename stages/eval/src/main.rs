@@ -21,6 +21,7 @@
 
 use anyhow::{ensure, Context};
 use flypipe_nn::checkpoint;
+use flypipe_nn::device::DeviceSpec;
 use flypipe_rl::evaluation::{self, EvalSpec, Row};
 use flypipe_rl::neuron_states;
 use flypipe_sim::calibrate::Calibration;
@@ -34,6 +35,9 @@ use std::time::Instant;
 #[serde(deny_unknown_fields)]
 struct Params {
     torch_threads: usize,
+    /// Where the policies compute: `cpu`, `cuda` or `cuda:N` (flypipe_nn::device); physics
+    /// stays on CPU threads.
+    device: DeviceSpec,
     num_envs: usize,
     states: StatesParams,
 }
@@ -58,6 +62,7 @@ fn main() {
         let name: String = job.matrix_value("model")?;
         let seed: u64 = job.matrix_value("seed")?;
         tch::set_num_threads(p.torch_threads.max(1) as i32);
+        let device = p.device.resolve().context("eval.params.device")?;
 
         let il_dir = job.input("il")?;
         let trained = checkpoint::Trained::open(il_dir, "policy", job.input("connectome")?, job.input("controls")?)?;
@@ -92,14 +97,18 @@ fn main() {
 
         let mut results = Vec::new();
         let mut timing = serde_json::Map::new();
+        let mut after_ppo = None;
         for (label, dir) in [("il", il_dir), ("ppo", job.input("ppo")?)] {
             let t = Instant::now();
             let mut pol = trained.load(dir, "policy").with_context(|| format!("the {label} policy"))?;
+            pol.to_device(device);
             let (r, steps) = evaluation::run_policy(&world, pol.as_mut(), &plan, p.num_envs, threads)?;
+            pol.reset();
             let s = evaluation::summarize(&plan, &r);
             eprintln!("eval[{name}, seed {seed}] {label}: survival {:.2}, angle error {:.1} deg over the horizon ({:.1} over the steps survived)", s["all"].survival_rate, s["all"].angle_error_deg.mean, s["all"].survived_angle_error_deg.mean);
             timing.insert(label.to_string(), json!(t.elapsed().as_secs_f64()));
             results.push((label, r, s, steps));
+            after_ppo = Some(pol);
         }
 
         let out = job.out_dir();
@@ -107,7 +116,7 @@ fn main() {
         let mut states_record = serde_json::Value::Null;
         if p.states.models.contains(&name) {
             let planned = plan.iter().find(|pl| pl.condition == p.states.condition).with_context(|| format!("eval: states.condition {} is not an evaluation condition", p.states.condition))?;
-            let mut pol = trained.load(job.input("ppo")?, "policy").context("the ppo policy")?;
+            let mut pol = after_ppo.expect("the ppo policy was evaluated last");
             if let Some(st) = neuron_states::record(&world, pol.as_mut(), planned, p.states.max_steps, threads)? {
                 st.write(&out.join("neuron_states.safetensors"))?;
                 states_record = json!({"checkpoint": "ppo", "condition": planned.condition, "seed": planned.seed, "steps": st.steps, "neurons": st.neurons, "channels": st.channels,
@@ -128,7 +137,7 @@ fn main() {
         write_json(
             &out.join("eval.json"),
             &json!({
-                "model": name, "seed": seed, "data_source": data_source, "body": world.fly.name(),
+                "model": name, "seed": seed, "data_source": data_source, "device": p.device, "body": world.fly.name(),
                 "grid": {"speed_scale": world.cal.speed_scale, "yaw_scale": world.cal.yaw_scale},
                 "horizon_steps": world.spec.walk.episode_steps, "control_dt_s": world.spec.walk.control_dt,
                 "conditions": resolved, "episodes_per_condition": spec.episodes,
@@ -137,7 +146,7 @@ fn main() {
         )?;
         let all = |l: &str| results.iter().find(|r| r.0 == l).map(|r| r.2["all"].clone()).expect("both checkpoints ran");
         job.write_metrics(&json!({
-            "data_source": data_source, "model": name, "seed": seed, "episodes": plan.len(),
+            "data_source": data_source, "model": name, "seed": seed, "device": p.device, "episodes": plan.len(),
             "il_survival": all("il").survival_rate, "ppo_survival": all("ppo").survival_rate,
             "il_angle_error_deg": all("il").angle_error_deg.mean, "ppo_angle_error_deg": all("ppo").angle_error_deg.mean,
             "expert_survival": expert["summary"]["all"]["survival_rate"], "expert_angle_error_deg": expert["summary"]["all"]["angle_error_deg"]["mean"],

@@ -41,6 +41,7 @@ use flypipe_nn::mlp::MlpConfig;
 use flypipe_nn::gnn::{Budget, GnnConfig, GnnLayer};
 use flypipe_nn::graph::Weights;
 use flypipe_nn::policy::{self, ModelConfig, PolicyConfig, Topology, Variant};
+use flypipe_nn::device::DeviceSpec;
 use flypipe_nn::{checkpoint, Policy};
 use flypipe_nn::snn::SnnConfig;
 use serde::Deserialize;
@@ -119,6 +120,9 @@ struct Params {
     /// `job.threads`: dense products reduce in a thread-count-dependent order, so the
     /// checkpoint bytes depend on it (measured: the MLP at 1 vs 2 threads).
     torch_threads: usize,
+    /// Where the model computes: `cpu`, `cuda` or `cuda:N` (flypipe_nn::device). Physics and
+    /// the dataset stay on the CPU.
+    device: DeviceSpec,
     policy: PolicyParams,
     flygm: FlyGmParams,
     mlp: MlpConfig,
@@ -212,6 +216,7 @@ fn main() {
         let name: String = job.matrix_value("model")?;
         let seed: u64 = job.matrix_value("seed")?;
         tch::set_num_threads(p.torch_threads.max(1) as i32);
+        let device = p.device.resolve().context("il.params.device")?;
         let variant = Variant::parse(&name)?;
         let data_dir = job.input("rollouts")?;
         let data = Dataset::read(data_dir).with_context(|| format!("reading the expert dataset in {}", data_dir.display()))?;
@@ -290,6 +295,7 @@ fn main() {
             _ => (None, serde_json::Value::Null, format!("{} (no connectome)", data.summary.data_source)),
         };
         let mut pol = policy::build(&cfg, graph, seed)?;
+        pol.to_device(device);
         let n_params: i64 = pol.var_store().trainable_variables().iter().map(|t| t.numel() as i64).sum();
         eprintln!("il[{name}, seed {seed}]: {n_params} parameters, {} steps of {} episodes", data.steps.len(), data.episodes.len());
 
@@ -407,7 +413,7 @@ fn main() {
         let best = &report.epochs[report.best_epoch].val;
         let last = report.epochs.last().expect("epoch 0 is always logged");
         let record = json!({
-            "model": name, "seed": seed, "data_source": data_source, "graph": graph_info,
+            "model": name, "seed": seed, "data_source": data_source, "device": p.device, "graph": graph_info,
             "parameters": n_params, "train_windows": report.windows.0, "val_windows": report.windows.1,
             "updates": reports.iter().map(|r| r.steps.len()).sum::<usize>(), "best_epoch": report.best_epoch, "train": serde_json::to_value(&p.train)?,
             // The kept epoch's validation numbers (the paper's "Eval KL", App. H: the KL to the expert at the end of IL).
@@ -416,7 +422,7 @@ fn main() {
         });
         std::fs::write(out.join("il.json"), serde_json::to_string_pretty(&record)? + "\n")?;
         job.write_metrics(&json!({
-            "data_source": data_source, "model": name, "seed": seed, "parameters": n_params,
+            "data_source": data_source, "model": name, "seed": seed, "device": p.device, "parameters": n_params,
             "updates": last.updates, "best_epoch": report.best_epoch,
             "val_loss_initial": first.loss, "val_kl_initial": first.kl, "val_mu_mse_initial": first.mu_mse,
             "val_loss_best": best.loss, "val_kl_best": best.kl, "val_mu_mse_best": best.mu_mse,

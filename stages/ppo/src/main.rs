@@ -28,6 +28,7 @@
 
 use anyhow::{Context, Result};
 use flypipe_nn::critic::{ValueConfig, ValueNet};
+use flypipe_nn::device::DeviceSpec;
 use flypipe_nn::{checkpoint, Policy};
 use flypipe_rl::closed_loop::{self, Driver, EpisodeResult};
 use flypipe_rl::env::VecEnvironment;
@@ -55,6 +56,9 @@ struct Eval {
 #[serde(deny_unknown_fields)]
 struct Params {
     torch_threads: usize,
+    /// Where the policy, the reference and the value network compute: `cpu`, `cuda` or
+    /// `cuda:N` (flypipe_nn::device); physics stays on CPU threads.
+    device: DeviceSpec,
     bank: BankConfig,
     value: ValueConfig,
     eval: Eval,
@@ -89,15 +93,21 @@ fn main() {
         let name: String = job.matrix_value("model")?;
         let seed: u64 = job.matrix_value("seed")?;
         tch::set_num_threads(p.torch_threads.max(1) as i32);
+        let device = p.device.resolve().context("ppo.params.device")?;
 
         // The IL policy, on its graph.
         let il_dir = job.input("il")?;
         let trained = checkpoint::Trained::open(il_dir, "policy", job.input("connectome")?, job.input("controls")?)?;
         let cfg = trained.config.clone();
         let data_source = trained.data_source("neuromechfly body, closed loop")?;
-        let mut pol = trained.load(il_dir, "policy")?;
-        let mut reference: Option<Box<dyn Policy>> = if p.train.kl_to_il > 0.0 { Some(trained.load(il_dir, "policy")?) } else { None };
+        let on_device = |mut m: Box<dyn Policy>| {
+            m.to_device(device);
+            m
+        };
+        let mut pol = on_device(trained.load(il_dir, "policy")?);
+        let mut reference: Option<Box<dyn Policy>> = if p.train.kl_to_il > 0.0 { Some(on_device(trained.load(il_dir, "policy")?)) } else { None };
         let mut value = ValueNet::new(cfg.obs_dim, &p.value, seed)?;
+        value.to_device(device);
 
         // The body, the teacher and the start bank, as the IL data were made.
         let flygym = flypipe_sim::flygym_data_dir(&job.project_dir)?;
@@ -179,14 +189,14 @@ fn main() {
         let env_steps = report.updates.last().map(|u| u.env_steps).unwrap_or(0.0);
         let sum = |f: fn(&flypipe_rl::logs::UpdateLog) -> f64| report.updates.iter().map(f).sum::<f64>();
         let record = json!({
-            "model": name, "seed": seed, "data_source": data_source, "body": world.fly.name(),
+            "model": name, "seed": seed, "data_source": data_source, "device": p.device, "body": world.fly.name(),
             "tasks": tasks, "train": p.train, "value": p.value, "env_steps": env_steps,
             "start_bank": {"states": world.bank.len(), "per_command": p.bank.per_command, "spacing": p.bank.spacing},
             "eval_before": sb, "eval_after": sa,
         });
         write_json(&out.join("ppo.json"), &record)?;
         job.write_metrics(&json!({
-            "data_source": data_source, "model": name, "seed": seed, "env_steps": env_steps,
+            "data_source": data_source, "model": name, "seed": seed, "device": p.device, "env_steps": env_steps,
             "updates": report.updates.len(), "resumed_from_segment": report.resumed_from,
             "return_before": sb["mean_return"], "return_after": sa["mean_return"],
             "survival_before": sb["survival_rate"], "survival_after": sa["survival_rate"],

@@ -24,7 +24,7 @@ use crate::running_norm::RunningNorm;
 use crate::state::NodeState;
 use anyhow::{bail, ensure, Result};
 use serde::{Deserialize, Serialize};
-use tch::{Device, Kind, Tensor};
+use tch::{Kind, Tensor};
 
 /// Which standard GNN layer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -162,7 +162,7 @@ impl Policy for GnnPolicy {
         let x = self.core.observe(obs, kind);
         let xe = self.enc.forward(&x).relu();
         let gx = self.gate.part(&xe, c as usize, self.g.enc_dim) + &self.gate.bs;
-        let mut h = self.h.current(n, b, c, kind);
+        let mut h = self.h.current(n, b, c, kind, self.core.device());
         h = crate::layers::inject_afferent(&h, &self.aff, &self.gate, &gx, c as usize);
         for l in &self.layers {
             h = l.forward(&self.gnn, &h).tanh();
@@ -193,11 +193,21 @@ impl Policy for GnnPolicy {
     }
 
     fn initial_state(&self, b: usize) -> Vec<Tensor> {
-        vec![Tensor::zeros([self.graph.n() as i64, b as i64, self.g.dim as i64], (self.enc.ws.kind(), Device::Cpu))]
+        vec![Tensor::zeros([self.graph.n() as i64, b as i64, self.g.dim as i64], (self.enc.ws.kind(), self.core.device()))]
     }
 
     fn state_batch_dims(&self) -> Vec<i64> {
         vec![1]
+    }
+
+    fn to_device(&mut self, device: tch::Device) {
+        self.core.to_device(device);
+        self.graph.w = self.graph.w.to_device(device);
+        self.gnn.to_device(device);
+        for t in [&mut self.aff, &mut self.eff] {
+            *t = t.to_device(device);
+        }
+        self.h.clear();
     }
 
     fn core(&self) -> &PolicyCore {

@@ -40,6 +40,15 @@ pub struct GnnGraph {
 }
 
 impl GnnGraph {
+    /// Moves every tensor and operator to `device`.
+    pub fn to_device(&mut self, device: tch::Device) {
+        for t in [&mut self.src, &mut self.dst, &mut self.src_gat, &mut self.dst_gat, &mut self.degree_clamped] {
+            *t = t.to_device(device);
+        }
+        self.gcn = self.gcn.to_device(device);
+        self.mean = self.mean.to_device(device);
+    }
+
     /// From a square CSR pattern: `row_ptr` (`n + 1`) and the column (source) of each entry.
     pub fn from_csr(n: usize, row_ptr: &[i32], col: &[i32]) -> Result<GnnGraph> {
         ensure!(row_ptr.len() == n + 1, "row_ptr has {} entries for {n} nodes", row_ptr.len());
