@@ -137,9 +137,16 @@ impl Trained {
         })
     }
 
-    /// The checkpoint `{stem}` in `dir` on this model's graph (read afresh).
+    /// The checkpoint `{stem}` in `dir` on this model's graph (read afresh), on the CPU.
     pub fn load(&self, dir: &Path, stem: &str) -> Result<Box<dyn Policy>> {
         let graph = self.graph.as_ref().map(|(d, w, op)| ModelGraph::read_with(d, *w, op)).transpose()?;
         load(dir, stem, graph).with_context(|| format!("loading the checkpoint {stem} in {}", dir.display()))
+    }
+
+    /// [`Trained::load`], then moved to `device`.
+    pub fn load_on(&self, dir: &Path, stem: &str, device: tch::Device) -> Result<Box<dyn Policy>> {
+        let mut p = self.load(dir, stem)?;
+        p.to_device(device);
+        Ok(p)
     }
 }

@@ -93,6 +93,14 @@ impl DeviceSpec {
     }
 }
 
+/// What a model stage sets up first: libtorch's intra-op threads (`torch_threads`, at least 1)
+/// and the device its `device` parameter names, resolved (`stage` names the parameter in the
+/// error, e.g. `il.params.device`).
+pub fn init_torch(stage: &str, torch_threads: usize, device: DeviceSpec) -> Result<tch::Device> {
+    tch::set_num_threads(torch_threads.max(1) as i32);
+    device.resolve().with_context(|| format!("{stage}.params.device"))
+}
+
 /// Loads libtorch's CUDA backend (`libtorch_cuda.so`) into the process if it is not there:
 /// torch-sys links it "as needed", and nothing in a binary refers to it by symbol, so without
 /// this libtorch reports no CUDA device even on a GPU machine. Harmless when already loaded.

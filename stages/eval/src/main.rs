@@ -61,8 +61,7 @@ fn main() {
         let p: Params = job.params()?;
         let name: String = job.matrix_value("model")?;
         let seed: u64 = job.matrix_value("seed")?;
-        tch::set_num_threads(p.torch_threads.max(1) as i32);
-        let device = p.device.resolve().context("eval.params.device")?;
+        let device = flypipe_nn::device::init_torch("eval", p.torch_threads, p.device)?;
 
         let il_dir = job.input("il")?;
         let trained = checkpoint::Trained::open(il_dir, "policy", job.input("connectome")?, job.input("controls")?)?;
@@ -100,8 +99,7 @@ fn main() {
         let mut after_ppo = None;
         for (label, dir) in [("il", il_dir), ("ppo", job.input("ppo")?)] {
             let t = Instant::now();
-            let mut pol = trained.load(dir, "policy").with_context(|| format!("the {label} policy"))?;
-            pol.to_device(device);
+            let mut pol = trained.load_on(dir, "policy", device).with_context(|| format!("the {label} policy"))?;
             let (r, steps) = evaluation::run_policy(&world, pol.as_mut(), &plan, p.num_envs, threads)?;
             pol.reset();
             let s = evaluation::summarize(&plan, &r);

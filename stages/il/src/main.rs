@@ -215,8 +215,7 @@ fn main() {
         let p: Params = job.params()?;
         let name: String = job.matrix_value("model")?;
         let seed: u64 = job.matrix_value("seed")?;
-        tch::set_num_threads(p.torch_threads.max(1) as i32);
-        let device = p.device.resolve().context("il.params.device")?;
+        let device = flypipe_nn::device::init_torch("il", p.torch_threads, p.device)?;
         let variant = Variant::parse(&name)?;
         let data_dir = job.input("rollouts")?;
         let data = Dataset::read(data_dir).with_context(|| format!("reading the expert dataset in {}", data_dir.display()))?;

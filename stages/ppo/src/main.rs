@@ -92,20 +92,15 @@ fn main() {
         let p: Params = job.params()?;
         let name: String = job.matrix_value("model")?;
         let seed: u64 = job.matrix_value("seed")?;
-        tch::set_num_threads(p.torch_threads.max(1) as i32);
-        let device = p.device.resolve().context("ppo.params.device")?;
+        let device = flypipe_nn::device::init_torch("ppo", p.torch_threads, p.device)?;
 
         // The IL policy, on its graph.
         let il_dir = job.input("il")?;
         let trained = checkpoint::Trained::open(il_dir, "policy", job.input("connectome")?, job.input("controls")?)?;
         let cfg = trained.config.clone();
         let data_source = trained.data_source("neuromechfly body, closed loop")?;
-        let on_device = |mut m: Box<dyn Policy>| {
-            m.to_device(device);
-            m
-        };
-        let mut pol = on_device(trained.load(il_dir, "policy")?);
-        let mut reference: Option<Box<dyn Policy>> = if p.train.kl_to_il > 0.0 { Some(on_device(trained.load(il_dir, "policy")?)) } else { None };
+        let mut pol = trained.load_on(il_dir, "policy", device)?;
+        let mut reference: Option<Box<dyn Policy>> = if p.train.kl_to_il > 0.0 { Some(trained.load_on(il_dir, "policy", device)?) } else { None };
         let mut value = ValueNet::new(cfg.obs_dim, &p.value, seed)?;
         value.to_device(device);
 
