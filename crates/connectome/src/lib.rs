@@ -10,6 +10,7 @@
 //! - [`scaling`]: none / input total / spectral radius (power iteration).
 //! - [`csr`]: CSR storage of `W` and `W^T` and its safetensors form.
 //! - [`stats`]: `stats.json` and the super_class x super_class matrix.
+//! - [`reach`]: hops from the afferent to each efferent neuron (what one control step carries).
 //! - [`output`]: the files of a graph folder.
 //! - [`pipeline`]: the stage bodies (synthetic, connectome, controls).
 //! - [`controls`]: degree-preserving rewiring and Erdos–Renyi, unit-weighted.
@@ -22,6 +23,7 @@ pub mod csr;
 pub mod error;
 pub mod output;
 pub mod pipeline;
+pub mod reach;
 pub mod rng;
 pub mod scaling;
 pub mod sign;

@@ -115,6 +115,8 @@ pub fn topology_stats(w: &Csr, flow: &[Flow]) -> Value {
         "neurons_isolated": isolated,
         "neurons_without_input": indeg.iter().filter(|d| **d == 0.0).count(),
         "neurons_without_output": outdeg.iter().filter(|d| **d == 0.0).count(),
+        "efferent_without_input": (0..n).filter(|&i| flow[i] == Flow::Efferent && indeg[i] == 0.0).count(),
+        "efferent_hops_from_afferent": crate::reach::hop_counts(&crate::reach::efferent_hops(w, flow)),
         "in_degree": summary(indeg),
         "out_degree": summary(outdeg),
     })

@@ -32,6 +32,17 @@ fn diff(aspect: &str, paper: &str, ours: String, same: bool) -> Difference {
     Difference { aspect: aspect.into(), paper: paper.into(), ours, same }
 }
 
+/// "; N of the M efferent neurons unreachable from the afferent set" where the graph has such
+/// neurons (from `stats.json`'s `efferent_hops_from_afferent`): they never see the observation.
+fn unreachable_efferent(stats: &serde_json::Value) -> String {
+    let Some(h) = stats["efferent_hops_from_afferent"].as_object() else { return String::new() };
+    let total: u64 = h.values().filter_map(|v| v.as_u64()).sum();
+    match h.get("unreachable").and_then(|v| v.as_u64()) {
+        Some(u) if u > 0 => format!("; {u} of its {total} efferent neurons are unreachable from the afferent set (no input path: they never see the observation)"),
+        _ => String::new(),
+    }
+}
+
 /// Every aspect, in the paper's order of presentation.
 pub fn differences(study: &Study) -> Vec<Difference> {
     let stats = &study.connectome_stats;
@@ -47,7 +58,13 @@ pub fn differences(study: &Study) -> Vec<Difference> {
     out.push(diff(
         "Connectome",
         "FlyWire FAFB v783: 139,255 neurons (Sec. 3.1)",
-        format!("{source}: {} neurons, {} edges{}", neurons.map_or("?".into(), thousands), stats["edges"].as_u64().map_or("?".into(), thousands), if flywire { "" } else { " (a synthetic stand-in with FlyWire's columns and class proportions, never FlyWire itself)" }),
+        format!(
+            "{source}: {} neurons, {} edges{}{}",
+            neurons.map_or("?".into(), thousands),
+            stats["edges"].as_u64().map_or("?".into(), thousands),
+            if flywire { "" } else { " (a synthetic stand-in with FlyWire's columns and class proportions, never FlyWire itself)" },
+            unreachable_efferent(stats)
+        ),
         flywire && neurons == Some(139_255),
     ));
     out.push(diff(

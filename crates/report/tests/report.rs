@@ -64,6 +64,18 @@ fn differences_come_from_the_configuration() {
     let r = Report::new(&s);
     let get = |a: &str| r.differences.iter().find(|d| d.aspect == a).unwrap_or_else(|| panic!("no {a}"));
     assert!(!get("Connectome").same && get("Connectome").ours.contains("never FlyWire"));
+    assert!(!get("Connectome").ours.contains("unreachable"), "stats without the hop counts: no claim");
+    // Efferent neurons without an input path are named; none unreachable: nothing is said.
+    for (hops, said) in [(json!({"1": 13, "2": 3, "unreachable": 5}), Some("5 of its 21 efferent neurons are unreachable")), (json!({"1": 17, "2": 4, "unreachable": 0}), None)] {
+        let mut s = study(10.0);
+        s.connectome_stats["efferent_hops_from_afferent"] = hops;
+        let r = Report::new(&s);
+        let ours = &r.differences.iter().find(|d| d.aspect == "Connectome").unwrap().ours;
+        match said {
+            Some(t) => assert!(ours.contains(t), "{ours}"),
+            None => assert!(!ours.contains("unreachable"), "{ours}"),
+        }
+    }
     assert_eq!(get("FlyGM size").ours, "8 channels, 4 rounds, d_enc = 8");
     assert!(get("Command grid").ours.contains("v x 0.500, psi x 0.250) = (1.00, 0.00), (1.50, 1.00)"), "{}", get("Command grid").ours);
     assert!(get("Body and simulator").ours.contains("flygym 1.2.1 in MuJoCo 3.17.0"));

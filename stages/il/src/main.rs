@@ -263,6 +263,8 @@ fn main() {
                     "topology": topology, "weights": weights, "neurons": g.n(), "edges": g.w.nnz(),
                     "afferent": g.afferent.len(), "efferent": g.efferent.len(), "super_classes": g.super_classes.len(),
                     "fingerprint": g.fingerprint, "operator": p.flygm.operator, "radius_before": g.radius_before, "radius_after": g.radius_after,
+                    // Fewest edges from the afferent set to each efferent neuron: the current observation reaches it within one control step only at <= rounds hops.
+                    "efferent_hops": flypipe_nn::graph::hop_counts(&g.efferent_hops), "rounds": p.flygm.rounds,
                 });
                 let ds = format!("{src} connectome ({}); {}", serde_json::to_value(topology)?.as_str().unwrap_or(""), data.summary.data_source);
                 (Some(g), info, ds)
@@ -288,6 +290,7 @@ fn main() {
                     "topology": Topology::Connectome, "weights": Weights::Unweighted, "neurons": g.n(), "edges": g.w.nnz(),
                     "afferent": g.afferent.len(), "efferent": g.efferent.len(), "fingerprint": g.fingerprint,
                     "layer": layer, "dim": size.dim, "depth": size.depth, "estimated_backward_bytes": bytes,
+                    "efferent_hops": flypipe_nn::graph::hop_counts(&g.efferent_hops),
                 });
                 (Some(g), info, format!("{src} connectome (edges only); {}", data.summary.data_source))
             }
@@ -297,6 +300,9 @@ fn main() {
         pol.to_device(device);
         let n_params: i64 = pol.var_store().trainable_variables().iter().map(|t| t.numel() as i64).sum();
         eprintln!("il[{name}, seed {seed}]: {n_params} parameters, {} steps of {} episodes", data.steps.len(), data.episodes.len());
+        if !graph_info["efferent_hops"].is_null() {
+            eprintln!("il[{name}, seed {seed}]: efferent neurons by hops from the afferent set: {}", graph_info["efferent_hops"]);
+        }
 
         // The walking world, as the rollouts were made.
         let cl = &p.closed_loop;

@@ -122,9 +122,12 @@ fn every_profile_gives_parameters_the_stage_accepts_and_unknown_models_are_refus
     let fx = Fixture { root: tmp.path().to_path_buf(), _tmp: tmp };
     for profile in ["toy", "demo", "paper"] {
         // No inputs exist here: getting as far as reading the dataset means the parameters parsed.
+        // The paper profile asks for CUDA: where libtorch sees none, the parsed `device` stops it
+        // first, with the error that names the parameter.
         let (o, _, _) = start(&fx, "flygm", 0, 1, profile, profile_params(profile));
         let err = String::from_utf8_lossy(&o.stderr);
-        assert!(!o.status.success() && err.contains("reading the expert dataset"), "{profile}: {err}");
+        let parsed = err.contains("reading the expert dataset") || (profile == "paper" && !tch::Cuda::is_available() && err.contains("il.params.device: device cuda:0"));
+        assert!(!o.status.success() && parsed, "{profile}: {err}");
     }
     let (o, _, _) = start(&fx, "flygm_typo", 0, 1, "typo", toy_params());
     assert!(String::from_utf8_lossy(&o.stderr).contains("unknown model `flygm_typo`"));
