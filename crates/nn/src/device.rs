@@ -78,6 +78,8 @@ impl DeviceSpec {
         match self {
             DeviceSpec::Cpu => Ok(tch::Device::Cpu),
             DeviceSpec::Cuda(n) => {
+                // Load first: libtorch caches its CUDA hooks at the first query, so asking
+                // is_available before the backend is loaded would fix the answer at "no".
                 let loaded = load_cuda_backend();
                 ensure!(
                     tch::Cuda::is_available(),

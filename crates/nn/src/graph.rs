@@ -17,9 +17,6 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
 
-/// [`ModelGraph::efferent_hops`] as counts by hop (re-exported for the stages).
-pub use flypipe_connectome::reach::hop_counts;
-
 /// Edge weights of `W` (paper App. G).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -70,10 +67,6 @@ pub struct ModelGraph {
     pub radius_before: f64,
     /// Spectral radius of `W` as the model uses it (estimated; NaN where not measured).
     pub radius_after: f64,
-    /// For each efferent neuron (in [`ModelGraph::efferent`]'s order), the fewest edges from
-    /// any afferent neuron to it, `None` where no path exists
-    /// ([`flypipe_connectome::reach::efferent_hops`]).
-    pub efferent_hops: Vec<Option<u32>>,
 }
 
 impl ModelGraph {
@@ -142,14 +135,13 @@ impl ModelGraph {
         }
         Ok(ModelGraph {
             w: SparseMatrix::from_csr(n, n, &row_ptr, &w.indices, &values)?,
+            afferent,
+            efferent,
             super_class: super_class.iter().map(|s| labels[s.as_str()]).collect(),
             super_classes: labels.keys().map(|s| s.to_string()).collect(),
             fingerprint: format!("{h:016x}"),
             radius_before,
             radius_after,
-            efferent_hops: flypipe_connectome::reach::efferent_hops(w, flow),
-            afferent,
-            efferent,
         })
     }
 
@@ -170,10 +162,13 @@ pub fn folder(t: crate::policy::Topology, connectome: &Path, controls: &Path) ->
     }
 }
 
-/// The `data_source` recorded in a graph folder's `stats.json` (`synthetic ...` or FlyWire).
-pub fn data_source(dir: &Path) -> Result<String> {
+/// A graph folder's `stats.json` (written by the `connectome` and `controls` stages).
+pub fn stats(dir: &Path) -> Result<serde_json::Value> {
     let p = dir.join("stats.json");
-    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?).with_context(|| format!("parsing {}", p.display()))?;
-    Ok(v["data_source"].as_str().unwrap_or("unknown").to_string())
+    serde_json::from_str(&std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?).with_context(|| format!("parsing {}", p.display()))
 }
 
+/// The `data_source` recorded in a graph folder's `stats.json` (`synthetic ...` or FlyWire).
+pub fn data_source(dir: &Path) -> Result<String> {
+    Ok(stats(dir)?["data_source"].as_str().unwrap_or("unknown").to_string())
+}

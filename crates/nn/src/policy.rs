@@ -80,7 +80,7 @@ pub trait Policy {
     fn to_device(&mut self, device: tch::Device);
     /// Where the model computes.
     fn device(&self) -> tch::Device {
-        self.core().vs.device()
+        self.core().device()
     }
     /// The graph fingerprint the model runs on (`None` for graph-free models).
     fn graph_fingerprint(&self) -> Option<String> {

@@ -53,11 +53,6 @@ impl RunningNorm {
         self.refresh();
     }
 
-    /// Where [`RunningNorm::normalize`] expects its input.
-    pub fn device(&self) -> tch::Device {
-        self.device
-    }
-
     /// Number of features.
     pub fn dim(&self) -> usize {
         self.mean.len()

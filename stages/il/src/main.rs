@@ -258,13 +258,15 @@ fn main() {
             Variant::Graph { topology, weights, .. } => {
                 let dir = flypipe_nn::graph::folder(topology, job.input("connectome")?, job.input("controls")?);
                 let g = ModelGraph::read_with(&dir, weights, &p.flygm.operator)?;
-                let src = flypipe_nn::graph::data_source(&dir)?;
+                let stats = flypipe_nn::graph::stats(&dir)?;
+                let src = stats["data_source"].as_str().unwrap_or("unknown").to_string();
                 let info = json!({
                     "topology": topology, "weights": weights, "neurons": g.n(), "edges": g.w.nnz(),
                     "afferent": g.afferent.len(), "efferent": g.efferent.len(), "super_classes": g.super_classes.len(),
                     "fingerprint": g.fingerprint, "operator": p.flygm.operator, "radius_before": g.radius_before, "radius_after": g.radius_after,
                     // Fewest edges from the afferent set to each efferent neuron: the current observation reaches it within one control step only at <= rounds hops.
-                    "efferent_hops": flypipe_nn::graph::hop_counts(&g.efferent_hops), "rounds": p.flygm.rounds,
+                    // (The pattern's, from the folder's stats.json: the weight variant and the scaling keep it.)
+                    "efferent_hops": stats["efferent_hops_from_afferent"], "rounds": p.flygm.rounds,
                 });
                 let ds = format!("{src} connectome ({}); {}", serde_json::to_value(topology)?.as_str().unwrap_or(""), data.summary.data_source);
                 (Some(g), info, ds)
@@ -285,12 +287,13 @@ fn main() {
                     bytes_per_element: 4,
                 };
                 let bytes = budget.check((p.gnn.memory_budget_gib * (1u64 << 30) as f64) as u64)?;
-                let src = flypipe_nn::graph::data_source(&dir)?;
+                let stats = flypipe_nn::graph::stats(&dir)?;
+                let src = stats["data_source"].as_str().unwrap_or("unknown").to_string();
                 let info = json!({
                     "topology": Topology::Connectome, "weights": Weights::Unweighted, "neurons": g.n(), "edges": g.w.nnz(),
                     "afferent": g.afferent.len(), "efferent": g.efferent.len(), "fingerprint": g.fingerprint,
                     "layer": layer, "dim": size.dim, "depth": size.depth, "estimated_backward_bytes": bytes,
-                    "efferent_hops": flypipe_nn::graph::hop_counts(&g.efferent_hops),
+                    "efferent_hops": stats["efferent_hops_from_afferent"],
                 });
                 (Some(g), info, format!("{src} connectome (edges only); {}", data.summary.data_source))
             }
