@@ -247,6 +247,7 @@ stages:
           rule: spectral_radius
           target: 0.99         # = connectome.spectral_radius
           iterations: 200      # = connectome.power_iterations
+          rows: as_stored      # paper Sec. 4 ("injective sum aggregation", Xu 2019): M[v] sums v's weighted inputs; also in_degree (our option, a deviation: each row of W divided by the neuron's in-degree before the global factor, so M[v] is their mean; applied to every graph alike). Measured (2026-12-18, demo graph, max in-degree 404, 600 updates with one DAgger round, held-out R^2 joints / val KL / closed-loop survival of 12): seed 0 as_stored 0.380 / 558 / 1, in_degree 0.666 / 328 / 1; seed 1 0.372 / 579 / 0, in_degree 0.568 / 421 / 0 (Erdos-Renyi as_stored: 0.572 / 411 / 2 and 0.612 / 415 / 1)
       mlp:
         hidden: [512, 512, 512, 512]  # paper Sec. 4.1; layer pattern of the flybody expert (App. A): Linear -> LayerNorm -> tanh, then Linear -> ELU
       snn:                     # paper App. F (SpikingJelly LIFNode, surrogate.ATan)
@@ -267,6 +268,7 @@ stages:
         batch_size: 16         # our choice: sequences per update (= environments batched along FlyGM's channels)
         seq_len: 8             # our choice (paper: not stated): truncated-BPTT length; the state is reset at each sequence's start (App. F: reset_net per sequence)
         burn_in: 0             # our choice: no state warm-up before a sequence. > 0: each window is first run (no loss, no gradient) on up to this many steps before it within its episode (fewer at the episode start, where the state starts from zeros as in closed loop; R2D2's burn-in), so the state it trains from is one the model itself reached; seq_len sets the BPTT length. Measured (2026-12-17, SNN seed 0, demo data, 6 epochs + 3 DAgger rounds, 24 closed-loop episodes): burn_in 0: survival 6/24, horizon angle error 84.7 deg, val KL 186; burn_in 16: 4/24, 100.8 deg, val KL 155 (a better fit, a worse closed loop), hence 0
+        order: shuffled        # our choice (paper silent): windows shuffled across episodes, each from a cleared state (after burn_in); also carried: each of batch_size lanes walks one episode's windows in order with the state the model reached carried (detached) into the next window, a cleared state only at an episode's start (truncated BPTT over whole episodes: the state a window trains from is the model's own, as in closed loop; needs burn_in 0; validation windows still start cleared)
         lr: 1.0e-4             # paper App. A/E: AdamW, 1e-4 (walking)
         weight_decay: 0.01     # our choice: PyTorch's AdamW default
         decay_on: weights      # our choice (paper silent): decay weight matrices only; biases, LayerNorm gains and FlyGM's descriptor tables (eta) are exempt, the usual two parameter groups (decaying a per-neuron embedding pulls every neuron's identity to 0); also all (one group, torch.optim.AdamW(model.parameters()))

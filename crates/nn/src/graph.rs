@@ -43,7 +43,34 @@ pub enum OperatorScale {
         target: f64,
         /// Power-iteration steps of the estimate.
         iterations: usize,
+        /// What is done to each row before the global factor (default: nothing).
+        #[serde(default)]
+        rows: RowNorm,
     },
+}
+
+/// A per-row rule applied to `W` before [`OperatorScale::SpectralRadius`]'s global factor.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum RowNorm {
+    /// Rows as they are: `M[v]` is the sum over `v`'s presynaptic partners (the paper's
+    /// injective sum aggregation).
+    #[default]
+    AsStored,
+    /// Each row divided by its number of stored entries (the neuron's in-degree), so `M[v]` is
+    /// the mean of its weighted inputs; rows without entries stay empty.
+    InDegree,
+}
+
+/// Divides each row of the CSR values by its number of stored entries (in place).
+pub fn divide_rows_by_in_degree(indptr: &[i64], values: &mut [f32]) {
+    for r in indptr.windows(2) {
+        let (a, b) = (r[0] as usize, r[1] as usize);
+        if b - a > 1 {
+            let f = 1.0 / (b - a) as f32;
+            values[a..b].iter_mut().for_each(|v| *v *= f);
+        }
+    }
 }
 
 /// A graph ready for the model.
@@ -62,7 +89,8 @@ pub struct ModelGraph {
     /// A fingerprint of `W` as used (pattern and values after the weight variant) and of the
     /// partition; a checkpoint records it so that it is never loaded onto another graph.
     pub fingerprint: String,
-    /// Spectral radius of `W` after the weight variant, before [`OperatorScale`] (estimated;
+    /// Spectral radius of `W` after the weight variant and any [`RowNorm`], before the global
+    /// factor of [`OperatorScale`] (estimated;
     /// NaN where the rule did not need it).
     pub radius_before: f64,
     /// Spectral radius of `W` as the model uses it (estimated; NaN where not measured).
@@ -101,7 +129,10 @@ impl ModelGraph {
             Weights::Unweighted => vec![1.0; w.nnz()],
         };
         let (mut radius_before, mut radius_after) = (f64::NAN, f64::NAN);
-        if let OperatorScale::SpectralRadius { target, iterations } = *scale {
+        if let OperatorScale::SpectralRadius { target, iterations, rows } = *scale {
+            if rows == RowNorm::InDegree {
+                divide_rows_by_in_degree(&w.indptr, &mut values);
+            }
             let with = |v: &[f32]| Csr { values: v.to_vec(), ..w.clone() };
             radius_before = flypipe_connectome::scaling::spectral_radius(&with(&values), iterations);
             ensure!(radius_before.is_finite() && radius_before > 0.0, "W's spectral radius is {radius_before}: it cannot be scaled to {target}");

@@ -101,6 +101,68 @@ pub struct IlParams {
     /// Closed-loop validation every this many epochs (0: never; needs a
     /// [`TrainOptions::closed_loop`] check).
     pub closed_loop_every: usize,
+    /// How training windows are ordered, and which state each starts from.
+    #[serde(default)]
+    pub order: WindowOrder,
+}
+
+/// The order of the training windows and the state each one starts from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum WindowOrder {
+    /// Windows shuffled across episodes; each starts from a cleared state (after its
+    /// `burn_in` warm-up).
+    #[default]
+    Shuffled,
+    /// Each of the batch's `batch_size` lanes walks one episode's windows in order, the state
+    /// the model reached at the end of a window carried (detached) into the next, and takes
+    /// the next episode of a shuffled queue, from a cleared state, when its episode ends
+    /// (truncated BPTT over whole episodes, [`carried_plan`]); the state a window trains from
+    /// is then the one the model itself reached on the preceding steps. Needs `burn_in: 0`.
+    Carried,
+}
+
+/// One update of [`WindowOrder::Carried`]: a window per lane, and which lanes start a new
+/// episode (their state is cleared before the window).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CarriedBatch {
+    /// Per lane, the window it trains on.
+    pub windows: Vec<Window>,
+    /// Per lane, whether the window is its episode's first.
+    pub fresh: Vec<bool>,
+}
+
+/// An epoch's updates under [`WindowOrder::Carried`]: `min(lanes, episodes)` lanes over the
+/// episodes `spans` taken in the order `queue` (indices into `spans`), each episode tiled as
+/// [`windows`] tiles it (episodes shorter than `seq_len` skipped). The epoch ends when a lane
+/// needs another episode and the queue is empty; the windows the other lanes had left are not
+/// trained on in that epoch (at most `lanes - 1` episode tails, reshuffled next epoch).
+pub fn carried_plan(spans: &[(usize, usize)], queue: &[usize], seq_len: usize, lanes: usize) -> Vec<CarriedBatch> {
+    let mut eps = queue.iter().map(|&i| spans[i]).filter(|&(_, len)| len >= seq_len);
+    let n_lanes = lanes.min(queue.iter().filter(|&&i| spans[i].1 >= seq_len).count());
+    // Per lane: (episode start, episode length, next offset).
+    let mut cur: Vec<(usize, usize, usize)> = Vec::with_capacity(n_lanes);
+    for _ in 0..n_lanes {
+        let (a, len) = eps.next().expect("counted above");
+        cur.push((a, len, 0));
+    }
+    let mut out = Vec::new();
+    if n_lanes == 0 {
+        return out;
+    }
+    loop {
+        let mut fresh = vec![false; n_lanes];
+        for (lane, c) in cur.iter_mut().enumerate() {
+            if c.2 + seq_len > c.1 {
+                let Some((a, len)) = eps.next() else { return out };
+                *c = (a, len, 0);
+            }
+            fresh[lane] = c.2 == 0;
+        }
+        let windows = cur.iter().map(|c| Window { start: c.0 + c.2, burn: 0 }).collect();
+        cur.iter_mut().for_each(|c| c.2 += seq_len);
+        out.push(CarriedBatch { windows, fresh });
+    }
 }
 
 /// How the loss weighs the action dimensions (the dataset's `act_layout` names the blocks).
@@ -366,14 +428,24 @@ impl Parts {
 /// `seq_len` loss steps (with the autograd graph when not under `no_grad`). The batch moves to
 /// the policy's device once; `w` must be there already. The parts are read back once per batch
 /// (one device synchronisation, not four per step).
-fn sequence_loss(policy: &mut dyn Policy, data: &Dataset, wins: &[Window], p: &IlParams, lam: f64, w: &Tensor) -> Result<(Tensor, Parts)> {
+///
+/// With `carried` (per lane: the window starts its episode), the state is not cleared but
+/// carried from the previous batch, cleared only in those lanes ([`WindowOrder::Carried`]).
+fn sequence_loss(policy: &mut dyn Policy, data: &Dataset, wins: &[Window], p: &IlParams, lam: f64, w: &Tensor, carried: Option<&[bool]>) -> Result<(Tensor, Parts)> {
     let (od, ad) = (data.summary.obs_dim, data.summary.act_dim);
     let dev = policy.device();
     let pre = max_burn(wins);
     let obs = gather(&data.steps.obs, od, wins, pre, p.seq_len).to_device(dev);
     let mu = gather(&data.steps.expert_mean, ad, wins, pre, p.seq_len).to_device(dev);
     let sd = gather(&data.steps.expert_std, ad, wins, pre, p.seq_len).to_device(dev);
-    warm_up(policy, &obs, wins, pre);
+    match carried {
+        Some(fresh) => {
+            if fresh.iter().any(|&f| f) {
+                policy.reset_where(fresh);
+            }
+        }
+        None => warm_up(policy, &obs, wins, pre),
+    }
     let mut total = Tensor::zeros([], (Kind::Float, dev));
     let mut per_step = Vec::with_capacity(p.seq_len);
     for t in pre..pre + p.seq_len {
@@ -403,7 +475,7 @@ pub fn evaluate(policy: &mut dyn Policy, data: &Dataset, wins: &[Window], p: &Il
     let mut sum = Parts::default();
     tch::no_grad(|| -> Result<()> {
         for chunk in wins.chunks(p.batch_size) {
-            let (_, parts) = sequence_loss(policy, data, chunk, p, lam, &w)?;
+            let (_, parts) = sequence_loss(policy, data, chunk, p, lam, &w, None)?;
             sum.add(parts, chunk.len() as f64 / wins.len() as f64);
         }
         Ok(())
@@ -588,6 +660,7 @@ pub fn train_with(
     mut note: impl FnMut(&str),
 ) -> Result<Report> {
     ensure!(p.seq_len > 0 && p.batch_size > 0, "seq_len and batch_size must be positive");
+    ensure!(p.order == WindowOrder::Shuffled || p.burn_in == 0, "order: carried carries the state between windows; burn_in must be 0 (it is {})", p.burn_in);
     ensure!(policy.config().obs_dim == data.summary.obs_dim && policy.config().act_dim == data.summary.act_dim,
         "the policy is {} -> {}, the dataset {} -> {}", policy.config().obs_dim, policy.config().act_dim, data.summary.obs_dim, data.summary.act_dim);
     ensure!(p.select_by != SelectBy::ClosedLoop || (p.closed_loop_every > 0 && opts.closed_loop.is_some()), "select_by: closed_loop needs closed_loop_every > 0 and a closed-loop check");
@@ -648,14 +721,29 @@ pub fn train_with(
     };
 
     for epoch in st.epoch + 1..=p.epochs {
-        let mut order = train_w.clone();
-        st.rng.shuffle(&mut order);
-        if p.max_sequences_per_epoch > 0 {
-            order.truncate(p.max_sequences_per_epoch);
-        }
+        let plan: Vec<(Vec<Window>, Option<Vec<bool>>)> = match p.order {
+            WindowOrder::Shuffled => {
+                let mut order = train_w.clone();
+                st.rng.shuffle(&mut order);
+                if p.max_sequences_per_epoch > 0 {
+                    order.truncate(p.max_sequences_per_epoch);
+                }
+                order.chunks(p.batch_size).map(|b| (b.to_vec(), None)).collect()
+            }
+            WindowOrder::Carried => {
+                let mut queue: Vec<usize> = (0..train_spans.len()).collect();
+                st.rng.shuffle(&mut queue);
+                let mut plan = carried_plan(&train_spans, &queue, p.seq_len, p.batch_size);
+                if p.max_sequences_per_epoch > 0 {
+                    plan.truncate(p.max_sequences_per_epoch.div_ceil(p.batch_size));
+                }
+                policy.reset();
+                plan.into_iter().map(|b| (b.windows, Some(b.fresh))).collect()
+            }
+        };
         let mut train_sum = Parts::default();
         let mut n_batches = 0usize;
-        for batch in order.chunks(p.batch_size) {
+        for (batch, carried) in &plan {
             // RunningNorm: online, on the observations the model is about to train on.
             let od = data.summary.obs_dim;
             let mut seen = Vec::with_capacity(batch.len() * (p.burn_in + p.seq_len) * od);
@@ -664,9 +752,12 @@ pub fn train_with(
             }
             policy.obs_norm_mut().update(&seen)?;
             let lam = lambda(p, opts.update_offset + st.update);
-            let (loss, parts) = sequence_loss(policy, data, batch, p, lam, &w)?;
+            let (loss, parts) = sequence_loss(policy, data, batch, p, lam, &w, carried.as_deref())?;
             opt.zero_grad();
             loss.backward();
+            if carried.is_some() {
+                policy.detach_state();
+            }
             let gn = clip_grad_norm(&vars, p.grad_clip);
             opt.step()?;
             st.update += 1;
@@ -992,5 +1083,26 @@ mod tests {
         // Warm-up clipped at the episode's start, never reaching into the previous episode.
         assert_eq!(windows(&[(0, 10), (10, 9)], 4, 6), vec![w(0, 0), w(4, 4), w(10, 0), w(14, 4)]);
         assert_eq!(windows(&[(0, 13)], 4, 2), vec![w(0, 0), w(4, 2), w(8, 2)]);
+    }
+
+    #[test]
+    fn carried_lanes_walk_episodes_in_order() {
+        let w = |start| Window { start, burn: 0 };
+        // Episodes 0: rows 0..12 (3 windows), 1: 12..20 (2), 2: 20..23 (too short), 3: 23..31 (2).
+        let spans = [(0, 12), (12, 8), (20, 3), (23, 8)];
+        let plan = carried_plan(&spans, &[1, 0, 2, 3], 4, 2);
+        let lanes: Vec<Vec<Window>> = plan.iter().map(|b| b.windows.clone()).collect();
+        // Lane 0 walks episode 1, then episode 3 (2 is too short); lane 1 walks episode 0.
+        // When lane 1 needs another episode the queue is empty: the epoch ends there, and
+        // episode 3's second window (row 27) is left for a later epoch.
+        assert_eq!(lanes, vec![vec![w(12), w(0)], vec![w(16), w(4)], vec![w(23), w(8)]]);
+        let fresh: Vec<Vec<bool>> = plan.iter().map(|b| b.fresh.clone()).collect();
+        assert_eq!(fresh, vec![vec![true, true], vec![false, false], vec![true, false]]);
+        // One lane covers every window, in queue order.
+        let one = carried_plan(&spans, &[3, 0, 1, 2], 4, 1);
+        let starts: Vec<usize> = one.iter().map(|b| b.windows[0].start).collect();
+        assert_eq!(starts, vec![23, 27, 0, 4, 8, 12, 16]);
+        // More lanes than episodes: one lane per usable episode.
+        assert!(carried_plan(&spans, &[0, 1, 2, 3], 4, 8).iter().all(|b| b.windows.len() == 3));
     }
 }

@@ -190,14 +190,14 @@ fn batched_environments_equal_separate_runs_and_reset_where_clears_one() {
 
 /// Every graph variant scaled by `OperatorScale::SpectralRadius` runs on that radius: checked
 /// by power iteration through the model's own sparse product, for weighted and unit weights
-/// (whose raw radii differ by an order of magnitude).
+/// (whose raw radii differ by an order of magnitude), with and without the in-degree row rule.
 #[test]
 fn every_graph_is_scaled_to_the_configured_spectral_radius() {
-    use flypipe_nn::graph::{ModelGraph, OperatorScale, Weights};
+    use flypipe_nn::graph::{ModelGraph, OperatorScale, RowNorm, Weights};
     let (w, f, s) = common::tiny_graph(60, 0.15, 7);
-    let op = OperatorScale::SpectralRadius { target: 0.99, iterations: 300 };
     let mut raw = vec![];
-    for weights in [Weights::Weighted, Weights::Unweighted] {
+    for (weights, rows) in [(Weights::Weighted, RowNorm::AsStored), (Weights::Unweighted, RowNorm::AsStored), (Weights::Weighted, RowNorm::InDegree), (Weights::Unweighted, RowNorm::InDegree)] {
+        let op = OperatorScale::SpectralRadius { target: 0.99, iterations: 300, rows };
         let g = ModelGraph::from_parts_with(&w, &f, &s, weights, &op).unwrap();
         assert!((g.radius_after - 0.99).abs() < 1e-3, "{weights:?}: recorded radius {}", g.radius_after);
         // Independent estimate: ||W^k x|| growth through the product the model uses.
@@ -214,8 +214,25 @@ fn every_graph_is_scaled_to_the_configured_spectral_radius() {
         let rho = (logs / 200.0).exp();
         assert!((rho - 0.99).abs() < 1e-2, "{weights:?}: the model's W has spectral radius {rho}");
         raw.push(g.radius_before);
+        if rows == RowNorm::InDegree {
+            // W as the model uses it, read back column by column: row v = stored row v / in-degree(v)
+            // times one global factor, the same for every row.
+            let dense = g.w.matmul(&tch::Tensor::eye(60, (tch::Kind::Float, tch::Device::Cpu))).unwrap();
+            let dense: Vec<f32> = Vec::try_from(dense.flatten(0, -1)).unwrap();
+            let mut factors = vec![];
+            for r in 0..60 {
+                let (a, b) = (w.indptr[r] as usize, w.indptr[r + 1] as usize);
+                for (k, &c) in w.indices[a..b].iter().enumerate() {
+                    let stored = if weights == Weights::Weighted { w.values[a + k] } else { 1.0 };
+                    factors.push((dense[r * 60 + c as usize] * (b - a) as f32 / stored) as f64);
+                }
+            }
+            let (lo, hi) = factors.iter().fold((f64::MAX, f64::MIN), |(l, h), &x| (l.min(x), h.max(x)));
+            assert!(lo > 0.0 && (hi - lo) / lo < 1e-4, "{weights:?}: rows not divided by their in-degree ({lo}..{hi})");
+        }
         let unscaled = ModelGraph::from_parts(&w, &f, &s, weights).unwrap();
         assert_ne!(unscaled.fingerprint, g.fingerprint, "scaling must change the operator's fingerprint");
     }
     assert!(raw[1] > 5.0 * raw[0], "unit weights should have a much larger raw radius: {raw:?}");
+    assert!(raw[3] < raw[1] / 2.0, "dividing rows by their in-degree should shrink the unit-weight radius: {raw:?}");
 }

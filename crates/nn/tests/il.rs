@@ -227,3 +227,47 @@ fn warm_up_carries_each_windows_own_history() {
         assert!((warm.kl - last4).abs() <= 1e-4 * warm.kl.abs().max(1e-3), "warm {} vs stepped {}", warm.kl, last4);
     }
 }
+
+/// `order: carried` trains each window from the state the model reached on the episode's
+/// preceding steps: with one lane and no learning (lr 0, lambda 0), the KL logged for each
+/// update equals the KL of that window scored after a warm-up over its whole episode so far,
+/// and differs from the same window scored from a cleared state.
+#[test]
+fn carried_order_trains_from_the_state_reached_before() {
+    let data = teacher_dataset(4, 40, 3);
+    let cfg = flygm_cfg(Descriptors::PerNeuron, Update::Replace, Weights::Weighted);
+    let mut pol = policy::build(&cfg, Some(graph(40, Weights::Weighted)), 2).unwrap();
+    // Normaliser statistics settled, so the training loop's online updates barely move them.
+    for _ in 0..2000 {
+        pol.obs_norm_mut().update(&data.steps.obs).unwrap();
+    }
+    let p = il::IlParams { epochs: 1, batch_size: 1, seq_len: 4, lr: 0.0, weight_decay: 0.0, lambda0: 0.0, order: il::WindowOrder::Carried, ..il_params(1, 0.0) };
+    let (train_spans, _) = il::split_by(&data, p.split, p.val_fraction, p.split_seed).unwrap();
+    let score = |pol: &mut dyn policy::Policy, w: il::Window| il::evaluate(pol, &data, &[w], &p, 0.0).unwrap().kl;
+    let mut carried = vec![];
+    let mut cold = vec![];
+    for &(s, len) in &train_spans {
+        carried.push((0..len / 4).map(|k| score(pol.as_mut(), il::Window { start: s + 4 * k, burn: 4 * k })).collect::<Vec<_>>());
+        cold.push((0..len / 4).map(|k| score(pol.as_mut(), il::Window { start: s + 4 * k, burn: 0 })).collect::<Vec<_>>());
+    }
+    let report = il::train(pol.as_mut(), &data, &p, 0, |_| {}).unwrap();
+    let logged: Vec<f64> = report.steps.iter().map(|s| s.parts.kl).collect();
+    assert_eq!(logged.len(), train_spans.iter().map(|&(_, l)| l / 4).sum::<usize>(), "one lane covers every window");
+    // The lane walks the episodes in a shuffled order: find the first one by its first window.
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-3 * b.abs().max(1e-6);
+    let e = (0..train_spans.len()).find(|&e| close(logged[0], carried[e][0])).expect("the first update is no episode's first window");
+    let n = carried[e].len();
+    for k in 1..n {
+        assert!(close(logged[k], carried[e][k]), "window {k}: logged KL {} but {} with the episode's state", logged[k], carried[e][k]);
+        assert!(!close(logged[k], cold[e][k]), "window {k}: the carried and cleared states score alike ({}): the test would prove nothing", cold[e][k]);
+    }
+    // The shuffled order scores the same windows from a cleared state.
+    let q = il::IlParams { order: il::WindowOrder::Shuffled, ..p.clone() };
+    let shuffled = il::train(pol.as_mut(), &data, &q, 0, |_| {}).unwrap();
+    let all_cold: Vec<f64> = cold.concat();
+    assert!(shuffled.steps.iter().all(|s| all_cold.iter().any(|&c| close(s.parts.kl, c))), "a shuffled window did not start from a cleared state");
+    // burn_in with carried is refused.
+    let bad = il::IlParams { burn_in: 2, ..p.clone() };
+    let err = il::train(pol.as_mut(), &data, &bad, 0, |_| {}).unwrap_err();
+    assert!(format!("{err:#}").contains("burn_in must be 0"), "{err:#}");
+}

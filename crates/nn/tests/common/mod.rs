@@ -151,5 +151,6 @@ pub fn il_params(epochs: usize, lr: f64) -> IlParams {
         balance: il::Balance::Sum,
         split: il::SplitRule::Random,
         closed_loop_every: 0,
+        order: il::WindowOrder::Shuffled,
     }
 }

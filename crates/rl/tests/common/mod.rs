@@ -214,5 +214,6 @@ pub fn il_params() -> flypipe_nn::il::IlParams {
         balance: Balance::Sum,
         split: SplitRule::Random,
         closed_loop_every: 0,
+        order: flypipe_nn::il::WindowOrder::Shuffled,
     }
 }
