@@ -298,6 +298,7 @@ stages:
         epochs_per_round: 2    # training epochs after each aggregation
         min_steps: 8           # shortest labelled episode kept (at least one training window)
         seed: 3000             # episode seeds and mixing draws, apart from the report's and the check's
+        keep: round            # our choice: each round keeps the best epoch (train.select_by) of its own training on the aggregated data; also any (the weights the round started from compete too). Measured (2026-12-19, MLP seed 0, demo, 8 rounds under any): rounds 4-8 never beat round 3's val KL on the expert's held-out episodes (40.9; theirs 41.5-77.0 at lr 1e-3), so all five were discarded and the kept policy was round 3's: a held-out score on expert-visited states cannot see what DAgger fixes
       closed_loop:             # the policy in the loop (the walking world of env.json; the expert as the teacher)
         enabled: true
         num_envs: 8            # environments stepped together

@@ -618,6 +618,10 @@ pub struct TrainOptions<'a> {
     /// Updates done by earlier runs on this policy (a DAgger round continues the lambda
     /// schedule where the last round left it, instead of annealing the MSE term again).
     pub update_offset: usize,
+    /// The starting weights are no candidate for the kept epoch: the result is the best epoch
+    /// of this run's own training (a DAgger round whose aggregated data must take effect even
+    /// when the held-out score, measured on expert-visited states, does not improve).
+    pub exclude_start: bool,
 }
 
 /// Trains `policy` on `data`; at the end the policy holds the weights (and normaliser) of the
@@ -703,7 +707,7 @@ pub fn train_with(
                 _ => None,
             };
             let nan = Parts { loss: f64::NAN, kl: f64::NAN, mu_mse: f64::NAN, log_std_mse: f64::NAN };
-            let e0 = EpochLog { epoch: 0, updates: 0, lr: p.lr, train: nan, val: val0, closed_loop: cl0, best: true };
+            let e0 = EpochLog { epoch: 0, updates: 0, lr: p.lr, train: nan, val: val0, closed_loop: cl0, best: !opts.exclude_start };
             on_epoch(&e0);
             LoopState {
                 epoch: 0,
@@ -713,7 +717,7 @@ pub fn train_with(
                 rng: Rng::new(seed ^ 0x5eed_da7a),
                 steps: Vec::new(),
                 epochs: vec![e0],
-                best_score: p.select_by.score(&val0, cl0.as_ref()).unwrap_or(f64::INFINITY),
+                best_score: if opts.exclude_start { f64::INFINITY } else { p.select_by.score(&val0, cl0.as_ref()).unwrap_or(f64::INFINITY) },
                 best_epoch: 0,
                 best: checkpoint::copy_tensors(policy),
             }

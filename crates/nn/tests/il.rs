@@ -271,3 +271,27 @@ fn carried_order_trains_from_the_state_reached_before() {
     let err = il::train(pol.as_mut(), &data, &bad, 0, |_| {}).unwrap_err();
     assert!(format!("{err:#}").contains("burn_in must be 0"), "{err:#}");
 }
+
+/// `exclude_start` (a DAgger round under `dagger.keep: round`): when every epoch of a run
+/// scores worse than the weights it started from, the run keeps its own best epoch instead of
+/// discarding its training; without it, the starting weights are kept.
+#[test]
+fn exclude_start_keeps_the_runs_own_training() {
+    tch::set_num_threads(1);
+    let data = teacher_dataset(20, 40, 1);
+    let mut pol = policy::build(&mlp_cfg(), None, 0).unwrap();
+    il::train(pol.as_mut(), &data, &il_params(6, 3e-3), 0, |_| {}).unwrap();
+    let trained = checkpoint::copy_tensors(pol.as_ref());
+    // A learning rate far too large: every epoch of the continued run is worse than its start.
+    let wild = il::IlParams { lambda0: 0.0, ..il_params(2, 0.5) };
+    let keep_any = il::train(pol.as_mut(), &data, &wild, 1, |_| {}).unwrap();
+    assert!(keep_any.epochs[1..].iter().all(|e| e.val.kl > keep_any.epochs[0].val.kl), "the wild run improved on its start: the test would prove nothing");
+    assert_eq!(keep_any.best_epoch, 0);
+    checkpoint::restore(pol.as_mut(), &trained).unwrap();
+    let mut opts = il::TrainOptions { exclude_start: true, ..Default::default() };
+    let own = il::train_with(pol.as_mut(), &data, &wild, 1, &mut opts, |_| {}, |_| {}).unwrap();
+    assert!(own.best_epoch >= 1 && !own.epochs[0].best, "best epoch {}", own.best_epoch);
+    let best = own.epochs[own.best_epoch].val.kl;
+    let after = il::evaluate(pol.as_mut(), &data, &il::validation_windows(&data, &wild).unwrap(), &wild, 0.0).unwrap().kl;
+    assert!((after - best).abs() <= 1e-6 * best.abs(), "the policy holds {after}, its best epoch scored {best}");
+}

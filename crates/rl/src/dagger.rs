@@ -39,6 +39,22 @@ pub struct DaggerParams {
     pub min_steps: usize,
     /// Seed of the roll-outs' episode seeds and mixing draws.
     pub seed: u64,
+    /// Which weights a round keeps.
+    #[serde(default)]
+    pub keep: Keep,
+}
+
+/// Which weights a DAgger round keeps (its candidates for `il.train.select_by`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Keep {
+    /// The best epoch of the round's own training on the aggregated data: the weights from
+    /// before the round are no candidate, so every round's data takes effect.
+    #[default]
+    Round,
+    /// The best of the round's epochs and the weights it started from: a round whose held-out
+    /// score (on the expert's own episodes) does not improve is discarded.
+    Any,
 }
 
 impl DaggerParams {

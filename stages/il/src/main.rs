@@ -374,6 +374,7 @@ fn main() {
                 stop_after_epoch: if round == p.dagger.rounds { stop_after_epoch } else { None },
                 closed_loop: if p.train.closed_loop_every > 0 { Some(&mut check) } else { None },
                 update_offset,
+                exclude_start: round > 0 && p.dagger.keep == dagger::Keep::Round,
             };
             let report = il::train_with(pol.as_mut(), &data, &tp, seed.wrapping_add(round as u64), &mut opts, print_epoch, |msg| eprintln!("il[{name}, seed {seed}]: {msg}"))?;
             reports.push(report);
