@@ -19,8 +19,10 @@
 //! sequence's start (App. F: "reset_net clears all LIF states at the start of each sequence"),
 //! optionally warmed up on the `burn_in` steps before it without loss or gradient (fewer at the
 //! start of an episode, whose state starts from zeros as in closed loop: a window's [`Window`]),
-//! then unrolled with backpropagation through the whole sequence (truncated BPTT). A
-//! feed-forward model simply ignores the sequence structure.
+//! then unrolled with backpropagation through the whole sequence (truncated BPTT). Under
+//! `order: carried` ([`WindowOrder::Carried`]) a window instead starts from the state the model
+//! reached at the end of the window before it in the same episode. A feed-forward model simply
+//! ignores the sequence structure.
 //!
 //! Deterministic on CPU for a fixed seed: parameters come from libtorch's generator seeded
 //! once, the data order from a seeded SplitMix64 ([`Rng`]), and every reduction runs in a fixed
