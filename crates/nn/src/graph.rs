@@ -203,3 +203,20 @@ pub fn stats(dir: &Path) -> Result<serde_json::Value> {
 pub fn data_source(dir: &Path) -> Result<String> {
     Ok(stats(dir)?["data_source"].as_str().unwrap_or("unknown").to_string())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn operator_rows_default_to_as_stored_and_round_trip() {
+        // A config written before `rows` existed (old checkpoints, old il.json) still reads.
+        let old: OperatorScale = serde_json::from_str(r#"{"rule": "spectral_radius", "target": 0.99, "iterations": 200}"#).unwrap();
+        assert_eq!(old, OperatorScale::SpectralRadius { target: 0.99, iterations: 200, rows: RowNorm::AsStored });
+        let new = OperatorScale::SpectralRadius { target: 0.5, iterations: 10, rows: RowNorm::InDegree };
+        let text = serde_json::to_string(&new).unwrap();
+        assert!(text.contains(r#""rows":"in_degree""#), "{text}");
+        assert_eq!(serde_json::from_str::<OperatorScale>(&text).unwrap(), new);
+        assert!(serde_json::from_str::<OperatorScale>(r#"{"rule": "spectral_radius", "target": 0.99, "iterations": 200, "rows": "mean"}"#).is_err());
+    }
+}
