@@ -133,9 +133,10 @@ stages:
         multiccd: true
       cpg_freqs: [12, 18]      # NeuroMechFly v2: 12 Hz; our choice: also 18 Hz, since 12 Hz tops out below the paper's 3 cm/s
       ms: [0.4, 0.8, 1.2]      # our choice: mean descending drive grid (flygym range [-0.5, 1.5])
-      deltas: [0.0, 0.4, 0.8]  # our choice: half left/right difference grid (d_L = m - delta, d_R = m + delta), mirrored for right turns
+      deltas: [0.0, 0.4, 0.8]  # our choice: half left/right difference grid (d_L = m - delta, d_R = m + delta). From 0: measured for left turns and mirrored for right ones (a mirrored map, which assumes a mirror-symmetric body); a grid over both signs, e.g. [-0.8, -0.4, 0.0, 0.4, 0.8], measures each side (a two-sided map; crates/sim calibrate.rs; the envelope's yaw reach is then the weaker side's). Measured (2026-12-19, 18 Hz, two-sided, measure_steps 500, repeats 3): the body is mirror-symmetric within the walks' spread (at (0.8, +-0.8) +7.29 +- 1.27 and -7.46 +- 1.52 rad/s; straight at m 0.8 -0.09 +- 0.09), so the mirror is kept
       warmup_s: 0.2            # our choice: walking before measuring (the gait settles in ~0.1 s)
-      measure_steps: 150       # our choice: 0.3 s per grid point at 2 ms control steps
+      measure_steps: 150       # our choice: 0.3 s per walk at 2 ms control steps ...
+      repeats: 1               # ... and 1 walk per grid point (> 1: that many walks, each from its own seed, i.e. its own initial CPG phases, averaged; the spread is in calibration.json). Measured (2026-12-19, 18 Hz): the sharpest point is not a function of the drive. At (m, delta) = (0.8, 0.8), drive (0, 1.5), one 0.3 s walk yawed 6.3 rad/s and another 10.9; three 1 s walks 7.29 +- 1.27. The sharpest point sets the envelope, hence the scaled grid's yaw rates: with measure_steps 500 and repeats 3 (two-sided) the grid's tightest turn would be 6.56 rad/s instead of 5.68, where the map predicts 1.48 cm/s for the 2.17 commanded (the envelope takes its speed and its yaw reach from different points). Kept at 150 x 1 until the grid scaling takes a joint speed-and-yaw reach: the study's measurements (il, ppo, eval) are on this grid. At 5.68 rad/s the expert itself is at its edge: from 16 rest starts with the tracking loop (cargo run --release -p flypipe-sim --example expert_saturation -- CALIBRATION_JSON 2.089 5.684 16) it survives 10/16 turning left and 10/16 turning right (mean yaw 5.44 and -5.49 rad/s), with the drive map's largest delta asked for on 40% and 37% of steps
       control_dt: 0.002        # flybody walking task: 2 ms control step
       paper_grid: [[2, 0], [3, 0], [3, 4], [3, 7]]  # paper Table 1: (v cm/s, psi rad/s); kept for a body that reaches it
       margin: 0.9              # our choice: scaled grid's largest v and psi at 90% of the envelope; grid = paper grid x (speed_scale, yaw_scale), both in calibration.json and every table
@@ -467,6 +468,7 @@ profiles:
     calibrate.ms: [0.6, 1.2]
     calibrate.deltas: [0.0, 0.6]
     calibrate.measure_steps: 60
+    calibrate.repeats: 1
     rollouts.walk: {episode_steps: 120}   # just over min_length (maps merge into the defaults)
     rollouts.episodes_per_command: 1
     rollouts.starts: [walking]

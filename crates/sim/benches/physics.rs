@@ -72,7 +72,7 @@ fn bench(name: &str, fly: &NeuroMechFly, steps: &PreprogrammedSteps) {
     // stage. The map is a stand-in (speed 1.5 m cm/s, yaw 5 delta rad/s, on the calibrate
     // stage's default 3 x 3 grid); inverting it costs what inverting a measured one does.
     let (ms, ds) = (vec![0.4, 0.8, 1.2], vec![0.0, 0.4, 0.8]);
-    let pts = ms.iter().flat_map(|&m| ds.iter().map(move |&d| CalibPoint { m, delta: d, drive: drive_of(m, d), speed_cm_s: 1.5 * m, yaw_rate_rad_s: 5.0 * d, ok: true })).collect();
+    let pts = ms.iter().flat_map(|&m| ds.iter().map(move |&d| CalibPoint { m, delta: d, drive: drive_of(m, d), speed_cm_s: 1.5 * m, yaw_rate_rad_s: 5.0 * d, ok: true, repeats: 1, speed_sd_cm_s: 0.0, yaw_rate_sd_rad_s: 0.0 })).collect();
     let inverse = DriveMap::new(12.0, ms, ds, pts).unwrap().inverse();
     let gains = TrackingGains::default();
     let drive = Drive::Tracking(&inverse, &gains);

@@ -3,8 +3,11 @@
 //!
 //! Drives are parametrised by mean m and half-difference delta: d_L = m - delta,
 //! d_R = m + delta, each clipped to flygym's range [-0.5, 1.5]. delta > 0 turns left
-//! (counter-clockwise, psi > 0). Measurements are taken on the grid m x delta for delta >= 0;
-//! delta < 0 uses the mirror image (v(m, -delta) = v(m, delta), psi(m, -delta) = -psi(m, delta)).
+//! (counter-clockwise, psi > 0). Measurements are taken on the grid m x delta. A delta grid
+//! that starts at 0 is *mirrored*: delta < 0 uses the mirror image (v(m, -delta) = v(m, delta),
+//! psi(m, -delta) = -psi(m, delta)). A delta grid that spans both signs is *two-sided*: each
+//! side is its own measurement, for a body that is not mirror-symmetric (NeuroMechFly with the
+//! hybrid controller turns right more easily than left; `pipeline.yaml`, `calibrate.deltas`).
 //! A measurement: start walking (warm-up), then `measure_steps` control steps; speed = mean
 //! forward speed (cm/s), yaw rate = net heading change / time (rad/s).
 
@@ -29,13 +32,54 @@ pub struct CalibPoint {
     pub m: f64,
     pub delta: f64,
     pub drive: [f64; 2],
+    /// Mean forward speed and yaw rate over the point's measurement walks.
     pub speed_cm_s: f64,
     pub yaw_rate_rad_s: f64,
-    /// Whether the measurement walk ended without termination.
+    /// Whether every measurement walk ended without termination.
     pub ok: bool,
+    /// Measurement walks averaged (each from its own seed: its own initial CPG phases).
+    #[serde(default = "one")]
+    pub repeats: usize,
+    /// Sample standard deviation of the walks' speeds and yaw rates (0 for one walk).
+    #[serde(default)]
+    pub speed_sd_cm_s: f64,
+    #[serde(default)]
+    pub yaw_rate_sd_rad_s: f64,
 }
 
-/// Measures one point.
+fn one() -> usize {
+    1
+}
+
+impl CalibPoint {
+    /// The mean of repeated measurements of one grid point (`walks` non-empty, all of the
+    /// same (m, delta)): mean speed and yaw rate, their sample standard deviations, `ok` if
+    /// every walk was.
+    pub fn mean_of(walks: &[CalibPoint]) -> CalibPoint {
+        assert!(!walks.is_empty(), "a grid point needs at least one measurement walk");
+        let n = walks.len() as f64;
+        let stats = |g: fn(&CalibPoint) -> f64| {
+            let mean = walks.iter().map(g).sum::<f64>() / n;
+            let var = if walks.len() > 1 { walks.iter().map(|w| (g(w) - mean).powi(2)).sum::<f64>() / (n - 1.0) } else { 0.0 };
+            (mean, var.sqrt())
+        };
+        let (v, v_sd) = stats(|w| w.speed_cm_s);
+        let (p, p_sd) = stats(|w| w.yaw_rate_rad_s);
+        CalibPoint {
+            m: walks[0].m,
+            delta: walks[0].delta,
+            drive: walks[0].drive,
+            speed_cm_s: v,
+            yaw_rate_rad_s: p,
+            ok: walks.iter().all(|w| w.ok),
+            repeats: walks.iter().map(|w| w.repeats).sum(),
+            speed_sd_cm_s: v_sd,
+            yaw_rate_sd_rad_s: p_sd,
+        }
+    }
+}
+
+/// Measures one point with one walk (seed `seed`); [`CalibPoint::mean_of`] averages repeats.
 #[allow(clippy::too_many_arguments)]
 pub fn measure(
     body: &dyn Body,
@@ -58,6 +102,9 @@ pub fn measure(
         speed_cm_s: rec.metrics.forward_speed_cm_s,
         yaw_rate_rad_s: rec.metrics.yaw_rate_rad_s,
         ok: rec.metrics.success,
+        repeats: 1,
+        speed_sd_cm_s: 0.0,
+        yaw_rate_sd_rad_s: 0.0,
     }
 }
 
@@ -65,7 +112,9 @@ pub fn measure(
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct DriveMap {
     pub cpg_freq: f64,
+    /// Mean drives, increasing.
     pub ms: Vec<f64>,
+    /// Half-differences, increasing: from 0 (mirrored) or from below 0 to above 0 (two-sided).
     pub deltas: Vec<f64>,
     /// Row-major over (m, delta).
     pub points: Vec<CalibPoint>,
@@ -76,10 +125,18 @@ pub struct DriveMap {
 pub struct Envelope {
     /// Fastest straight walking (delta = 0), cm/s.
     pub max_speed_cm_s: f64,
-    /// Largest |yaw rate| at any measured point, rad/s.
+    /// Largest yaw rate reached in both directions, rad/s: of a mirrored map the largest
+    /// |yaw rate| at any measured point; of a two-sided map the smaller of the largest left
+    /// and the largest right yaw rate (a mirrored command grid must lie within both).
     pub max_yaw_rate_rad_s: f64,
-    /// Speed at the point of largest yaw rate, cm/s.
+    /// Speed at the point of that yaw rate, cm/s.
     pub speed_at_max_yaw_cm_s: f64,
+    /// Largest left (counter-clockwise) and right (clockwise, as a positive number) yaw rate
+    /// at a measured point, rad/s; of a mirrored map both are the one side measured.
+    #[serde(default)]
+    pub max_left_yaw_rad_s: f64,
+    #[serde(default)]
+    pub max_right_yaw_rad_s: f64,
 }
 
 impl DriveMap {
@@ -87,20 +144,29 @@ impl DriveMap {
         if ms.len() < 2 || deltas.len() < 2 || points.len() != ms.len() * deltas.len() {
             bail!("drive map needs at least a 2 x 2 grid with one point per cell corner");
         }
-        if deltas[0] != 0.0 {
-            bail!("the delta grid must start at 0");
+        if ms.windows(2).any(|w| w[0] >= w[1]) || deltas.windows(2).any(|w| w[0] >= w[1]) {
+            bail!("the m and delta grids must be increasing (m {ms:?}, delta {deltas:?})");
+        }
+        if !deltas.contains(&0.0) || *deltas.last().unwrap() <= 0.0 {
+            bail!("the delta grid must contain 0 and end above 0: from 0 (mirrored) or from below 0 (two-sided), got {deltas:?}");
         }
         Ok(DriveMap { cpg_freq, ms, deltas, points })
+    }
+
+    /// Whether delta < 0 is the mirror image of delta > 0 (the delta grid starts at 0) rather
+    /// than measured.
+    pub fn mirrored(&self) -> bool {
+        self.deltas[0] == 0.0
     }
 
     fn at(&self, i: usize, j: usize) -> &CalibPoint {
         &self.points[i * self.deltas.len() + j]
     }
 
-    /// Interpolated (speed cm/s, yaw rate rad/s) at (m, delta), delta of either sign.
+    /// Interpolated (speed cm/s, yaw rate rad/s) at (m, delta), delta of either sign (clamped
+    /// to the measured range; a mirrored map mirrors delta < 0).
     pub fn predict(&self, m: f64, delta: f64) -> (f64, f64) {
-        let sgn = if delta < 0.0 { -1.0 } else { 1.0 };
-        let d = delta.abs();
+        let (sgn, d) = if self.mirrored() && delta < 0.0 { (-1.0, -delta) } else { (1.0, delta) };
         let cell = |xs: &[f64], x: f64| -> (usize, f64) {
             let x = x.clamp(xs[0], *xs.last().unwrap());
             let mut i = 0;
@@ -124,33 +190,51 @@ impl DriveMap {
         self.inverse().invert(v, psi)
     }
 
-    /// The search table of [`DriveMap::invert`]: the prediction at each of the
-    /// `INVERSE_SAMPLES + 1` x `INVERSE_SAMPLES + 1` candidate (m, |delta|) points, computed once.
+    /// The search table of [`DriveMap::invert`], computed once: the prediction at each of the
+    /// `INVERSE_SAMPLES + 1` candidate m values times, for a mirrored map, `INVERSE_SAMPLES + 1`
+    /// values of |delta| in [0, delta_max] or, for a two-sided map, `INVERSE_SAMPLES + 1` per
+    /// side in [delta_min, delta_max] (the same resolution per side).
     pub fn inverse(&self) -> DriveInverse {
         let (m0, m1) = (self.ms[0], *self.ms.last().unwrap());
-        let dmax = *self.deltas.last().unwrap();
+        let (dmin, dmax) = (self.deltas[0], *self.deltas.last().unwrap());
         let n = INVERSE_SAMPLES;
-        let mut cands = Vec::with_capacity((n + 1) * (n + 1));
+        let ds: Vec<f64> = if self.mirrored() {
+            (0..=n).map(|b| dmax * b as f64 / n as f64).collect()
+        } else {
+            (0..n).map(|b| dmin * (n - b) as f64 / n as f64).chain((0..=n).map(|b| dmax * b as f64 / n as f64)).collect()
+        };
+        let mut cands = Vec::with_capacity((n + 1) * ds.len());
         for a in 0..=n {
             let m = m0 + (m1 - m0) * a as f64 / n as f64;
-            for b in 0..=n {
-                let d = dmax * b as f64 / n as f64;
+            for &d in &ds {
                 let (pv, pp) = self.predict(m, d);
                 cands.push([m, d, pv, pp]);
             }
         }
-        DriveInverse { cands }
+        DriveInverse { cands, mirrored: self.mirrored() }
     }
 
     /// Reach of the measured points that walked without termination.
     pub fn envelope(&self) -> Envelope {
         let ok: Vec<&CalibPoint> = self.points.iter().filter(|p| p.ok).collect();
         let max_speed = ok.iter().filter(|p| p.delta == 0.0).map(|p| p.speed_cm_s).fold(0.0, f64::max);
-        let yaw = ok.iter().max_by(|a, b| a.yaw_rate_rad_s.abs().total_cmp(&b.yaw_rate_rad_s.abs()));
+        // The point of largest yaw rate in direction `s` (+1 left, -1 right; a mirrored map's
+        // one side serves both).
+        let best = |s: f64| {
+            ok.iter()
+                .map(|p| (if self.mirrored() { p.yaw_rate_rad_s.abs() } else { s * p.yaw_rate_rad_s }, p.speed_cm_s))
+                .max_by(|a, b| a.0.total_cmp(&b.0))
+                .map(|(y, v)| (y.max(0.0), v))
+                .unwrap_or((0.0, 0.0))
+        };
+        let (left, right) = (best(1.0), best(-1.0));
+        let reach = if right.0 < left.0 { right } else { left };
         Envelope {
             max_speed_cm_s: max_speed,
-            max_yaw_rate_rad_s: yaw.map(|p| p.yaw_rate_rad_s.abs()).unwrap_or(0.0),
-            speed_at_max_yaw_cm_s: yaw.map(|p| p.speed_cm_s).unwrap_or(0.0),
+            max_yaw_rate_rad_s: reach.0,
+            speed_at_max_yaw_cm_s: reach.1,
+            max_left_yaw_rad_s: left.0,
+            max_right_yaw_rad_s: right.0,
         }
     }
 }
@@ -158,24 +242,26 @@ impl DriveMap {
 /// Candidate points per axis of the inverse search (our choice: 60 intervals).
 pub const INVERSE_SAMPLES: usize = 60;
 
-/// [`DriveMap::invert`] with its search table precomputed: a grid search over
-/// (m, delta) in [m_min, m_max] x sign(psi) [0, delta_max], nearest prediction in squared error
-/// (1 cm/s ~ 1 rad/s), first minimum in (m, |delta|) order.
+/// [`DriveMap::invert`] with its search table precomputed: a grid search, nearest prediction
+/// in squared error (1 cm/s ~ 1 rad/s), first minimum in table order. Of a mirrored map over
+/// (m, delta) in [m_min, m_max] x sign(psi) [0, delta_max]; of a two-sided map over every
+/// measured (m, delta), so a body that yaws at delta = 0 gets the delta that cancels it.
 #[derive(Debug, Clone)]
 pub struct DriveInverse {
-    /// (m, |delta|, predicted v, predicted psi at +|delta|), m-major.
+    /// (m, delta, predicted v, predicted psi), m-major; of a mirrored map delta = |delta|.
     cands: Vec<[f64; 4]>,
+    mirrored: bool,
 }
 
 impl DriveInverse {
     /// (m, delta, predicted v, predicted psi) for the command (v cm/s, psi rad/s).
     pub fn invert(&self, v: f64, psi: f64) -> (f64, f64, f64, f64) {
-        let sgn = psi.signum();
+        let sgn = if self.mirrored { psi.signum() } else { 1.0 };
         let mut best = (f64::INFINITY, 0.0, 0.0, 0.0, 0.0);
         for c in &self.cands {
             let d = c[1] * sgn;
-            // predict() mirrors the yaw rate for delta < 0 (not for -0.0).
-            let pp = if d < 0.0 { -c[3] } else { c[3] };
+            // predict() mirrors the yaw rate for delta < 0 (not for -0.0) of a mirrored map.
+            let pp = if self.mirrored && d < 0.0 { -c[3] } else { c[3] };
             let e = (c[2] - v).powi(2) + (pp - psi).powi(2);
             if e < best.0 {
                 best = (e, c[0], d, c[2], pp);
@@ -320,7 +406,7 @@ mod tests {
         let ds = vec![0.0, 0.4, 0.8];
         let pts = ms
             .iter()
-            .flat_map(|&m| ds.iter().map(move |&d| CalibPoint { m, delta: d, drive: drive_of(m, d), speed_cm_s: 2.0 * m, yaw_rate_rad_s: 5.0 * d, ok: true }))
+            .flat_map(|&m| ds.iter().map(move |&d| CalibPoint { m, delta: d, drive: drive_of(m, d), speed_cm_s: 2.0 * m, yaw_rate_rad_s: 5.0 * d, ok: true, repeats: 1, speed_sd_cm_s: 0.0, yaw_rate_sd_rad_s: 0.0 }))
             .collect();
         DriveMap::new(12.0, ms, ds, pts).unwrap()
     }
@@ -344,6 +430,46 @@ mod tests {
         let dr = drive_of(1.2, 0.8);
         assert!((dr[0] - 0.4).abs() < 1e-12 && dr[1] == 1.5, "{dr:?}");
         assert!(DriveMap::new(12.0, vec![0.4], vec![0.0], vec![]).is_err());
+        assert_eq!((e.max_left_yaw_rad_s, e.max_right_yaw_rad_s), (4.0, 4.0), "a mirrored map's one side serves both");
+    }
+
+    /// Repeated walks of one grid point average to their mean, with their sample spread.
+    #[test]
+    fn repeated_walks_average() {
+        let w = |v: f64, p: f64, ok: bool| CalibPoint { m: 0.8, delta: 0.4, drive: drive_of(0.8, 0.4), speed_cm_s: v, yaw_rate_rad_s: p, ok, repeats: 1, speed_sd_cm_s: 0.0, yaw_rate_sd_rad_s: 0.0 };
+        let q = CalibPoint::mean_of(&[w(1.0, 2.0, true), w(2.0, 4.0, true), w(3.0, 9.0, true)]);
+        assert!((q.speed_cm_s - 2.0).abs() < 1e-12 && (q.yaw_rate_rad_s - 5.0).abs() < 1e-12, "{q:?}");
+        assert!((q.speed_sd_cm_s - 1.0).abs() < 1e-12 && (q.yaw_rate_sd_rad_s - 13f64.sqrt()).abs() < 1e-12, "{q:?}");
+        assert!(q.ok && q.repeats == 3 && (q.m, q.delta) == (0.8, 0.4));
+        assert!(!CalibPoint::mean_of(&[w(1.0, 2.0, true), w(2.0, 4.0, false)]).ok);
+        assert_eq!(CalibPoint::mean_of(&[w(1.0, 2.0, true)]), w(1.0, 2.0, true));
+    }
+
+    /// A two-sided map of a body biased to the right (psi = 5 delta - 0.5): each side is its
+    /// own measurement, the inverse cancels the bias for a straight command, and the envelope's
+    /// yaw reach is the weaker side's.
+    #[test]
+    fn two_sided_map_keeps_the_asymmetry() {
+        let ms = vec![0.4, 0.8, 1.2];
+        let ds = vec![-0.8, -0.4, 0.0, 0.4, 0.8];
+        let pts = ms
+            .iter()
+            .flat_map(|&m| ds.iter().map(move |&d| CalibPoint { m, delta: d, drive: drive_of(m, d), speed_cm_s: 2.0 * m, yaw_rate_rad_s: 5.0 * d - 0.5, ok: true, repeats: 1, speed_sd_cm_s: 0.0, yaw_rate_sd_rad_s: 0.0 }))
+            .collect();
+        let map = DriveMap::new(12.0, ms, ds, pts).unwrap();
+        assert!(!map.mirrored() && linear_map().mirrored());
+        let (v, p) = map.predict(0.7, -0.3);
+        assert!((v - 1.4).abs() < 1e-12 && (p + 2.0).abs() < 1e-12, "measured, not mirrored: {v} {p}");
+        let (_, d, _, pp) = map.invert(1.6, 0.0);
+        assert!((d - 0.1).abs() < 0.02 && pp.abs() < 0.1, "straight needs delta 0.1: {d} {pp}");
+        let (_, d, _, pp) = map.invert(1.6, -3.0);
+        assert!((d + 0.5).abs() < 0.02 && (pp + 3.0).abs() < 0.1, "{d} {pp}");
+        let e = map.envelope();
+        assert!((e.max_left_yaw_rad_s - 3.5).abs() < 1e-12 && (e.max_right_yaw_rad_s - 4.5).abs() < 1e-12, "{e:?}");
+        assert_eq!(e.max_yaw_rate_rad_s, e.max_left_yaw_rad_s);
+        // A grid that is neither: no 0, or not increasing.
+        assert!(DriveMap::new(12.0, vec![0.4, 0.8], vec![0.2, 0.6], vec![map.points[0].clone(); 4]).is_err());
+        assert!(DriveMap::new(12.0, vec![0.4, 0.8], vec![0.6, 0.0], vec![map.points[0].clone(); 4]).is_err());
     }
 
     /// Two frequencies: the faster map needs less scaling and is chosen; the grid is the
@@ -383,7 +509,7 @@ mod tests {
         let pts = ms
             .iter()
             .flat_map(|&m| {
-                ds.iter().map(move |&d| CalibPoint { m, delta: d, drive: drive_of(m, d), speed_cm_s: 1.7 * m - 0.6 * d * d + 0.1 * (m * 7.0).sin(), yaw_rate_rad_s: 4.0 * d * m + 0.05, ok: true })
+                ds.iter().map(move |&d| CalibPoint { m, delta: d, drive: drive_of(m, d), speed_cm_s: 1.7 * m - 0.6 * d * d + 0.1 * (m * 7.0).sin(), yaw_rate_rad_s: 4.0 * d * m + 0.05, ok: true, repeats: 1, speed_sd_cm_s: 0.0, yaw_rate_sd_rad_s: 0.0 })
             })
             .collect();
         let map = DriveMap::new(12.0, ms, ds, pts).unwrap();
@@ -415,5 +541,40 @@ mod tests {
         assert!(n_neg > 50, "the test must cover negative deltas");
         assert_eq!(inv.invert(1.0, -0.0), direct(1.0, -0.0));
         assert_eq!(inv.invert(1.0, 0.0), direct(1.0, 0.0));
+    }
+
+    /// The same for a two-sided map: the table search over both signs of delta gives what a
+    /// direct search over predict() gives.
+    #[test]
+    fn two_sided_inverse_table_equals_direct_search() {
+        let ms = vec![0.2, 0.7, 1.5];
+        let ds = vec![-0.9, -0.3, 0.0, 0.3, 0.9];
+        let pts = ms
+            .iter()
+            .flat_map(|&m| ds.iter().map(move |&d| CalibPoint { m, delta: d, drive: drive_of(m, d), speed_cm_s: 1.7 * m - 0.6 * d * d, yaw_rate_rad_s: 4.0 * d * m - 0.3 + 0.2 * d * d, ok: true, repeats: 1, speed_sd_cm_s: 0.0, yaw_rate_sd_rad_s: 0.0 }))
+            .collect();
+        let map = DriveMap::new(18.0, ms, ds, pts).unwrap();
+        let n = INVERSE_SAMPLES;
+        let direct = |v: f64, psi: f64| {
+            let mut best = (f64::INFINITY, 0.0, 0.0, 0.0, 0.0);
+            for a in 0..=n {
+                let m = 0.2 + (1.5 - 0.2) * a as f64 / n as f64;
+                for b in 0..=2 * n {
+                    let d = if b < n { -0.9 * (n - b) as f64 / n as f64 } else { 0.9 * (b - n) as f64 / n as f64 };
+                    let (pv, pp) = map.predict(m, d);
+                    let e = (pv - v).powi(2) + (pp - psi).powi(2);
+                    if e < best.0 {
+                        best = (e, m, d, pv, pp);
+                    }
+                }
+            }
+            (best.1, best.2, best.3, best.4)
+        };
+        let inv = map.inverse();
+        for k in 0..200 {
+            let v = -0.5 + 3.0 * (k as f64 * 0.618).fract();
+            let psi = -6.0 + 12.0 * (k as f64 * 0.414).fract();
+            assert_eq!(inv.invert(v, psi), direct(v, psi), "v {v} psi {psi}");
+        }
     }
 }

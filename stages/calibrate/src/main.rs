@@ -1,11 +1,12 @@
 //! Stage `calibrate`: measures the hybrid turning controller's forward speed and yaw rate over a
-//! grid of descending drives (mean m x half-difference delta) at each CPG frequency, reports the
+//! grid of descending drives (mean m x half-difference delta; `repeats` walks per point, averaged)
+//! at each CPG frequency, reports the
 //! envelope, picks the CPG frequency and the scaled command grid nearest to the paper's, and
 //! writes `calibration.json` (read by `rollouts` and `ppo`), with the action interface (the
 //! per-joint ranges, `flypipe_sim::action`) the maps were measured under.
 
 use flypipe_sim::action::{ActionInterface, ActionRange};
-use flypipe_sim::calibrate::{measure, Calibration, DriveMap};
+use flypipe_sim::calibrate::{measure, CalibPoint, Calibration, DriveMap};
 use flypipe_sim::expert::ExpertConfig;
 use flypipe_sim::rollout::EpisodeConfig;
 use flypipe_sim::steps::PreprogrammedSteps;
@@ -22,6 +23,7 @@ struct Params {
     deltas: Vec<f64>,
     warmup_s: f64,
     measure_steps: usize,
+    repeats: usize,
     control_dt: f64,
     paper_grid: Vec<[f64; 2]>,
     margin: f64,
@@ -32,6 +34,9 @@ struct Params {
 fn main() {
     flypipe_stage::run(|job| {
         let p: Params = job.params()?;
+        if p.repeats == 0 {
+            anyhow::bail!("calibrate.repeats must be at least 1 (measurement walks per grid point)");
+        }
         let dir = flypipe_sim::flygym_data_dir(&job.project_dir)?;
         let steps = PreprogrammedSteps::load(&dir)?;
         let action = ActionInterface::new(p.action_range.clone(), &steps)?;
@@ -43,11 +48,17 @@ fn main() {
             let ex = ExpertConfig { cpg_freq: f, ..ExpertConfig::default() };
             let cells: Vec<(f64, f64)> = p.ms.iter().flat_map(|&m| p.deltas.iter().map(move |&d| (m, d))).collect();
             let t = std::time::Instant::now();
-            let points = flypipe_sim::par::par_map(cells.len(), job.threads, |i| {
-                measure(&fly, &steps, &walk, &ex, &ep, cells[i].0, cells[i].1, p.measure_steps, p.seed + i as u64)
+            // Walk k of cell i has seed seed + i * repeats + k (its own initial CPG phases).
+            let walks = flypipe_sim::par::par_map(cells.len() * p.repeats, job.threads, |j| {
+                let i = j / p.repeats;
+                measure(&fly, &steps, &walk, &ex, &ep, cells[i].0, cells[i].1, p.measure_steps, p.seed + j as u64)
             });
+            let points: Vec<CalibPoint> = walks.chunks(p.repeats).map(CalibPoint::mean_of).collect();
             for q in &points {
-                eprintln!("f {f} Hz m {:.2} delta {:.2} -> {:.3} cm/s {:.3} rad/s ok {}", q.m, q.delta, q.speed_cm_s, q.yaw_rate_rad_s, q.ok);
+                eprintln!(
+                    "f {f} Hz m {:.2} delta {:+.2} -> {:.3} +- {:.3} cm/s {:+.3} +- {:.3} rad/s ({} walks) ok {}",
+                    q.m, q.delta, q.speed_cm_s, q.speed_sd_cm_s, q.yaw_rate_rad_s, q.yaw_rate_sd_rad_s, q.repeats, q.ok
+                );
             }
             eprintln!("{f} Hz: {} points in {:.1} s", points.len(), t.elapsed().as_secs_f64());
             let map = DriveMap::new(f, p.ms.clone(), p.deltas.clone(), points)?;

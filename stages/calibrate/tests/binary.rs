@@ -1,4 +1,5 @@
-//! The `calibrate` binary under the stage protocol, on a 2 x 2 drive grid at two CPG
+//! The `calibrate` binary under the stage protocol, on a 2 x 3 drive grid (both turn
+//! directions measured: a two-sided map) at two CPG
 //! frequencies with short measurements (real physics, the fast default settings): it writes a
 //! calibration that `rollouts` can read, whose measurements walk the way the drives say, and it
 //! refuses parameters with a typo, naming the field.
@@ -14,9 +15,10 @@ fn params() -> BTreeMap<String, Value> {
         ("physics", serde_json::to_value(flypipe_sim::Physics::fast()).unwrap()),
         ("cpg_freqs", json!([12.0, 18.0])),
         ("ms", json!([0.5, 1.0])),
-        ("deltas", json!([0.0, 0.6])),
+        ("deltas", json!([-0.6, 0.0, 0.6])),
         ("warmup_s", json!(0.1)),
         ("measure_steps", json!(60)),
+        ("repeats", json!(1)),
         ("control_dt", json!(0.002)),
         ("paper_grid", json!([[2.0, 0.0], [3.0, 4.0], [3.0, 7.0]])),
         ("margin", json!(0.9)),
@@ -60,7 +62,8 @@ fn calibrates_a_small_grid_and_rollouts_can_read_it() {
     let cal = Calibration::read(&out).unwrap();
     assert_eq!((cal.maps.len(), cal.envelopes.len()), (2, 2));
     for map in &cal.maps {
-        assert_eq!(map.points.len(), 4);
+        assert_eq!(map.points.len(), 6);
+        assert!(!map.mirrored());
         let at = |m: f64, d: f64| map.points.iter().find(|p| p.m == m && p.delta == d).unwrap();
         for p in &map.points {
             assert!(p.ok, "{} Hz m {} delta {}: the measurement walk terminated", map.cpg_freq, p.m, p.delta);
@@ -70,6 +73,7 @@ fn calibrates_a_small_grid_and_rollouts_can_read_it() {
         assert!(at(1.0, 0.0).speed_cm_s > 0.3, "{} Hz walks: {:?}", map.cpg_freq, at(1.0, 0.0));
         assert!(at(1.0, 0.6).yaw_rate_rad_s > 0.5, "{} Hz turns left: {:?}", map.cpg_freq, at(1.0, 0.6));
         assert!(at(1.0, 0.0).yaw_rate_rad_s.abs() < at(1.0, 0.6).yaw_rate_rad_s);
+        assert!(at(1.0, -0.6).yaw_rate_rad_s < -0.5, "{} Hz turns right: {:?}", map.cpg_freq, at(1.0, -0.6));
     }
     // The higher CPG frequency walks faster (notes: 12 Hz tops out near 2 cm/s).
     assert!(cal.envelopes[1].max_speed_cm_s > cal.envelopes[0].max_speed_cm_s, "{:?}", cal.envelopes);
@@ -80,6 +84,7 @@ fn calibrates_a_small_grid_and_rollouts_can_read_it() {
     assert_eq!(cal.action.joint_ranges.len(), 42);
     assert!(cal.action.joint_ranges.iter().all(|r| r[1] - r[0] < 2.0 * std::f64::consts::PI), "{:?}", cal.action.joint_ranges);
     let e = &cal.envelopes[cal.map_index];
+    assert_eq!(e.max_yaw_rate_rad_s, e.max_left_yaw_rad_s.min(e.max_right_yaw_rad_s), "{e:?}");
     for (g, p) in cal.grid.iter().zip(&cal.paper_grid) {
         assert_eq!(*g, [p[0] * cal.speed_scale, p[1] * cal.yaw_scale]);
         assert!(g[0] <= e.max_speed_cm_s + 1e-12 && g[1].abs() <= e.max_yaw_rate_rad_s + 1e-12);
