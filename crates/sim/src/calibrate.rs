@@ -404,10 +404,7 @@ mod tests {
     fn linear_map() -> DriveMap {
         let ms = vec![0.4, 0.8, 1.2];
         let ds = vec![0.0, 0.4, 0.8];
-        let pts = ms
-            .iter()
-            .flat_map(|&m| ds.iter().map(move |&d| CalibPoint { m, delta: d, drive: drive_of(m, d), speed_cm_s: 2.0 * m, yaw_rate_rad_s: 5.0 * d, ok: true, repeats: 1, speed_sd_cm_s: 0.0, yaw_rate_sd_rad_s: 0.0 }))
-            .collect();
+        let pts = points(&ms, &ds, |m, _| 2.0 * m, |_, d| 5.0 * d);
         DriveMap::new(12.0, ms, ds, pts).unwrap()
     }
 
@@ -452,10 +449,7 @@ mod tests {
     fn two_sided_map_keeps_the_asymmetry() {
         let ms = vec![0.4, 0.8, 1.2];
         let ds = vec![-0.8, -0.4, 0.0, 0.4, 0.8];
-        let pts = ms
-            .iter()
-            .flat_map(|&m| ds.iter().map(move |&d| CalibPoint { m, delta: d, drive: drive_of(m, d), speed_cm_s: 2.0 * m, yaw_rate_rad_s: 5.0 * d - 0.5, ok: true, repeats: 1, speed_sd_cm_s: 0.0, yaw_rate_sd_rad_s: 0.0 }))
-            .collect();
+        let pts = points(&ms, &ds, |m, _| 2.0 * m, |_, d| 5.0 * d - 0.5);
         let map = DriveMap::new(12.0, ms, ds, pts).unwrap();
         assert!(!map.mirrored() && linear_map().mirrored());
         let (v, p) = map.predict(0.7, -0.3);
@@ -500,40 +494,51 @@ mod tests {
         assert!(Calibration::choose(vec![], &paper, 0.9, crate::action::ActionInterface::flygym(42)).is_err());
     }
 
+    /// The nearest prediction in squared error over m in [0.2, 1.5] (`INVERSE_SAMPLES` + 1
+    /// values) x `ds`, first minimum in (m, ds) order: what the inverse's table must give.
+    fn direct_search(map: &DriveMap, ds: &[f64], v: f64, psi: f64) -> (f64, f64, f64, f64) {
+        let n = INVERSE_SAMPLES;
+        let mut best = (f64::INFINITY, 0.0, 0.0, 0.0, 0.0);
+        for a in 0..=n {
+            let m = 0.2 + (1.5 - 0.2) * a as f64 / n as f64;
+            for &d in ds {
+                let (pv, pp) = map.predict(m, d);
+                let e = (pv - v).powi(2) + (pp - psi).powi(2);
+                if e < best.0 {
+                    best = (e, m, d, pv, pp);
+                }
+            }
+        }
+        (best.1, best.2, best.3, best.4)
+    }
+
+    /// Measurement-free grid points (speed and yaw rate from the given functions of (m, delta)).
+    fn points(ms: &[f64], ds: &[f64], speed: fn(f64, f64) -> f64, yaw: fn(f64, f64) -> f64) -> Vec<CalibPoint> {
+        ms.iter()
+            .flat_map(|&m| ds.iter().map(move |&d| CalibPoint { m, delta: d, drive: drive_of(m, d), speed_cm_s: speed(m, d), yaw_rate_rad_s: yaw(m, d), ok: true, repeats: 1, speed_sd_cm_s: 0.0, yaw_rate_sd_rad_s: 0.0 }))
+            .collect()
+    }
+
+    /// Commands spread over speed and both signs of yaw rate.
+    fn commands(k: usize) -> impl Iterator<Item = (f64, f64)> {
+        (0..k).map(|k| (-0.5 + 3.0 * (k as f64 * 0.618).fract(), -6.0 + 12.0 * (k as f64 * 0.414).fract()))
+    }
+
     /// The table search gives bit for bit what a direct search over predict() gives, on a
     /// non-linear map (yaw at delta = 0 not zero, as measured maps have), for both signs of psi.
     #[test]
     fn inverse_table_equals_direct_search() {
-        let ms = vec![0.2, 0.7, 1.1, 1.5];
-        let ds = vec![0.0, 0.3, 0.9];
-        let pts = ms
-            .iter()
-            .flat_map(|&m| {
-                ds.iter().map(move |&d| CalibPoint { m, delta: d, drive: drive_of(m, d), speed_cm_s: 1.7 * m - 0.6 * d * d + 0.1 * (m * 7.0).sin(), yaw_rate_rad_s: 4.0 * d * m + 0.05, ok: true, repeats: 1, speed_sd_cm_s: 0.0, yaw_rate_sd_rad_s: 0.0 })
-            })
-            .collect();
+        let (ms, ds) = (vec![0.2, 0.7, 1.1, 1.5], vec![0.0, 0.3, 0.9]);
+        let pts = points(&ms, &ds, |m, d| 1.7 * m - 0.6 * d * d + 0.1 * (m * 7.0).sin(), |m, d| 4.0 * d * m + 0.05);
         let map = DriveMap::new(12.0, ms, ds, pts).unwrap();
+        let n = INVERSE_SAMPLES;
         let direct = |v: f64, psi: f64| {
-            let n = INVERSE_SAMPLES;
-            let mut best = (f64::INFINITY, 0.0, 0.0, 0.0, 0.0);
-            for a in 0..=n {
-                let m = 0.2 + (1.5 - 0.2) * a as f64 / n as f64;
-                for b in 0..=n {
-                    let d = 0.9 * b as f64 / n as f64 * psi.signum();
-                    let (pv, pp) = map.predict(m, d);
-                    let e = (pv - v).powi(2) + (pp - psi).powi(2);
-                    if e < best.0 {
-                        best = (e, m, d, pv, pp);
-                    }
-                }
-            }
-            (best.1, best.2, best.3, best.4)
+            let ds: Vec<f64> = (0..=n).map(|b| 0.9 * b as f64 / n as f64 * psi.signum()).collect();
+            direct_search(&map, &ds, v, psi)
         };
         let inv = map.inverse();
         let mut n_neg = 0;
-        for k in 0..400 {
-            let v = -0.5 + 3.0 * (k as f64 * 0.618).fract();
-            let psi = -6.0 + 12.0 * (k as f64 * 0.414).fract();
+        for (v, psi) in commands(400) {
             let (a, b) = (inv.invert(v, psi), direct(v, psi));
             assert_eq!(a, b, "v {v} psi {psi}");
             n_neg += (b.1 < 0.0) as usize;
@@ -547,34 +552,14 @@ mod tests {
     /// direct search over predict() gives.
     #[test]
     fn two_sided_inverse_table_equals_direct_search() {
-        let ms = vec![0.2, 0.7, 1.5];
-        let ds = vec![-0.9, -0.3, 0.0, 0.3, 0.9];
-        let pts = ms
-            .iter()
-            .flat_map(|&m| ds.iter().map(move |&d| CalibPoint { m, delta: d, drive: drive_of(m, d), speed_cm_s: 1.7 * m - 0.6 * d * d, yaw_rate_rad_s: 4.0 * d * m - 0.3 + 0.2 * d * d, ok: true, repeats: 1, speed_sd_cm_s: 0.0, yaw_rate_sd_rad_s: 0.0 }))
-            .collect();
+        let (ms, ds) = (vec![0.2, 0.7, 1.5], vec![-0.9, -0.3, 0.0, 0.3, 0.9]);
+        let pts = points(&ms, &ds, |m, d| 1.7 * m - 0.6 * d * d, |m, d| 4.0 * d * m - 0.3 + 0.2 * d * d);
         let map = DriveMap::new(18.0, ms, ds, pts).unwrap();
         let n = INVERSE_SAMPLES;
-        let direct = |v: f64, psi: f64| {
-            let mut best = (f64::INFINITY, 0.0, 0.0, 0.0, 0.0);
-            for a in 0..=n {
-                let m = 0.2 + (1.5 - 0.2) * a as f64 / n as f64;
-                for b in 0..=2 * n {
-                    let d = if b < n { -0.9 * (n - b) as f64 / n as f64 } else { 0.9 * (b - n) as f64 / n as f64 };
-                    let (pv, pp) = map.predict(m, d);
-                    let e = (pv - v).powi(2) + (pp - psi).powi(2);
-                    if e < best.0 {
-                        best = (e, m, d, pv, pp);
-                    }
-                }
-            }
-            (best.1, best.2, best.3, best.4)
-        };
+        let ds: Vec<f64> = (0..=2 * n).map(|b| if b < n { -0.9 * (n - b) as f64 / n as f64 } else { 0.9 * (b - n) as f64 / n as f64 }).collect();
         let inv = map.inverse();
-        for k in 0..200 {
-            let v = -0.5 + 3.0 * (k as f64 * 0.618).fract();
-            let psi = -6.0 + 12.0 * (k as f64 * 0.414).fract();
-            assert_eq!(inv.invert(v, psi), direct(v, psi), "v {v} psi {psi}");
+        for (v, psi) in commands(200) {
+            assert_eq!(inv.invert(v, psi), direct_search(&map, &ds, v, psi), "v {v} psi {psi}");
         }
     }
 }
