@@ -191,7 +191,7 @@ stages:
         k_lateral: 1.0         # rad/s per mm lateral offset
         k_forward: 0.5         # cm/s per mm longitudinal offset
       action_std: 0.05         # our choice: Gaussian teacher std in normalised action units ([-1, 1])
-      episodes_per_command: 4  # our choice
+      episodes_per_command: 4  # our choice. Measured (2026-12-19, MLP seed 1, IL with 5 DAgger rounds, 48 closed-loop episodes; README, "Where imitation stands"): 8 (3 epochs first, 13,332 updates) survived 36/48 against 44/48 with 4 (6 epochs first, 9,472 updates): more expert data does not fix the tight turns
       starts: [rest, walking]  # paper App. B: gait initiation (from rest) and walking
       mirror_turns: true       # our choice: right turns (psi -> -psi) too, so the data set is left/right balanced
       min_length: 100          # paper Sec. 4 (opening): keep only successful episodes exceeding 100 steps

@@ -149,6 +149,11 @@ fn a_cancelled_and_a_requeued_job_end_in_a_correct_cache() {
     no_leftovers(&p);
 
     // A requeued job (preemption, an operator's `scontrol requeue`) runs again and completes.
+    // Its stage runs longer (12 s), so the requeue lands while it runs even on a loaded
+    // machine (with 4 s, a busy CI box once saw the job finish first).
+    let text = pipeline("sleep: 12");
+    let reference = Project::new(&text);
+    reference.ok(&["run", "all"]);
     let q = Project::new(&text);
     let child = q.cmd(&["run", "all", "--executor", "slurm"]).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
     let job = wait_started(&q);
