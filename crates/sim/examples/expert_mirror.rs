@@ -14,10 +14,10 @@
 //!
 //! A mirror-symmetric body and controller give the same numbers with the sign of the yaw rate
 //! (and the legs) swapped. Each line also lists the episodes' ends (reason and step).
-use flypipe_sim::calibrate::{drive_of, tracked_command, Calibration, TrackingGains};
+use flypipe_sim::calibrate::{drive_of, Calibration, TrackingGains};
 use flypipe_sim::expert::{ExpertAction, ExpertConfig, HybridTurningController};
 use flypipe_sim::rng::Rng;
-use flypipe_sim::rollout::spawn_holding_neutral;
+use flypipe_sim::rollout::{spawn_holding_neutral, tracking_point};
 use flypipe_sim::steps::PreprogrammedSteps;
 use flypipe_sim::walk::{heading, wrap, Command, WalkConfig, WalkEnv};
 use flypipe_sim::{Body, FlyConfig, NeuroMechFly, Physics};
@@ -95,15 +95,9 @@ fn main() {
             for psi in [psi, -psi] {
                 let (mut n, mut sat, mut dsum, mut yaw, mut ends) = (0usize, 0usize, 0.0, 0.0, vec![]);
                 for seed in 0..episodes {
-                    // The rollouts' tracking drive (crates/sim rollout.rs, Drive::Tracking), with its delta kept.
+                    // The rollouts' tracking drive (Drive::Tracking), with its delta kept.
                     let mut drive = |env: &WalkEnv| {
-                        let p = env.data.site_xpos()[env.body.layout().thorax_site];
-                        let h = heading(&env.data, env.body);
-                        let (rp, rh) = env.reference.at(env.time());
-                        let (dx, dy) = (rp[0] - p[0], rp[1] - p[1]);
-                        let (ex, ey) = (dx * h.cos() + dy * h.sin(), -dx * h.sin() + dy * h.cos());
-                        let (tv, tp) = tracked_command(v, psi, ex, ey, wrap(rh - h), &g);
-                        let (m, delta, _, _) = inv.invert(tv, tp);
+                        let (m, delta) = tracking_point(&inv, &g, env);
                         n += 1;
                         dsum += delta.abs();
                         sat += (delta.abs() >= dmax - 1e-9) as usize;

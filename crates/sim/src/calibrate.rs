@@ -6,8 +6,9 @@
 //! (counter-clockwise, psi > 0). Measurements are taken on the grid m x delta. A delta grid
 //! that starts at 0 is *mirrored*: delta < 0 uses the mirror image (v(m, -delta) = v(m, delta),
 //! psi(m, -delta) = -psi(m, delta)). A delta grid that spans both signs is *two-sided*: each
-//! side is its own measurement, for a body that is not mirror-symmetric (NeuroMechFly with the
-//! hybrid controller turns right more easily than left; `pipeline.yaml`, `calibrate.deltas`).
+//! side is its own measurement, for a body that may not be mirror-symmetric (measured for
+//! NeuroMechFly with the hybrid controller: symmetric within the walks' spread; `pipeline.yaml`,
+//! `calibrate.deltas`).
 //! A measurement: start walking (warm-up), then `measure_steps` control steps; speed = mean
 //! forward speed (cm/s), yaw rate = net heading change / time (rad/s).
 

@@ -24,19 +24,26 @@ impl Drive<'_> {
         match self {
             Drive::Fixed(d) => *d,
             Drive::Tracking(map, g) => {
-                let l = env.body.layout();
-                let p = env.data.site_xpos()[l.thorax_site];
-                let h = heading(&env.data, env.body);
-                let (rp, rh) = env.reference.at(env.time());
-                let (dx, dy) = (rp[0] - p[0], rp[1] - p[1]);
-                let (ex, ey) = (dx * h.cos() + dy * h.sin(), -dx * h.sin() + dy * h.cos());
-                let c = env.reference.command_at(env.time());
-                let (v, psi) = tracked_command(c.v * 0.1, c.psi, ex, ey, wrap(rh - h), g);
-                let (m, delta, _, _) = map.invert(v, psi);
+                let (m, delta) = tracking_point(map, g, env);
                 drive_of(m, delta)
             }
         }
     }
+}
+
+/// The (m, delta) the tracking loop asks of the drive map in the episode's current state: the
+/// reference's command corrected by the offset and heading error in the body frame
+/// ([`tracked_command`]), inverted through `map`; [`Drive::Tracking`] walks `drive_of` of it.
+pub fn tracking_point(map: &DriveInverse, g: &TrackingGains, env: &WalkEnv) -> (f64, f64) {
+    let p = env.data.site_xpos()[env.body.layout().thorax_site];
+    let h = heading(&env.data, env.body);
+    let (rp, rh) = env.reference.at(env.time());
+    let (dx, dy) = (rp[0] - p[0], rp[1] - p[1]);
+    let (ex, ey) = (dx * h.cos() + dy * h.sin(), -dx * h.sin() + dy * h.cos());
+    let c = env.reference.command_at(env.time());
+    let (v, psi) = tracked_command(c.v * 0.1, c.psi, ex, ey, wrap(rh - h), g);
+    let (m, delta, _, _) = map.invert(v, psi);
+    (m, delta)
 }
 
 /// How an episode starts.
