@@ -15,7 +15,8 @@
 //! the last), with `split = train` and `success = false`: they are the policy's roll-outs, not
 //! expert episodes.
 
-use crate::closed_loop::Labelled;
+use crate::closed_loop::{EpisodeResult, Labelled};
+use flypipe_sim::vec_env::Task;
 use anyhow::{ensure, Result};
 use flypipe_dataset::{Dataset, Episode};
 use serde::{Deserialize, Serialize};
@@ -42,6 +43,11 @@ pub struct DaggerParams {
     /// Which weights a round keeps.
     #[serde(default)]
     pub keep: Keep,
+    /// Extra roll-outs per round from round 2 on, given to the tasks whose roll-outs failed in
+    /// the round before, in proportion to their failures ([`focus_list`]); 0 (the default):
+    /// none. The count is the same for every model, so every model's DAgger budget is.
+    #[serde(default)]
+    pub focus: usize,
 }
 
 /// Which weights a DAgger round keeps (its candidates for `il.train.select_by`).
@@ -62,6 +68,39 @@ impl DaggerParams {
     pub fn beta_of(&self, r: usize) -> f64 {
         (self.beta * self.beta_decay.powi(r.saturating_sub(1) as i32)).clamp(0.0, 1.0)
     }
+}
+
+/// The extra roll-outs of a round under [`DaggerParams::focus`]: `extra` episodes over
+/// `tasks`, each task's share proportional to its failed (terminated) roll-outs in `previous`
+/// (largest remainder, ties to the earlier task); when none failed, spread evenly in task
+/// order. Episode seeds continue [`flypipe_sim::world::World::eval_list`]'s numbering after
+/// the round's `base` episodes, so none repeats a seed of the round's base list.
+pub fn focus_list(tasks: &[Task], previous: &[EpisodeResult], extra: usize, seed: u64, base: usize) -> Vec<(Task, u64)> {
+    if tasks.is_empty() || extra == 0 {
+        return Vec::new();
+    }
+    let failed: Vec<usize> = tasks.iter().map(|t| previous.iter().filter(|e| e.task == *t && !e.metrics.success).count()).collect();
+    let total: usize = failed.iter().sum();
+    let share: Vec<usize> = if total == 0 {
+        (0..tasks.len()).map(|i| extra / tasks.len() + usize::from(i < extra % tasks.len())).collect()
+    } else {
+        let mut s: Vec<usize> = failed.iter().map(|&f| f * extra / total).collect();
+        let mut rest: Vec<usize> = (0..tasks.len()).collect();
+        // Largest remainder first; a stable sort keeps ties in task order.
+        rest.sort_by_key(|&i| std::cmp::Reverse(failed[i] * extra % total));
+        let left = extra - s.iter().sum::<usize>();
+        for &i in rest.iter().take(left) {
+            s[i] += 1;
+        }
+        s
+    };
+    let mut out = Vec::with_capacity(extra);
+    for (t, &n) in tasks.iter().zip(&share) {
+        for _ in 0..n {
+            out.push((t.clone(), seed.wrapping_mul(1_000_003).wrapping_add((base + out.len()) as u64)));
+        }
+    }
+    out
 }
 
 /// What one aggregation added.
@@ -126,4 +165,57 @@ pub fn aggregate(data: &mut Dataset, labelled: &[Labelled], std: f32, min_steps:
     data.summary.steps = data.steps.len();
     data.summary.episodes_kept += added.episodes;
     Ok(added)
+}
+
+#[cfg(test)]
+mod focus_tests {
+    use super::*;
+    use flypipe_sim::metrics::HorizonMetrics;
+    use flypipe_sim::rollout::StartKind;
+    use flypipe_sim::walk::{Command, EpisodeMetrics};
+
+    fn tasks() -> Vec<Task> {
+        [0.0, 3.0, 6.0].iter().map(|&psi| Task::new(Command { v: 20.0, psi }, StartKind::Rest)).collect()
+    }
+
+    fn results(fails: &[usize]) -> Vec<EpisodeResult> {
+        let mut out = Vec::new();
+        for (t, &f) in tasks().iter().zip(fails) {
+            for k in 0..3 {
+                out.push(EpisodeResult {
+                    task: t.clone(),
+                    seed: k,
+                    ret: 0.0,
+                    metrics: EpisodeMetrics { success: (k as usize) >= f, ..EpisodeMetrics::default() },
+                    horizon_angle_error_deg: 0.0,
+                    horizon: HorizonMetrics::default(),
+                    expert_mse: 0.0,
+                });
+            }
+        }
+        out
+    }
+
+    fn counts(list: &[(Task, u64)]) -> Vec<usize> {
+        tasks().iter().map(|t| list.iter().filter(|(u, _)| u == t).count()).collect()
+    }
+
+    #[test]
+    fn extra_rollouts_follow_the_failures() {
+        let ts = tasks();
+        // Failures 0, 2, 1 of 3: 6 extras split 0, 4, 2; 7 split 0, 5, 2 (remainders 2/3 > 1/3).
+        assert_eq!(counts(&focus_list(&ts, &results(&[0, 2, 1]), 6, 9, 12)), vec![0, 4, 2]);
+        assert_eq!(counts(&focus_list(&ts, &results(&[0, 2, 1]), 7, 9, 12)), vec![0, 5, 2]);
+        // Equal failures, an odd count: the tie goes to the earlier task.
+        assert_eq!(counts(&focus_list(&ts, &results(&[1, 0, 1]), 3, 9, 12)), vec![2, 0, 1]);
+        // Nothing failed: spread evenly, in task order.
+        assert_eq!(counts(&focus_list(&ts, &results(&[0, 0, 0]), 4, 9, 12)), vec![2, 1, 1]);
+        assert!(focus_list(&ts, &results(&[3, 3, 3]), 0, 9, 12).is_empty());
+        // Seeds continue after the round's 12 base episodes and never repeat.
+        let l = focus_list(&ts, &results(&[0, 2, 1]), 6, 9, 12);
+        let seeds: Vec<u64> = l.iter().map(|x| x.1).collect();
+        assert_eq!(seeds, (12..18).map(|i| 9u64.wrapping_mul(1_000_003) + i).collect::<Vec<_>>());
+        let base: Vec<u64> = flypipe_sim::world::World::eval_list(&ts, 4, 9).iter().map(|x| x.1).collect();
+        assert!(seeds.iter().all(|s| !base.contains(s)));
+    }
 }

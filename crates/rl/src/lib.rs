@@ -8,6 +8,8 @@
 //!   policy meets the body for evaluation;
 //! - [`evaluation`]: the study's evaluation conditions (the paper's commands scaled onto this
 //!   body), the episode list every policy and the expert share, per-episode rows and summaries;
+//! - [`report`]: an imitated policy next to the expert on the same episodes, per command and
+//!   per task, and the imitation goal measured on them;
 //! - [`dagger`]: the states a policy visits, labelled by the expert, added to the IL data;
 //! - [`gae`]: advantages with terminations and truncations apart;
 //! - [`reward_norm`]: reward scaling by the running std of the discounted return;
@@ -24,6 +26,7 @@ pub mod logs;
 pub mod loss;
 pub mod neuron_states;
 pub mod ppo;
+pub mod report;
 pub mod reward_norm;
 pub mod walking;
 

@@ -12,8 +12,8 @@
 //! policy out, label what it visits with the expert, aggregate, retrain). At the end, with
 //! `closed_loop.enabled`, the report: the policy and the expert on the same list of tasks and
 //! starts (survival, angle error over the horizon and over the steps survived, position error,
-//! speed and yaw-rate tracking, per command), and the held-out fit per action block (R^2,
-//! joint targets in radians).
+//! speed and yaw-rate tracking, per command and per task: `flypipe_rl::report`), and the
+//! held-out fit per action block (R^2, joint targets in radians).
 //!
 //! Outputs: `policy.safetensors` + `policy.json` (the kept weights and the config to rebuild
 //! them, `flypipe_nn::checkpoint`), `il_steps.parquet` and `il_epochs.parquet` (the training
@@ -28,11 +28,11 @@
 
 use anyhow::{ensure, Context, Result};
 use flypipe_dataset::Dataset;
-use flypipe_rl::closed_loop::{self, Driver, EpisodeResult, RunOptions};
+use flypipe_rl::closed_loop::{self, Driver, RunOptions};
+use flypipe_rl::report::{self, score};
 use flypipe_rl::dagger::{self, DaggerParams};
 use flypipe_sim::calibrate::Calibration;
 use flypipe_sim::vec_env::{AutoReset, Task};
-use flypipe_sim::walk::Command;
 use flypipe_sim::world::{BankConfig, EnvSpec, World};
 use flypipe_nn::flygm::{FlyGmConfig, Inject, LayerInit, PsiOutput, PsiWeights, Update};
 use flypipe_nn::graph::{ModelGraph, OperatorScale};
@@ -155,57 +155,6 @@ struct ClosedLoopParams {
     check: EpisodeList,
     /// The final report (policy and expert on the same episodes).
     report: EpisodeList,
-}
-
-/// Survival and horizon angle error of a set of episodes.
-fn score(r: &[EpisodeResult]) -> ClosedLoopScore {
-    let n = r.len().max(1) as f64;
-    ClosedLoopScore {
-        survival: r.iter().filter(|e| e.metrics.success).count() as f64 / n,
-        horizon_angle_error_deg: r.iter().map(|e| e.horizon_angle_error_deg).sum::<f64>() / n,
-    }
-}
-
-/// Per command (speed, yaw rate), means over its episodes: survival, angle errors, position
-/// error, speed and yaw-rate tracking (the walking task's metric definitions).
-fn by_command(r: &[EpisodeResult]) -> Vec<serde_json::Value> {
-    let mut cmds: Vec<Command> = Vec::new();
-    for e in r {
-        if !cmds.contains(&e.task.cmd) {
-            cmds.push(e.task.cmd);
-        }
-    }
-    cmds.iter()
-        .map(|c| {
-            let eps: Vec<&EpisodeResult> = r.iter().filter(|e| e.task.cmd == *c).collect();
-            let n = eps.len() as f64;
-            let mean = |f: &dyn Fn(&EpisodeResult) -> f64| eps.iter().map(|e| f(e)).sum::<f64>() / n;
-            json!({
-                "cmd_speed_cm_s": c.v * 0.1, "cmd_yaw_rate_rad_s": c.psi, "episodes": eps.len(),
-                "survival_rate": mean(&|e| e.metrics.success as u8 as f64),
-                "horizon_angle_error_deg": mean(&|e| e.horizon_angle_error_deg),
-                "survived_angle_error_deg": mean(&|e| e.metrics.angle_error_deg),
-                "position_error_mm": mean(&|e| e.metrics.position_error_mm),
-                "forward_speed_cm_s": mean(&|e| e.metrics.forward_speed_cm_s),
-                "yaw_rate_rad_s": mean(&|e| e.metrics.yaw_rate_rad_s),
-                "mean_length": mean(&|e| e.metrics.length as f64),
-            })
-        })
-        .collect()
-}
-
-/// The goal on the report's episodes: survival >= 90% on the straight commands, and on
-/// every command a horizon angle error within 2x the expert's.
-fn goal(policy: &[EpisodeResult], expert: &[EpisodeResult]) -> serde_json::Value {
-    let straight: Vec<EpisodeResult> = policy.iter().filter(|e| e.task.cmd.psi == 0.0).cloned().collect();
-    let surv = score(&straight).survival;
-    let (pc, ec) = (by_command(policy), by_command(expert));
-    let ratios: Vec<f64> = pc.iter().zip(&ec).map(|(p, e)| p["horizon_angle_error_deg"].as_f64().unwrap_or(f64::NAN) / e["horizon_angle_error_deg"].as_f64().unwrap_or(f64::NAN)).collect();
-    json!({
-        "straight_survival_rate": surv,
-        "angle_error_ratio_to_expert": ratios,
-        "met": surv >= 0.9 && ratios.iter().all(|r| *r <= 2.0),
-    })
 }
 
 fn main() {
@@ -351,18 +300,24 @@ fn main() {
         let original_val = il::validation_windows(&data, &p.train)?;
         let mut reports = Vec::new();
         let mut rounds = Vec::new();
+        let mut previous: Vec<closed_loop::EpisodeResult> = Vec::new();
         for round in 0..=p.dagger.rounds {
             let mut tp = p.train.clone();
             if round > 0 {
                 // Roll the current policy out, label what it visits, aggregate.
                 let w = world.as_ref().expect("dagger needs the closed loop (checked)");
-                let list = World::eval_list(&w.tasks, p.dagger.episodes_per_task, p.dagger.seed.wrapping_add(round as u64 * 7919));
+                let round_seed = p.dagger.seed.wrapping_add(round as u64 * 7919);
+                let mut list = World::eval_list(&w.tasks, p.dagger.episodes_per_task, round_seed);
+                // From round 2 on, `focus` extra roll-outs where the last round's failed.
+                let extra = if round > 1 { dagger::focus_list(&w.tasks, &previous, p.dagger.focus, round_seed, list.len()) } else { Vec::new() };
+                list.extend(extra.iter().cloned());
                 let beta = p.dagger.beta_of(round);
                 let out = run_list(pol.as_mut(), &list, &RunOptions { label: true, expert_mix: beta, mix_seed: p.dagger.seed ^ round as u64, ..RunOptions::default() })?;
                 let added = dagger::aggregate(&mut data, &out.labelled, w.spec.action_std as f32, p.dagger.min_steps.max(tp.seq_len))?;
                 let sc = score(&out.results);
-                eprintln!("il[{name}, seed {seed}]: DAgger round {round}: beta {beta:.2}, roll-outs survive {:.2} (angle {:.1} deg); added {} episodes, {} steps", sc.survival, sc.horizon_angle_error_deg, added.episodes, added.steps);
-                rounds.push(json!({"round": round, "beta": beta, "rollouts": sc, "added": added, "dataset_steps": data.steps.len()}));
+                eprintln!("il[{name}, seed {seed}]: DAgger round {round}: beta {beta:.2}, {} roll-outs ({} focused) survive {:.2} (angle {:.1} deg); added {} episodes, {} steps", list.len(), extra.len(), sc.survival, sc.horizon_angle_error_deg, added.episodes, added.steps);
+                rounds.push(json!({"round": round, "beta": beta, "rollouts": sc, "rollouts_by_task": report::by_task(&out.results), "focused": extra.len(), "added": added, "dataset_steps": data.steps.len()}));
+                previous = out.results;
                 tp.epochs = p.dagger.epochs_per_round;
             }
             let resume_dir = job.scratch_dir.join(format!("round{round}"));
@@ -411,10 +366,7 @@ fn main() {
         let closed_json = match &closed {
             Some((pr, er)) => {
                 std::fs::write(out.join("closed_loop.json"), serde_json::to_string_pretty(&json!({"policy": pr, "expert": er}))? + "\n")?;
-                json!({
-                    "policy": closed_loop::summary(pr), "expert": closed_loop::summary(er),
-                    "policy_by_command": by_command(pr), "expert_by_command": by_command(er), "goal": goal(pr, er),
-                })
+                report::report_json(pr, er)
             }
             None => serde_json::Value::Null,
         };
