@@ -82,7 +82,7 @@ print(n)
     // The published tables: the paper's structure (rows, metrics, columns, the paper's numbers),
     // with our numbers masked, since they move with any change upstream.
     let tables = p.path().join("paper-tables");
-    for name in ["table1_topologies", "table1_topologies_il", "table_snn", "table_ablation", "table_il_kl_return", "table_gnn"] {
+    for name in ["table1_topologies", "table1_topologies_il", "table_snn", "table_ablation", "table_il_kl_return", "table_gnn", "table_imitation"] {
         for ext in ["md", "tex"] {
             assert!(tables.join(format!("{name}.{ext}")).exists(), "{name}.{ext} not published");
         }

@@ -36,9 +36,9 @@ pub const OUTLINE: &[SectionSpec] = &[
         id: "imitation",
         title: "Imitation learning across topologies",
         paper: "Sec. 4.1, Fig. 3; App. H",
-        what: "Training curves of IL (total loss, action-mean MSE) for the connectome, the degree-preserving rewiring, the Erdos-Renyi graph and the MLP; the Eval KL to the expert at the end of IL and the average return after IL + PPO per model.",
+        what: "Training curves of IL (total loss, action-mean MSE) for the connectome, the degree-preserving rewiring, the Erdos-Renyi graph and the MLP; the Eval KL to the expert at the end of IL and the average return after IL + PPO per model; each imitated policy in closed loop before PPO, next to the expert on the same episodes (a diagnostic the paper does not print).",
         figures: &["fig3a_il_total_loss", "fig3b_il_mu_mse"],
-        tables: &["table_il_kl_return"],
+        tables: &["table_il_kl_return", "table_imitation"],
     },
     SectionSpec {
         id: "ppo",

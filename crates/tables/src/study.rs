@@ -192,6 +192,107 @@ impl Records {
         })
     }
 
+    /// The il records of `model` that carry a closed-loop report.
+    fn reports_of(&self, model: &str) -> Vec<&Json> {
+        self.ils.iter().filter(|r| r["model"] == model && r["closed_loop"].is_object()).collect()
+    }
+
+    /// The imitation goal (IL alone, before PPO): each model's closed-loop report from
+    /// `il.json` (the policy's mean action and the expert on the same episodes, per grid
+    /// command), over seeds; the expert's row from the same episodes. `None` when no il
+    /// instance ran its report.
+    fn imitation_table(&self, models: &[&str]) -> Result<Option<Table>> {
+        let Some(first) = models.iter().find_map(|m| self.reports_of(m).first().copied()) else { return Ok(None) };
+        let cmds: Vec<(f64, f64)> = first["closed_loop"]["policy_by_command"]
+            .as_array()
+            .context("il.json closed_loop: no policy_by_command")?
+            .iter()
+            .map(|c| Ok((f(&c["cmd_speed_cm_s"], "cmd_speed_cm_s")?, f(&c["cmd_yaw_rate_rad_s"], "cmd_yaw_rate_rad_s")?)))
+            .collect::<Result<_>>()?;
+        // One cell per command: `metric` of the command's entry in `list`, over `records`.
+        let cells = |records: &[&Json], list: &str, start: Option<&str>, metric: &dyn Fn(&Json, &Json) -> Result<f64>| -> Result<Vec<Option<Value>>> {
+            cmds.iter()
+                .map(|&(v, psi)| {
+                    let xs = records
+                        .iter()
+                        .filter_map(|r| {
+                            let entry = r["closed_loop"][list].as_array()?.iter().find(|c| {
+                                c["cmd_speed_cm_s"].as_f64() == Some(v) && c["cmd_yaw_rate_rad_s"].as_f64() == Some(psi) && start.is_none_or(|s| c["start"] == s)
+                            })?;
+                            let i = r["closed_loop"]["policy_by_command"].as_array()?.iter().position(|c| c["cmd_speed_cm_s"].as_f64() == Some(v) && c["cmd_yaw_rate_rad_s"].as_f64() == Some(psi))?;
+                            Some(metric(entry, &r["closed_loop"]["expert_by_command"][i]))
+                        })
+                        .collect::<Result<Vec<f64>>>()?;
+                    Ok(Value::over(&xs))
+                })
+                .collect()
+        };
+        let m = |key: &'static str| move |e: &Json, _: &Json| f(&e[key], key);
+        let ratio = |p: &Json, e: &Json| Ok(f(&p["horizon_angle_error_deg"], "horizon_angle_error_deg")? / f(&e["horizon_angle_error_deg"], "expert horizon_angle_error_deg")?);
+        let mut groups = Vec::new();
+        for &model in models {
+            let rs = self.reports_of(model);
+            if rs.is_empty() {
+                continue;
+            }
+            groups.push(Group {
+                label: display_name(model).to_string(),
+                rows: vec![
+                    MetricRow { metric: "Survival ↑".into(), cells: cells(&rs, "policy_by_command", None, &m("survival_rate"))?, compare: Some("survival".into()), better: Better::Higher, digits: 2 },
+                    MetricRow { metric: "Survival from rest ↑".into(), cells: cells(&rs, "policy_by_task", Some("rest"), &m("survival_rate"))?, compare: Some("rest".into()), better: Better::Higher, digits: 2 },
+                    MetricRow { metric: "Angle err (deg) ↓".into(), cells: cells(&rs, "policy_by_command", None, &m("horizon_angle_error_deg"))?, compare: Some("angle".into()), better: Better::Lower, digits: 1 },
+                    MetricRow { metric: "Angle err / expert's (goal ≤ 2)".into(), cells: cells(&rs, "policy_by_command", None, &ratio)?, compare: None, better: Better::Neither, digits: 2 },
+                    MetricRow { metric: "Position err (mm)".into(), cells: cells(&rs, "policy_by_command", None, &m("position_error_mm"))?, compare: None, better: Better::Neither, digits: 2 },
+                    MetricRow { metric: "Speed (cm/s)".into(), cells: cells(&rs, "policy_by_command", None, &m("forward_speed_cm_s"))?, compare: None, better: Better::Neither, digits: 2 },
+                    MetricRow { metric: "Yaw rate (rad/s)".into(), cells: cells(&rs, "policy_by_command", None, &m("yaw_rate_rad_s"))?, compare: None, better: Better::Neither, digits: 2 },
+                ],
+            });
+        }
+        let one = [first];
+        groups.push(Group {
+            label: display_name("expert").to_string(),
+            rows: vec![
+                MetricRow { metric: "Survival".into(), cells: cells(&one, "expert_by_command", None, &m("survival_rate"))?, compare: None, better: Better::Neither, digits: 2 },
+                MetricRow { metric: "Survival from rest".into(), cells: cells(&one, "expert_by_task", Some("rest"), &m("survival_rate"))?, compare: None, better: Better::Neither, digits: 2 },
+                MetricRow { metric: "Angle err (deg)".into(), cells: cells(&one, "expert_by_command", None, &m("horizon_angle_error_deg"))?, compare: None, better: Better::Neither, digits: 1 },
+                MetricRow { metric: "Position err (mm)".into(), cells: cells(&one, "expert_by_command", None, &m("position_error_mm"))?, compare: None, better: Better::Neither, digits: 2 },
+                MetricRow { metric: "Speed (cm/s)".into(), cells: cells(&one, "expert_by_command", None, &m("forward_speed_cm_s"))?, compare: None, better: Better::Neither, digits: 2 },
+                MetricRow { metric: "Yaw rate (rad/s)".into(), cells: cells(&one, "expert_by_command", None, &m("yaw_rate_rad_s"))?, compare: None, better: Better::Neither, digits: 2 },
+            ],
+        });
+        // The held-out fit and the goal, per model (over seeds), for the caption.
+        let fit: Vec<String> = models
+            .iter()
+            .filter_map(|&model| {
+                let rs = self.reports_of(model);
+                let r2 = |k: &str| Value::over(&rs.iter().filter_map(|r| r["fit_r2"][k].as_f64()).collect::<Vec<_>>()).map(|v| format!("{:.3}", v.mean)).unwrap_or_else(|| "n/a".into());
+                let met = rs.iter().filter(|r| r["closed_loop"]["goal"]["met"] == true).count();
+                (!rs.is_empty()).then(|| format!("{} R² joints {} / adhesion {}, goal met in {met} of {} seed(s)", display_name(model), r2("joints"), r2("adhesion"), rs.len()))
+            })
+            .collect();
+        let episodes = first["closed_loop"]["policy"]["episodes"].as_u64().unwrap_or(0);
+        let seeds: BTreeSet<u64> = self.ils.iter().filter(|r| r["closed_loop"].is_object()).filter_map(|r| r["seed"].as_u64()).collect();
+        // The graph models' connectome (synthetic or FlyWire) and the models without one.
+        let (mut graphs, mut without) = (BTreeSet::new(), BTreeSet::new());
+        for r in self.ils.iter().filter(|r| r["closed_loop"].is_object()) {
+            let ds = r["data_source"].as_str().unwrap_or("unknown");
+            if ds.contains("(no connectome)") {
+                without.insert(display_name(r["model"].as_str().unwrap_or("?")));
+            } else {
+                graphs.insert(format!("{} connectome for the graph models", ds.split(" connectome").next().unwrap_or(ds)));
+            }
+        }
+        let sources: Vec<String> = graphs.into_iter().chain((!without.is_empty()).then(|| format!("no connectome for {}", without.into_iter().collect::<Vec<_>>().join(", ")))).collect();
+        let caption = format!(
+            "Imitation alone (IL, before PPO), in closed loop: il.json's closing report, the policy's mean action and the expert on the same {episodes} episodes per instance (the grid commands, mirrored turns included, from rest and from walking starts; il.closed_loop.report).              Columns: the grid commands (v cm/s, ψ rad/s) of calibration.json. Angle err over the whole horizon, every step after a termination counted at 180 degrees; the goal asks for ≥ 0.9 survival on the straight commands and an angle error within 2x the expert's on every command.              Position err, speed and yaw rate: means over the steps survived. Mean ± sample std over seeds {}. Held-out fit (R² against the expert's variation, joint targets in radians): {}. Data: {}; profile: {}.",
+            seeds.iter().map(u64::to_string).collect::<Vec<_>>().join(", "),
+            fit.join("; "),
+            sources.join("; "),
+            self.profile,
+        );
+        Ok(Some(Table { name: "table_imitation".into(), columns: cmds.iter().map(|(v, p)| format!("v={v:.2}, ψ={p:.2}")).collect(), column_better: vec![], groups, caption }))
+    }
+
     /// Every table the study's records support.
     pub fn tables(&self) -> Result<Vec<Table>> {
         if self.evals.is_empty() {
@@ -216,6 +317,16 @@ impl Records {
             // App. H's table: FlyGM and the standard GNNs this run trained, the paper's rows beside.
             self.kl_return_table("table_gnn", &all.iter().copied().filter(|m| paper::gnn_row(m).is_some()).collect::<Vec<_>>())?,
         ];
+        // The imitation goal (issue 11), where the il instances ran their closed-loop report.
+        let mut with_il: Vec<&str> = Vec::new();
+        for r in &self.ils {
+            if let Some(m) = r["model"].as_str() {
+                if !with_il.contains(&m) {
+                    with_il.push(m);
+                }
+            }
+        }
+        tables.extend(self.imitation_table(&with_il)?);
         // Our ablation of the observation's eye images, where the run trained the blind FlyGM.
         if all.contains(&"flygm_no_vision") {
             tables.push(self.condition_table(
@@ -227,5 +338,66 @@ impl Records {
             )?);
         }
         Ok(tables)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    /// An il.json with a closed-loop report over two commands; `surv` per command, the turn's
+    /// rest starts failing when `surv[1] < 1`.
+    fn il(model: &str, seed: u64, surv: [f64; 2], angle: [f64; 2], met: bool) -> Json {
+        let cmd = |i: usize, s: f64, a: f64| {
+            let psi = [0.0, 3.0][i];
+            json!({"cmd_speed_cm_s": 2.0, "cmd_yaw_rate_rad_s": psi, "survival_rate": s, "horizon_angle_error_deg": a, "position_error_mm": 0.5, "forward_speed_cm_s": 1.9, "yaw_rate_rad_s": psi})
+        };
+        let task = |i: usize, start: &str, s: f64| {
+            let mut c = cmd(i, s, 0.0);
+            c["start"] = json!(start);
+            c
+        };
+        json!({
+            "model": model, "seed": seed, "data_source": if model == "mlp" { "expert rollouts (no connectome)" } else { "synthetic connectome (connectome); expert rollouts" },
+            "fit_r2": {"joints": 0.9, "adhesion": 0.95},
+            "closed_loop": {
+                "policy": {"episodes": 8},
+                "policy_by_command": [cmd(0, surv[0], angle[0]), cmd(1, surv[1], angle[1])],
+                "expert_by_command": [cmd(0, 1.0, 4.0), cmd(1, 1.0, 8.0)],
+                "policy_by_task": [task(0, "rest", surv[0]), task(0, "walking", surv[0]), task(1, "rest", 2.0 * surv[1] - 1.0), task(1, "walking", 1.0)],
+                "expert_by_task": [task(0, "rest", 1.0), task(0, "walking", 1.0), task(1, "rest", 1.0), task(1, "walking", 1.0)],
+                "goal": {"met": met},
+            },
+        })
+    }
+
+    #[test]
+    fn the_imitation_table_reads_the_reports_per_command_and_start() {
+        let r = Records {
+            evals: vec![],
+            expert: Json::Null,
+            ils: vec![il("flygm", 0, [1.0, 0.5], [6.0, 40.0], false), il("flygm", 1, [1.0, 1.0], [4.0, 8.0], true), il("mlp", 0, [1.0, 1.0], [5.0, 12.0], true), json!({"model": "snn", "seed": 0, "closed_loop": null})],
+            profile: "test".into(),
+        };
+        let t = r.imitation_table(&["flygm", "mlp", "snn"]).unwrap().expect("reports present");
+        assert_eq!(t.columns, vec!["v=2.00, ψ=0.00", "v=2.00, ψ=3.00"]);
+        // FlyGM over its two seeds, the MLP's one seed, no SNN (no report), the expert last.
+        assert_eq!(t.groups.iter().map(|g| g.label.as_str()).collect::<Vec<_>>(), vec!["FlyGM", "MLP", "Expert (reference)"]);
+        let row = |g: usize, name: &str| t.groups[g].rows.iter().find(|r| r.metric.starts_with(name)).unwrap().cells.clone();
+        assert_eq!(row(0, "Survival ↑")[1].unwrap().mean, 0.75);
+        assert_eq!(row(0, "Survival from rest")[1].unwrap().mean, 0.5);
+        assert_eq!(row(0, "Survival from rest")[0].unwrap().mean, 1.0);
+        // The ratio is per seed, then averaged: (40 / 8 + 8 / 8) / 2 = 3.
+        assert_eq!(row(0, "Angle err / expert's")[1].unwrap().mean, 3.0);
+        assert_eq!(row(1, "Angle err / expert's")[1].unwrap().mean, 1.5);
+        assert!(row(1, "Angle err / expert's")[1].unwrap().std.is_none());
+        assert_eq!(row(2, "Angle err")[1].unwrap().mean, 8.0);
+        assert!(t.caption.contains("FlyGM R² joints 0.900 / adhesion 0.950, goal met in 1 of 2 seed(s)"), "{}", t.caption);
+        assert!(t.caption.contains("synthetic connectome for the graph models; no connectome for MLP"), "{}", t.caption);
+        assert!(t.markdown().contains("Survival from rest"));
+        // Records without any report: no table.
+        let none = Records { evals: vec![], expert: Json::Null, ils: vec![json!({"model": "mlp", "closed_loop": null})], profile: "test".into() };
+        assert!(none.imitation_table(&["mlp"]).unwrap().is_none());
     }
 }
