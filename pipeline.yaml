@@ -290,6 +290,7 @@ stages:
         balance: blocks        # our choice (the paper: one Gaussian, every dimension summed): each block of the action layout (42 joint targets, 6 adhesion levels) weighs the same in the loss (dimension weights act_dim / (blocks x block size)), so 6 binary adhesion dimensions (variance ~1 each) cannot drown the joint targets; the reported KL stays the plain sum. also sum
         split: dataset         # our choice: validate on the dataset's held-out episodes (rollouts.heldout_seeds, rollouts.heldout_commands), not on a random fraction (val_fraction, split_seed: used by split: random only)
         closed_loop_every: 0   # our choice: closed-loop check every N epochs (0: none); select_by: closed_loop needs it. Measured (2026-12-19, MLP seed 1, 6 epochs + 5 DAgger rounds, 48 closed-loop episodes in the report): select_by closed_loop with a check every epoch survives 41/48 (1,637 s), select_by kl 44/48 (966 s); the 12-episode check (il.closed_loop.check) swings by 0.1-0.25 in survival from epoch to epoch
+        ema: 0.0               # our choice: Polyak averaging of the weights, decay per update (flypipe_nn::il: validation, the closed-loop check, the kept epoch and the result use the average, training continues from the live weights; each DAgger round's average starts from the weights it starts from). 0: off, the weights as trained
 
       dagger:                  # flypipe_rl::dagger (Ross et al. 2011): roll the policy out, label the states it visits with the expert, aggregate, retrain; the original data set is round 0
         rounds: 0              # our choice: off by default. Measured (2026-12-17, MLP seed 0, demo data, 6 epochs of every sequence first, 2 roll-outs per task and 2 epochs per round): closed-loop survival 1/24 with 0 rounds, 18/24 with 3, 22/24 with 5 (8/8 on the straight commands; angle error within 2x the expert's on 5 of 6 commands); the demo profile affords 1. The FlyGM (seed 0) on the 3-round schedule (4,242 updates, 120 min on this CPU at one thread beside other work): 0/12, roll-outs surviving 0.17, 0.21, 0.21 in rounds 1-3 where the MLP's survived 0.96, 0.79, 0.62; held-out R^2 joints 0.70 against the MLP's 0.97
@@ -531,6 +532,14 @@ profiles:
     # -S il.matrix.model=[...] -S il.matrix.seed=[...] with the same for ppo).
     il.matrix.model: [flygm, flygm_unweighted, rewired, erdos_renyi, mlp, snn, gcn, edgecnn, gat, sage, pna]
     il.matrix.seed: [0]
+    # Sized against closed-loop competence (issue 11): the MLP walks (>= 90% of the straight
+    # episodes) only after ~9,500 updates (6 epochs of every sequence + 5 DAgger rounds, the -S
+    # overrides next to il.dagger.keep; 1,584 updates without DAgger: 1/24 episodes), and that
+    # schedule costs ~100 min per FlyGM-like instance on this CPU (0.63 s per update alone,
+    # 0.8-0.9 at two instances at once or beside other work), times 4 FlyGM-like instances and 5
+    # GNNs: far past the study's hour. The same budget for every model is the rule, so the demo
+    # keeps ~600 updates for all of them (its IL policies do not walk yet; PPO and eval start
+    # from them) and the walking schedule is for a bigger machine or a GPU.
     il.train: {epochs: 3, batch_size: 8, lr: 1.0e-3, max_sequences_per_epoch: 1200, max_val_sequences: 64}   # 450 updates + 150 per DAgger round, the same for every model
     il.dagger: {rounds: 1, epochs_per_round: 1}
     il.closed_loop: {report: {episodes_per_task: 1}}

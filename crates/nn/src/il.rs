@@ -106,6 +106,12 @@ pub struct IlParams {
     /// How training windows are ordered, and which state each starts from.
     #[serde(default)]
     pub order: WindowOrder,
+    /// Polyak averaging of the weights (an exponential moving average, decay per update): after
+    /// every update `avg <- ema * avg + (1 - ema) * w`, from the run's starting weights;
+    /// validation, the closed-loop check, the kept epoch and the result are the average's,
+    /// training goes on from the live weights. 0 (the default): off, the weights as trained.
+    #[serde(default)]
+    pub ema: f64,
 }
 
 /// The order of the training windows and the state each one starts from.
@@ -648,6 +654,39 @@ struct LoopState {
     best_score: f64,
     best_epoch: usize,
     best: Vec<(String, Tensor)>,
+    /// The averaged parameters (`IlParams::ema`), by name; empty when averaging is off.
+    ema: Vec<(String, Tensor)>,
+}
+
+/// The policy's parameters by name, sorted (copies).
+fn param_copies(policy: &dyn Policy) -> Vec<(String, Tensor)> {
+    let mut v: Vec<(String, Tensor)> = policy.var_store().variables().into_iter().map(|(k, t)| (k, t.detach().copy())).collect();
+    v.sort_by(|a, b| a.0.cmp(&b.0));
+    v
+}
+
+/// Copies `values` (by name) into the policy's parameters.
+fn set_params(policy: &dyn Policy, values: &[(String, Tensor)]) -> Result<()> {
+    let vars = policy.var_store().variables();
+    tch::no_grad(|| -> Result<()> {
+        for (k, t) in values {
+            vars.get(k).with_context(|| format!("no parameter {k}"))?.shallow_clone().copy_(t);
+        }
+        Ok(())
+    })
+}
+
+/// One step of the average: `avg <- d avg + (1 - d) w` for every parameter.
+fn ema_step(avg: &mut [(String, Tensor)], policy: &dyn Policy, d: f64) -> Result<()> {
+    let vars = policy.var_store().variables();
+    tch::no_grad(|| -> Result<()> {
+        for (k, a) in avg.iter_mut() {
+            let w = vars.get(k.as_str()).with_context(|| format!("no parameter {k}"))?;
+            let next = &*a * d + w * (1.0 - d);
+            a.copy_(&next);
+        }
+        Ok(())
+    })
 }
 
 /// [`train`] with options: with `opts.resume_dir`, a snapshot of the whole loop (weights with
@@ -666,6 +705,7 @@ pub fn train_with(
     mut note: impl FnMut(&str),
 ) -> Result<Report> {
     ensure!(p.seq_len > 0 && p.batch_size > 0, "seq_len and batch_size must be positive");
+    ensure!((0.0..=1.0).contains(&p.ema), "ema is a decay in [0, 1] (0: off), not {}", p.ema);
     ensure!(p.order == WindowOrder::Shuffled || p.burn_in == 0, "order: carried carries the state between windows; burn_in must be 0 (it is {})", p.burn_in);
     ensure!(policy.config().obs_dim == data.summary.obs_dim && policy.config().act_dim == data.summary.act_dim,
         "the policy is {} -> {}, the dataset {} -> {}", policy.config().obs_dim, policy.config().act_dim, data.summary.obs_dim, data.summary.act_dim);
@@ -722,6 +762,7 @@ pub fn train_with(
                 best_score: if opts.exclude_start { f64::INFINITY } else { p.select_by.score(&val0, cl0.as_ref()).unwrap_or(f64::INFINITY) },
                 best_epoch: 0,
                 best: checkpoint::copy_tensors(policy),
+                ema: if p.ema > 0.0 { param_copies(policy) } else { Vec::new() },
             }
         }
     };
@@ -766,6 +807,9 @@ pub fn train_with(
             }
             let gn = clip_grad_norm(&vars, p.grad_clip);
             opt.step()?;
+            if p.ema > 0.0 {
+                ema_step(&mut st.ema, policy, p.ema)?;
+            }
             st.update += 1;
             st.steps.push(StepLog { update: st.update, epoch, lr: st.lr, lambda: lam, parts, grad_norm: gn });
             train_sum.add(parts, 1.0);
@@ -774,6 +818,15 @@ pub fn train_with(
         policy.reset();
         let mut train_mean = Parts::default();
         train_mean.add(train_sum, 1.0 / n_batches.max(1) as f64);
+        // With averaging, the epoch is judged (and kept) by the average; training goes on from
+        // the live weights.
+        let live = if p.ema > 0.0 {
+            let live = param_copies(policy);
+            set_params(policy, &st.ema)?;
+            Some(live)
+        } else {
+            None
+        };
         let val = evaluate(policy, data, &val_w, p, lambda(p, opts.update_offset + st.update))?;
         ensure!(val.loss.is_finite(), "epoch {epoch}: validation loss is {}", val.loss);
         let cl = match (&mut opts.closed_loop, p.closed_loop_every) {
@@ -789,6 +842,9 @@ pub fn train_with(
             st.best_score = score;
             st.best_epoch = epoch;
             st.best = checkpoint::copy_tensors(policy);
+        }
+        if let Some(live) = live {
+            set_params(policy, &live)?;
         }
         let e = EpochLog { epoch, updates: st.update, lr: st.lr, train: train_mean, val, closed_loop: cl, best: is_best };
         on_epoch(&e);
@@ -958,6 +1014,7 @@ pub mod resume {
         let mut tensors: Vec<(String, Tensor)> = Vec::new();
         tensors.extend(checkpoint::named_tensors(policy).into_iter().map(|(k, t)| (format!("policy/{k}"), t)));
         tensors.extend(st.best.iter().map(|(k, t)| (format!("best/{k}"), t.shallow_clone())));
+        tensors.extend(st.ema.iter().map(|(k, t)| (format!("ema/{k}"), t.shallow_clone())));
         tensors.extend(opt.state_tensors("adamw/"));
         tensors.push(("log/steps".into(), steps_tensor(&st.steps)));
         tensors.push(("log/epochs".into(), epochs_tensor(&st.epochs)));
@@ -987,6 +1044,10 @@ pub mod resume {
                 ensure!(s.size() == t.size() && s.kind() == t.kind(), "{prefix}{k}: {:?} {:?}, the policy's {:?} {:?}", s.size(), s.kind(), t.size(), t.kind());
             }
         }
+        let ema_names: Vec<String> = if p.ema > 0.0 { super::param_copies(policy).into_iter().map(|(k, _)| k).collect() } else { Vec::new() };
+        for k in &ema_names {
+            ensure!(stored.contains_key(&format!("ema/{k}")), "no tensor ema/{k}");
+        }
         let step_rows = rows(stored.get("log/steps").context("no log/steps")?, 9, "log/steps")?;
         let epoch_rows = rows(stored.get("log/epochs").context("no log/epochs")?, EPOCH_COLUMNS, "log/epochs")?;
         ensure!(epoch_rows.len() == epoch + 1 && step_rows.len() == update, "the logs ({} epochs, {} updates) do not match epoch {epoch}, update {update}", epoch_rows.len(), step_rows.len());
@@ -1001,6 +1062,7 @@ pub mod resume {
         let pick = |prefix: &str| -> Vec<(String, Tensor)> { current.iter().map(|(k, _)| (k.clone(), stored[&format!("{prefix}{k}")].shallow_clone())).collect() };
         checkpoint::restore(policy, &pick("policy/"))?;
         let best = pick("best/");
+        let ema = ema_names.iter().map(|k| (k.clone(), stored[&format!("ema/{k}")].shallow_clone())).collect();
         let steps = step_rows
             .iter()
             .map(|r| StepLog { update: r[0] as usize, epoch: r[1] as usize, lr: r[2], lambda: r[3], parts: parts(&r[4..8]), grad_norm: r[8] })
@@ -1018,7 +1080,7 @@ pub mod resume {
             })
             .collect();
         let sched = Plateau::from_state(Plateau::new(p.plateau_factor, p.plateau_patience, p.plateau_threshold, p.min_lr), sched_best, sched_bad);
-        Ok(Some(LoopState { epoch, update, lr, sched, rng: Rng::from_state(rng), steps, epochs, best_score, best_epoch, best }))
+        Ok(Some(LoopState { epoch, update, lr, sched, rng: Rng::from_state(rng), steps, epochs, best_score, best_epoch, best, ema }))
     }
 }
 

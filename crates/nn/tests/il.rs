@@ -295,3 +295,50 @@ fn exclude_start_keeps_the_runs_own_training() {
     let after = il::evaluate(pol.as_mut(), &data, &il::validation_windows(&data, &wild).unwrap(), &wild, 0.0).unwrap().kl;
     assert!((after - best).abs() <= 1e-6 * best.abs(), "the policy holds {after}, its best epoch scored {best}");
 }
+
+/// `ema`: the epochs are judged and kept by the average of the weights. A negligible decay
+/// (the average is the live weights, bit for bit) reproduces plain training exactly, so the
+/// swap between the average and the live weights loses nothing; a decay of 1 never moves the
+/// average, so the run keeps its starting weights however it trained; a real decay changes the
+/// result, and a killed averaging run resumes to the same bytes.
+#[test]
+fn averaged_weights_are_what_is_judged_and_kept() {
+    let cfg = mlp_cfg();
+    let mut notes = Vec::new();
+    let plain = il_params(3, 3e-3);
+    let (r, plain_bytes) = run_with(&cfg, &plain, 0, &mut il::TrainOptions::default(), &mut notes);
+    let plain_r = r.unwrap();
+    let (r, tiny_bytes) = run_with(&cfg, &il::IlParams { ema: 1e-300, ..plain.clone() }, 0, &mut il::TrainOptions::default(), &mut notes);
+    r.unwrap();
+    assert!(tiny_bytes == plain_bytes, "a negligible decay changed the run");
+
+    // Decay 1: every epoch scores as the start (up to the normaliser, which learns online), and
+    // the start is kept.
+    tch::set_num_threads(1);
+    let data = teacher_dataset(20, 40, 1);
+    let mut pol = policy::build(&cfg, None, 0).unwrap();
+    let start: Vec<Vec<f32>> = checkpoint::copy_tensors(pol.as_ref()).iter().map(|(_, t)| Vec::<f32>::try_from(t.flatten(0, -1).to_kind(tch::Kind::Float)).unwrap()).collect();
+    let frozen = il::train(pol.as_mut(), &data, &il::IlParams { ema: 1.0, ..plain.clone() }, 0, |_| {}).unwrap();
+    let v0 = frozen.epochs[0].val.kl;
+    assert!(frozen.epochs.iter().all(|e| (e.val.kl - v0).abs() < 1e-3 * v0), "{:?}", frozen.epochs.iter().map(|e| e.val.kl).collect::<Vec<_>>());
+    assert!(plain_r.epochs.last().unwrap().val.kl < 0.9 * plain_r.epochs[0].val.kl, "plain training did not learn: the check would prove nothing");
+    let kept: Vec<(String, tch::Tensor)> = checkpoint::copy_tensors(pol.as_ref());
+    for ((k, t), s) in kept.iter().zip(&start) {
+        if k.starts_with("obs_norm") {
+            continue; // the normaliser learns online either way
+        }
+        assert_eq!(&Vec::<f32>::try_from(t.flatten(0, -1).to_kind(tch::Kind::Float)).unwrap(), s, "{k} moved");
+    }
+
+    // A real decay: another result, and a killed run resumes to the same bytes.
+    let avg = il::IlParams { ema: 0.9, ..il_params(4, 3e-3) };
+    let (r, want) = run_with(&cfg, &avg, 0, &mut il::TrainOptions::default(), &mut notes);
+    r.unwrap();
+    assert!(want != plain_bytes);
+    let scratch = tempfile::tempdir().unwrap();
+    let opts = |stop: Option<usize>| il::TrainOptions { resume_dir: Some(scratch.path()), resume_key: "k".into(), stop_after_epoch: stop, ..Default::default() };
+    assert!(run_with(&cfg, &avg, 0, &mut opts(Some(2)), &mut notes).0.is_err());
+    let (r, bytes) = run_with(&cfg, &avg, 0, &mut opts(None), &mut notes);
+    assert_eq!(r.unwrap().resumed_from, Some(2), "{notes:?}");
+    assert!(bytes == want, "the resumed averaging run differs from the uninterrupted one");
+}

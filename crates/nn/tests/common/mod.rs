@@ -152,5 +152,6 @@ pub fn il_params(epochs: usize, lr: f64) -> IlParams {
         split: il::SplitRule::Random,
         closed_loop_every: 0,
         order: il::WindowOrder::Shuffled,
+        ema: 0.0,
     }
 }

@@ -215,5 +215,6 @@ pub fn il_params() -> flypipe_nn::il::IlParams {
         split: SplitRule::Random,
         closed_loop_every: 0,
         order: flypipe_nn::il::WindowOrder::Shuffled,
+        ema: 0.0,
     }
 }
