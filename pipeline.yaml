@@ -290,7 +290,7 @@ stages:
         balance: blocks        # our choice (the paper: one Gaussian, every dimension summed): each block of the action layout (42 joint targets, 6 adhesion levels) weighs the same in the loss (dimension weights act_dim / (blocks x block size)), so 6 binary adhesion dimensions (variance ~1 each) cannot drown the joint targets; the reported KL stays the plain sum. also sum
         split: dataset         # our choice: validate on the dataset's held-out episodes (rollouts.heldout_seeds, rollouts.heldout_commands), not on a random fraction (val_fraction, split_seed: used by split: random only)
         closed_loop_every: 0   # our choice: closed-loop check every N epochs (0: none); select_by: closed_loop needs it. Measured (2026-12-19, MLP seed 1, 6 epochs + 5 DAgger rounds, 48 closed-loop episodes in the report): select_by closed_loop with a check every epoch survives 41/48 (1,637 s), select_by kl 44/48 (966 s); the 12-episode check (il.closed_loop.check) swings by 0.1-0.25 in survival from epoch to epoch
-        ema: 0.0               # our choice: Polyak averaging of the weights, decay per update (flypipe_nn::il: validation, the closed-loop check, the kept epoch and the result use the average, training continues from the live weights; each DAgger round's average starts from the weights it starts from). 0: off, the weights as trained
+        ema: 0.998             # our choice (paper silent): Polyak averaging of the weights, decay per update (flypipe_nn::il: validation, the closed-loop check, the kept epoch and the result use the average, training continues from the live weights; each DAgger round's average starts from the weights the round starts from; time constant ~500 updates). 0: off, the weights as trained. Measured (2026-12-19, MLP, demo data, the walking schedule -S 'il.train={max_sequences_per_epoch: 0, epochs: 6, ema: 0.998}' -S 'il.dagger={rounds: 5, episodes_per_task: 2, epochs_per_round: 2}', 96 report episodes, the expert 94/96 and 8.5 deg on the same): seed 1 93/96 survive (without averaging 87/96), horizon angle error 10.9 deg (19.5), held-out R^2 joints 0.995 (0.974); seed 0 92/96, 11.6 deg, R^2 0.995. The demo and toy profiles set 0 (their ~600 and ~60 updates are too few for a 500-update average, which would still hold 30% or more of the initial weights)
 
       dagger:                  # flypipe_rl::dagger (Ross et al. 2011): roll the policy out, label the states it visits with the expert, aggregate, retrain; the original data set is round 0
         rounds: 0              # our choice: off by default. Measured (2026-12-17, MLP seed 0, demo data, 6 epochs of every sequence first, 2 roll-outs per task and 2 epochs per round): closed-loop survival 1/24 with 0 rounds, 18/24 with 3, 22/24 with 5 (8/8 on the straight commands; angle error within 2x the expert's on 5 of 6 commands); the demo profile affords 1. The FlyGM (seed 0) on the 3-round schedule (4,242 updates, 120 min on this CPU at one thread beside other work): 0/12, roll-outs surviving 0.17, 0.21, 0.21 in rounds 1-3 where the MLP's survived 0.96, 0.79, 0.62; held-out R^2 joints 0.70 against the MLP's 0.97
@@ -480,7 +480,7 @@ profiles:
     il.flygm: {channels: 8, enc_dim: 8, descriptor_dim: 4, psi_hidden: [8], dec_hidden: [32]}
     il.mlp: {hidden: [64, 64, 64, 64]}
     il.snn: {widths: [16, 64, 64, 64, 64]}
-    il.train: {epochs: 8, batch_size: 8, lr: 3.0e-3, max_sequences_per_epoch: 64}   # our choice: a larger lr so ~60 updates show learning
+    il.train: {epochs: 8, batch_size: 8, lr: 3.0e-3, max_sequences_per_epoch: 64, ema: 0.0}   # our choice: a larger lr so ~60 updates show learning; no weight averaging at ~60 updates
     il.closed_loop: {num_envs: 2, bank: {per_command: 2}, report: {episodes_per_task: 1}}   # CI: two 120-step episodes for the report
     ppo.matrix.seed: [0]
     ppo.bank: {per_command: 2}
@@ -540,7 +540,7 @@ profiles:
     # GNNs: far past the study's hour. The same budget for every model is the rule, so the demo
     # keeps ~600 updates for all of them (its IL policies do not walk yet; PPO and eval start
     # from them) and the walking schedule is for a bigger machine or a GPU.
-    il.train: {epochs: 3, batch_size: 8, lr: 1.0e-3, max_sequences_per_epoch: 1200, max_val_sequences: 64}   # 450 updates + 150 per DAgger round, the same for every model
+    il.train: {epochs: 3, batch_size: 8, lr: 1.0e-3, max_sequences_per_epoch: 1200, max_val_sequences: 64, ema: 0.0}   # 450 updates + 150 per DAgger round, the same for every model; no weight averaging at this budget (il.train.ema)
     il.dagger: {rounds: 1, epochs_per_round: 1}
     il.closed_loop: {report: {episodes_per_task: 1}}
     ppo.matrix.model: [flygm, flygm_unweighted, rewired, erdos_renyi, mlp, snn, gcn, edgecnn, gat, sage, pna]   # = il.matrix.model
