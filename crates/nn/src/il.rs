@@ -1044,7 +1044,7 @@ pub mod resume {
                 ensure!(s.size() == t.size() && s.kind() == t.kind(), "{prefix}{k}: {:?} {:?}, the policy's {:?} {:?}", s.size(), s.kind(), t.size(), t.kind());
             }
         }
-        let ema_names: Vec<String> = if p.ema > 0.0 { super::param_copies(policy).into_iter().map(|(k, _)| k).collect() } else { Vec::new() };
+        let ema_names: Vec<String> = if p.ema > 0.0 { policy.var_store().variables().into_keys().collect() } else { Vec::new() };
         for k in &ema_names {
             ensure!(stored.contains_key(&format!("ema/{k}")), "no tensor ema/{k}");
         }

@@ -17,6 +17,7 @@
 
 use crate::closed_loop::{EpisodeResult, Labelled};
 use flypipe_sim::vec_env::Task;
+use flypipe_sim::world::World;
 use anyhow::{ensure, Result};
 use flypipe_dataset::{Dataset, Episode};
 use serde::{Deserialize, Serialize};
@@ -73,7 +74,7 @@ impl DaggerParams {
 /// The extra roll-outs of a round under [`DaggerParams::focus`]: `extra` episodes over
 /// `tasks`, each task's share proportional to its failed (terminated) roll-outs in `previous`
 /// (largest remainder, ties to the earlier task); when none failed, spread evenly in task
-/// order. Episode seeds continue [`flypipe_sim::world::World::eval_list`]'s numbering after
+/// order. Episode seeds continue [`World::eval_list`]'s numbering after
 /// the round's `base` episodes, so none repeats a seed of the round's base list.
 pub fn focus_list(tasks: &[Task], previous: &[EpisodeResult], extra: usize, seed: u64, base: usize) -> Vec<(Task, u64)> {
     if tasks.is_empty() || extra == 0 {
@@ -97,7 +98,7 @@ pub fn focus_list(tasks: &[Task], previous: &[EpisodeResult], extra: usize, seed
     let mut out = Vec::with_capacity(extra);
     for (t, &n) in tasks.iter().zip(&share) {
         for _ in 0..n {
-            out.push((t.clone(), seed.wrapping_mul(1_000_003).wrapping_add((base + out.len()) as u64)));
+            out.push((t.clone(), World::episode_seed(seed, base + out.len())));
         }
     }
     out

@@ -7,10 +7,13 @@
 //! termination at 180 degrees ([`flypipe_sim::metrics`]), the other tracking metrics are over
 //! the steps survived.
 
-use crate::closed_loop::EpisodeResult;
+use crate::closed_loop::{self, Driver, EpisodeResult};
+use anyhow::Result;
 use flypipe_nn::il::ClosedLoopScore;
-use flypipe_sim::rollout::StartKind;
+use flypipe_nn::Policy;
+use flypipe_sim::vec_env::{AutoReset, Task};
 use flypipe_sim::walk::Command;
+use flypipe_sim::world::World;
 use serde_json::{json, Value};
 
 /// The goal's bound on the policy's horizon angle error, as a multiple of the expert's.
@@ -44,35 +47,46 @@ fn group(c: Command, eps: &[&EpisodeResult]) -> Value {
     })
 }
 
-/// Per command, in order of first appearance: [`group`]'s means over its episodes.
-pub fn by_command(r: &[EpisodeResult]) -> Vec<Value> {
-    let mut cmds: Vec<Command> = Vec::new();
+/// The distinct `key`s of `r`'s episodes, in order of first appearance.
+fn first_seen<K: PartialEq + Copy>(r: &[EpisodeResult], key: impl Fn(&EpisodeResult) -> K) -> Vec<K> {
+    let mut keys: Vec<K> = Vec::new();
     for e in r {
-        if !cmds.contains(&e.task.cmd) {
-            cmds.push(e.task.cmd);
+        let k = key(e);
+        if !keys.contains(&k) {
+            keys.push(k);
         }
     }
-    cmds.iter().map(|c| group(*c, &r.iter().filter(|e| e.task.cmd == *c).collect::<Vec<_>>())).collect()
+    keys
+}
+
+/// Per command, in order of first appearance: [`group`]'s means over its episodes.
+pub fn by_command(r: &[EpisodeResult]) -> Vec<Value> {
+    first_seen(r, |e| e.task.cmd).into_iter().map(|c| group(c, &r.iter().filter(|e| e.task.cmd == c).collect::<Vec<_>>())).collect()
 }
 
 /// Per task (command x start kind), in order of first appearance: [`group`]'s means plus
 /// `start` (`rest` or `walking`). Gait initiation from rest and walking starts fail
 /// differently; this is where the report shows it.
 pub fn by_task(r: &[EpisodeResult]) -> Vec<Value> {
-    let mut keys: Vec<(Command, StartKind)> = Vec::new();
-    for e in r {
-        let k = (e.task.cmd, e.task.start);
-        if !keys.contains(&k) {
-            keys.push(k);
-        }
-    }
-    keys.iter()
-        .map(|&(c, s)| {
+    first_seen(r, |e| (e.task.cmd, e.task.start))
+        .into_iter()
+        .map(|(c, s)| {
             let mut v = group(c, &r.iter().filter(|e| e.task.cmd == c && e.task.start == s).collect::<Vec<_>>());
             v["start"] = json!(s.as_str());
             v
         })
         .collect()
+}
+
+/// The report's two runs: `policy` (its mean action) and then the expert over the same
+/// `episodes`, each on its own `num_envs` environments of `world` (at most one per episode)
+/// stepped on `threads` threads; the policy's state is cleared afterwards.
+pub fn run(world: &World, policy: &mut dyn Policy, episodes: &[(Task, u64)], num_envs: usize, threads: usize) -> Result<(Vec<EpisodeResult>, Vec<EpisodeResult>)> {
+    let n = num_envs.min(episodes.len()).max(1);
+    let pr = closed_loop::run(Driver::Policy(&mut *policy), &mut world.env(n, threads, AutoReset::Off)?, episodes, false)?.0;
+    policy.reset();
+    let er = closed_loop::run(Driver::Expert, &mut world.env(n, threads, AutoReset::Off)?, episodes, false)?.0;
+    Ok((pr, er))
 }
 
 /// The goal on one report: survival >= [`GOAL_STRAIGHT_SURVIVAL`] over the straight commands'
@@ -98,7 +112,7 @@ pub fn goal(policy: &[EpisodeResult], expert: &[EpisodeResult]) -> Value {
 /// task, and the goal.
 pub fn report_json(policy: &[EpisodeResult], expert: &[EpisodeResult]) -> Value {
     json!({
-        "policy": crate::closed_loop::summary(policy), "expert": crate::closed_loop::summary(expert),
+        "policy": closed_loop::summary(policy), "expert": closed_loop::summary(expert),
         "policy_by_command": by_command(policy), "expert_by_command": by_command(expert),
         "policy_by_task": by_task(policy), "expert_by_task": by_task(expert),
         "goal": goal(policy, expert),
@@ -109,7 +123,7 @@ pub fn report_json(policy: &[EpisodeResult], expert: &[EpisodeResult]) -> Value 
 mod tests {
     use super::*;
     use flypipe_sim::metrics::HorizonMetrics;
-    use flypipe_sim::vec_env::Task;
+    use flypipe_sim::rollout::StartKind;
     use flypipe_sim::walk::EpisodeMetrics;
 
     /// An episode of `task` that survives or not, with horizon angle error `angle`.

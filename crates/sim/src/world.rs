@@ -140,14 +140,19 @@ impl World {
     }
 
     /// A fixed evaluation list: every task of `tasks` `episodes_per_task` times, episode seeds
-    /// from `seed` (task-major within each repetition).
+    /// from `seed` (task-major within each repetition; [`World::episode_seed`] of the index).
     pub fn eval_list(tasks: &[Task], episodes_per_task: usize, seed: u64) -> Vec<(Task, u64)> {
         let mut out = Vec::with_capacity(tasks.len() * episodes_per_task);
         for k in 0..episodes_per_task {
             for (i, t) in tasks.iter().enumerate() {
-                out.push((t.clone(), seed.wrapping_mul(1_000_003).wrapping_add((k * tasks.len() + i) as u64)));
+                out.push((t.clone(), World::episode_seed(seed, k * tasks.len() + i)));
             }
         }
         out
+    }
+
+    /// The episode seed at `index` of a list drawn from `seed` ([`World::eval_list`]).
+    pub fn episode_seed(seed: u64, index: usize) -> u64 {
+        seed.wrapping_mul(1_000_003).wrapping_add(index as u64)
     }
 }

@@ -16,10 +16,8 @@
 
 use anyhow::{bail, Context, Result};
 use flypipe_nn::checkpoint::Trained;
-use flypipe_rl::closed_loop::{self, Driver};
 use flypipe_rl::report;
 use flypipe_sim::calibrate::Calibration;
-use flypipe_sim::vec_env::AutoReset;
 use flypipe_sim::world::{BankConfig, EnvSpec, World};
 use std::path::{Path, PathBuf};
 
@@ -56,10 +54,7 @@ fn main() -> Result<()> {
     let flygym = flypipe_sim::flygym_data_dir(&project)?;
     let world = World::build(&flygym, Calibration::read(Path::new(calibrate.as_str()))?, EnvSpec::read(Path::new(rollouts.as_str()))?, &bank, threads)?;
     let list = World::eval_list(&world.tasks, episodes, seed);
-    let mut env = world.env(num_envs.min(list.len()).max(1), threads, AutoReset::Off)?;
-    let pr = closed_loop::run(Driver::Policy(pol.as_mut()), &mut env, &list, false)?.0;
-    let mut env = world.env(num_envs.min(list.len()).max(1), threads, AutoReset::Off)?;
-    let er = closed_loop::run(Driver::Expert, &mut env, &list, false)?.0;
+    let (pr, er) = report::run(&world, pol.as_mut(), &list, num_envs, threads)?;
 
     println!("{}: {} episodes ({episodes} per task, seed {seed}), {}", il_out.display(), list.len(), trained.data_source("the policy and the expert on the same episodes")?);
     println!("{:>8} {:>7} {:>8} {:>3} | {:>6} {:>8} {:>8} | {:>6} {:>8} {:>8} | {:>6}", "start", "v cm/s", "psi", "n", "surv", "h.angle", "s.angle", "E surv", "E h.ang", "E s.ang", "ratio");

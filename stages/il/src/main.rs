@@ -350,9 +350,7 @@ fn main() {
         let closed = match &world {
             Some(w) => {
                 let list = World::eval_list(&w.tasks, cl.report.episodes_per_task, cl.report.seed);
-                let pr = run_list(pol.as_mut(), &list, &RunOptions::default())?.results;
-                let mut env = w.env(cl.num_envs.min(list.len()).max(1), threads, AutoReset::Off)?;
-                let er = closed_loop::run(Driver::Expert, &mut env, &list, false)?.0;
+                let (pr, er) = report::run(w, pol.as_mut(), &list, cl.num_envs, threads)?;
                 eprintln!("il[{name}, seed {seed}]: closed loop: {}", closed_loop::summary(&pr));
                 eprintln!("il[{name}, seed {seed}]: expert on the same episodes: {}", closed_loop::summary(&er));
                 Some((pr, er))
