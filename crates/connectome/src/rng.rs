@@ -10,14 +10,8 @@ pub struct Rng {
     s: [u64; 4],
 }
 
-/// One SplitMix64 step: advances `state` and returns the mixed output.
-pub fn splitmix64(state: &mut u64) -> u64 {
-    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    let mut z = *state;
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
+/// One SplitMix64 step (the workspace's one copy, `flypipe_rng`), this generator's seeder.
+pub use flypipe_rng::splitmix64;
 
 impl Rng {
     /// A generator whose whole stream is determined by `seed`.
@@ -86,14 +80,6 @@ impl Rng {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn splitmix_reference_values() {
-        // Reference output of SplitMix64 from seed 1234567 (Vigna's splitmix64.c).
-        let mut s = 1234567u64;
-        assert_eq!(splitmix64(&mut s), 6457827717110365317);
-        assert_eq!(splitmix64(&mut s), 3203168211198807973);
-    }
 
     #[test]
     fn deterministic_and_in_range() {

@@ -62,13 +62,7 @@ pub fn teacher_ambiguity(s: &Steps, obs_dim: usize, act_dim: usize, blocks: &[(S
     av.iter_mut().for_each(|v| *v /= n.max(1) as f64);
     // Queries: a SplitMix64 stream.
     let mut state = seed;
-    let mut next = || {
-        state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut x = state;
-        x = (x ^ (x >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        x = (x ^ (x >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        x ^ (x >> 31)
-    };
+    let mut next = || flypipe_rng::splitmix64(&mut state);
     let mut sq = vec![0f64; act_dim];
     let mut dist = 0f64;
     let mut counted = 0usize;

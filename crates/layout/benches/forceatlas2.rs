@@ -32,7 +32,7 @@ fn synthetic_graph() -> Graph {
         cumulative.push(total);
     }
     let draw = |rng: &mut SplitMix64| {
-        let u = rng.next_f64() * total;
+        let u = rng.uniform() * total;
         cumulative.partition_point(|&c| c <= u).min(NODES - 1) as u32
     };
     let mut seen = HashSet::with_capacity(EDGES);
@@ -40,7 +40,7 @@ fn synthetic_graph() -> Graph {
     while edges.len() < EDGES {
         let (i, j) = (draw(&mut rng), draw(&mut rng));
         if i != j && seen.insert((i.min(j), i.max(j))) {
-            let synapses = (25.0 / (1.0 - rng.next_f64()).sqrt()).floor() + 1.0;
+            let synapses = (25.0 / (1.0 - rng.uniform()).sqrt()).floor() + 1.0;
             edges.push((i, j, synapses));
         }
     }

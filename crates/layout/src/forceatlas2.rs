@@ -104,7 +104,7 @@ impl StepTimes {
 pub fn initial_positions(n: usize, seed: u64) -> Vec<[f64; 2]> {
     let mut rng = SplitMix64::new(seed);
     let side = (n as f64).sqrt();
-    (0..n).map(|_| [(rng.next_f64() - 0.5) * side, (rng.next_f64() - 0.5) * side]).collect()
+    (0..n).map(|_| [(rng.uniform() - 0.5) * side, (rng.uniform() - 0.5) * side]).collect()
 }
 
 /// A ForceAtlas2 run in progress over one graph.

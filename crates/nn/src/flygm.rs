@@ -339,35 +339,6 @@ impl Policy for FlyGm {
         out
     }
 
-    fn reset(&mut self) {
-        self.h.clear();
-    }
-
-    fn reset_where(&mut self, done: &[bool]) {
-        self.h.clear_where(done);
-    }
-
-    fn detach_state(&mut self) {
-        self.h.detach();
-    }
-
-    fn state(&self) -> Vec<Tensor> {
-        self.h.get()
-    }
-
-    fn set_state(&mut self, s: Vec<Tensor>) {
-        self.h.put(s);
-    }
-
-    fn initial_state(&self, b: usize) -> Vec<Tensor> {
-        let (n, c) = (self.graph.n() as i64, self.g.channels as i64);
-        vec![Tensor::zeros([n, b as i64, c], (self.enc.ws.kind(), self.core.device()))]
-    }
-
-    fn state_batch_dims(&self) -> Vec<i64> {
-        vec![1]
-    }
-
     fn to_device(&mut self, device: tch::Device) {
         self.core.to_device(device);
         self.graph.w = self.graph.w.to_device(device);
@@ -377,15 +348,5 @@ impl Policy for FlyGm {
         self.h.clear();
     }
 
-    fn core(&self) -> &PolicyCore {
-        &self.core
-    }
-
-    fn core_mut(&mut self) -> &mut PolicyCore {
-        &mut self.core
-    }
-
-    fn graph_fingerprint(&self) -> Option<String> {
-        Some(self.graph.fingerprint.clone())
-    }
+    crate::state::node_state_policy!(channels: g.channels);
 }

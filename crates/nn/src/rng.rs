@@ -3,7 +3,7 @@
 //! run can snapshot it exactly ([`Rng::state`], [`Rng::from_state`]) and a resumed run draws
 //! the same numbers.
 //!
-//! The generator is SplitMix64 (the connectome crate's step, `flypipe_connectome::rng`):
+//! The generator is SplitMix64 (the workspace's one step, `flypipe_rng::splitmix64`):
 //! `next_u64` adds the golden-ratio increment to the state and mixes it. Derived draws:
 //!
 //! - [`Rng::uniform`]: the top 53 bits as `k / 2^53`, in `[0, 1)`;
@@ -36,7 +36,7 @@ impl Rng {
 
     /// The next 64 random bits.
     pub fn next_u64(&mut self) -> u64 {
-        flypipe_connectome::rng::splitmix64(&mut self.0)
+        flypipe_rng::splitmix64(&mut self.0)
     }
 
     /// Uniform in `[0, 1)`: the top 53 bits of [`Rng::next_u64`] divided by `2^53`.

@@ -110,3 +110,55 @@ impl NodeState {
         self.h = s.into_iter().next();
     }
 }
+
+/// The [`crate::policy::Policy`] methods every graph model shares, written once: state handling
+/// through its [`NodeState`] field `h` (`reset`, `reset_where`, `detach_state`, `state`,
+/// `set_state`; `initial_state` zeros `[N, b, C]` in its encoder's kind, `state_batch_dims`
+/// `[1]`), `core` / `core_mut` over its field `core`, and `graph_fingerprint` of its field
+/// `graph`. The argument names the field that holds `C`: `node_state_policy!(channels: g.channels)`
+/// inside `impl Policy for ...` (FlyGM and the standard GNN policies).
+macro_rules! node_state_policy {
+    (channels: $($c:ident).+) => {
+        fn reset(&mut self) {
+            self.h.clear();
+        }
+
+        fn reset_where(&mut self, done: &[bool]) {
+            self.h.clear_where(done);
+        }
+
+        fn detach_state(&mut self) {
+            self.h.detach();
+        }
+
+        fn state(&self) -> Vec<tch::Tensor> {
+            self.h.get()
+        }
+
+        fn set_state(&mut self, s: Vec<tch::Tensor>) {
+            self.h.put(s);
+        }
+
+        fn initial_state(&self, b: usize) -> Vec<tch::Tensor> {
+            let (n, c) = (self.graph.n() as i64, self.$($c).+ as i64);
+            vec![tch::Tensor::zeros([n, b as i64, c], (self.enc.ws.kind(), self.core.device()))]
+        }
+
+        fn state_batch_dims(&self) -> Vec<i64> {
+            vec![1]
+        }
+
+        fn core(&self) -> &$crate::policy::PolicyCore {
+            &self.core
+        }
+
+        fn core_mut(&mut self) -> &mut $crate::policy::PolicyCore {
+            &mut self.core
+        }
+
+        fn graph_fingerprint(&self) -> Option<String> {
+            Some(self.graph.fingerprint.clone())
+        }
+    };
+}
+pub(crate) use node_state_policy;

@@ -53,7 +53,7 @@ fn main() -> anyhow::Result<()> {
     // Per neuron: cycles per episode (1 to 4, class-dependent) and phase.
     let (freq, phase): (Vec<f64>, Vec<f64>) = labels
         .iter()
-        .map(|l| (1.0 + (class_of(l) % 4) as f64 + 0.5 * rng.f64(), std::f64::consts::TAU * rng.f64()))
+        .map(|l| (1.0 + (class_of(l) % 4) as f64 + 0.5 * rng.uniform(), std::f64::consts::TAU * rng.uniform()))
         .unzip();
     let dir: Vec<f64> = {
         let raw: Vec<f64> = (0..c).map(|k| 1.0 + k as f64 / c as f64).collect();
@@ -65,7 +65,7 @@ fn main() -> anyhow::Result<()> {
         let s = step as f64 / t as f64;
         for i in 0..n {
             let a = (std::f64::consts::TAU * freq[i] * s + phase[i]).sin();
-            states.extend(dir.iter().map(|w| (a * w + 0.3 * (2.0 * rng.f64() - 1.0)) as f32));
+            states.extend(dir.iter().map(|w| (a * w + 0.3 * (2.0 * rng.uniform() - 1.0)) as f32));
         }
     }
     println!("generate (not part of the analysis): {:.1} s", t0.elapsed().as_secs_f64());

@@ -15,7 +15,7 @@ fn episode(n: usize, seed: u64) -> (Vec<f32>, Vec<String>) {
     let names = ["optic", "optic", "optic", "central", "motor", "extra_class", ""];
     let labels: Vec<String> = (0..n).map(|i| names[(i * 7 + i / 3) % names.len()].to_string()).collect();
     let mut rng = SplitMix64::new(seed);
-    let ph: Vec<f64> = (0..n).map(|_| std::f64::consts::TAU * rng.f64()).collect();
+    let ph: Vec<f64> = (0..n).map(|_| std::f64::consts::TAU * rng.uniform()).collect();
     let mut x = Vec::with_capacity(T * n * C);
     for t in 0..T {
         for p in &ph {

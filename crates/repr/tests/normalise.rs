@@ -27,7 +27,7 @@ fn percentile_matches_hand_computed_values() {
 #[test]
 fn percentiles_match_a_full_sort() {
     let mut rng = SplitMix64::new(9);
-    let v: Vec<f32> = (0..1001).map(|_| (rng.f64() * 10.0 - 3.0) as f32).collect();
+    let v: Vec<f32> = (0..1001).map(|_| (rng.uniform() * 10.0 - 3.0) as f32).collect();
     let mut sorted = v.clone();
     sorted.sort_by(f32::total_cmp);
     for p in [0.0f64, 0.1, 5.0, 33.3, 50.0, 95.0, 99.99, 100.0] {
@@ -43,7 +43,7 @@ fn percentiles_match_a_full_sort() {
 #[test]
 fn output_in_unit_interval_with_both_ends_attained() {
     let mut rng = SplitMix64::new(2);
-    let orig: Vec<f32> = (0..10_000).map(|_| (rng.f64().powi(3) * 100.0 - 20.0) as f32).collect();
+    let orig: Vec<f32> = (0..10_000).map(|_| (rng.uniform().powi(3) * 100.0 - 20.0) as f32).collect();
     let mut v = orig.clone();
     let clip = clip_min_max(&mut v, 5.0, 95.0).unwrap();
     assert_eq!(clip.low, percentile(&orig, 5.0).unwrap());

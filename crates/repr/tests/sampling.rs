@@ -1,4 +1,4 @@
-//! Stratified downsampling: caps, seeding, class order, uniformity; the generator's reference values.
+//! Stratified downsampling: caps, seeding, class order, uniformity.
 
 mod common;
 
@@ -21,15 +21,6 @@ fn labels() -> Vec<String> {
     ];
     let flat: Vec<String> = counts.iter().flat_map(|&(k, m)| std::iter::repeat_n(k.to_string(), m)).collect();
     common::shuffled(flat.len(), 11).into_iter().map(|i| flat[i].clone()).collect()
-}
-
-#[test]
-fn splitmix64_reference_values() {
-    // Reference outputs of SplitMix64 for seed 0 (Vigna's splitmix64.c).
-    let mut r = SplitMix64::new(0);
-    assert_eq!(r.next_u64(), 0xE220_A839_7B1D_CDAF);
-    assert_eq!(r.next_u64(), 0x6E78_9E6A_A1B9_65F4);
-    assert_eq!(r.next_u64(), 0x06C4_5D18_8009_454F);
 }
 
 #[test]

@@ -1,11 +1,12 @@
 //! A small deterministic random number generator (SplitMix64), so that results depend only on
 //! the seed (never on threads or the platform's RNG).
 
-/// SplitMix64 with a Box-Muller normal.
+/// SplitMix64 (the step of `flypipe_rng`) with a Box-Muller normal.
 #[derive(Debug, Clone)]
 pub struct Rng(u64);
 
 impl Rng {
+    /// A generator from `seed` (its state is `seed` xor the golden-ratio increment).
     pub fn new(seed: u64) -> Self {
         Rng(seed ^ 0x9E37_79B9_7F4A_7C15)
     }
@@ -16,12 +17,9 @@ impl Rng {
         r.next_u64();
         r
     }
+    /// The next 64 random bits (the workspace's SplitMix64 step, `flypipe_rng`).
     pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        flypipe_rng::splitmix64(&mut self.0)
     }
     /// Uniform in [0, 1).
     pub fn uniform(&mut self) -> f64 {

@@ -10,7 +10,7 @@ pub fn random_graph(n: usize, m: usize, seed: u64) -> Graph {
         .map(|_| {
             let i = rng.below(n as u64) as u32;
             let j = rng.below(n as u64) as u32;
-            (i, j, 1.0 + 9.0 * rng.next_f64())
+            (i, j, 1.0 + 9.0 * rng.uniform())
         })
         .collect();
     Graph::from_edges(n, edges).unwrap()

@@ -33,5 +33,5 @@ pub fn shuffled(n: usize, seed: u64) -> Vec<usize> {
 
 /// Uniform in [-1, 1).
 pub fn noise(rng: &mut SplitMix64) -> f64 {
-    2.0 * rng.f64() - 1.0
+    2.0 * rng.uniform() - 1.0
 }
