@@ -307,7 +307,7 @@ stages:
         num_envs: 8            # environments stepped together
         bank: {per_command: 8, spacing: 10, seed: 0}   # = ppo.bank
         check: {episodes_per_task: 1, seed: 2000}      # the check every train.closed_loop_every epochs
-        report: {episodes_per_task: 2, seed: 1000}     # the final report: the policy and the expert on the same episodes (tasks: grid x mirrored turns x starts)
+        report: {episodes_per_task: 16, seed: 1000}    # the final report: the policy and the expert on the same episodes (tasks: grid x mirrored turns x starts; 16 per task = 192 episodes). our choice of size, measured (2026-12-20, MLP seeds 0-2 with il.train.ema 0.998, demo data, the report example on two banks of 8 per task, seeds 1000 and 3000): the goal's angle ratio at (2.09 cm/s, 3.25 rad/s) moved from 2.05 / 2.21 / 1.06 to 1.09 / 0.97 / 2.43 and at 5.68 rad/s from 1.45 / 1.20 / 1.79 to 2.99 / 2.00 / 3.46, each swing one to three falls from rest in eight (the expert falls from rest there 1 in 8 and at -5.68 rad/s 4 in 8 on the second bank): 8 per task does not decide the goal, 16 halves the weight of one fall. The demo and toy profiles keep 1 (their budget)
 
   # ---------------------------------------------------------------- PPO after imitation (paper Sec. 3.2, App. A)
   ppo:
