@@ -63,7 +63,7 @@ impl Records {
 
     fn seeds(&self, models: &[&str]) -> String {
         let s: BTreeSet<u64> = self.evals.iter().filter(|e| models.iter().any(|m| e["model"] == *m)).filter_map(|e| e["seed"].as_u64()).collect();
-        if s.is_empty() { "none".to_string() } else { s.iter().map(u64::to_string).collect::<Vec<_>>().join(", ") }
+        spread_over(&s)
     }
 
     /// Where the models' inputs came from: the graph models' connectome (synthetic or FlyWire)
@@ -101,7 +101,7 @@ impl Records {
             "Columns: the paper's commands (v cm/s, ψ rad/s), run on this body scaled by (v × {kv:.3}, ψ × {kp:.3}) = {} (the scaled grid of calibration.json){}. \
              Angle error over the whole {:.2} s horizon ({steps} control steps), every step after a termination counted at 180 degrees, so a fall never scores better than walking; \
              survival: the share of episodes reaching the horizon; the survived-steps mean is the second angle row. \
-             Ours: mean ± sample std over seeds {} of each seed's mean over {episodes} episodes per condition (walking starts, deterministic mean action). \
+             Ours: each seed's mean over {episodes} episodes per condition (walking starts, deterministic mean action); {}. \
              Data: {}; body: {}; profile: {}. Paper rows: the paper's own numbers (FlyWire v783, the flybody fly, the unscaled grid).",
             scaled.join(", "),
             if missing > 0 { format!("; {missing} column(s) not in eval_expert.spec") } else { String::new() },
@@ -177,7 +177,7 @@ impl Records {
         }
         let episodes = self.expert["episodes_per_condition"].as_u64().unwrap_or(0);
         let caption = format!(
-            "Eval KL: KL(policy ‖ expert) summed over action dimensions on the held-out validation windows, at the kept IL epoch. Avg. return: the mean closed-loop return (sum of the DeepMimic-style reward over the horizon) over every evaluation episode ({episodes} per condition), after IL + PPO and after IL alone; mean ± sample std over seeds {}. \
+            "Eval KL: KL(policy ‖ expert) summed over action dimensions on the held-out validation windows, at the kept IL epoch. Avg. return: the mean closed-loop return (sum of the DeepMimic-style reward over the horizon) over every evaluation episode ({episodes} per condition), after IL + PPO and after IL alone; {}. \
              Data: {}; profile: {}. Paper rows: App. H (FlyWire v783, flybody, the paper's reward), not comparable in scale to ours; a GNN with a paper row only was not trained in this profile (il.matrix.model). Our GNNs: il.gnn's dimension and depth on this run's connectome edges.",
             self.seeds(models),
             self.sources(models),
@@ -284,8 +284,8 @@ impl Records {
         }
         let sources: Vec<String> = graphs.into_iter().chain((!without.is_empty()).then(|| format!("no connectome for {}", without.into_iter().collect::<Vec<_>>().join(", ")))).collect();
         let caption = format!(
-            "Imitation alone (IL, before PPO), in closed loop: il.json's closing report, the policy's mean action and the expert on the same {episodes} episodes per instance (the grid commands, mirrored turns included, from rest and from walking starts; il.closed_loop.report). Columns: the grid commands (v cm/s, ψ rad/s) of calibration.json. Angle err over the whole horizon, every step after a termination counted at 180 degrees; the goal asks for ≥ 0.9 survival on the straight commands and an angle error within 2x the expert's on every command. Position err, speed and yaw rate: means over the steps survived. Mean ± sample std over seeds {}. Held-out fit (R² against the expert's variation, joint targets in radians): {}. Data: {}; profile: {}.",
-            seeds.iter().map(u64::to_string).collect::<Vec<_>>().join(", "),
+            "Imitation alone (IL, before PPO), in closed loop: il.json's closing report, the policy's mean action and the expert on the same {episodes} episodes per instance (the grid commands, mirrored turns included, from rest and from walking starts; il.closed_loop.report). Columns: the grid commands (v cm/s, ψ rad/s) of calibration.json. Angle err over the whole horizon, every step after a termination counted at 180 degrees; the goal asks for ≥ 0.9 survival on the straight commands and an angle error within 2x the expert's on every command. Position err, speed and yaw rate: means over the steps survived. Runs: {}. Held-out fit (R² against the expert's variation, joint targets in radians): {}. Data: {}; profile: {}.",
+            spread_over(&seeds),
             fit.join("; "),
             sources.join("; "),
             self.profile,
@@ -341,6 +341,17 @@ impl Records {
     }
 }
 
+/// How a caption states the spread of our rows: "mean ± sample std over seeds 0, 1, 2", or for
+/// a single seed that its row is one run (no ± std), so a lone seed never reads as a spread.
+fn spread_over(seeds: &BTreeSet<u64>) -> String {
+    let list = seeds.iter().map(u64::to_string).collect::<Vec<_>>().join(", ");
+    match seeds.len() {
+        0 => "no seed".to_string(),
+        1 => format!("one run (seed {list}), so no ± std"),
+        _ => format!("mean ± sample std over seeds {list}"),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -373,6 +384,14 @@ mod tests {
     }
 
     #[test]
+    fn a_lone_seed_is_not_called_a_spread() {
+        let set = |v: &[u64]| v.iter().copied().collect::<BTreeSet<u64>>();
+        assert_eq!(spread_over(&set(&[])), "no seed");
+        assert_eq!(spread_over(&set(&[0])), "one run (seed 0), so no ± std");
+        assert_eq!(spread_over(&set(&[2, 0, 1])), "mean ± sample std over seeds 0, 1, 2");
+    }
+
+    #[test]
     fn the_imitation_table_reads_the_reports_per_command_and_start() {
         let r = Records {
             evals: vec![],
@@ -395,6 +414,7 @@ mod tests {
         assert_eq!(row(2, "Angle err")[1].unwrap().mean, 8.0);
         assert!(t.caption.contains("FlyGM R² joints 0.900 / adhesion 0.950, goal met in 1 of 2 seed(s)"), "{}", t.caption);
         assert!(t.caption.contains("synthetic connectome for the graph models; no connectome for MLP"), "{}", t.caption);
+        assert!(t.caption.contains("Runs: mean ± sample std over seeds 0, 1."), "{}", t.caption);
         assert!(t.markdown().contains("Survival from rest"));
         // Records without any report: no table.
         let none = Records { evals: vec![], expert: Json::Null, ils: vec![json!({"model": "mlp", "closed_loop": null})], profile: "test".into() };
