@@ -12,36 +12,38 @@
 //!   stays one `u64` and each normal costs exactly two `next_u64` calls;
 //! - [`Rng::normal_tensor`]: [`Rng::normal`] drawn in row-major order into an `f32` tensor.
 
+use flypipe_rng::SplitMix64;
 use tch::Tensor;
 
 /// SplitMix64: the data-order and noise generator.
 #[derive(Debug, Clone)]
-pub struct Rng(u64);
+pub struct Rng(SplitMix64);
 
 impl Rng {
     /// A generator from a seed.
     pub fn new(seed: u64) -> Self {
-        Rng(seed)
+        Rng(SplitMix64::new(seed))
     }
 
     /// The generator whose [`Rng::state`] is `state` (continues exactly where that one was).
     pub fn from_state(state: u64) -> Self {
-        Rng(state)
+        Rng(SplitMix64::new(state))
     }
 
     /// The whole state, for a snapshot.
     pub fn state(&self) -> u64 {
-        self.0
+        self.0.state()
     }
 
     /// The next 64 random bits.
     pub fn next_u64(&mut self) -> u64 {
-        flypipe_rng::splitmix64(&mut self.0)
+        self.0.next_u64()
     }
 
-    /// Uniform in `[0, 1)`: the top 53 bits of [`Rng::next_u64`] divided by `2^53`.
+    /// Uniform in `[0, 1)`: the top 53 bits of [`Rng::next_u64`] as `k / 2^53`
+    /// (`SplitMix64::uniform`).
     pub fn uniform(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+        self.0.uniform()
     }
 
     /// Standard normal by the basic Box-Muller transform: `u1`, `u2` from [`Rng::uniform`],
