@@ -15,6 +15,8 @@
 //! environment variables the `-sys` crates read (set for the workspace in `.cargo/config.toml`,
 //! pointing into the venv that `scripts/setup.sh` makes).
 
+#![deny(missing_docs)]
+
 use std::path::PathBuf;
 
 /// Names accepted by [`rpath_for`] and [`rpath_dirs`].

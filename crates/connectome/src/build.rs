@@ -90,7 +90,12 @@ impl Default for BuildParams {
 #[derive(Debug, Clone, PartialEq)]
 pub enum ConnectionsFile {
     /// A Codex CSV(.gz); `prethresholded` for `connections.csv.gz` (pairs with >= 5 synapses only).
-    Csv { path: PathBuf, prethresholded: bool },
+    Csv {
+        /// The file.
+        path: PathBuf,
+        /// Whether it holds only pairs with >= 5 synapses.
+        prethresholded: bool,
+    },
     /// The Zenodo Feather file.
     Feather(PathBuf),
 }

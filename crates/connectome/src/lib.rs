@@ -17,6 +17,8 @@
 //! - [`synthetic`]: the stand-in generator.
 //! - [`rng`]: the seeded generator everything random uses.
 
+#![deny(missing_docs)]
+
 pub mod build;
 pub mod controls;
 pub mod csr;

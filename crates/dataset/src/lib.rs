@@ -13,6 +13,8 @@
 //! reader can cut sequences for truncated backpropagation through time without sorting.
 //! Everything opens from Python: `pyarrow.parquet.read_table("steps.parquet")`.
 
+#![deny(missing_docs)]
+
 pub mod ambiguity;
 
 use anyhow::{anyhow, bail, Context, Result};

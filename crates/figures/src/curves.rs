@@ -9,9 +9,13 @@ use plotters::prelude::*;
 /// One series: a label, x, the mean and the band half-width (0 with one seed).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Curve {
+    /// The legend entry.
     pub label: String,
+    /// The x values.
     pub x: Vec<f64>,
+    /// The mean at each x.
     pub mean: Vec<f64>,
+    /// The band's half-width at each x.
     pub std: Vec<f64>,
 }
 
@@ -60,11 +64,15 @@ pub fn tick(v: f64) -> String {
 /// A chart of several curves.
 #[derive(Debug, Clone)]
 pub struct Chart {
+    /// The title.
     pub title: String,
+    /// The x axis's label.
     pub x_label: String,
+    /// The y axis's label.
     pub y_label: String,
     /// Logarithmic y axis (values <= 0 are left out).
     pub log_y: bool,
+    /// The series drawn.
     pub curves: Vec<Curve>,
     /// A note under the title (data source, profile).
     pub note: String,

@@ -5,6 +5,8 @@
 //! and the force-directed layout), [`gait`] (Fig. 8: coxa angles and commands with phase lines), [`representation`] (Figs. 6c, 7:
 //! the neurons' reduced representation over an episode), [`snapshots`] (strips of rendered frames).
 
+#![deny(missing_docs)]
+
 pub mod connectome;
 pub mod curves;
 pub mod gait;

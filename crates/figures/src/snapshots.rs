@@ -12,23 +12,36 @@ use std::path::Path;
 
 /// One cell of a strip: a frame (RGB, `width * height * 3` bytes), or the fly had fallen.
 pub enum Cell {
-    Frame { width: u32, height: u32, rgb: Vec<u8> },
+    /// A rendered frame.
+    Frame {
+        /// Width (px).
+        width: u32,
+        /// Height (px).
+        height: u32,
+        /// RGB bytes, row-major.
+        rgb: Vec<u8>,
+    },
+    /// The episode had ended by this moment.
     Ended,
 }
 
 /// One row: who acted and the frames at each moment.
 pub struct Row {
+    /// Who acted (model, seed).
     pub label: String,
     /// How long its episode ran (ms); shown when it ended before the horizon.
     pub ended_at_ms: Option<f64>,
+    /// One cell per column.
     pub cells: Vec<Cell>,
 }
 
 /// The figure.
 pub struct Strips {
+    /// The title.
     pub title: String,
     /// Each column's time (ms).
     pub t_ms: Vec<f64>,
+    /// The rows, top to bottom.
     pub rows: Vec<Row>,
     /// Data and profile, printed under the strips.
     pub note: String,

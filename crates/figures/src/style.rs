@@ -45,7 +45,9 @@ pub fn colour(i: usize) -> RGBColor {
 /// (the paper profile's 15 models, say) stay distinct in colour or pattern.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Series {
+    /// The line's colour.
     pub colour: RGBColor,
+    /// Dash and gap (pixels); `None`: solid.
     pub dash: Option<(u32, u32)>,
 }
 

@@ -8,8 +8,11 @@ use plotters::prelude::*;
 /// One path in the xy plane (mm), with its reference.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Path2 {
+    /// The legend entry.
     pub label: String,
+    /// The thorax's path (mm).
     pub xy: Vec<(f64, f64)>,
+    /// The reference's path (mm).
     pub reference: Vec<(f64, f64)>,
     /// Whether the episode reached the horizon (a fall ends the path with a cross).
     pub survived: bool,
@@ -18,6 +21,7 @@ pub struct Path2 {
 /// Several paths on equal axes, each panel one condition.
 #[derive(Debug, Clone)]
 pub struct Trajectories {
+    /// The title.
     pub title: String,
     /// Panels: a title and its paths (one per model).
     pub panels: Vec<(String, Vec<Path2>)>,

@@ -39,6 +39,8 @@
 //! # anyhow::Ok(())
 //! ```
 
+#![deny(missing_docs)]
+
 mod forceatlas2;
 mod graph;
 mod quadtree;

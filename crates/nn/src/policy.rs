@@ -250,7 +250,16 @@ pub enum Descriptors {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Variant {
     /// A FlyGM variant; `vision: false` is blind to the observation's eye images (an ablation).
-    Graph { topology: Topology, weights: Weights, descriptors: Descriptors, vision: bool },
+    Graph {
+        /// Which graph.
+        topology: Topology,
+        /// Signed weights or unit edges.
+        weights: Weights,
+        /// The descriptor variant.
+        descriptors: Descriptors,
+        /// Whether the model sees the eye images.
+        vision: bool,
+    },
     /// The MLP baseline.
     Mlp,
     /// The SNN baseline.

@@ -12,6 +12,8 @@
 //! frame it fills ([`Frame::fly_coverage`]). [`Frame::write_png`] writes 8-bit RGB, no compression
 //! options that vary: the same pose gives the same bytes on every run.
 
+#![deny(missing_docs)]
+
 use anyhow::{anyhow, ensure, Context, Result};
 use mujoco_rs::prelude::*;
 use mujoco_rs::renderer::MjRenderer;
@@ -34,7 +36,9 @@ pub struct Camera {
 /// One rendered image, RGB, rows top to bottom.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Frame {
+    /// Width (px).
     pub width: u32,
+    /// Height (px).
     pub height: u32,
     /// `width * height * 3` bytes.
     pub rgb: Vec<u8>,

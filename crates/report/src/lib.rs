@@ -7,6 +7,8 @@
 //!
 //! [`Study`] gathers what the renderers read; [`Report`] is the rendered document's content.
 
+#![deny(missing_docs)]
+
 pub mod build_info;
 pub mod differs;
 pub mod html;

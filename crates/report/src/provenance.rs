@@ -57,9 +57,11 @@ pub struct Provenance {
     pub record: KeyRecord,
     /// Content hash of its outputs.
     pub output_hash: String,
-    /// Start and end (seconds since the epoch, UTC) and wall time of the stage process.
+    /// Start of the stage process (seconds since the epoch, UTC).
     pub started_unix: f64,
+    /// Its end (seconds since the epoch, UTC).
     pub finished_unix: f64,
+    /// Its wall time (s).
     pub wall_s: f64,
     /// Peak resident set size in bytes.
     #[serde(default)]

@@ -24,7 +24,7 @@
 //! iteration, so the same input and [`Params`] give the same bytes on the same machine.
 //! [`eigen`] holds the eigendecomposition and the sign rule; [`rng`] the generator.
 
-#![warn(missing_docs)]
+#![deny(missing_docs)]
 
 pub mod eigen;
 pub mod normalise;

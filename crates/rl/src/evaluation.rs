@@ -283,7 +283,9 @@ pub fn write_episodes(path: &Path, rows: &[Row]) -> Result<()> {
 /// Mean and (population) standard deviation.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct MeanStd {
+    /// The mean.
     pub mean: f64,
+    /// The population standard deviation.
     pub std: f64,
 }
 
@@ -297,19 +299,32 @@ impl MeanStd {
     }
 }
 
-/// One condition's summary over its episodes.
+/// One condition's summary over its episodes. The tracking metrics are over the whole horizon
+/// (a termination counts as a failure: `flypipe_sim::metrics`), except
+/// `survived_angle_error_deg`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Summary {
+    /// Episodes summarised.
     pub episodes: usize,
+    /// Fraction of the episodes that reached the time limit.
     pub survival_rate: f64,
+    /// Heading error over the horizon (deg).
     pub angle_error_deg: MeanStd,
+    /// Distance to the reference over the horizon (mm).
     pub position_error_mm: MeanStd,
+    /// Forward speed over the horizon (cm/s).
     pub forward_speed_cm_s: MeanStd,
+    /// Yaw rate over the horizon (rad/s).
     pub yaw_rate_rad_s: MeanStd,
+    /// |horizon speed - commanded speed| (cm/s).
     pub speed_error_cm_s: MeanStd,
+    /// |horizon yaw rate - commanded yaw rate| (rad/s).
     pub yaw_rate_error_rad_s: MeanStd,
+    /// Heading error over the steps survived only (deg).
     pub survived_angle_error_deg: MeanStd,
+    /// Mean undiscounted return.
     pub mean_return: f64,
+    /// Mean episode length (control steps).
     pub mean_length: f64,
 }
 

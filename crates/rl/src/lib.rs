@@ -17,6 +17,8 @@
 //! - [`logs`]: the per-update and per-episode logs (Parquet);
 //! - [`ppo`]: the resumable PPO loop with recurrent re-runs from chunk-start states.
 
+#![deny(missing_docs)]
+
 pub mod closed_loop;
 pub mod dagger;
 pub mod env;

@@ -10,6 +10,8 @@
 //! and training each document their own Box-Muller form, and their streams are part of cached
 //! results).
 
+#![deny(missing_docs)]
+
 /// One SplitMix64 step: adds the golden-ratio increment to `state` and returns the mixed value.
 #[inline]
 pub fn splitmix64(state: &mut u64) -> u64 {

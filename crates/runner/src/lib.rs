@@ -4,6 +4,8 @@
 //!
 //! The binary `flypipe` (src/main.rs) is a thin command-line layer over [`commands`].
 
+#![deny(missing_docs)]
+
 pub mod graph;
 pub mod pipeline;
 pub mod value;

@@ -114,8 +114,9 @@ pub struct Resources {
 /// When and how a stage ran, as [`Store::commit`] records it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunTiming {
-    /// Start and end, seconds since the epoch (UTC).
+    /// Start, seconds since the epoch (UTC).
     pub started_unix: f64,
+    /// End, seconds since the epoch (UTC).
     pub finished_unix: f64,
     /// Wall time of the stage process in seconds.
     pub wall_s: f64,
@@ -132,8 +133,13 @@ pub enum Lookup {
     Hit(Box<Manifest>),
     /// No entry.
     Miss,
-    /// An entry whose bytes no longer match; it has been moved to the given quarantine folder.
-    Corrupt { reason: String, moved_to: PathBuf },
+    /// An entry whose bytes no longer match; it has been moved to a quarantine folder.
+    Corrupt {
+        /// What did not match.
+        reason: String,
+        /// The quarantine folder.
+        moved_to: PathBuf,
+    },
 }
 
 /// A folder being filled by a stage.

@@ -24,7 +24,14 @@ pub enum ActionRange {
     Flygym,
     /// Per joint, the preprogrammed step's excursion at CPG magnitude `magnitude`, widened by
     /// `margin` x span on each side and to at least `min_half_width` rad around its centre.
-    Gait { magnitude: f64, margin: f64, min_half_width: f64 },
+    Gait {
+        /// The CPG magnitude whose step excursion sets the range.
+        magnitude: f64,
+        /// Widening on each side, as a fraction of the span.
+        margin: f64,
+        /// The least half-width around the centre (rad).
+        min_half_width: f64,
+    },
 }
 
 /// The action interface a body runs with: the rule and the ranges it gave (what

@@ -30,20 +30,25 @@ pub fn drive_of(m: f64, delta: f64) -> [f64; 2] {
 /// One measured grid point.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CalibPoint {
+    /// Mean drive of the two sides.
     pub m: f64,
+    /// Half the drive difference (right minus left).
     pub delta: f64,
+    /// The clipped drives (d_L, d_R) of (m, delta) ([`drive_of`]).
     pub drive: [f64; 2],
-    /// Mean forward speed and yaw rate over the point's measurement walks.
+    /// Mean forward speed over the point's measurement walks (cm/s).
     pub speed_cm_s: f64,
+    /// Mean yaw rate over the point's measurement walks (rad/s).
     pub yaw_rate_rad_s: f64,
     /// Whether every measurement walk ended without termination.
     pub ok: bool,
     /// Measurement walks averaged (each from its own seed: its own initial CPG phases).
     #[serde(default = "one")]
     pub repeats: usize,
-    /// Sample standard deviation of the walks' speeds and yaw rates (0 for one walk).
+    /// Sample standard deviation of the walks' speeds (cm/s; 0 for one walk).
     #[serde(default)]
     pub speed_sd_cm_s: f64,
+    /// Sample standard deviation of the walks' yaw rates (rad/s; 0 for one walk).
     #[serde(default)]
     pub yaw_rate_sd_rad_s: f64,
 }
@@ -112,6 +117,7 @@ pub fn measure(
 /// The measured grid at one CPG frequency, with bilinear interpolation and its inverse.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct DriveMap {
+    /// The CPG frequency the grid was measured at (Hz).
     pub cpg_freq: f64,
     /// Mean drives, increasing.
     pub ms: Vec<f64>,
@@ -132,15 +138,19 @@ pub struct Envelope {
     pub max_yaw_rate_rad_s: f64,
     /// Speed at the point of that yaw rate, cm/s.
     pub speed_at_max_yaw_cm_s: f64,
-    /// Largest left (counter-clockwise) and right (clockwise, as a positive number) yaw rate
-    /// at a measured point, rad/s; of a mirrored map both are the one side measured.
+    /// Largest left (counter-clockwise) yaw rate at a measured point, rad/s; of a mirrored map
+    /// the one side measured.
     #[serde(default)]
     pub max_left_yaw_rad_s: f64,
+    /// Largest right (clockwise, as a positive number) yaw rate at a measured point, rad/s; of
+    /// a mirrored map the one side measured.
     #[serde(default)]
     pub max_right_yaw_rad_s: f64,
 }
 
 impl DriveMap {
+    /// A map over the grid `ms` x `deltas` (both increasing, at least 2 each) with its points
+    /// row-major over (m, delta); an error if the shapes disagree.
     pub fn new(cpg_freq: f64, ms: Vec<f64>, deltas: Vec<f64>, points: Vec<CalibPoint>) -> Result<Self> {
         if ms.len() < 2 || deltas.len() < 2 || points.len() != ms.len() * deltas.len() {
             bail!("drive map needs at least a 2 x 2 grid with one point per cell corner");
@@ -290,14 +300,19 @@ pub fn grid_scaling(env: &Envelope, paper: &[[f64; 2]], margin: f64) -> (f64, f6
 pub struct Calibration {
     /// One map per measured CPG frequency.
     pub maps: Vec<DriveMap>,
+    /// The reach of each map, in the order of `maps`.
     pub envelopes: Vec<Envelope>,
-    /// Chosen CPG frequency (Hz) and its map index.
+    /// Chosen CPG frequency (Hz).
     pub cpg_freq: f64,
+    /// Index of the chosen frequency's map in `maps`.
     pub map_index: usize,
-    /// The paper's grid [v cm/s, psi rad/s] and the grid used, with the scale factors.
+    /// The paper's grid [v cm/s, psi rad/s].
     pub paper_grid: Vec<[f64; 2]>,
+    /// The grid used on this body: the paper's, scaled.
     pub grid: Vec<[f64; 2]>,
+    /// Factor from the paper's speeds to the grid's.
     pub speed_scale: f64,
+    /// Factor from the paper's yaw rates to the grid's.
     pub yaw_scale: f64,
     /// Predicted (v, psi) of each grid command through the chosen map.
     pub predicted: Vec<[f64; 2]>,

@@ -15,12 +15,19 @@ pub fn tripod_phase_biases() -> [[f64; 6]; 6] {
 /// Six coupled phase oscillators.
 #[derive(Debug, Clone)]
 pub struct Cpg {
+    /// Phases theta_i (rad, unwrapped).
     pub phases: [f64; 6],
+    /// Magnitudes r_i.
     pub magnitudes: [f64; 6],
+    /// Intrinsic frequencies nu_i (Hz).
     pub freqs: [f64; 6],
+    /// Target magnitudes R_i.
     pub amps: [f64; 6],
+    /// Coupling weights w_ij.
     pub weights: [[f64; 6]; 6],
+    /// Phase biases phi_ij (rad).
     pub biases: [[f64; 6]; 6],
+    /// Magnitude convergence rates alpha_i.
     pub convergence: [f64; 6],
 }
 

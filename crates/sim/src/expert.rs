@@ -55,8 +55,9 @@ pub struct ExpertConfig {
     pub retraction_margin: f64,
     /// Upper clip of the net correction: 80.
     pub max_correction: f64,
-    /// Persistence: initiation threshold (20) and duration (s; 20 flygym steps = 2e-3).
+    /// Persistence: initiation threshold (20).
     pub persistence_threshold: f64,
+    /// Persistence: duration (s; 20 flygym steps = 2e-3).
     pub persistence_duration: f64,
     /// Swing extension (rad): pi/4.
     pub swing_extension: f64,
@@ -85,8 +86,11 @@ impl Default for ExpertConfig {
 /// One expert controller instance (state: CPG, corrections).
 #[derive(Debug, Clone)]
 pub struct HybridTurningController {
+    /// Its parameters.
     pub cfg: ExpertConfig,
+    /// The recorded single steps the CPG phases index.
     pub steps: PreprogrammedSteps,
+    /// The central pattern generator (its phases are the controller's hidden state).
     pub cpg: Cpg,
     retraction: [f64; 6],
     stumbling: [f64; 6],

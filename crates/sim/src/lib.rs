@@ -18,6 +18,8 @@
 //! Every entry point first calls [`init`], which stops MuJoCo from writing `MUJOCO_LOG.TXT` into
 //! the working directory (warnings still go to the console).
 
+#![deny(missing_docs)]
+
 use anyhow::{Context, Result};
 use mujoco_rs::prelude::*;
 use std::path::{Path, PathBuf};

@@ -31,13 +31,21 @@ use serde::{Deserialize, Serialize};
 /// Per-episode metrics over the steps survived (module docs).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeMetrics {
+    /// Mean heading error (deg).
     pub angle_error_deg: f64,
+    /// Mean distance to the reference (mm).
     pub position_error_mm: f64,
+    /// Mean forward speed in the body frame (cm/s).
     pub forward_speed_cm_s: f64,
+    /// Net heading change over the steps survived, per second (rad/s).
     pub yaw_rate_rad_s: f64,
+    /// Control steps survived.
     pub length: usize,
+    /// Whether the episode reached its time limit.
     pub success: bool,
+    /// Why it ended ([`crate::walk::EndReason::as_str`]).
     pub end_reason: String,
+    /// Mean reward per step.
     pub mean_reward: f64,
 }
 

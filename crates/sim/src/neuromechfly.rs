@@ -67,20 +67,25 @@ pub struct FlyConfig {
     pub actuator_kp: f64,
     /// Symmetric force limit of the joint actuators (flygym `actuator_forcerange` 65).
     pub actuator_forcerange: f64,
-    /// Actuated joints: stiffness 0.05, damping 0.06.
+    /// Actuated joints' stiffness (0.05).
     pub joint_stiffness: f64,
+    /// Actuated joints' damping (0.06).
     pub joint_damping: f64,
-    /// Other joints: stiffness 1, damping 1.
+    /// Other joints' stiffness (1).
     pub non_actuated_joint_stiffness: f64,
+    /// Other joints' damping (1).
     pub non_actuated_joint_damping: f64,
     /// Neck joints' stiffness (10).
     pub neck_stiffness: f64,
-    /// Passive Tarsus2-5: stiffness 7.5, damping 0.01.
+    /// Passive Tarsus2-5 joints' stiffness (7.5).
     pub tarsus_stiffness: f64,
+    /// Passive Tarsus2-5 joints' damping (0.01).
     pub tarsus_damping: f64,
     /// Sliding, torsional, rolling friction (1, 0.005, 0.0001), fly and ground alike.
     pub friction: [f64; 3],
+    /// MuJoCo `solref` of the fly's contacts (flygym `contact_solref`).
     pub contact_solref: [f64; 2],
+    /// MuJoCo `solimp` of the fly's contacts (flygym `contact_solimp`).
     pub contact_solimp: [f64; 5],
     /// Adhesion actuators on the Tarsus5 bodies (the hybrid controller uses them).
     pub enable_adhesion: bool,

@@ -57,6 +57,7 @@ pub enum StartKind {
 }
 
 impl StartKind {
+    /// The name used in outputs (`rest`, `walking`).
     pub fn as_str(&self) -> &'static str {
         match self {
             StartKind::Rest => "rest",
@@ -89,15 +90,19 @@ impl Default for EpisodeConfig {
 pub struct EpisodeRecord {
     /// Per control step: observation before the action.
     pub obs: Vec<Vec<f32>>,
-    /// Per control step: the expert's mean action (normalised), its std, and the applied action.
+    /// Per control step: the expert's mean action (normalised).
     pub expert_mean: Vec<Vec<f32>>,
+    /// Per control step: the expert's std (normalised).
     pub expert_std: Vec<Vec<f32>>,
+    /// Per control step: the action applied.
     pub action: Vec<Vec<f32>>,
+    /// Per control step: the reward.
     pub reward: Vec<f32>,
     /// Per control step: actuated joint angles after the step (rad), for gait analysis.
     pub joint_angles: Vec<Vec<f64>>,
     /// Per control step: CPG phases after the step.
     pub cpg_phases: Vec<[f64; 6]>,
+    /// The episode's metrics over the steps survived.
     pub metrics: EpisodeMetrics,
 }
 

@@ -99,6 +99,7 @@ pub struct StartState {
     /// For a walking start, the command the expert walked under when it was captured; for a
     /// rest start, the requested command.
     pub cmd: Command,
+    /// Rest or walking.
     pub kind: StartKind,
     /// The MuJoCo state.
     pub physics: PhysicsSnapshot,

@@ -53,6 +53,7 @@ use std::sync::Arc;
 pub struct Task {
     /// The command; under a schedule, its first segment's (what the start is drawn for).
     pub cmd: Command,
+    /// How the episode starts.
     pub start: StartKind,
     /// A piecewise-constant command ([`crate::walk::Reference::scheduled`]); `None`: `cmd`
     /// throughout.
@@ -79,14 +80,22 @@ pub enum AutoReset {
     /// The env becomes inactive until [`VecEnv::reset`].
     Off,
     /// Reset at once to a task drawn uniformly from `tasks` (per-env deterministic stream).
-    Sample { tasks: Vec<Task>, seed: u64 },
+    Sample {
+        /// The tasks drawn from.
+        tasks: Vec<Task>,
+        /// Seed of the per-env draws.
+        seed: u64,
+    },
 }
 
 /// An episode that ended during a step.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct EpisodeEnd {
+    /// What the episode was asked to do.
     pub task: Task,
+    /// The episode's seed.
     pub seed: u64,
+    /// Its metrics over the steps survived.
     pub metrics: EpisodeMetrics,
 }
 

@@ -31,11 +31,15 @@ use mujoco_rs::wrappers::mj_model::traits::ModelType;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
-/// One eye camera: name, parent body, position in the parent (mm), Euler XYZ angles (rad).
+/// One eye camera.
 pub struct EyeCamera {
+    /// The camera's name.
     pub name: &'static str,
+    /// The body it is attached to.
     pub parent: &'static str,
+    /// Position in the parent (mm).
     pub pos: [f64; 3],
+    /// Euler XYZ angles (rad).
     pub euler: [f64; 3],
 }
 
@@ -64,11 +68,13 @@ pub const FLY_GROUPS: [usize; 3] = [1, 2, HIDDEN_GROUP];
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Pillar {
-    /// Centre on the floor (mm; the fly starts at the origin facing +x, +y on its left).
+    /// Centre on the floor, x (mm; the fly starts at the origin facing +x, +y on its left).
     pub x: f64,
+    /// Centre on the floor, y (mm).
     pub y: f64,
-    /// Radius and height (mm).
+    /// Radius (mm).
     pub radius: f64,
+    /// Height (mm).
     pub height: f64,
     /// Colour, RGB in [0, 1].
     pub rgb: [f64; 3],

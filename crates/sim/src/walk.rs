@@ -59,13 +59,17 @@ pub struct WalkConfig {
     pub control_dt: f64,
     /// Control steps per episode.
     pub episode_steps: usize,
-    /// Reference frames in the observation and their spacing in control steps.
+    /// Reference frames in the observation.
     pub n_ref: usize,
+    /// Spacing of the reference frames (control steps).
     pub ref_stride: usize,
+    /// Width of the reward's position term (mm).
     pub sigma_pos: f64,
+    /// Width of the reward's heading term (rad).
     pub sigma_heading: f64,
-    /// Termination thresholds (mm).
+    /// Termination: the thorax below this height (mm) ends the episode `too_low`.
     pub min_height: f64,
+    /// Termination: the thorax farther than this from the reference (mm) ends it `too_far`.
     pub max_distance: f64,
     /// Append the expert's CPG clock to the observation ([`CLOCK_SIZE`] values: per leg
     /// sin theta, cos theta and the magnitude r). A stated deviation from the paper, whose
@@ -104,7 +108,9 @@ impl Default for WalkConfig {
 /// A command: forward speed v (mm/s) and yaw rate psi (rad/s, positive = left/counter-clockwise).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Command {
+    /// Forward speed (mm/s).
     pub v: f64,
+    /// Yaw rate (rad/s, positive = left).
     pub psi: f64,
 }
 
@@ -214,14 +220,20 @@ impl Reference {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum EndReason {
+    /// Reached `episode_steps`: the only success.
     TimeLimit,
+    /// The body's z axis points down.
     Flip,
+    /// The thorax fell below `min_height`.
     TooLow,
+    /// The thorax is more than `max_distance` from the reference.
     TooFar,
+    /// Non-finite state, runaway acceleration or a MuJoCo warning.
     Physics,
 }
 
 impl EndReason {
+    /// The name used in outputs (`time_limit`, `flip`, `too_low`, `too_far`, `physics`).
     pub fn as_str(&self) -> &'static str {
         match self {
             EndReason::TimeLimit => "time_limit",
@@ -284,11 +296,17 @@ pub fn default_obs_size() -> usize {
 
 /// One walking episode on a body.
 pub struct WalkEnv<'a> {
+    /// The body simulated.
     pub body: &'a dyn Body,
+    /// The task's parameters.
     pub cfg: WalkConfig,
+    /// The MuJoCo state.
     pub data: Data,
+    /// The trajectory to track.
     pub reference: Reference,
+    /// Physics steps per control step.
     pub n_substeps: usize,
+    /// Control steps taken so far.
     pub step_i: usize,
     adhesion: Vec<f64>,
     warnings0: i64,
@@ -296,6 +314,7 @@ pub struct WalkEnv<'a> {
     clock: [f64; CLOCK_SIZE],
     /// The eye images of the current state (with `vision` on; empty otherwise).
     eyes: Vec<f32>,
+    /// Why the episode ended, once it has.
     pub done: Option<EndReason>,
 }
 

@@ -18,6 +18,8 @@
 //! }
 //! ```
 
+#![deny(missing_docs)]
+
 use anyhow::{anyhow, bail, Context, Result};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};

@@ -3,6 +3,8 @@
 //! Eval KL and average return per model), [`render`] writes each as Markdown and LaTeX with the
 //! best per column in bold, and [`paper`] holds the paper's own numbers printed beside ours.
 
+#![deny(missing_docs)]
+
 pub mod paper;
 pub mod render;
 pub mod study;

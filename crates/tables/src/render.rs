@@ -7,7 +7,9 @@ use serde::{Deserialize, Serialize};
 /// A number with its spread over seeds (`std` absent for a single seed).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Value {
+    /// The mean over seeds.
     pub mean: f64,
+    /// The sample std over seeds.
     pub std: Option<f64>,
 }
 
@@ -27,7 +29,9 @@ impl Value {
 /// Which direction is better, for the bold mark.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Better {
+    /// Lower is better (↓).
     Lower,
+    /// Higher is better (↑).
     Higher,
     /// Not compared (no bold).
     Neither,
@@ -43,6 +47,7 @@ pub struct MetricRow {
     /// Rows sharing a `compare` tag compete for the bold mark per column (e.g. every model's
     /// horizon angle error; the paper's numbers among themselves).
     pub compare: Option<String>,
+    /// Which direction of this row is better.
     pub better: Better,
     /// Decimal places.
     pub digits: usize,
@@ -51,7 +56,9 @@ pub struct MetricRow {
 /// A labelled group of metric rows (one model).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Group {
+    /// The group's label (the model).
     pub label: String,
+    /// Its metric rows.
     pub rows: Vec<MetricRow>,
 }
 
@@ -64,6 +71,7 @@ pub struct Table {
     pub columns: Vec<String>,
     /// Per column, which direction is better (overrides the rows'; empty: the rows decide).
     pub column_better: Vec<Better>,
+    /// The row groups, in print order.
     pub groups: Vec<Group>,
     /// The caption: what, under which conditions, from which data.
     pub caption: String,

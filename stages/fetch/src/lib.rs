@@ -17,6 +17,8 @@
 //!   fails at once too (offline), with a message saying what to download and where to put it,
 //!   or which mirror to set.
 
+#![deny(missing_docs)]
+
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};

@@ -11,6 +11,8 @@
 //! partners in the kept graph; ZSTD) and `layout.json` (the parameters, counts, iterations,
 //! final global speed, data source; the same bytes on every run, the timings go to the metrics).
 
+#![deny(missing_docs)]
+
 use anyhow::{bail, Context, Result};
 use arrow_array::cast::AsArray;
 use arrow_array::types::Int32Type;

@@ -17,6 +17,8 @@
 //! including a numerical blow-up) is recorded in episodes.parquet with its reason and its steps
 //! are not written.
 
+#![deny(missing_docs)]
+
 use anyhow::{Context, Result};
 use flypipe_dataset::{Dataset, Episode, ObsField, Steps, Summary};
 use flypipe_sim::calibrate::{Calibration, TrackingGains};
@@ -34,16 +36,25 @@ use std::path::Path;
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Params {
+    /// MuJoCo's settings; must equal `calibrate`'s (the drive map is measured under them).
     pub physics: Physics,
+    /// The walking task (observation, reward, terminations).
     pub walk: WalkConfig,
+    /// Settling, warm-up and action noise of each episode.
     pub episode: EpisodeConfig,
+    /// The expert's feedback on the reference error.
     pub tracking: TrackingGains,
+    /// The Gaussian teacher's std, in normalised action units.
     pub action_std: f64,
+    /// Episodes per (command, start).
     pub episodes_per_command: usize,
+    /// How episodes start (rest, walking).
     pub starts: Vec<StartKind>,
     /// Also roll out each turning command mirrored (psi -> -psi).
     pub mirror_turns: bool,
+    /// Keep only successful episodes longer than this many control steps (paper Sec. 4).
     pub min_length: usize,
+    /// Seed of the episodes' streams.
     pub seed: u64,
     /// Repetitions per (command, start) held out as `val_seed`.
     pub heldout_seeds: usize,
