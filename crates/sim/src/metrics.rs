@@ -35,7 +35,7 @@ pub struct EpisodeMetrics {
     pub angle_error_deg: f64,
     /// Mean distance to the reference (mm).
     pub position_error_mm: f64,
-    /// Mean forward speed in the body frame (cm/s).
+    /// Mean forward speed: the thorax velocity along its heading (cm/s).
     pub forward_speed_cm_s: f64,
     /// Net heading change over the steps survived, per second (rad/s).
     pub yaw_rate_rad_s: f64,
