@@ -499,44 +499,133 @@ pub fn evaluate(policy: &mut dyn Policy, data: &Dataset, wins: &[Window], p: &Il
 /// radians) and SST taken about each dimension's mean over those steps: the share of the
 /// expert's variation the policy reproduces (0: no better than the mean action).
 pub fn fit_by_block(policy: &mut dyn Policy, data: &Dataset, wins: &[Window], p: &IlParams, scale: &[f64]) -> Result<Vec<(String, f64)>> {
+    let mut groups = fit_by_group(policy, data, wins, &vec![0; wins.len()], p, scale)?;
+    Ok(groups.remove(0).1)
+}
+
+/// [`fit_by_block`] for groups of windows in one pass: `group[i]` numbers window `i`'s group
+/// (`0..n`, every number used), and the result holds, per group in order, its step count and
+/// its `(block name, R^2)` list, each group's SST about its own means (so a group of one
+/// command measures how much of the expert's gait at that command the policy reproduces).
+pub fn fit_by_group(policy: &mut dyn Policy, data: &Dataset, wins: &[Window], group: &[usize], p: &IlParams, scale: &[f64]) -> Result<Vec<(usize, Vec<(String, f64)>)>> {
     let ad = data.summary.act_dim;
     ensure!(scale.len() == ad, "{} scales for {ad} action dimensions", scale.len());
+    ensure!(group.len() == wins.len(), "{} group numbers for {} windows", group.len(), wins.len());
+    ensure!(!wins.is_empty(), "no window to measure the fit on");
+    let n_groups = group.iter().max().map_or(0, |g| g + 1);
     let od = data.summary.obs_dim;
-    let (mut pred, mut target) = (Vec::<f32>::new(), Vec::<f32>::new());
+    // Per group: the policy's and the expert's mean actions, row after row.
+    let mut pred = vec![Vec::<f32>::new(); n_groups];
+    let mut target = vec![Vec::<f32>::new(); n_groups];
     tch::no_grad(|| -> Result<()> {
-        for chunk in wins.chunks(p.batch_size) {
+        for (ci, chunk) in wins.chunks(p.batch_size).enumerate() {
             let pre = max_burn(chunk);
             let obs = gather(&data.steps.obs, od, chunk, pre, p.seq_len);
             let mu = gather(&data.steps.expert_mean, ad, chunk, pre, p.seq_len);
             warm_up(policy, &obs, chunk, pre);
             for t in pre..pre + p.seq_len {
                 let g = policy.step(&obs.get(t as i64));
-                pred.extend(Vec::<f32>::try_from(g.mean.flatten(0, -1))?);
-                target.extend(Vec::<f32>::try_from(mu.get(t as i64).flatten(0, -1))?);
+                let (yh, y) = (Vec::<f32>::try_from(g.mean.flatten(0, -1))?, Vec::<f32>::try_from(mu.get(t as i64).flatten(0, -1))?);
+                for b in 0..chunk.len() {
+                    let k = group[ci * p.batch_size + b];
+                    pred[k].extend_from_slice(&yh[b * ad..(b + 1) * ad]);
+                    target[k].extend_from_slice(&y[b * ad..(b + 1) * ad]);
+                }
             }
         }
         Ok(())
     })?;
     policy.reset();
-    let n = pred.len() / ad.max(1);
-    ensure!(n > 0, "no step to measure the fit on");
-    let mut out = Vec::new();
-    let mut d0 = 0;
-    for b in &data.summary.act_layout {
-        let (mut sse, mut sst) = (0.0f64, 0.0f64);
-        for d in d0..d0 + b.size {
-            let mean = (0..n).map(|i| target[i * ad + d] as f64).sum::<f64>() / n as f64;
-            let s2 = scale[d] * scale[d];
-            for i in 0..n {
-                let (y, yh) = (target[i * ad + d] as f64, pred[i * ad + d] as f64);
-                sse += s2 * (y - yh).powi(2);
-                sst += s2 * (y - mean).powi(2);
+    let mut out = Vec::with_capacity(n_groups);
+    for (k, (pred, target)) in pred.iter().zip(&target).enumerate() {
+        let n = pred.len() / ad.max(1);
+        ensure!(n > 0, "no step to measure the fit on (group {k} of {n_groups} has no window)");
+        let mut blocks = Vec::new();
+        let mut d0 = 0;
+        for b in &data.summary.act_layout {
+            let (mut sse, mut sst) = (0.0f64, 0.0f64);
+            for d in d0..d0 + b.size {
+                let mean = (0..n).map(|i| target[i * ad + d] as f64).sum::<f64>() / n as f64;
+                let s2 = scale[d] * scale[d];
+                for i in 0..n {
+                    let (y, yh) = (target[i * ad + d] as f64, pred[i * ad + d] as f64);
+                    sse += s2 * (y - yh).powi(2);
+                    sst += s2 * (y - mean).powi(2);
+                }
             }
+            blocks.push((b.name.clone(), if sst > 0.0 { 1.0 - sse / sst } else { f64::NAN }));
+            d0 += b.size;
         }
-        out.push((b.name.clone(), if sst > 0.0 { 1.0 - sse / sst } else { f64::NAN }));
-        d0 += b.size;
+        out.push((n, blocks));
     }
     Ok(out)
+}
+
+/// The held-out fit of one command and start ([`fit_by_command`]).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CommandFit {
+    /// The episodes' held-out split (`val_seed`, `val_command`; [`flypipe_dataset::SPLITS`]).
+    pub split: String,
+    /// Commanded speed (cm/s).
+    pub v_cm_s: f64,
+    /// Commanded yaw rate (rad/s).
+    pub psi_rad_s: f64,
+    /// `rest` or `walking`.
+    pub start: String,
+    /// Episodes whose windows are in the group.
+    pub episodes: usize,
+    /// Loss steps measured.
+    pub steps: usize,
+    /// R^2 per action block, as [`fit_by_block`].
+    pub r2: std::collections::BTreeMap<String, f64>,
+}
+
+/// The held-out fit per command and start: the windows `wins` grouped by their episode's
+/// (split, commanded speed and yaw rate, start), in that order, each group's R^2 per action
+/// block about its own means ([`fit_by_group`]): how much of the expert's gait at that
+/// command the policy reproduces on the expert's own states, the open-loop side of a
+/// closed-loop miss.
+pub fn fit_by_command(policy: &mut dyn Policy, data: &Dataset, wins: &[Window], p: &IlParams, scale: &[f64]) -> Result<Vec<CommandFit>> {
+    if wins.is_empty() {
+        return Ok(vec![]);
+    }
+    let by_id: std::collections::HashMap<i32, &flypipe_dataset::Episode> = data.episodes.iter().map(|e| (e.episode, e)).collect();
+    // Commands keyed by their exact f32 bits' decimal image (mm/s and rad/s x 1e4, rounded).
+    type Key = (String, i64, i64, String);
+    let mut keyed: Vec<(Key, i32)> = Vec::with_capacity(wins.len());
+    for w in wins {
+        let id = data.steps.episode[w.start];
+        let e = by_id.get(&id).with_context(|| format!("steps.parquet: episode {id} (row {}) is not in episodes.parquet", w.start))?;
+        keyed.push(((e.split.clone(), (e.cmd_speed as f64 * 1e4).round() as i64, (e.cmd_yaw_rate as f64 * 1e4).round() as i64, e.start.clone()), id));
+    }
+    let mut keys: Vec<Key> = keyed.iter().map(|(k, _)| k.clone()).collect();
+    keys.sort();
+    keys.dedup();
+    let mut episodes = vec![std::collections::BTreeSet::<i32>::new(); keys.len()];
+    let group: Vec<usize> = keyed
+        .iter()
+        .map(|(k, id)| {
+            let g = keys.binary_search(k).expect("every key was collected");
+            episodes[g].insert(*id);
+            g
+        })
+        .collect();
+    let fits = fit_by_group(policy, data, wins, &group, p, scale)?;
+    Ok(keys
+        .into_iter()
+        .zip(fits)
+        .zip(episodes)
+        .map(|(((split, v, psi, start), (steps, blocks)), eps)| CommandFit {
+            split,
+            // episodes.parquet holds mm/s: cm/s here, as in the closed-loop report.
+            v_cm_s: v as f64 / 1e5,
+            psi_rad_s: psi as f64 / 1e4,
+            start,
+            episodes: eps.len(),
+            steps,
+            r2: blocks.into_iter().collect(),
+        })
+        .collect())
 }
 
 /// The validation windows [`train_with`] uses for `data` under `p` (the split, the window

@@ -342,3 +342,40 @@ fn averaged_weights_are_what_is_judged_and_kept() {
     assert_eq!(r.unwrap().resumed_from, Some(2), "{notes:?}");
     assert!(bytes == want, "the resumed averaging run differs from the uninterrupted one");
 }
+
+/// The held-out fit per group of windows (il.json's `fit_r2_by_command`): one pass over every
+/// window, grouped, gives each group exactly the R^2 that a pass over that group's windows
+/// alone gives (the row-to-group bookkeeping across batches), one group is the plain
+/// `fit_by_block`, and training raises the fit (R^2 of the untrained model is far below).
+#[test]
+fn fit_by_group_matches_each_groups_own_fit() {
+    tch::set_num_threads(1);
+    let data = teacher_dataset(20, 40, 1);
+    let p = il_params(4, 3e-3);
+    let mut pol = policy::build(&mlp_cfg(), None, 0).unwrap();
+    let wins = il::validation_windows(&data, &p).unwrap();
+    assert!(wins.len() > 2 * p.batch_size, "{} windows: too few to span several batches", wins.len());
+    let scale = vec![1.0; data.summary.act_dim];
+    let before = il::fit_by_block(pol.as_mut(), &data, &wins, &p, &scale).unwrap();
+    il::train(pol.as_mut(), &data, &p, 0, |_| {}).unwrap();
+    // Three groups interleaved over the batches (window i in group i % 3).
+    let group: Vec<usize> = (0..wins.len()).map(|i| i % 3).collect();
+    let grouped = il::fit_by_group(pol.as_mut(), &data, &wins, &group, &p, &scale).unwrap();
+    assert_eq!(grouped.len(), 3);
+    for (k, (n, blocks)) in grouped.iter().enumerate() {
+        let own: Vec<il::Window> = wins.iter().zip(&group).filter(|(_, g)| **g == k).map(|(w, _)| *w).collect();
+        assert_eq!(*n, own.len() * p.seq_len, "group {k}: steps");
+        let alone = il::fit_by_block(pol.as_mut(), &data, &own, &p, &scale).unwrap();
+        for ((name, a), (name2, b)) in blocks.iter().zip(&alone) {
+            assert_eq!(name, name2);
+            assert!((a - b).abs() < 1e-9, "group {k}, {name}: {a} grouped vs {b} alone");
+        }
+    }
+    let all = il::fit_by_block(pol.as_mut(), &data, &wins, &p, &scale).unwrap();
+    let one = il::fit_by_group(pol.as_mut(), &data, &wins, &vec![0; wins.len()], &p, &scale).unwrap();
+    assert_eq!(one[0].1, all);
+    assert!(all[0].1 > before[0].1 + 0.3, "training did not raise the fit: {:?} -> {:?}", before, all);
+    // An unused group number is an error, not a NaN.
+    let gap: Vec<usize> = (0..wins.len()).map(|i| if i % 2 == 0 { 0 } else { 2 }).collect();
+    assert!(il::fit_by_group(pol.as_mut(), &data, &wins, &gap, &p, &scale).is_err());
+}

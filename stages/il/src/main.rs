@@ -13,7 +13,8 @@
 //! `closed_loop.enabled`, the report: the policy and the expert on the same list of tasks and
 //! starts (survival, angle error over the horizon and over the steps survived, position error,
 //! speed and yaw-rate tracking, per command and per task: `flypipe_rl::report`), and the
-//! held-out fit per action block (R^2, joint targets in radians).
+//! held-out fit per action block (R^2, joint targets in radians), overall and per held-out
+//! command and start.
 //!
 //! Outputs: `policy.safetensors` + `policy.json` (the kept weights and the config to rebuild
 //! them, `flypipe_nn::checkpoint`), `il_steps.parquet` and `il_epochs.parquet` (the training
@@ -345,6 +346,7 @@ fn main() {
             None => vec![1.0; cfg.act_dim],
         };
         let fit: serde_json::Map<String, serde_json::Value> = il::fit_by_block(pol.as_mut(), &data, &original_val, &p.train, &scale)?.into_iter().map(|(k, v)| (k, json!(v))).collect();
+        let fit_by_command = il::fit_by_command(pol.as_mut(), &data, &original_val, &p.train, &scale)?;
 
         // The closed-loop report: the policy and the expert on the same episodes.
         let closed = match &world {
@@ -377,7 +379,7 @@ fn main() {
             "updates": reports.iter().map(|r| r.steps.len()).sum::<usize>(), "best_epoch": report.best_epoch, "train": serde_json::to_value(&p.train)?,
             // The kept epoch's validation numbers (the paper's "Eval KL", App. H: the KL to the expert at the end of IL).
             "val_best": {"loss": best.loss, "kl": best.kl, "mu_mse": best.mu_mse, "log_std_mse": best.log_std_mse},
-            "dagger": {"params": p.dagger, "rounds": rounds}, "fit_r2": fit, "closed_loop": closed_json,
+            "dagger": {"params": p.dagger, "rounds": rounds}, "fit_r2": fit, "fit_r2_by_command": fit_by_command, "closed_loop": closed_json,
         });
         std::fs::write(out.join("il.json"), serde_json::to_string_pretty(&record)? + "\n")?;
         job.write_metrics(&json!({
@@ -412,4 +414,5 @@ fn blind_ranges(variant: Variant, summary: &flypipe_dataset::Summary, data_dir: 
         data_dir.display()
     )
 }
+
 

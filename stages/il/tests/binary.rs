@@ -156,6 +156,16 @@ fn every_model_trains_on_its_graph_and_checkpoints_reproduce() {
         // (KL falls once lambda reaches 0 after 100 updates; flypipe-nn's IL test checks that).
         let (e0, eb) = (m["val_mse_initial"].as_f64().unwrap(), m["val_mse_best"].as_f64().unwrap());
         assert!(eb < 0.85 * e0, "{model}: validation mu + log-sigma MSE {e0} -> {eb} (want -15%; the SNN is the slowest, ~-20%)");
+        // The held-out fit per command and start: groups covering every held-out window once.
+        let info: Value = serde_json::from_str(&std::fs::read_to_string(out.join("il.json")).unwrap()).unwrap();
+        let groups = info["fit_r2_by_command"].as_array().unwrap_or_else(|| panic!("{model}: no fit_r2_by_command"));
+        assert!(!groups.is_empty(), "{model}: fit_r2_by_command is empty");
+        let steps: u64 = groups.iter().map(|g| g["steps"].as_u64().unwrap()).sum();
+        let seq_len = info["train"]["seq_len"].as_u64().unwrap();
+        assert_eq!(steps, info["val_windows"].as_u64().unwrap() * seq_len, "{model}: the groups do not cover the held-out windows");
+        for g in groups {
+            assert!(g["episodes"].as_u64().unwrap() >= 1 && g["r2"]["action"].as_f64().is_some_and(f64::is_finite), "{model}: {g}");
+        }
         let ds = m["data_source"].as_str().unwrap();
         let cfg: Value = serde_json::from_str(&std::fs::read_to_string(out.join("policy.json")).unwrap()).unwrap();
         if model == "mlp" || model == "snn" {
