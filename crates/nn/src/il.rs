@@ -492,31 +492,112 @@ pub fn evaluate(policy: &mut dyn Policy, data: &Dataset, wins: &[Window], p: &Il
     Ok(sum)
 }
 
-/// The held-out fit per action block: `(block name, R^2)` of the policy's mean against the
-/// expert's on the windows `wins` (unrolled as in validation, without burn-in loss), where
-/// R^2 = 1 - SSE / SST over the block's dimensions and steps, each dimension scaled by
-/// `scale[d]` (e.g. rad per normalised unit for joint targets, so the block's R^2 is in
-/// radians) and SST taken about each dimension's mean over those steps: the share of the
-/// expert's variation the policy reproduces (0: no better than the mean action).
-pub fn fit_by_block(policy: &mut dyn Policy, data: &Dataset, wins: &[Window], p: &IlParams, scale: &[f64]) -> Result<Vec<(String, f64)>> {
+/// One action block's held-out fit ([`fit_by_block`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct BlockFit {
+    /// 1 - SSE / SST over the block's dimensions and steps, SST about each dimension's mean
+    /// over those steps (NaN where the expert's action does not vary there).
+    pub r2: f64,
+    /// sqrt(SSE / (steps x dimensions)): the error of one dimension at one step, in the scaled
+    /// units (rad for joint targets). R^2 alone misleads across commands: a slow gait's
+    /// smaller excursions lower it at the same error.
+    pub rmse: f64,
+}
+
+/// The fit of one group of windows ([`fit_by_group`]).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct GroupFit {
+    /// Loss steps measured.
+    pub steps: usize,
+    /// Per action block, in the layout's order: `(block name, fit)`.
+    pub blocks: Vec<(String, BlockFit)>,
+}
+
+/// Per action dimension, the sums a fit is made of: steps, sum and sum of squares of the
+/// expert's mean, and the squared error of the policy's; groups add up exactly.
+#[derive(Debug, Clone, Default)]
+struct FitSums {
+    n: usize,
+    y: Vec<f64>,
+    y2: Vec<f64>,
+    sse: Vec<f64>,
+}
+
+impl FitSums {
+    fn new(dims: usize) -> Self {
+        FitSums { n: 0, y: vec![0.0; dims], y2: vec![0.0; dims], sse: vec![0.0; dims] }
+    }
+
+    /// Adds one step: the expert's mean `y` and the policy's `yh`.
+    fn add_step(&mut self, y: &[f32], yh: &[f32]) {
+        self.n += 1;
+        for d in 0..y.len() {
+            let (y, yh) = (y[d] as f64, yh[d] as f64);
+            self.y[d] += y;
+            self.y2[d] += y * y;
+            self.sse[d] += (y - yh) * (y - yh);
+        }
+    }
+
+    fn merge(&mut self, o: &FitSums) {
+        self.n += o.n;
+        for d in 0..self.y.len() {
+            self.y[d] += o.y[d];
+            self.y2[d] += o.y2[d];
+            self.sse[d] += o.sse[d];
+        }
+    }
+
+    /// The fit per block of `layout`, dimension `d` scaled by `scale[d]`.
+    fn fit(&self, layout: &[flypipe_dataset::ObsField], scale: &[f64]) -> GroupFit {
+        let n = self.n as f64;
+        let mut blocks = Vec::with_capacity(layout.len());
+        let mut d0 = 0;
+        for b in layout {
+            let (mut sse, mut sst) = (0.0f64, 0.0f64);
+            for d in d0..d0 + b.size {
+                let s2 = scale[d] * scale[d];
+                sse += s2 * self.sse[d];
+                // Sum of squares about the mean; >= 0 up to rounding.
+                sst += s2 * (self.y2[d] - self.y[d] * self.y[d] / n).max(0.0);
+            }
+            let r2 = if sst > 0.0 { 1.0 - sse / sst } else { f64::NAN };
+            blocks.push((b.name.clone(), BlockFit { r2, rmse: (sse / (n * b.size as f64)).sqrt() }));
+            d0 += b.size;
+        }
+        GroupFit { steps: self.n, blocks }
+    }
+}
+
+/// The held-out fit per action block of the policy's mean against the expert's on the windows
+/// `wins` (unrolled as in validation, without burn-in loss): per block, R^2 and RMSE over its
+/// dimensions and steps ([`BlockFit`]), each dimension scaled by `scale[d]` (the body's
+/// physical units per normalised unit, e.g. rad for joint targets: `ActionInterface::unit_scales`
+/// in `flypipe-sim`): R^2 is the share of the expert's variation the policy reproduces (0: no
+/// better than the mean action).
+pub fn fit_by_block(policy: &mut dyn Policy, data: &Dataset, wins: &[Window], p: &IlParams, scale: &[f64]) -> Result<Vec<(String, BlockFit)>> {
     let mut groups = fit_by_group(policy, data, wins, &vec![0; wins.len()], p, scale)?;
-    Ok(groups.remove(0).1)
+    Ok(groups.remove(0).blocks)
 }
 
 /// [`fit_by_block`] for groups of windows in one pass: `group[i]` numbers window `i`'s group
-/// (`0..n`, every number used), and the result holds, per group in order, its step count and
-/// its `(block name, R^2)` list, each group's SST about its own means (so a group of one
-/// command measures how much of the expert's gait at that command the policy reproduces).
-pub fn fit_by_group(policy: &mut dyn Policy, data: &Dataset, wins: &[Window], group: &[usize], p: &IlParams, scale: &[f64]) -> Result<Vec<(usize, Vec<(String, f64)>)>> {
+/// (`0..n`, every number used), and the result holds, per group in order, its fit, each
+/// group's SST about its own means (so a group of one command measures how much of the
+/// expert's gait at that command the policy reproduces).
+pub fn fit_by_group(policy: &mut dyn Policy, data: &Dataset, wins: &[Window], group: &[usize], p: &IlParams, scale: &[f64]) -> Result<Vec<GroupFit>> {
+    let sums = fit_sums(policy, data, wins, group, p, scale)?;
+    Ok(sums.iter().map(|s| s.fit(&data.summary.act_layout, scale)).collect())
+}
+
+/// The per-group sums of [`fit_by_group`], after checking its inputs.
+fn fit_sums(policy: &mut dyn Policy, data: &Dataset, wins: &[Window], group: &[usize], p: &IlParams, scale: &[f64]) -> Result<Vec<FitSums>> {
     let ad = data.summary.act_dim;
     ensure!(scale.len() == ad, "{} scales for {ad} action dimensions", scale.len());
     ensure!(group.len() == wins.len(), "{} group numbers for {} windows", group.len(), wins.len());
     ensure!(!wins.is_empty(), "no window to measure the fit on");
     let n_groups = group.iter().max().map_or(0, |g| g + 1);
     let od = data.summary.obs_dim;
-    // Per group: the policy's and the expert's mean actions, row after row.
-    let mut pred = vec![Vec::<f32>::new(); n_groups];
-    let mut target = vec![Vec::<f32>::new(); n_groups];
+    let mut sums = vec![FitSums::new(ad); n_groups];
     tch::no_grad(|| -> Result<()> {
         for (ci, chunk) in wins.chunks(p.batch_size).enumerate() {
             let pre = max_burn(chunk);
@@ -527,38 +608,18 @@ pub fn fit_by_group(policy: &mut dyn Policy, data: &Dataset, wins: &[Window], gr
                 let g = policy.step(&obs.get(t as i64));
                 let (yh, y) = (Vec::<f32>::try_from(g.mean.flatten(0, -1))?, Vec::<f32>::try_from(mu.get(t as i64).flatten(0, -1))?);
                 for b in 0..chunk.len() {
-                    let k = group[ci * p.batch_size + b];
-                    pred[k].extend_from_slice(&yh[b * ad..(b + 1) * ad]);
-                    target[k].extend_from_slice(&y[b * ad..(b + 1) * ad]);
+                    let r = b * ad..(b + 1) * ad;
+                    sums[group[ci * p.batch_size + b]].add_step(&y[r.clone()], &yh[r]);
                 }
             }
         }
         Ok(())
     })?;
     policy.reset();
-    let mut out = Vec::with_capacity(n_groups);
-    for (k, (pred, target)) in pred.iter().zip(&target).enumerate() {
-        let n = pred.len() / ad.max(1);
-        ensure!(n > 0, "no step to measure the fit on (group {k} of {n_groups} has no window)");
-        let mut blocks = Vec::new();
-        let mut d0 = 0;
-        for b in &data.summary.act_layout {
-            let (mut sse, mut sst) = (0.0f64, 0.0f64);
-            for d in d0..d0 + b.size {
-                let mean = (0..n).map(|i| target[i * ad + d] as f64).sum::<f64>() / n as f64;
-                let s2 = scale[d] * scale[d];
-                for i in 0..n {
-                    let (y, yh) = (target[i * ad + d] as f64, pred[i * ad + d] as f64);
-                    sse += s2 * (y - yh).powi(2);
-                    sst += s2 * (y - mean).powi(2);
-                }
-            }
-            blocks.push((b.name.clone(), if sst > 0.0 { 1.0 - sse / sst } else { f64::NAN }));
-            d0 += b.size;
-        }
-        out.push((n, blocks));
+    if let Some(k) = sums.iter().position(|s| s.n == 0) {
+        bail!("no step to measure the fit on (group {k} of {n_groups} has no window)");
     }
-    Ok(out)
+    Ok(sums)
 }
 
 /// The held-out fit of one command and start ([`fit_by_command`]).
@@ -578,17 +639,17 @@ pub struct CommandFit {
     pub steps: usize,
     /// R^2 per action block, as [`fit_by_block`].
     pub r2: std::collections::BTreeMap<String, f64>,
+    /// RMSE per action block ([`BlockFit::rmse`]; rad for the joint targets).
+    pub rmse: std::collections::BTreeMap<String, f64>,
 }
 
-/// The held-out fit per command and start: the windows `wins` grouped by their episode's
-/// (split, commanded speed and yaw rate, start), in that order, each group's R^2 per action
-/// block about its own means ([`fit_by_group`]): how much of the expert's gait at that
-/// command the policy reproduces on the expert's own states, the open-loop side of a
-/// closed-loop miss.
-pub fn fit_by_command(policy: &mut dyn Policy, data: &Dataset, wins: &[Window], p: &IlParams, scale: &[f64]) -> Result<Vec<CommandFit>> {
-    if wins.is_empty() {
-        return Ok(vec![]);
-    }
+/// The held-out fit over all of `wins` ([`fit_by_block`]) and per command and start: the
+/// windows grouped by their episode's (split, commanded speed and yaw rate, start), in that
+/// order, each group's fit about its own means: how much of the expert's gait at that command
+/// the policy reproduces on the expert's own states, the open-loop side of a closed-loop miss.
+/// One pass over the windows gives both (the overall sums are the groups' sums).
+pub fn fit_by_command(policy: &mut dyn Policy, data: &Dataset, wins: &[Window], p: &IlParams, scale: &[f64]) -> Result<(Vec<(String, BlockFit)>, Vec<CommandFit>)> {
+    ensure!(!wins.is_empty(), "no window to measure the fit on");
     let by_id: std::collections::HashMap<i32, &flypipe_dataset::Episode> = data.episodes.iter().map(|e| (e.episode, e)).collect();
     // Commands keyed by their exact f32 bits' decimal image (mm/s and rad/s x 1e4, rounded).
     type Key = (String, i64, i64, String);
@@ -610,22 +671,30 @@ pub fn fit_by_command(policy: &mut dyn Policy, data: &Dataset, wins: &[Window], 
             g
         })
         .collect();
-    let fits = fit_by_group(policy, data, wins, &group, p, scale)?;
-    Ok(keys
+    let sums = fit_sums(policy, data, wins, &group, p, scale)?;
+    let layout = &data.summary.act_layout;
+    let mut all = FitSums::new(data.summary.act_dim);
+    sums.iter().for_each(|s| all.merge(s));
+    let by_command = keys
         .into_iter()
-        .zip(fits)
+        .zip(&sums)
         .zip(episodes)
-        .map(|(((split, v, psi, start), (steps, blocks)), eps)| CommandFit {
-            split,
-            // episodes.parquet holds mm/s: cm/s here, as in the closed-loop report.
-            v_cm_s: v as f64 / 1e5,
-            psi_rad_s: psi as f64 / 1e4,
-            start,
-            episodes: eps.len(),
-            steps,
-            r2: blocks.into_iter().collect(),
+        .map(|(((split, v, psi, start), s), eps)| {
+            let f = s.fit(layout, scale);
+            CommandFit {
+                split,
+                // episodes.parquet holds mm/s: cm/s here, as in the closed-loop report.
+                v_cm_s: v as f64 / 1e5,
+                psi_rad_s: psi as f64 / 1e4,
+                start,
+                episodes: eps.len(),
+                steps: f.steps,
+                r2: f.blocks.iter().map(|(k, b)| (k.clone(), b.r2)).collect(),
+                rmse: f.blocks.iter().map(|(k, b)| (k.clone(), b.rmse)).collect(),
+            }
         })
-        .collect())
+        .collect();
+    Ok((all.fit(layout, scale).blocks, by_command))
 }
 
 /// The validation windows [`train_with`] uses for `data` under `p` (the split, the window

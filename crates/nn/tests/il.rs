@@ -344,9 +344,11 @@ fn averaged_weights_are_what_is_judged_and_kept() {
 }
 
 /// The held-out fit per group of windows (il.json's `fit_r2_by_command`): one pass over every
-/// window, grouped, gives each group exactly the R^2 that a pass over that group's windows
-/// alone gives (the row-to-group bookkeeping across batches), one group is the plain
-/// `fit_by_block`, and training raises the fit (R^2 of the untrained model is far below).
+/// window, grouped, gives each group exactly the R^2 and RMSE that a pass over that group's
+/// windows alone gives (the row-to-group bookkeeping across batches), one group is the plain
+/// `fit_by_block`, the overall fit `fit_by_command` derives from its groups' sums is the
+/// one-pass fit over all windows, scaling the actions scales the RMSE and leaves R^2, and
+/// training raises the fit (R^2 of the untrained model is far below).
 #[test]
 fn fit_by_group_matches_each_groups_own_fit() {
     tch::set_num_threads(1);
@@ -358,23 +360,35 @@ fn fit_by_group_matches_each_groups_own_fit() {
     let scale = vec![1.0; data.summary.act_dim];
     let before = il::fit_by_block(pol.as_mut(), &data, &wins, &p, &scale).unwrap();
     il::train(pol.as_mut(), &data, &p, 0, |_| {}).unwrap();
+    let close = |a: f64, b: f64| (a - b).abs() < 1e-9 * (1.0 + a.abs());
     // Three groups interleaved over the batches (window i in group i % 3).
     let group: Vec<usize> = (0..wins.len()).map(|i| i % 3).collect();
     let grouped = il::fit_by_group(pol.as_mut(), &data, &wins, &group, &p, &scale).unwrap();
     assert_eq!(grouped.len(), 3);
-    for (k, (n, blocks)) in grouped.iter().enumerate() {
+    for (k, g) in grouped.iter().enumerate() {
         let own: Vec<il::Window> = wins.iter().zip(&group).filter(|(_, g)| **g == k).map(|(w, _)| *w).collect();
-        assert_eq!(*n, own.len() * p.seq_len, "group {k}: steps");
+        assert_eq!(g.steps, own.len() * p.seq_len, "group {k}: steps");
         let alone = il::fit_by_block(pol.as_mut(), &data, &own, &p, &scale).unwrap();
-        for ((name, a), (name2, b)) in blocks.iter().zip(&alone) {
+        for ((name, a), (name2, b)) in g.blocks.iter().zip(&alone) {
             assert_eq!(name, name2);
-            assert!((a - b).abs() < 1e-9, "group {k}, {name}: {a} grouped vs {b} alone");
+            assert!(close(a.r2, b.r2) && close(a.rmse, b.rmse), "group {k}, {name}: {a:?} grouped vs {b:?} alone");
         }
     }
     let all = il::fit_by_block(pol.as_mut(), &data, &wins, &p, &scale).unwrap();
     let one = il::fit_by_group(pol.as_mut(), &data, &wins, &vec![0; wins.len()], &p, &scale).unwrap();
-    assert_eq!(one[0].1, all);
-    assert!(all[0].1 > before[0].1 + 0.3, "training did not raise the fit: {:?} -> {:?}", before, all);
+    assert_eq!(one[0].blocks, all);
+    // The overall fit from the per-command groups' sums is the fit over all windows.
+    let (overall, by_command) = il::fit_by_command(pol.as_mut(), &data, &wins, &p, &scale).unwrap();
+    assert_eq!(by_command.iter().map(|c| c.steps).sum::<usize>(), wins.len() * p.seq_len);
+    for ((name, a), (name2, b)) in overall.iter().zip(&all) {
+        assert_eq!(name, name2);
+        assert!(close(a.r2, b.r2) && close(a.rmse, b.rmse), "{name}: {a:?} from the groups vs {b:?} in one");
+    }
+    // Actions twice as large in physical units: twice the RMSE, the same R^2.
+    let twice = il::fit_by_block(pol.as_mut(), &data, &wins, &p, &vec![2.0; data.summary.act_dim]).unwrap();
+    assert!(close(twice[0].1.rmse, 2.0 * all[0].1.rmse) && close(twice[0].1.r2, all[0].1.r2), "{twice:?} vs {all:?}");
+    assert!(all[0].1.rmse > 0.0 && all[0].1.rmse < before[0].1.rmse, "training did not lower the RMSE: {before:?} -> {all:?}");
+    assert!(all[0].1.r2 > before[0].1.r2 + 0.3, "training did not raise the fit: {:?} -> {:?}", before, all);
     // An unused group number is an error, not a NaN.
     let gap: Vec<usize> = (0..wins.len()).map(|i| if i % 2 == 0 { 0 } else { 2 }).collect();
     assert!(il::fit_by_group(pol.as_mut(), &data, &wins, &gap, &p, &scale).is_err());

@@ -56,6 +56,13 @@ impl ActionInterface {
     pub fn flygym(n_joints: usize) -> Self {
         ActionInterface { rule: ActionRange::Flygym, joint_ranges: vec![[-PI, PI]; n_joints] }
     }
+
+    /// Physical units per normalised action unit, per action dimension (the joints, then
+    /// `n_adhesion` adhesion levels): half each joint's range (rad, [`to_target`]'s slope) and
+    /// 0.5 per adhesion level (`a -> (a + 1) / 2`). What an error in actions means in the body.
+    pub fn unit_scales(&self, n_adhesion: usize) -> Vec<f64> {
+        self.joint_ranges.iter().map(|[lo, hi]| 0.5 * (hi - lo)).chain(std::iter::repeat_n(0.5, n_adhesion)).collect()
+    }
 }
 
 /// Grid of phases the [`ActionRange::Gait`] rule scans.

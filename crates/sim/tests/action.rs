@@ -56,3 +56,21 @@ fn gait_ranges_hold_the_step_and_spread_it() {
     assert!(joint_ranges(&ActionRange::Gait { magnitude: 0.0, margin: 0.25, min_half_width: 0.1 }, &steps).is_err());
     assert!(flypipe_sim::action::check_ranges(&gait[..41], 42).is_err());
 }
+
+/// `unit_scales` is the slope of the action mapping: a step of `h` in a joint's normalised
+/// action moves its target by `h x scale` rad, one in an adhesion action its level by
+/// `h x 0.5`; joints first, then the adhesion levels.
+#[test]
+fn unit_scales_are_the_mappings_slope() {
+    let steps = steps();
+    let action = ActionInterface::new(ActionRange::Gait { magnitude: 1.5, margin: 0.25, min_half_width: 0.1 }, &steps).unwrap();
+    let s = action.unit_scales(6);
+    assert_eq!(s.len(), 48);
+    let h = 0.25;
+    for (j, r) in action.joint_ranges.iter().enumerate() {
+        let slope = (to_target(0.1 + h, *r) - to_target(0.1, *r)) / h;
+        assert!((slope - s[j]).abs() < 1e-12, "joint {j}: slope {slope} vs scale {}", s[j]);
+    }
+    assert!(s[42..].iter().all(|&x| x == 0.5), "{:?}", &s[42..]);
+    assert_eq!(ActionInterface::flygym(42).unit_scales(0), vec![std::f64::consts::PI; 42]);
+}

@@ -266,8 +266,10 @@ impl Records {
             .filter_map(|&model| {
                 let rs = self.reports_of(model);
                 let r2 = |k: &str| Value::over(&rs.iter().filter_map(|r| r["fit_r2"][k].as_f64()).collect::<Vec<_>>()).map(|v| format!("{:.3}", v.mean)).unwrap_or_else(|| "n/a".into());
+                // The joints' RMSE (rad) beside R²: il.json's `fit_rmse`, absent in older records.
+                let rmse = Value::over(&rs.iter().filter_map(|r| r["fit_rmse"]["joints"].as_f64()).collect::<Vec<_>>()).map(|v| format!(" (RMSE {:.3} rad)", v.mean)).unwrap_or_default();
                 let met = rs.iter().filter(|r| r["closed_loop"]["goal"]["met"] == true).count();
-                (!rs.is_empty()).then(|| format!("{} R² joints {} / adhesion {}, goal met in {met} of {} seed(s)", display_name(model), r2("joints"), r2("adhesion"), rs.len()))
+                (!rs.is_empty()).then(|| format!("{} R² joints {}{rmse} / adhesion {}, goal met in {met} of {} seed(s)", display_name(model), r2("joints"), r2("adhesion"), rs.len()))
             })
             .collect();
         let episodes = first["closed_loop"]["policy"]["episodes"].as_u64().unwrap_or(0);
@@ -284,7 +286,7 @@ impl Records {
         }
         let sources: Vec<String> = graphs.into_iter().chain((!without.is_empty()).then(|| format!("no connectome for {}", without.into_iter().collect::<Vec<_>>().join(", ")))).collect();
         let caption = format!(
-            "Imitation alone (IL, before PPO), in closed loop: il.json's closing report, the policy's mean action and the expert on the same {episodes} episodes per instance (the grid commands, mirrored turns included, from rest and from walking starts; il.closed_loop.report). Columns: the grid commands (v cm/s, ψ rad/s) of calibration.json. Angle err over the whole horizon, every step after a termination counted at 180 degrees; the goal asks for ≥ 0.9 survival on the straight commands and an angle error within 2x the expert's on every command. Position err, speed and yaw rate: means over the steps survived. Runs: {}. Held-out fit (R² against the expert's variation, joint targets in radians): {}. Data: {}; profile: {}.",
+            "Imitation alone (IL, before PPO), in closed loop: il.json's closing report, the policy's mean action and the expert on the same {episodes} episodes per instance (the grid commands, mirrored turns included, from rest and from walking starts; il.closed_loop.report). Columns: the grid commands (v cm/s, ψ rad/s) of calibration.json. Angle err over the whole horizon, every step after a termination counted at 180 degrees; the goal asks for ≥ 0.9 survival on the straight commands and an angle error within 2x the expert's on every command. Position err, speed and yaw rate: means over the steps survived. Runs: {}. Held-out fit (R² against the expert's variation and RMSE, joint targets in radians): {}. Data: {}; profile: {}.",
             spread_over(&seeds),
             fit.join("; "),
             sources.join("; "),
@@ -372,6 +374,7 @@ mod tests {
         json!({
             "model": model, "seed": seed, "data_source": if model == "mlp" { "expert rollouts (no connectome)" } else { "synthetic connectome (connectome); expert rollouts" },
             "fit_r2": {"joints": 0.9, "adhesion": 0.95},
+            "fit_rmse": {"joints": 0.02 + 0.01 * seed as f64, "adhesion": 0.1},
             "closed_loop": {
                 "policy": {"episodes": 8},
                 "policy_by_command": [cmd(0, surv[0], angle[0]), cmd(1, surv[1], angle[1])],
@@ -412,7 +415,7 @@ mod tests {
         assert_eq!(row(1, "Angle err / expert's")[1].unwrap().mean, 1.5);
         assert!(row(1, "Angle err / expert's")[1].unwrap().std.is_none());
         assert_eq!(row(2, "Angle err")[1].unwrap().mean, 8.0);
-        assert!(t.caption.contains("FlyGM R² joints 0.900 / adhesion 0.950, goal met in 1 of 2 seed(s)"), "{}", t.caption);
+        assert!(t.caption.contains("FlyGM R² joints 0.900 (RMSE 0.025 rad) / adhesion 0.950, goal met in 1 of 2 seed(s)"), "{}", t.caption);
         assert!(t.caption.contains("synthetic connectome for the graph models; no connectome for MLP"), "{}", t.caption);
         assert!(t.caption.contains("Runs: mean ± sample std over seeds 0, 1."), "{}", t.caption);
         assert!(t.markdown().contains("Survival from rest"));

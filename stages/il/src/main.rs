@@ -13,8 +13,8 @@
 //! `closed_loop.enabled`, the report: the policy and the expert on the same list of tasks and
 //! starts (survival, angle error over the horizon and over the steps survived, position error,
 //! speed and yaw-rate tracking, per command and per task: `flypipe_rl::report`), and the
-//! held-out fit per action block (R^2, joint targets in radians), overall and per held-out
-//! command and start.
+//! held-out fit per action block (R^2 and RMSE, joint targets in radians), overall and per
+//! held-out command and start, in one pass.
 //!
 //! Outputs: `policy.safetensors` + `policy.json` (the kept weights and the config to rebuild
 //! them, `flypipe_nn::checkpoint`), `il_steps.parquet` and `il_epochs.parquet` (the training
@@ -342,11 +342,12 @@ fn main() {
         // DAgger appends its episodes after the original rows, so the original validation
         // windows still index the same rows of `data`: no second read of the dataset.
         let scale: Vec<f64> = match &world {
-            Some(w) => w.cal.action.joint_ranges.iter().map(|r| 0.5 * (r[1] - r[0])).chain(std::iter::repeat_n(0.5, flypipe_sim::Body::layout(&w.fly).n_adhesion())).collect(),
+            Some(w) => w.cal.action.unit_scales(flypipe_sim::Body::layout(&w.fly).n_adhesion()),
             None => vec![1.0; cfg.act_dim],
         };
-        let fit: serde_json::Map<String, serde_json::Value> = il::fit_by_block(pol.as_mut(), &data, &original_val, &p.train, &scale)?.into_iter().map(|(k, v)| (k, json!(v))).collect();
-        let fit_by_command = il::fit_by_command(pol.as_mut(), &data, &original_val, &p.train, &scale)?;
+        let (fit_all, fit_by_command) = il::fit_by_command(pol.as_mut(), &data, &original_val, &p.train, &scale)?;
+        let fit: serde_json::Map<String, serde_json::Value> = fit_all.iter().map(|(k, b)| (k.clone(), json!(b.r2))).collect();
+        let fit_rmse: serde_json::Map<String, serde_json::Value> = fit_all.iter().map(|(k, b)| (k.clone(), json!(b.rmse))).collect();
 
         // The closed-loop report: the policy and the expert on the same episodes.
         let closed = match &world {
@@ -379,7 +380,7 @@ fn main() {
             "updates": reports.iter().map(|r| r.steps.len()).sum::<usize>(), "best_epoch": report.best_epoch, "train": serde_json::to_value(&p.train)?,
             // The kept epoch's validation numbers (the paper's "Eval KL", App. H: the KL to the expert at the end of IL).
             "val_best": {"loss": best.loss, "kl": best.kl, "mu_mse": best.mu_mse, "log_std_mse": best.log_std_mse},
-            "dagger": {"params": p.dagger, "rounds": rounds}, "fit_r2": fit, "fit_r2_by_command": fit_by_command, "closed_loop": closed_json,
+            "dagger": {"params": p.dagger, "rounds": rounds}, "fit_r2": fit, "fit_rmse": fit_rmse, "fit_r2_by_command": fit_by_command, "closed_loop": closed_json,
         });
         std::fs::write(out.join("il.json"), serde_json::to_string_pretty(&record)? + "\n")?;
         job.write_metrics(&json!({

@@ -165,7 +165,9 @@ fn every_model_trains_on_its_graph_and_checkpoints_reproduce() {
         assert_eq!(steps, info["val_windows"].as_u64().unwrap() * seq_len, "{model}: the groups do not cover the held-out windows");
         for g in groups {
             assert!(g["episodes"].as_u64().unwrap() >= 1 && g["r2"]["action"].as_f64().is_some_and(f64::is_finite), "{model}: {g}");
+            assert!(g["rmse"]["action"].as_f64().is_some_and(|e| e.is_finite() && e > 0.0), "{model}: {g}");
         }
+        assert!(info["fit_rmse"]["action"].as_f64().is_some_and(|e| e.is_finite() && e > 0.0), "{model}: fit_rmse {}", info["fit_rmse"]);
         let ds = m["data_source"].as_str().unwrap();
         let cfg: Value = serde_json::from_str(&std::fs::read_to_string(out.join("policy.json")).unwrap()).unwrap();
         if model == "mlp" || model == "snn" {
