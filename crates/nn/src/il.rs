@@ -513,9 +513,21 @@ pub struct GroupFit {
     pub blocks: Vec<(String, BlockFit)>,
 }
 
+impl GroupFit {
+    /// R^2 per block, by name (il.json's `fit_r2`).
+    pub fn r2(&self) -> std::collections::BTreeMap<String, f64> {
+        self.blocks.iter().map(|(k, b)| (k.clone(), b.r2)).collect()
+    }
+
+    /// RMSE per block, by name (il.json's `fit_rmse`).
+    pub fn rmse(&self) -> std::collections::BTreeMap<String, f64> {
+        self.blocks.iter().map(|(k, b)| (k.clone(), b.rmse)).collect()
+    }
+}
+
 /// Per action dimension, the sums a fit is made of: steps, sum and sum of squares of the
 /// expert's mean, and the squared error of the policy's; groups add up exactly.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 struct FitSums {
     n: usize,
     y: Vec<f64>,
@@ -648,7 +660,7 @@ pub struct CommandFit {
 /// order, each group's fit about its own means: how much of the expert's gait at that command
 /// the policy reproduces on the expert's own states, the open-loop side of a closed-loop miss.
 /// One pass over the windows gives both (the overall sums are the groups' sums).
-pub fn fit_by_command(policy: &mut dyn Policy, data: &Dataset, wins: &[Window], p: &IlParams, scale: &[f64]) -> Result<(Vec<(String, BlockFit)>, Vec<CommandFit>)> {
+pub fn fit_by_command(policy: &mut dyn Policy, data: &Dataset, wins: &[Window], p: &IlParams, scale: &[f64]) -> Result<(GroupFit, Vec<CommandFit>)> {
     ensure!(!wins.is_empty(), "no window to measure the fit on");
     let by_id: std::collections::HashMap<i32, &flypipe_dataset::Episode> = data.episodes.iter().map(|e| (e.episode, e)).collect();
     // Commands keyed by their exact f32 bits' decimal image (mm/s and rad/s x 1e4, rounded).
@@ -689,12 +701,12 @@ pub fn fit_by_command(policy: &mut dyn Policy, data: &Dataset, wins: &[Window], 
                 start,
                 episodes: eps.len(),
                 steps: f.steps,
-                r2: f.blocks.iter().map(|(k, b)| (k.clone(), b.r2)).collect(),
-                rmse: f.blocks.iter().map(|(k, b)| (k.clone(), b.rmse)).collect(),
+                r2: f.r2(),
+                rmse: f.rmse(),
             }
         })
         .collect();
-    Ok((all.fit(layout, scale).blocks, by_command))
+    Ok((all.fit(layout, scale), by_command))
 }
 
 /// The validation windows [`train_with`] uses for `data` under `p` (the split, the window

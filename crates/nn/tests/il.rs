@@ -380,7 +380,7 @@ fn fit_by_group_matches_each_groups_own_fit() {
     // The overall fit from the per-command groups' sums is the fit over all windows.
     let (overall, by_command) = il::fit_by_command(pol.as_mut(), &data, &wins, &p, &scale).unwrap();
     assert_eq!(by_command.iter().map(|c| c.steps).sum::<usize>(), wins.len() * p.seq_len);
-    for ((name, a), (name2, b)) in overall.iter().zip(&all) {
+    for ((name, a), (name2, b)) in overall.blocks.iter().zip(&all) {
         assert_eq!(name, name2);
         assert!(close(a.r2, b.r2) && close(a.rmse, b.rmse), "{name}: {a:?} from the groups vs {b:?} in one");
     }

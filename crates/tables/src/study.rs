@@ -265,9 +265,10 @@ impl Records {
             .iter()
             .filter_map(|&model| {
                 let rs = self.reports_of(model);
-                let r2 = |k: &str| Value::over(&rs.iter().filter_map(|r| r["fit_r2"][k].as_f64()).collect::<Vec<_>>()).map(|v| format!("{:.3}", v.mean)).unwrap_or_else(|| "n/a".into());
+                let mean = |field: &str, k: &str| Value::over(&rs.iter().filter_map(|r| r[field][k].as_f64()).collect::<Vec<_>>()).map(|v| v.mean);
+                let r2 = |k: &str| mean("fit_r2", k).map(|m| format!("{m:.3}")).unwrap_or_else(|| "n/a".into());
                 // The joints' RMSE (rad) beside R²: il.json's `fit_rmse`, absent in older records.
-                let rmse = Value::over(&rs.iter().filter_map(|r| r["fit_rmse"]["joints"].as_f64()).collect::<Vec<_>>()).map(|v| format!(" (RMSE {:.3} rad)", v.mean)).unwrap_or_default();
+                let rmse = mean("fit_rmse", "joints").map(|m| format!(" (RMSE {m:.3} rad)")).unwrap_or_default();
                 let met = rs.iter().filter(|r| r["closed_loop"]["goal"]["met"] == true).count();
                 (!rs.is_empty()).then(|| format!("{} R² joints {}{rmse} / adhesion {}, goal met in {met} of {} seed(s)", display_name(model), r2("joints"), r2("adhesion"), rs.len()))
             })

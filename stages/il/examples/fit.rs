@@ -69,9 +69,9 @@ fn main() -> Result<()> {
         }
         println!();
     }
-    println!("all: {}", overall.iter().map(|(k, b)| format!("{k} R2 {:.3} RMSE {:.4}", b.r2, b.rmse)).collect::<Vec<_>>().join(", "));
+    println!("all: {}", overall.blocks.iter().map(|(k, b)| format!("{k} R2 {:.3} RMSE {:.4}", b.r2, b.rmse)).collect::<Vec<_>>().join(", "));
     if let Some(path) = json_out {
-        let out = serde_json::json!({"il_out": il_out, "windows": wins.len(), "fit": overall.into_iter().collect::<std::collections::BTreeMap<_, _>>(), "fit_r2_by_command": fits});
+        let out = serde_json::json!({"il_out": il_out, "windows": wins.len(), "fit_r2": overall.r2(), "fit_rmse": overall.rmse(), "fit_r2_by_command": fits});
         std::fs::write(&path, serde_json::to_string_pretty(&out)? + "\n").with_context(|| format!("writing {path}"))?;
     }
     Ok(())

@@ -346,8 +346,7 @@ fn main() {
             None => vec![1.0; cfg.act_dim],
         };
         let (fit_all, fit_by_command) = il::fit_by_command(pol.as_mut(), &data, &original_val, &p.train, &scale)?;
-        let fit: serde_json::Map<String, serde_json::Value> = fit_all.iter().map(|(k, b)| (k.clone(), json!(b.r2))).collect();
-        let fit_rmse: serde_json::Map<String, serde_json::Value> = fit_all.iter().map(|(k, b)| (k.clone(), json!(b.rmse))).collect();
+        let (fit, fit_rmse) = (fit_all.r2(), fit_all.rmse());
 
         // The closed-loop report: the policy and the expert on the same episodes.
         let closed = match &world {
