@@ -70,7 +70,12 @@ fn sh(args: &[&str]) {
 
 /// Waits until `a`'s stage has started on its node (the fixture writes `started` into scratch).
 fn wait_started(p: &Project) -> String {
-    wait_for(|| glob_one(&p.path().join("cache/scratch"), "started"), Duration::from_secs(60)).expect("stage a started under Slurm");
+    if wait_for(|| glob_one(&p.path().join("cache/scratch"), "started"), Duration::from_secs(60)).is_none() {
+        // Say what holds the node: a queue full of someone else's jobs reads differently from a
+        // node that is down.
+        let show = |args: &[&str]| Command::new(args[0]).args(&args[1..]).output().map(|o| String::from_utf8_lossy(&o.stdout).into_owned()).unwrap_or_default();
+        panic!("stage a did not start under Slurm in 60 s\nsqueue:\n{}sinfo:\n{}", show(&["squeue", "-a"]), show(&["sinfo", "-N", "-l"]));
+    }
     wait_for(|| job_of(p, "a"), Duration::from_secs(10)).expect("a's job is recorded")
 }
 
