@@ -45,8 +45,9 @@ pub struct DaggerParams {
     #[serde(default)]
     pub keep: Keep,
     /// Extra roll-outs per round from round 2 on, given to the tasks whose roll-outs failed in
-    /// the round before, in proportion to their failures ([`focus_list`]); 0 (the default):
-    /// none. The count is the same for every model, so every model's DAgger budget is.
+    /// the round before, in proportion to their failures ([`focus_list`]); 0: none (also when
+    /// the key is absent; `pipeline.yaml` sets 12). The count is the same for every model, so
+    /// every model's DAgger budget is.
     #[serde(default)]
     pub focus: usize,
 }
