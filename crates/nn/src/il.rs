@@ -1208,12 +1208,8 @@ pub mod resume {
 
         // Check everything before changing anything.
         let current = checkpoint::named_tensors(policy);
-        for prefix in ["policy/", "best/"] {
-            for (k, t) in &current {
-                let s = stored.get(&format!("{prefix}{k}")).with_context(|| format!("no tensor {prefix}{k}"))?;
-                ensure!(s.size() == t.size() && s.kind() == t.kind(), "{prefix}{k}: {:?} {:?}, the policy's {:?} {:?}", s.size(), s.kind(), t.size(), t.kind());
-            }
-        }
+        let now = matching(&stored, &current, "policy/")?;
+        let best = matching(&stored, &current, "best/")?;
         let ema_names: Vec<String> = if p.ema > 0.0 { policy.var_store().variables().into_keys().collect() } else { Vec::new() };
         for k in &ema_names {
             ensure!(stored.contains_key(&format!("ema/{k}")), "no tensor ema/{k}");
@@ -1229,9 +1225,7 @@ pub mod resume {
         let best_score = from_bits(&meta["best_score"], "best_score")?;
         opt.load_state("adamw/", &|k| stored.get(k).map(|t| t.shallow_clone()))?;
 
-        let pick = |prefix: &str| -> Vec<(String, Tensor)> { current.iter().map(|(k, _)| (k.clone(), stored[&format!("{prefix}{k}")].shallow_clone())).collect() };
-        checkpoint::restore(policy, &pick("policy/"))?;
-        let best = pick("best/");
+        checkpoint::restore(policy, &now)?;
         let ema = ema_names.iter().map(|k| (k.clone(), stored[&format!("ema/{k}")].shallow_clone())).collect();
         let steps = step_rows
             .iter()
@@ -1251,6 +1245,47 @@ pub mod resume {
             .collect();
         let sched = Plateau::from_state(Plateau::new(p.plateau_factor, p.plateau_patience, p.plateau_threshold, p.min_lr), sched_best, sched_bad);
         Ok(Some(LoopState { epoch, update, lr, sched, rng: Rng::from_state(rng), steps, epochs, best_score, best_epoch, best, ema }))
+    }
+
+    /// The stored tensor `{prefix}{name}` for each of the policy's tensors (`current`), after
+    /// checking that each is there with the policy's shape and kind; nothing is changed.
+    fn matching(stored: &std::collections::BTreeMap<String, Tensor>, current: &[(String, Tensor)], prefix: &str) -> Result<Vec<(String, Tensor)>> {
+        current
+            .iter()
+            .map(|(k, t)| {
+                let s = stored.get(&format!("{prefix}{k}")).with_context(|| format!("no tensor {prefix}{k}"))?;
+                ensure!(s.size() == t.size() && s.kind() == t.kind(), "{prefix}{k}: {:?} {:?}, the policy's {:?} {:?}", s.size(), s.kind(), t.size(), t.kind());
+                Ok((k.clone(), s.shallow_clone()))
+            })
+            .collect()
+    }
+
+    /// Where in its run a snapshot was written ([`restore_kept`]).
+    #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+    pub struct Position {
+        /// The last finished epoch.
+        pub epoch: usize,
+        /// Updates done by then.
+        pub update: usize,
+        /// The epoch whose weights are kept (`best/`).
+        pub best_epoch: usize,
+    }
+
+    /// Writes the kept weights of the snapshot in `dir` (`best/`: what [`super::train_with`]
+    /// would leave in the policy had it ended there) into `policy`, to measure a stopped or
+    /// killed run. The key is not checked: the caller vouches that `policy` has the run's
+    /// model config and graph. Every tensor's name, shape and kind must match, or nothing
+    /// changes; the tensor file's length and hash are checked as for a resume.
+    pub fn restore_kept(dir: &Path, policy: &mut dyn Policy) -> Result<Position> {
+        let (meta, stored) = snapshot::read(dir, NAME, FORMAT, None)?.with_context(|| format!("no {JSON} in {}", dir.display()))?;
+        let int = |k: &str| meta[k].as_u64().map(|x| x as usize).with_context(|| format!("{}: no {k}", dir.display()));
+        let pos = Position { epoch: int("epoch")?, update: int("update")?, best_epoch: int("best_epoch")? };
+        let current = checkpoint::named_tensors(policy);
+        let best = matching(&stored, &current, "best/").map_err(|e| anyhow::anyhow!("{}: {e} (another model?)", dir.display()))?;
+        let n_best = stored.keys().filter(|k| k.starts_with("best/")).count();
+        ensure!(n_best == current.len(), "{}: {n_best} best/ tensors, the policy has {}", dir.display(), current.len());
+        checkpoint::restore(policy, &best)?;
+        Ok(pos)
     }
 }
 

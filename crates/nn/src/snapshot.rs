@@ -82,15 +82,23 @@ pub fn save(dir: &Path, name: &str, format: &str, key: &str, meta: Value, tensor
 /// JSON is unreadable, of another `format` or `key`, or its tensor file is missing or differs
 /// in length or hash from what the JSON records; else `(meta, tensors by name)`.
 pub fn load(dir: &Path, name: &str, format: &str, key: &str) -> Result<Option<(Value, BTreeMap<String, Tensor>)>> {
+    read(dir, name, format, Some(key))
+}
+
+/// [`load`] without the key check (`key: None`): for reading a snapshot the caller did not
+/// write, e.g. to measure a stopped run's weights.
+pub fn read(dir: &Path, name: &str, format: &str, key: Option<&str>) -> Result<Option<(Value, BTreeMap<String, Tensor>)>> {
     let jp = dir.join(format!("{name}.json"));
     if !jp.exists() {
         return Ok(None);
     }
     let text = std::fs::read_to_string(&jp).with_context(|| format!("reading {}", jp.display()))?;
     let doc: Value = serde_json::from_str(&text).with_context(|| format!("{} is not JSON", jp.display()))?;
-    ensure!(doc["format"] == format, "format {} is not {format}", doc["format"]);
+    ensure!(doc["format"] == format, "{}: format {} is not {format}", jp.display(), doc["format"]);
     let got_key = doc["key"].as_str().unwrap_or("");
-    ensure!(got_key == key, "it belongs to another run or configuration (key {got_key}, this run's {key})");
+    if let Some(key) = key {
+        ensure!(got_key == key, "it belongs to another run or configuration (key {got_key}, this run's {key})");
+    }
     let file = doc["tensors"].as_str().context("no tensor file named")?;
     ensure!(is_tensor_file(name, file), "bad tensor file name {file}");
     let tp = dir.join(file);

@@ -393,3 +393,42 @@ fn fit_by_group_matches_each_groups_own_fit() {
     let gap: Vec<usize> = (0..wins.len()).map(|i| if i % 2 == 0 { 0 } else { 2 }).collect();
     assert!(il::fit_by_group(pol.as_mut(), &data, &wins, &gap, &p, &scale).is_err());
 }
+
+/// `resume::restore_kept` (the `fit` and `report` examples' `snapshot=DIR`): a fresh policy
+/// given a run's last snapshot holds exactly the weights the run kept, and reports where the
+/// run was; a snapshot of another model is refused and leaves the policy as it was.
+#[test]
+fn a_snapshots_kept_weights_are_the_runs_kept_weights() {
+    tch::set_num_threads(1);
+    let cfg = flygm_cfg(Descriptors::PerNeuron, Update::Replace, Weights::Weighted);
+    // With weight averaging the kept (averaged) weights differ from the loop's current ones,
+    // so restoring the wrong set fails the check below.
+    let p = il::IlParams { ema: 0.9, ..il_params(4, 3e-3) };
+    let data = teacher_dataset(20, 40, 1);
+    let scratch = tempfile::tempdir().unwrap();
+    let mut pol = policy::build(&cfg, Some(graph(40, Weights::Weighted)), 2).unwrap();
+    let mut opts = il::TrainOptions { resume_dir: Some(scratch.path()), resume_key: "k".into(), ..Default::default() };
+    let rep = il::train_with(pol.as_mut(), &data, &p, 2, &mut opts, |_| {}, |_| {}).unwrap();
+    let values = |pol: &dyn flypipe_nn::policy::Policy| -> Vec<(String, Vec<f32>)> {
+        checkpoint::copy_tensors(pol).into_iter().map(|(k, t)| (k, Vec::<f32>::try_from(t.flatten(0, -1).to_kind(tch::Kind::Float)).unwrap())).collect()
+    };
+    let kept = values(pol.as_ref());
+    let file = std::fs::read_dir(scratch.path()).unwrap().map(|e| e.unwrap().path()).find(|p| p.extension().is_some_and(|e| e == "safetensors")).unwrap();
+    let current: Vec<(String, Vec<f32>)> = tch::Tensor::read_safetensors(&file).unwrap().into_iter().filter_map(|(k, t)| Some((k.strip_prefix("policy/")?.to_string(), Vec::<f32>::try_from(t.flatten(0, -1).to_kind(tch::Kind::Float)).unwrap()))).collect();
+    let differs = kept.iter().any(|(k, v)| current.iter().any(|(c, w)| c == k && w != v));
+    assert!(differs, "the snapshot's current weights equal the kept ones: the check could not tell them apart");
+
+    let mut fresh = policy::build(&cfg, Some(graph(40, Weights::Weighted)), 7).unwrap();
+    assert!(values(fresh.as_ref()) != kept, "another seed must start elsewhere for the check to mean anything");
+    let pos = il::resume::restore_kept(scratch.path(), fresh.as_mut()).unwrap();
+    assert_eq!(pos, il::resume::Position { epoch: 4, update: rep.steps.len(), best_epoch: rep.best_epoch });
+    assert!(values(fresh.as_ref()) == kept, "restored weights differ from the run's kept weights");
+
+    let mut mlp = policy::build(&mlp_cfg(), None, 0).unwrap();
+    let before = values(mlp.as_ref());
+    let err = il::resume::restore_kept(scratch.path(), mlp.as_mut()).unwrap_err().to_string();
+    assert!(err.contains("best/") && err.contains(&scratch.path().display().to_string()), "{err}");
+    assert!(values(mlp.as_ref()) == before, "a refused snapshot changed the policy");
+    let empty = tempfile::tempdir().unwrap();
+    assert!(il::resume::restore_kept(empty.path(), fresh.as_mut()).unwrap_err().to_string().contains("no il_resume.json"));
+}

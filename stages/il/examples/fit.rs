@@ -8,11 +8,14 @@
 //! Nothing in the cache is written.
 //!
 //! ```text
-//! cargo run --release -p stage-il --example fit -- IL_OUT ROLLOUTS CALIBRATE CONNECTOME CONTROLS [json=FILE]
+//! cargo run --release -p stage-il --example fit -- IL_OUT ROLLOUTS CALIBRATE CONNECTOME CONTROLS [snapshot=DIR] [json=FILE]
 //! ```
 //!
 //! The folders are the instance's and its inputs' output folders (`./flypipe show
-//! 'il[model=mlp,seed=1]'` lists them).
+//! 'il[model=mlp,seed=1]'` lists them). `snapshot=DIR` measures instead the kept weights of a
+//! stopped or killed run's resume snapshot (`DIR` holds `il_resume.json`, e.g.
+//! `cache/scratch/KEY/round3`); `IL_OUT` is then any finished instance of the same model
+//! config (e.g. one of a single update), which supplies the config and graph.
 
 use anyhow::{bail, Context, Result};
 use flypipe_dataset::Dataset;
@@ -22,14 +25,15 @@ use flypipe_sim::calibrate::Calibration;
 use std::path::Path;
 
 fn main() -> Result<()> {
-    let usage = "usage: fit IL_OUT ROLLOUTS CALIBRATE CONNECTOME CONTROLS [json=FILE]";
+    let usage = "usage: fit IL_OUT ROLLOUTS CALIBRATE CONNECTOME CONTROLS [snapshot=DIR] [json=FILE]";
     let args: Vec<String> = std::env::args().skip(1).collect();
     let (dirs, opts): (Vec<&String>, Vec<&String>) = args.iter().partition(|a| !a.contains('='));
     let [il_out, rollouts, calibrate, connectome, controls] = dirs.as_slice() else { bail!("{usage}") };
-    let mut json_out = None;
+    let (mut json_out, mut snapshot) = (None, None);
     for o in opts {
         match o.split_once('=') {
             Some(("json", v)) => json_out = Some(v.to_string()),
+            Some(("snapshot", v)) => snapshot = Some(v.to_string()),
             _ => bail!("unknown option `{o}` ({usage})"),
         }
     }
@@ -43,6 +47,13 @@ fn main() -> Result<()> {
     let p = IlParams { max_val_sequences: 0, ..train };
     let trained = Trained::open(il_out, "policy", Path::new(connectome.as_str()), Path::new(controls.as_str()))?;
     let mut pol = trained.load(il_out, "policy")?;
+    let weights = match &snapshot {
+        Some(dir) => {
+            let at = il::resume::restore_kept(Path::new(dir), pol.as_mut())?;
+            format!("the kept weights (epoch {}) of the snapshot in {dir} (after epoch {}, update {})", at.best_epoch, at.epoch, at.update)
+        }
+        None => "the instance's kept weights".to_string(),
+    };
     let data = Dataset::read(Path::new(rollouts.as_str()))?;
     let cal = Calibration::read(Path::new(calibrate.as_str()))?;
     let joints = cal.action.joint_ranges.len();
@@ -54,7 +65,7 @@ fn main() -> Result<()> {
     let wins = il::validation_windows(&data, &p)?;
     let (overall, fits) = il::fit_by_command(pol.as_mut(), &data, &wins, &p, &scale)?;
 
-    println!("{}: {} held-out windows of {} steps, {}", il_out.display(), wins.len(), p.seq_len, trained.data_source("the expert's held-out episodes")?);
+    println!("{}: {weights}; {} held-out windows of {} steps, {}", il_out.display(), wins.len(), p.seq_len, trained.data_source("the expert's held-out episodes")?);
     let blocks: Vec<&String> = fits.first().map(|f| f.r2.keys().collect()).unwrap_or_default();
     print!("{:>12} {:>7} {:>8} {:>8} {:>3} {:>6}", "split", "v cm/s", "psi", "start", "eps", "steps");
     for b in &blocks {
@@ -71,7 +82,7 @@ fn main() -> Result<()> {
     }
     println!("all: {}", overall.blocks.iter().map(|(k, b)| format!("{k} R2 {:.3} RMSE {:.4}", b.r2, b.rmse)).collect::<Vec<_>>().join(", "));
     if let Some(path) = json_out {
-        let out = serde_json::json!({"il_out": il_out, "windows": wins.len(), "fit_r2": overall.r2(), "fit_rmse": overall.rmse(), "fit_r2_by_command": fits});
+        let out = serde_json::json!({"il_out": il_out, "weights": weights, "windows": wins.len(), "fit_r2": overall.r2(), "fit_rmse": overall.rmse(), "fit_r2_by_command": fits});
         std::fs::write(&path, serde_json::to_string_pretty(&out)? + "\n").with_context(|| format!("writing {path}"))?;
     }
     Ok(())
