@@ -1271,6 +1271,13 @@ pub mod resume {
         pub best_epoch: usize,
     }
 
+    impl std::fmt::Display for Position {
+        /// `the kept weights (epoch B) of a snapshot after epoch E, update U`.
+        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            write!(f, "the kept weights (epoch {}) of a snapshot after epoch {}, update {}", self.best_epoch, self.epoch, self.update)
+        }
+    }
+
     /// Writes the kept weights of the snapshot in `dir` (`best/`: what [`super::train_with`]
     /// would leave in the policy had it ended there) into `policy`, to measure a stopped or
     /// killed run. The key is not checked: the caller vouches that `policy` has the run's

@@ -422,6 +422,7 @@ fn a_snapshots_kept_weights_are_the_runs_kept_weights() {
     assert!(values(fresh.as_ref()) != kept, "another seed must start elsewhere for the check to mean anything");
     let pos = il::resume::restore_kept(scratch.path(), fresh.as_mut()).unwrap();
     assert_eq!(pos, il::resume::Position { epoch: 4, update: rep.steps.len(), best_epoch: rep.best_epoch });
+    assert_eq!(pos.to_string(), format!("the kept weights (epoch {}) of a snapshot after epoch 4, update {}", rep.best_epoch, rep.steps.len()));
     assert!(values(fresh.as_ref()) == kept, "restored weights differ from the run's kept weights");
 
     let mut mlp = policy::build(&mlp_cfg(), None, 0).unwrap();

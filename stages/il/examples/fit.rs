@@ -48,10 +48,7 @@ fn main() -> Result<()> {
     let trained = Trained::open(il_out, "policy", Path::new(connectome.as_str()), Path::new(controls.as_str()))?;
     let mut pol = trained.load(il_out, "policy")?;
     let weights = match &snapshot {
-        Some(dir) => {
-            let at = il::resume::restore_kept(Path::new(dir), pol.as_mut())?;
-            format!("the kept weights (epoch {}) of the snapshot in {dir} (after epoch {}, update {})", at.best_epoch, at.epoch, at.update)
-        }
+        Some(dir) => format!("{} in {dir}", il::resume::restore_kept(Path::new(dir), pol.as_mut())?),
         None => "the instance's kept weights".to_string(),
     };
     let data = Dataset::read(Path::new(rollouts.as_str()))?;

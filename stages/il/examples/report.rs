@@ -55,10 +55,7 @@ fn main() -> Result<()> {
     let trained = Trained::open(il_out, "policy", Path::new(connectome.as_str()), Path::new(controls.as_str()))?;
     let mut pol = trained.load(il_out, "policy")?;
     let weights = match &snapshot {
-        Some(dir) => {
-            let at = flypipe_nn::il::resume::restore_kept(dir, pol.as_mut())?;
-            format!("the kept weights (epoch {}) of the snapshot in {} (after epoch {}, update {})", at.best_epoch, dir.display(), at.epoch, at.update)
-        }
+        Some(dir) => format!("{} in {}", flypipe_nn::il::resume::restore_kept(dir, pol.as_mut())?, dir.display()),
         None => "the instance's kept weights".to_string(),
     };
     let project = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
