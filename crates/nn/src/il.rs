@@ -1201,10 +1201,7 @@ pub mod resume {
     /// policy's weights and normaliser and `opt`'s state and returns the loop state.
     pub(super) fn load(dir: &Path, key: &str, p: &super::IlParams, policy: &mut dyn Policy, opt: &mut AdamW) -> Result<Option<LoopState>> {
         let Some((meta, stored)) = snapshot::load(dir, NAME, FORMAT, key)? else { return Ok(None) };
-        let int = |k: &str| meta[k].as_u64().map(|x| x as usize).with_context(|| format!("no {k}"));
-        let epoch = int("epoch")?;
-        let update = int("update")?;
-        let best_epoch = int("best_epoch")?;
+        let Position { epoch, update, best_epoch } = Position::from_meta(&meta)?;
 
         // Check everything before changing anything.
         let current = checkpoint::named_tensors(policy);
@@ -1217,7 +1214,6 @@ pub mod resume {
         let step_rows = rows(stored.get("log/steps").context("no log/steps")?, 9, "log/steps")?;
         let epoch_rows = rows(stored.get("log/epochs").context("no log/epochs")?, EPOCH_COLUMNS, "log/epochs")?;
         ensure!(epoch_rows.len() == epoch + 1 && step_rows.len() == update, "the logs ({} epochs, {} updates) do not match epoch {epoch}, update {update}", epoch_rows.len(), step_rows.len());
-        ensure!(best_epoch <= epoch, "best epoch {best_epoch} after epoch {epoch}");
         let sched_best = from_bits(&meta["plateau"]["best"], "plateau.best")?;
         let sched_bad = meta["plateau"]["bad"].as_u64().context("no plateau.bad")? as usize;
         let rng = u64::from_str_radix(meta["rng"].as_str().context("no rng")?, 16).context("rng")?;
@@ -1271,6 +1267,16 @@ pub mod resume {
         pub best_epoch: usize,
     }
 
+    impl Position {
+        /// The position a snapshot's JSON records (written by [`save`]).
+        fn from_meta(meta: &serde_json::Value) -> Result<Self> {
+            let int = |k: &str| meta[k].as_u64().map(|x| x as usize).with_context(|| format!("no {k}"));
+            let pos = Position { epoch: int("epoch")?, update: int("update")?, best_epoch: int("best_epoch")? };
+            ensure!(pos.best_epoch <= pos.epoch, "best epoch {} after epoch {}", pos.best_epoch, pos.epoch);
+            Ok(pos)
+        }
+    }
+
     impl std::fmt::Display for Position {
         /// `the kept weights (epoch B) of a snapshot after epoch E, update U`.
         fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -1285,8 +1291,7 @@ pub mod resume {
     /// changes; the tensor file's length and hash are checked as for a resume.
     pub fn restore_kept(dir: &Path, policy: &mut dyn Policy) -> Result<Position> {
         let (meta, stored) = snapshot::read(dir, NAME, FORMAT, None)?.with_context(|| format!("no {JSON} in {}", dir.display()))?;
-        let int = |k: &str| meta[k].as_u64().map(|x| x as usize).with_context(|| format!("{}: no {k}", dir.display()));
-        let pos = Position { epoch: int("epoch")?, update: int("update")?, best_epoch: int("best_epoch")? };
+        let pos = Position::from_meta(&meta).map_err(|e| anyhow::anyhow!("{}: {e}", dir.display()))?;
         let current = checkpoint::named_tensors(policy);
         let best = matching(&stored, &current, "best/").map_err(|e| anyhow::anyhow!("{}: {e} (another model?)", dir.display()))?;
         let n_best = stored.keys().filter(|k| k.starts_with("best/")).count();
