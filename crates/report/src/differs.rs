@@ -90,6 +90,14 @@ pub fn differences(study: &Study) -> Vec<Difference> {
         _ => "not recorded".into(),
     };
     out.push(diff("Sensory input", "proprioception, mechanosensation and binocular vision (Sec. 4; 2 x 16 x 16 gray from 32 x 32 RGB per eye, App. B)", ours, false));
+    let clock = rollouts.and_then(|p| p.param("walk/clock_obs")).and_then(|v| v.as_str().map(String::from));
+    let ours = match clock.as_deref() {
+        Some("command") => "walk.clock_obs: command: the observation ends with a CPG clock per leg (sin, cos, magnitude) run by the command's open-loop drive alone; the expert's phases are the clock's and its tracking loop sets only its amplitudes, so nothing the expert computes from the body's state is observed".into(),
+        Some(c @ ("feedback" | "feedback_mean" | "feedback_open_loop")) => format!("walk.clock_obs: {c}: the observation ends with the expert's own CPG, whose magnitudes carry its tracking loop's feedback steering: the policies are handed part of their steering (kept only to measure that leak, docs/findings/clock-leak.md)"),
+        Some("off") | None if rollouts.is_some() => "no clock (walk.clock_obs: off): the paper's observation; the expert's CPG phases are hidden state".into(),
+        _ => "not recorded".into(),
+    };
+    out.push(diff("Clock in the observation", "none: flybody's expert is an MLP of the observation alone (App. F)", ours, rollouts.is_some() && matches!(clock.as_deref(), None | Some("off"))));
     let cal = &study.calibration;
     let grid = cal["grid"].as_array().map(|g| g.iter().map(|c| format!("({:.2}, {:.2})", c[0].as_f64().unwrap_or(f64::NAN), c[1].as_f64().unwrap_or(f64::NAN))).collect::<Vec<_>>().join(", "));
     out.push(diff(

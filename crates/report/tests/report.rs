@@ -90,6 +90,14 @@ fn differences_come_from_the_configuration() {
     s.instances.last_mut().unwrap().record.params = serde_json::from_value(vision(false)).unwrap();
     let r = Report::new(&s);
     assert!(r.differences.iter().find(|d| d.aspect == "Sensory input").unwrap().ours.contains("vision off"));
+    // The clock row says which clock the observation held, and calls the feedback clock a leak.
+    let clock_row = |s: &Study| Report::new(s).differences.iter().find(|d| d.aspect == "Clock in the observation").map(|d| (d.ours.clone(), d.same)).unwrap();
+    assert!(clock_row(&s).0.contains("walk.clock_obs: off") && clock_row(&s).1, "{:?}", clock_row(&s));
+    for (c, words) in [("command", "open-loop drive alone"), ("feedback", "handed part of their steering")] {
+        s.instances.last_mut().unwrap().record.params = serde_json::from_value(json!({"walk": {"clock_obs": c, "vision": {"enabled": false}}})).unwrap();
+        let (ours, same) = clock_row(&s);
+        assert!(ours.contains(&format!("walk.clock_obs: {c}")) && ours.contains(words) && !same, "{c}: {ours}");
+    }
 }
 
 #[test]

@@ -6,9 +6,10 @@
 //! every step the episode ran, terminated ones included (the states that lead to a fall are
 //! the ones worth labelling), and appends them to the dataset as new training episodes. The
 //! expert's labels come from the teacher walking alongside each environment: with walking
-//! starts its CPG continues from the bank state, in phase with the body, and with the CPG clock
-//! in the observation (`walk.clock_obs`) the teacher's CPG is the clock the student sees, so a
-//! label always belongs to the phase shown.
+//! starts its CPG continues from the bank state, in phase with the body, and with the command
+//! clock in the observation (`walk.clock_obs: command`) the teacher's phases are the clock's the
+//! student sees, so a label always belongs to the phase shown; the tracking loop's feedback,
+//! which sets the teacher's amplitudes, is not in the observation.
 //!
 //! The original dataset stays the first round: its episodes, splits and the filter
 //! "successful episodes over 100 steps" are unchanged. Aggregated episodes follow it (ids after

@@ -14,7 +14,7 @@ use flypipe_sim::expert::ExpertConfig;
 use flypipe_sim::rollout::{EpisodeConfig, StartKind};
 use flypipe_sim::steps::PreprogrammedSteps;
 use flypipe_sim::vec_env::AutoReset;
-use flypipe_sim::walk::WalkConfig;
+use flypipe_sim::walk::{ClockObs, WalkConfig};
 use flypipe_sim::world::{BankConfig, EnvSpec, World};
 use flypipe_sim::{FlyConfig, NeuroMechFly, Physics};
 use std::path::PathBuf;
@@ -28,7 +28,7 @@ fn world() -> World {
     let ep = EpisodeConfig { settle_s: 0.02, warmup_s: 0.1, action_noise: 0.0 };
     let (ms, ds) = (vec![0.6, 1.2], vec![0.0, 0.6]);
     let cells: Vec<(f64, f64)> = ms.iter().flat_map(|&m| ds.iter().map(move |&d| (m, d))).collect();
-    let walk = WalkConfig { clock_obs: true, episode_steps: 80, ..WalkConfig::default() };
+    let walk = WalkConfig { clock_obs: ClockObs::Command, episode_steps: 80, ..WalkConfig::default() };
     let pts = flypipe_sim::par::par_map(cells.len(), 2, |i| measure(&fly, &steps, &walk, &ExpertConfig::default(), &ep, cells[i].0, cells[i].1, 40, i as u64));
     let map = DriveMap::new(12.0, ms, ds, pts).unwrap();
     let cal = Calibration::choose(vec![map], &[[1.0, 0.0], [1.0, 1.0]], 0.9, action).unwrap();

@@ -77,7 +77,7 @@ fn bench(name: &str, fly: &NeuroMechFly, steps: &PreprogrammedSteps) {
     let gains = TrackingGains::default();
     let drive = Drive::Tracking(&inverse, &gains);
     for _ in 0..50 {
-        let a = ex.step(&env.data, &l, [1.0, 1.0], dt);
+        let a = ex.step(&env.data, &l, [1.0, 1.0], [1.0, 1.0], dt);
         let act = env.normalise(&a.joints, &a.adhesion);
         env.step(&act);
     }
@@ -95,8 +95,7 @@ fn bench(name: &str, fly: &NeuroMechFly, steps: &PreprogrammedSteps) {
         for _ in 0..n_ctrl {
             let t = Instant::now();
             let _o = std::hint::black_box(env.observe());
-            let dr = drive.drive(&env);
-            let a = ex.step(&env.data, &l, dr, dt);
+            let a = drive.step_expert(&mut ex, &env);
             let act = env.normalise(&a.joints, &a.adhesion);
             env.step(&act);
             t_task += t.elapsed().as_secs_f64();

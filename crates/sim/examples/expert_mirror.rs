@@ -37,7 +37,8 @@ fn episode(fly: &NeuroMechFly, steps: &PreprogrammedSteps, cfg: &ExpertConfig, w
     let mut prev = heading(&env.data, fly);
     let mut turned = 0.0;
     while env.done.is_none() {
-        let x = expert.step(&env.data, fly.layout(), drive(&env), dt);
+        let d = drive(&env);
+        let x = expert.step(&env.data, fly.layout(), d, d, dt);
         seen(&x);
         let act = env.normalise(&x.joints, &x.adhesion);
         env.step(&act);

@@ -53,4 +53,12 @@ impl Cpg {
             self.magnitudes[i] += dr * dt;
         }
     }
+
+    /// One Euler step of the magnitudes alone (the phases are set from elsewhere:
+    /// [`crate::expert::PhaseSource::Command`]).
+    pub fn step_magnitudes(&mut self, dt: f64) {
+        for i in 0..6 {
+            self.magnitudes[i] += self.convergence[i] * (self.amps[i] - self.magnitudes[i]) * dt;
+        }
+    }
 }

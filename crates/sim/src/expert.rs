@@ -16,6 +16,19 @@
 //! 4. Joint targets = preprogrammed step at the CPG phase and magnitude + correction; adhesion
 //!    on outside the swing phase, which is extended by pi/4.
 //!
+//! **Phase source** ([`PhaseSource`], our addition). flygym's controller runs its CPG under the
+//! drive it is given; under the task's tracking loop that drive carries the loop's feedback, so
+//! the CPG's magnitudes (and, where a side's drive changes sign, its phase direction) are the
+//! feedback steering signal. With [`PhaseSource::Command`] the controller also runs a *command
+//! clock*: a second CPG of the same network under the command's open-loop drive (the calibrated
+//! map of the reference's command, no feedback). Its phases are the controller's phases; the drive
+//! it is given sets only the amplitudes, projected on the clock's direction per side
+//! (max(0, s d) with s = +1 where the open-loop drive is > 0, else -1: a side whose feedback
+//! drive would reverse it stops instead). The clock is a function of the command, time and the
+//! initial phases only, so it may enter a student's observation ([`crate::walk::ClockObs`]).
+//! The clock is advanced in both modes (cheap), so its disagreement with flygym's CPG can be
+//! measured ([`ExpertAction::against_clock`]).
+//!
 //! Timing: flygym runs the controller every physics step (1e-4 s). Here it runs once per
 //! control step (the action is held over the step, as a learned policy's is); the CPG is
 //! integrated inside in Euler sub-steps of `cpg_dt` (1e-4 s) and the rules' rates are applied
@@ -36,6 +49,17 @@ pub const CORRECTION_VECTORS: [[f64; 7]; 3] = [
 ];
 /// flygym multiplies the right legs' corrections by `right_leg_inversion[i]` = 1, -1, 1.
 const RIGHT_SIGN: [f64; 6] = [1.0, 1.0, 1.0, 1.0, -1.0, 1.0];
+
+/// Where the controller's CPG phases come from (module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PhaseSource {
+    /// flygym's: the CPG runs under the drive given (amplitude |d|, direction the sign of d).
+    #[default]
+    Own,
+    /// The command clock's phases; the drive given sets the amplitudes only.
+    Command,
+}
 
 /// Parameters of the hybrid turning controller (flygym defaults).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -63,6 +87,9 @@ pub struct ExpertConfig {
     pub swing_extension: f64,
     /// Standard deviation of the Gaussian teacher, in normalised action units (our choice).
     pub action_std: f64,
+    /// Where the CPG phases come from (module docs); flygym: [`PhaseSource::Own`].
+    #[serde(default)]
+    pub phase: PhaseSource,
 }
 
 impl Default for ExpertConfig {
@@ -79,6 +106,7 @@ impl Default for ExpertConfig {
             persistence_duration: 20.0 * 1e-4,
             swing_extension: PI / 4.0,
             action_std: 0.05,
+            phase: PhaseSource::Own,
         }
     }
 }
@@ -90,13 +118,17 @@ pub struct HybridTurningController {
     pub cfg: ExpertConfig,
     /// The recorded single steps the CPG phases index.
     pub steps: PreprogrammedSteps,
-    /// The central pattern generator (its phases are the controller's hidden state).
+    /// The central pattern generator whose phases and magnitudes make the joint targets.
     pub cpg: Cpg,
+    /// The command clock: the same network under the command's open-loop drive (module docs).
+    pub clock: Cpg,
     retraction: [f64; 6],
     stumbling: [f64; 6],
     persistence: [f64; 6],
     /// Last descending drive.
     pub drive: [f64; 2],
+    /// Last open-loop drive (the command clock's).
+    pub open_loop: [f64; 2],
 }
 
 /// The expert's output for one control step.
@@ -108,6 +140,18 @@ pub struct ExpertAction {
     pub adhesion: [f64; 6],
     /// Net correction per leg (after phase gain), for diagnostics.
     pub corrections: [f64; 6],
+    /// Per side (left, right): the drive given runs against the command clock's direction
+    /// (its sign differs from the open-loop drive's, [`direction`]), for diagnostics.
+    pub against_clock: [bool; 2],
+}
+
+/// The CPG direction a drive gives a side: +1 where d > 0, else -1 (flygym's rule).
+pub fn direction(d: f64) -> f64 {
+    if d > 0.0 {
+        1.0
+    } else {
+        -1.0
+    }
 }
 
 impl HybridTurningController {
@@ -115,7 +159,8 @@ impl HybridTurningController {
     pub fn new(cfg: ExpertConfig, steps: PreprogrammedSteps, rng: &mut Rng) -> Self {
         let phases = std::array::from_fn(|_| rng.uniform() * 2.0 * PI);
         let cpg = Cpg::tripod(cfg.cpg_freq, phases);
-        HybridTurningController { cfg, steps, cpg, retraction: [0.0; 6], stumbling: [0.0; 6], persistence: [0.0; 6], drive: [0.0; 2] }
+        let clock = cpg.clone();
+        HybridTurningController { cfg, steps, cpg, clock, retraction: [0.0; 6], stumbling: [0.0; 6], persistence: [0.0; 6], drive: [0.0; 2], open_loop: [0.0; 2] }
     }
 
     fn phase_gain(&self, leg: usize, phase: f64) -> f64 {
@@ -139,14 +184,25 @@ impl HybridTurningController {
         s0 < p && p < s1 + self.cfg.swing_extension
     }
 
-    /// Advances the controller by `dt` seconds under `drive` reading the sensors in `d`, and
-    /// returns the joint targets and adhesion for the next control step.
-    pub fn step(&mut self, d: &Data, l: &BodyLayout, drive: [f64; 2], dt: f64) -> ExpertAction {
+    /// Advances the controller by `dt` seconds under `drive` (the descending drive, feedback
+    /// included) and `open_loop` (the command's drive without feedback: the command clock's),
+    /// reading the sensors in `d`, and returns the joint targets and adhesion for the next
+    /// control step. With [`PhaseSource::Own`] `open_loop` moves only the clock.
+    pub fn step(&mut self, d: &Data, l: &BodyLayout, drive: [f64; 2], open_loop: [f64; 2], dt: f64) -> ExpertAction {
         self.drive = drive;
+        self.open_loop = open_loop;
+        let against_clock = [0, 1].map(|s| direction(drive[s]) != direction(open_loop[s]));
         for i in 0..6 {
             let side = if i < 3 { 0 } else { 1 };
-            self.cpg.amps[i] = drive[side].abs();
-            self.cpg.freqs[i] = if drive[side] > 0.0 { self.cfg.cpg_freq } else { -self.cfg.cpg_freq };
+            self.clock.amps[i] = open_loop[side].abs();
+            self.clock.freqs[i] = direction(open_loop[side]) * self.cfg.cpg_freq;
+            match self.cfg.phase {
+                PhaseSource::Own => {
+                    self.cpg.amps[i] = drive[side].abs();
+                    self.cpg.freqs[i] = direction(drive[side]) * self.cfg.cpg_freq;
+                }
+                PhaseSource::Command => self.cpg.amps[i] = (direction(open_loop[side]) * drive[side]).max(0.0),
+            }
         }
         // Sensors (before the CPG step, as flygym reads the observation first).
         let thorax_z = d.site_xpos()[l.thorax_site][2];
@@ -174,7 +230,14 @@ impl HybridTurningController {
         let n = (dt / self.cfg.cpg_dt).round().max(1.0) as usize;
         let sub = dt / n as f64;
         for _ in 0..n {
-            self.cpg.step(sub);
+            self.clock.step(sub);
+            match self.cfg.phase {
+                PhaseSource::Own => self.cpg.step(sub),
+                PhaseSource::Command => self.cpg.step_magnitudes(sub),
+            }
+        }
+        if self.cfg.phase == PhaseSource::Command {
+            self.cpg.phases = self.clock.phases;
         }
         let mut joints = Vec::with_capacity(42);
         let mut adhesion = [0.0; 6];
@@ -212,6 +275,6 @@ impl HybridTurningController {
             joints.extend_from_slice(&a);
             adhesion[i] = if self.in_swing(i, phase) { 0.0 } else { 1.0 };
         }
-        ExpertAction { joints, adhesion, corrections }
+        ExpertAction { joints, adhesion, corrections, against_clock }
     }
 }

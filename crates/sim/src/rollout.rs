@@ -2,7 +2,7 @@
 //! turning controller out on the walking task, recording what the dataset stores.
 
 use crate::body::Body;
-use crate::expert::{ExpertConfig, HybridTurningController};
+use crate::expert::{ExpertAction, ExpertConfig, HybridTurningController};
 use crate::rng::Rng;
 use crate::steps::PreprogrammedSteps;
 use crate::calibrate::{drive_of, tracked_command, DriveInverse, TrackingGains};
@@ -28,6 +28,25 @@ impl Drive<'_> {
                 drive_of(m, delta)
             }
         }
+    }
+
+    /// The drive without the tracking loop's feedback: the reference's command in force,
+    /// inverted through the map (for [`Drive::Fixed`], the fixed drive). What the command clock
+    /// runs under ([`crate::expert`]); a function of the command and time only.
+    pub fn open_loop(&self, env: &WalkEnv) -> [f64; 2] {
+        match self {
+            Drive::Fixed(d) => *d,
+            Drive::Tracking(map, _) => {
+                let c = env.reference.command_at(env.time());
+                let (m, delta, _, _) = map.invert(c.v * 0.1, c.psi);
+                drive_of(m, delta)
+            }
+        }
+    }
+
+    /// Steps `expert` one control step of `env` under this drive and its open-loop part.
+    pub fn step_expert(&self, expert: &mut HybridTurningController, env: &WalkEnv) -> ExpertAction {
+        expert.step(&env.data, env.body.layout(), self.drive(env), self.open_loop(env), env.control_dt())
     }
 }
 
@@ -102,6 +121,9 @@ pub struct EpisodeRecord {
     pub joint_angles: Vec<Vec<f64>>,
     /// Per control step: CPG phases after the step.
     pub cpg_phases: Vec<[f64; 6]>,
+    /// Control steps at which a side's drive ran against the command clock's direction
+    /// ([`crate::expert::ExpertAction::against_clock`]).
+    pub against_clock_steps: usize,
     /// The episode's metrics over the steps survived.
     pub metrics: EpisodeMetrics,
 }
@@ -149,8 +171,7 @@ pub fn run_episode(
         let n = (ep.warmup_s / dt).round() as usize;
         let mut warm = WalkEnv::new(body, WalkConfig { episode_steps: usize::MAX, ..walk.clone() }, env.data, cmd);
         for _ in 0..n {
-            let dr = drive.drive(&warm);
-            let a = expert.step(&warm.data, l, dr, dt);
+            let a = drive.step_expert(&mut expert, &warm);
             let act = warm.normalise(&a.joints, &a.adhesion);
             warm.step(&act);
             if warm.done.is_some() {
@@ -172,10 +193,10 @@ pub fn run_episode(
     let std = expert_cfg.action_std;
     let mut rec = EpisodeRecord::default();
     while env.done.is_none() {
-        env.set_clock(&expert.cpg);
+        env.set_clock(&expert);
         let obs = env.observe();
-        let dr = drive.drive(&env);
-        let a = expert.step(&env.data, l, dr, dt);
+        let a = drive.step_expert(&mut expert, &env);
+        rec.against_clock_steps += a.against_clock.iter().any(|&x| x) as usize;
         let mean = env.normalise(&a.joints, &a.adhesion);
         let applied: Vec<f64> = if ep.action_noise > 0.0 {
             mean.iter().map(|&m| (m + ep.action_noise * std * rng.normal()).clamp(-1.0, 1.0)).collect()

@@ -180,7 +180,6 @@ impl StartBank {
         let (rest_data, rest) = settle(body, steps, ep.settle_s);
         let rest_adhesion = adhesion_of(body, &rest_data);
         drop(rest_data);
-        let l = body.layout();
         let drive = Drive::Tracking(inverse, gains);
         let capture = |ci: usize, attempt: u64| -> Result<Vec<StartState>> {
             let cmd = commands[ci];
@@ -202,8 +201,7 @@ impl StartBank {
             }
             let mut done = 0usize;
             while k < per_command {
-                let dr = drive.drive(&warm);
-                let a = ex.step(&warm.data, l, dr, dt);
+                let a = drive.step_expert(&mut ex, &warm);
                 let act = warm.normalise(&a.joints, &a.adhesion);
                 let capture = done + 1 == capture_at(k);
                 if capture {

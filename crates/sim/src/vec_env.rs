@@ -21,8 +21,9 @@
 //! step (once: the step then reuses them instead of asking again), so
 //! `let a = v.teacher_actions()?; v.step(&a)?` is the expert driving the VecEnv exactly: the
 //! applied action is the label (as f32) and `teacher == a`. The expert is only stepped when
-//! `teacher` is on, or when the observation holds the CPG clock (`walk.clock_obs`): then the
-//! teacher's CPG is that clock and advances every step.
+//! `teacher` is on, or when the observation holds a CPG clock (`walk.clock_obs`): then the
+//! clock is the teacher's ([`crate::walk::ClockObs`]: the command clock, which the tracking
+//! loop's feedback does not reach, or the old feedback CPG) and advances every step.
 //!
 //! **Episode ends.** `terminated` = flip, too_low, too_far or physics; `truncated` = the time
 //! limit only. `final_obs` holds the ended episode's last observation (before any reset; PPO
@@ -173,7 +174,7 @@ impl<'a> Slot<'a> {
             Some(segments) => WalkEnv::scheduled(ctx.body, ctx.walk.clone(), data, segments),
             None => WalkEnv::new(ctx.body, ctx.walk.clone(), data, task.cmd),
         };
-        env.set_clock(&st.expert.cpg);
+        env.set_clock(&st.expert);
         self.env = Some(env);
         self.expert = Some(st.expert);
         self.task = Some(task);
@@ -189,8 +190,7 @@ impl<'a> Slot<'a> {
         if self.label.is_none() {
             let env = self.env.as_ref().expect("active slot has an env");
             let ex = self.expert.as_mut().expect("active slot has an expert");
-            let dr = Drive::Tracking(ctx.inverse, ctx.gains).drive(env);
-            let a = ex.step(&env.data, env.body.layout(), dr, env.control_dt());
+            let a = Drive::Tracking(ctx.inverse, ctx.gains).step_expert(ex, env);
             self.label = Some(env.normalise(&a.joints, &a.adhesion));
         }
         self.label.as_deref().unwrap()
@@ -199,7 +199,7 @@ impl<'a> Slot<'a> {
     /// One step of an active slot: teacher label into `teacher_row`, the clipped action, the
     /// new obs into `obs_row`; an ended episode is handled per `ctx.auto_reset`.
     fn step(&mut self, ctx: &Ctx<'_, 'a>, index: usize, action: &[f32], obs_row: &mut [f32], teacher_row: &mut [f32]) -> Result<EnvStep> {
-        if ctx.teacher || ctx.walk.clock_obs {
+        if ctx.teacher || ctx.walk.clock_obs.enabled() {
             // With the clock in the observation the expert's CPG is the clock: it advances
             // every step, teacher or not.
             let l = self.label(ctx);
@@ -211,7 +211,7 @@ impl<'a> Slot<'a> {
         let act: Vec<f64> = action.iter().map(|&a| (a as f64).clamp(-1.0, 1.0)).collect();
         let env = self.env.as_mut().expect("active slot has an env");
         let mut out = EnvStep { reward: env.step(&act) as f32, ..EnvStep::default() };
-        env.set_clock(&self.expert.as_ref().expect("active slot has an expert").cpg);
+        env.set_clock(self.expert.as_ref().expect("active slot has an expert"));
         let obs = env.observe();
         obs_row.copy_from_slice(&obs);
         let Some(reason) = env.done else { return Ok(out) };

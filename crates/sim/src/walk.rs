@@ -28,7 +28,7 @@
 //! | thorax height | 1 | mm |
 //! | contact force per leg (Tibia..Tarsus5 summed, adhesion pull removed: [`leg_contact_forces`]) | 18 | model units (g mm/s^2) x 0.1 |
 //! | reference: n_ref future frames, each (dx, dy) in the body frame in mm and (sin, cos) of the heading difference | 4 n_ref = 64 | |
-//! | with `clock_obs` only: the expert's CPG clock, per leg sin theta, cos theta, magnitude r | 18 | |
+//! | with `clock_obs` only ([`ClockObs`]): a CPG clock, per leg sin theta, cos theta, magnitude r | 18 | |
 //! Frame k (k = 1..n_ref) is the reference `k * ref_stride` control steps ahead (defaults 16 x 4:
 //! 128 ms ahead, as flybody's 64 frames at 2 ms). Vision is off.
 //!
@@ -46,6 +46,7 @@
 //! defines them (over the steps survived, and over the whole horizon for evaluation).
 
 use crate::body::{leg_contact_forces, Body, Data};
+use crate::expert::{HybridTurningController, PhaseSource};
 pub use crate::metrics::EpisodeMetrics;
 use crate::metrics::Tracker;
 use crate::vision::VisionConfig;
@@ -71,14 +72,9 @@ pub struct WalkConfig {
     pub min_height: f64,
     /// Termination: the thorax farther than this from the reference (mm) ends it `too_far`.
     pub max_distance: f64,
-    /// Append the expert's CPG clock to the observation ([`CLOCK_SIZE`] values: per leg
-    /// sin theta, cos theta and the magnitude r). A stated deviation from the paper, whose
-    /// teacher (flybody's MLP) has no hidden state: ours has one, the CPG, and this block
-    /// exposes it so that the teacher's action is a function of what the student sees. In
-    /// closed loop the clock is the teacher's CPG, advanced alongside the body under the
-    /// command's drive (see [`crate::vec_env`]).
+    /// Which CPG clock, if any, ends the observation ([`ClockObs`]; [`CLOCK_SIZE`] values).
     #[serde(default)]
-    pub clock_obs: bool,
+    pub clock_obs: ClockObs,
     /// The eye images (paper Sec. 4, App. B: two 16 x 16 grays, [`crate::vision`]); off unless
     /// set. When on, every control step renders both eyes after its physics.
     #[serde(default)]
@@ -87,6 +83,105 @@ pub struct WalkConfig {
 
 /// Size of the clock block (`clock_obs`): per leg sin theta, cos theta, r.
 pub const CLOCK_SIZE: usize = 18;
+
+/// The clock block of the observation: per leg sin theta, cos theta and a magnitude r, from the
+/// expert walking alongside the body (a stated deviation from the paper, whose teacher, flybody's
+/// MLP, has no hidden state; ours has one, the CPG, and without a clock identical observations
+/// are followed by different expert actions). The rule: nothing the teacher computes from the
+/// body's state may enter the observation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ClockObs {
+    /// No clock: the paper's observation.
+    #[default]
+    Off,
+    /// The command clock ([`crate::expert`] module docs): a CPG under the command's open-loop
+    /// drive, a function of the command, time and the initial phases; the teacher's phases are
+    /// its phases ([`PhaseSource::Command`]). Honest: the tracking loop's feedback is not in it.
+    Command,
+    /// The teacher's own CPG under the tracking loop's drive (flygym's controller): its
+    /// magnitudes are the feedback steering signal, low-pass filtered. A leak, kept to reproduce
+    /// the measurement of it (docs/findings/clock-leak.md).
+    Feedback,
+    /// [`ClockObs::Feedback`] with the six magnitudes replaced by their mean (no left/right
+    /// difference, the same overall level): a test-time ablation of the leak.
+    FeedbackMean,
+    /// [`ClockObs::Feedback`] with the magnitudes of the command clock (the open-loop drive
+    /// through the same map and rate, no feedback): a test-time ablation of the leak.
+    FeedbackOpenLoop,
+}
+
+impl ClockObs {
+    /// Whether the observation holds a clock block.
+    pub fn enabled(self) -> bool {
+        self != ClockObs::Off
+    }
+
+    /// The name used in configs and outputs.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ClockObs::Off => "off",
+            ClockObs::Command => "command",
+            ClockObs::Feedback => "feedback",
+            ClockObs::FeedbackMean => "feedback_mean",
+            ClockObs::FeedbackOpenLoop => "feedback_open_loop",
+        }
+    }
+
+    /// The teacher's phase source this clock needs: the command clock's phases under
+    /// `command`, flygym's own CPG otherwise.
+    pub fn teacher_phase(self) -> PhaseSource {
+        if self == ClockObs::Command {
+            PhaseSource::Command
+        } else {
+            PhaseSource::Own
+        }
+    }
+
+    /// The block's 18 values from the teacher `expert`'s state.
+    pub fn values(self, expert: &HybridTurningController) -> [f64; CLOCK_SIZE] {
+        let (phases, mut r) = match self {
+            ClockObs::Command => (expert.clock.phases, expert.clock.magnitudes),
+            ClockObs::FeedbackOpenLoop => (expert.cpg.phases, expert.clock.magnitudes),
+            _ => (expert.cpg.phases, expert.cpg.magnitudes),
+        };
+        if self == ClockObs::FeedbackMean {
+            r = [r.iter().sum::<f64>() / 6.0; 6];
+        }
+        let mut out = [0.0; CLOCK_SIZE];
+        for i in 0..6 {
+            out[3 * i..3 * i + 3].copy_from_slice(&[phases[i].sin(), phases[i].cos(), r[i]]);
+        }
+        out
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for ClockObs {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        #[derive(serde::Deserialize)]
+        #[serde(untagged)]
+        enum Raw {
+            Bool(bool),
+            Name(String),
+        }
+        let names = "off, command, feedback, feedback_mean, feedback_open_loop";
+        match Raw::deserialize(d)? {
+            Raw::Bool(false) => Ok(ClockObs::Off),
+            Raw::Bool(true) => Err(D::Error::custom(format!(
+                "clock_obs: true is ambiguous: say `command` (the command clock) or `feedback` (the teacher's CPG, which carries the tracking loop's feedback); one of {names}"
+            ))),
+            Raw::Name(n) => match n.as_str() {
+                "off" | "false" => Ok(ClockObs::Off),
+                "command" => Ok(ClockObs::Command),
+                "feedback" => Ok(ClockObs::Feedback),
+                "feedback_mean" => Ok(ClockObs::FeedbackMean),
+                "feedback_open_loop" => Ok(ClockObs::FeedbackOpenLoop),
+                _ => Err(D::Error::custom(format!("clock_obs: unknown value `{n}`; one of {names}"))),
+            },
+        }
+    }
+}
 
 impl Default for WalkConfig {
     fn default() -> Self {
@@ -99,7 +194,7 @@ impl Default for WalkConfig {
             sigma_heading: 0.5,
             min_height: 0.3,
             max_distance: 3.0,
-            clock_obs: false,
+            clock_obs: ClockObs::Off,
             vision: VisionConfig::default(),
         }
     }
@@ -268,7 +363,7 @@ pub fn obs_layout(cfg: &WalkConfig, n_joints: usize, n_adh: usize) -> Vec<(&'sta
         ("leg_contact_forces_body", 18),
         ("reference", 4 * cfg.n_ref),
     ];
-    if cfg.clock_obs {
+    if cfg.clock_obs.enabled() {
         v.push(("cpg_clock", CLOCK_SIZE));
     }
     if cfg.vision.enabled {
@@ -442,7 +537,7 @@ impl<'a> WalkEnv<'a> {
             let dh = wrap(rh - h);
             o.extend_from_slice(&[b[0], b[1], dh.sin(), dh.cos()]);
         }
-        if self.cfg.clock_obs {
+        if self.cfg.clock_obs.enabled() {
             o.extend_from_slice(&self.clock);
         }
         let mut o: Vec<f32> = o.into_iter().map(|x| x as f32).collect();
@@ -450,13 +545,10 @@ impl<'a> WalkEnv<'a> {
         o
     }
 
-    /// Sets the clock block of the next observations from the CPG `cpg` (with `clock_obs`).
-    pub fn set_clock(&mut self, cpg: &crate::cpg::Cpg) {
-        for i in 0..6 {
-            self.clock[3 * i] = cpg.phases[i].sin();
-            self.clock[3 * i + 1] = cpg.phases[i].cos();
-            self.clock[3 * i + 2] = cpg.magnitudes[i];
-        }
+    /// Sets the clock block of the next observations from the teacher walking alongside
+    /// ([`ClockObs::values`]; with `clock_obs` on).
+    pub fn set_clock(&mut self, expert: &HybridTurningController) {
+        self.clock = self.cfg.clock_obs.values(expert);
     }
 
     /// Last applied adhesion level per leg, [0, 1] (the observation's adhesion block).

@@ -116,7 +116,7 @@ impl World {
         crate::vision::check_renderer(fly.model(), &spec.walk.vision)?;
         let steps = PreprogrammedSteps::load(flygym_data_dir)?;
         let inverse = cal.map().inverse();
-        let expert = ExpertConfig { cpg_freq: cal.cpg_freq, action_std: spec.action_std, ..ExpertConfig::default() };
+        let expert = ExpertConfig { cpg_freq: cal.cpg_freq, action_std: spec.action_std, phase: spec.walk.clock_obs.teacher_phase(), ..ExpertConfig::default() };
         let commands = grid_commands(&cal, spec.mirror_turns);
         let tasks = commands.iter().flat_map(|&cmd| spec.starts.iter().map(move |&start| Task::new(cmd, start))).collect();
         let bank = StartBank::build(&fly, &steps, &expert, &spec.episode, &spec.walk, &inverse, &spec.tracking, &commands, bank.per_command, bank.spacing, bank.seed, threads)?;

@@ -6,13 +6,13 @@
 //! its toy size, and a small bank) is shared by every test.
 
 use flypipe_sim::calibrate::{measure, DriveInverse, DriveMap, TrackingGains};
-use flypipe_sim::expert::ExpertConfig;
+use flypipe_sim::expert::{ExpertConfig, PhaseSource};
 use flypipe_sim::rng::Rng;
 use flypipe_sim::rollout::{run_episode, Drive, EpisodeConfig, StartKind};
 use flypipe_sim::start_bank::StartBank;
 use flypipe_sim::steps::PreprogrammedSteps;
 use flypipe_sim::vec_env::{sample_task, AutoReset, StepOut, Task, VecEnv};
-use flypipe_sim::walk::{Command, WalkConfig, WalkEnv};
+use flypipe_sim::walk::{ClockObs, Command, WalkConfig, WalkEnv};
 use flypipe_sim::{Body, FlyConfig, NeuroMechFly, Physics};
 use std::path::PathBuf;
 use std::sync::{Arc, OnceLock};
@@ -384,13 +384,13 @@ fn bank_resets_are_deterministic_and_cheap() {
     assert_eq!(e.observe(), first);
 }
 
-/// With `clock_obs` the observation ends with the teacher's CPG clock: at a start it is
+/// With `clock_obs: feedback` the observation ends with the teacher's CPG: at a start it is
 /// run_episode's first observation bit for bit, and the clock runs on with the teacher off,
 /// always the expert's current CPG state.
 #[test]
 fn the_clock_is_the_teachers_cpg_and_runs_without_the_teacher() {
     let s = setup();
-    let clock = WalkConfig { clock_obs: true, ..walk() };
+    let clock = WalkConfig { clock_obs: ClockObs::Feedback, ..walk() };
     let mut v = venv(clock.clone(), 1, 1, false, AutoReset::Off);
     let od = v.obs_dim();
     assert_eq!(od, 224 + flypipe_sim::walk::CLOCK_SIZE);
@@ -411,4 +411,61 @@ fn the_clock_is_the_teachers_cpg_and_runs_without_the_teacher() {
         assert_ne!(block(&out.obs), last, "the clock advanced");
         last = block(&out.obs);
     }
+}
+
+/// The rule "nothing the teacher computes from the body's state enters the observation": two
+/// environments on the same starts (walking and rest, a turn) whose teachers track with
+/// different gains, fed the same actions, see bit-identical observations under
+/// `clock_obs: command`, while their teachers' labels differ (so the feedback acts). Under
+/// `feedback`, the old clock, the observations part: the test fails on the leak.
+#[test]
+fn the_command_clock_carries_no_feedback() {
+    let s = setup();
+    let bits = |o: &[f32]| o.iter().map(|x| x.to_bits()).collect::<Vec<u32>>();
+    for (clock, identical) in [(ClockObs::Command, true), (ClockObs::Feedback, false)] {
+        let walk = WalkConfig { clock_obs: clock, ..walk() };
+        let expert = ExpertConfig { phase: clock.teacher_phase(), ..ExpertConfig::default() };
+        let ep = EpisodeConfig::default();
+        let bank = Arc::new(StartBank::build(&s.fly, &s.steps, &expert, &ep, &walk, &s.inverse, &TrackingGains::default(), &[TURN], 2, SPACING, BANK_SEED, 2).unwrap());
+        let gains = [TrackingGains::default(), TrackingGains { k_heading: 12.0, k_lateral: 3.0, k_forward: 1.5 }];
+        let mut envs: Vec<VecEnv> = gains
+            .iter()
+            .map(|g| VecEnv::new(&s.fly, s.steps.clone(), expert.clone(), s.inverse.clone(), g.clone(), bank.clone(), walk.clone(), 2, 1, true, AutoReset::Off).unwrap())
+            .collect();
+        for e in envs.iter_mut() {
+            e.reset_all(&[Task::new(TURN, StartKind::Walking), Task::new(TURN, StartKind::Rest)], &[seed_for_capture(1), 5]).unwrap();
+        }
+        assert_eq!(bits(&envs[0].observe_all()), bits(&envs[1].observe_all()), "{clock:?}: the same starts");
+        let (mut same, mut labels_differ) = (true, false);
+        for _ in 0..60 {
+            let (a, b) = (envs[0].teacher_actions().unwrap(), envs[1].teacher_actions().unwrap());
+            labels_differ |= a != b;
+            let (o0, o1) = (envs[0].step(&a).unwrap(), envs[1].step(&a).unwrap());
+            same &= bits(&o0.obs) == bits(&o1.obs);
+            if (0..2).any(|i| !envs[0].active(i) || !envs[1].active(i)) {
+                break;
+            }
+        }
+        assert!(labels_differ, "{clock:?}: the two teachers' labels differ (the gains act)");
+        assert_eq!(same, identical, "{clock:?}: observations bit-identical under different tracking gains");
+    }
+}
+
+/// Without feedback (a fixed drive: open-loop and given drive are one) the command-clock teacher
+/// is flygym's controller bit for bit, so the change of phase source alters the teacher only
+/// where the tracking loop's feedback acts; under the tracking loop the two part.
+#[test]
+fn without_feedback_the_command_clock_teacher_is_flygyms() {
+    let s = setup();
+    let ep = EpisodeConfig::default();
+    let w = WalkConfig { episode_steps: 60, clock_obs: ClockObs::Off, ..walk() };
+    let gains = TrackingGains::default();
+    let run = |phase: PhaseSource, drive: Drive| {
+        let ex = ExpertConfig { phase, ..ExpertConfig::default() };
+        run_episode(&s.fly, &s.steps, &w, &ex, &ep, TURN, drive, StartKind::Walking, 3).expert_mean
+    };
+    let fixed = Drive::Fixed([0.7, 1.1]);
+    assert_eq!(run(PhaseSource::Own, fixed), run(PhaseSource::Command, fixed));
+    let tracking = Drive::Tracking(&s.inverse, &gains);
+    assert_ne!(run(PhaseSource::Own, tracking), run(PhaseSource::Command, tracking));
 }

@@ -100,7 +100,7 @@ const OBS_DOCS: [(&str, &str); 12] = [
     ("thorax_height", "mm"),
     ("leg_contact_forces_body", "per leg, Tibia..Tarsus5 summed, adhesion pull removed, body frame, x 0.1"),
     ("reference", "n_ref frames: (dx, dy) mm in the body frame, sin and cos of the heading difference"),
-    ("cpg_clock", "the expert's CPG per leg: sin theta, cos theta, magnitude r (walk.clock_obs; a stated deviation from the paper)"),
+    ("cpg_clock", "a CPG clock per leg: sin theta, cos theta, magnitude r (walk.clock_obs: command = the command clock, no feedback; a stated deviation from the paper)"),
     ("vision", "walk.vision: left then right eye, render_px^2 RGB downsampled to out_px^2 gray (BT.601 luma in [0, 1], rows top to bottom)"),
 ];
 
@@ -112,7 +112,7 @@ pub fn run(flygym_dir: &Path, cal: &Calibration, p: &Params, threads: usize, out
     flypipe_sim::vision::check_renderer(fly.model(), &p.walk.vision)?;
     let steps = PreprogrammedSteps::load(flygym_dir)?;
     let inverse = cal.map().inverse();
-    let expert = ExpertConfig { cpg_freq: cal.cpg_freq, action_std: p.action_std, ..ExpertConfig::default() };
+    let expert = ExpertConfig { cpg_freq: cal.cpg_freq, action_std: p.action_std, phase: p.walk.clock_obs.teacher_phase(), ..ExpertConfig::default() };
     let mut commands: Vec<[f64; 2]> = cal.grid.clone();
     if p.mirror_turns {
         for c in &cal.grid {
@@ -249,8 +249,8 @@ pub fn run(flygym_dir: &Path, cal: &Calibration, p: &Params, threads: usize, out
         serde_json::Value::Null
     } else {
         serde_json::json!({
-            "all_steps": {"without_clock": amb(clock_cols.clone(), &every), "with_clock": p.walk.clock_obs.then(|| amb(obs_dim..obs_dim, &every))},
-            "gait_initiation": {"without_clock": amb(clock_cols.clone(), &initiation), "with_clock": p.walk.clock_obs.then(|| amb(obs_dim..obs_dim, &initiation))},
+            "all_steps": {"without_clock": amb(clock_cols.clone(), &every), "with_clock": p.walk.clock_obs.enabled().then(|| amb(obs_dim..obs_dim, &every))},
+            "gait_initiation": {"without_clock": amb(clock_cols.clone(), &initiation), "with_clock": p.walk.clock_obs.enabled().then(|| amb(obs_dim..obs_dim, &initiation))},
         })
     };
     Dataset { summary, steps: st, episodes: eps.clone() }.write(out)?;
@@ -279,6 +279,11 @@ pub fn run(flygym_dir: &Path, cal: &Calibration, p: &Params, threads: usize, out
         "joint_target_clipped_fraction": clipped as f64 / joint_values.max(1) as f64,
         // Spread of the expert's actions among the 5 nearest observations of other episodes, / random pairs' (0: a function of the observation).
         "teacher_ambiguity": ambiguity,
+        // The clock block and where the teacher's phases come from (flypipe_sim::walk::ClockObs), and
+        // how often a side's tracking drive ran against the command clock's direction (all episodes).
+        "clock_obs": p.walk.clock_obs.as_str(),
+        "teacher_phase": p.walk.clock_obs.teacher_phase(),
+        "steps_against_clock_fraction": recs.iter().map(|r| r.against_clock_steps).sum::<usize>() as f64 / control_steps.max(1) as f64,
         "splits": {
             "train": eps.iter().filter(|e| e.kept && e.split == "train").count(),
             "val_seed": eps.iter().filter(|e| e.kept && e.split == "val_seed").count(),
