@@ -99,12 +99,12 @@ stages:
 
   # ---------------------------------------------------------------- body and expert (paper Sec. 4 opening, App. B)
   layout:
-    desc: ForceAtlas2 positions of every neuron over the connections with more than 25 synapses (Fig. 2b, Fig. 6a), layout.parquet (index, x, y, degree) and layout.json
+    desc: ForceAtlas2 positions of every neuron over its weighted connections (Fig. 2b, Fig. 6a; the figures draw those over 25 synapses), layout.parquet (index, x, y, degree) and layout.json
     bin: layout
     resources: {cpus: 2}         # Barnes-Hut repulsion in parallel
     deps: [connectome]
     params:
-      min_synapses: 25         # paper App. (Fig. 2b): "more than 25 synapses" (syn_total > 25); direction ignored, (i,j) and (j,i) merged with summed syn_total
+      min_synapses: 0          # deviation (paper App., Fig. 2b: syn_total > 25): laid out over every connection, drawn over those > 25 only; over the strong ones alone the rest formed a ring
       forceatlas2:             # Jacomy et al. 2014 with a Barnes-Hut quadtree (crates/layout); the same bytes on any thread count
         iterations: 400        # our choice: measured 98 s at the full v783 size (139,255 nodes, 350,000 edges; cargo bench -p flypipe-layout, 2 cores under load)
         theta: 1.2             # Gephi default
@@ -340,8 +340,8 @@ stages:
         num_envs: 8            # our choice (CleanRL 1, flybody's PPO 32 actors): what 2 cores step at ~90% of 2x
         rollout_steps: 64      # our choice: 8 x 64 = 512 steps per update (CleanRL 2048)
         seq_len: 16            # our choice: recurrent re-run chunk (32 ms); the state is stored at chunk starts
-        iterations: 24         # demo: 24 x 512 = 12,288 environment steps per instance (~25 episodes of 500 steps). Measured (demo, one libtorch thread, -j 2): FlyGM-like instances 170-190 s at the demo's actor_lr 2e-5 (physics ~37 s, inference ~15 s, update ~110 s: all 4 epochs run) and 110-130 s at 1e-4 (the target-KL stop ends most iterations after one epoch); MLP 84-160 s, SNN 180-200 s (physics-bound: their bodies flail). The whole demo study ran in 29 min 10 s at -j 2 (build excluded; at 1e-4), about 37 min at 2e-5
-        segment_iterations: 8  # our choice: envs reset + checkpoint + resume snapshot every 8 iterations (4,096 steps per env, > one 500-step episode)
+        iterations: 24         # 24 x 512 = 12,288 environment steps per instance (~25 episodes of 500 steps; the paper profile raises it, the demo lowers it). Measured (demo, one libtorch thread, -j 2): FlyGM-like instances 170-190 s at the demo's actor_lr 2e-5 (physics ~37 s, inference ~15 s, update ~110 s: all 4 epochs run) and 110-130 s at 1e-4 (the target-KL stop ends most iterations after one epoch); MLP 84-160 s, SNN 180-200 s (physics-bound: their bodies flail). The whole demo study ran in 29 min 10 s at -j 2 (build excluded; at 1e-4), about 37 min at 2e-5
+        segment_iterations: 8  # our choice: checkpoint + resume snapshot every 8 iterations (512 steps per env); episodes run on across it (the snapshot carries them)
         epochs: 4              # flybody PPO / CleanRL LSTM: 4 (CleanRL continuous: 10)
         minibatches: 4         # CleanRL LSTM / flybody PPO: 4
         gamma: 0.99            # CleanRL, flybody
@@ -377,7 +377,7 @@ stages:
     env: [flygym]
     params:                    # the evaluation's one definition: eval reads spec and bank from this stage's eval.json, so both run the same episodes
       num_envs: 8              # our choice: episodes stepped together
-      bank: {per_command: 8, spacing: 10, seed: 0}   # = ppo.bank: walking starts from expert states (the nearest grid command's for an off-grid condition)
+      bank: {per_command: 8, spacing: 10, seed: 7000, episodes: per_state}   # held out: each start its own expert episode (hashed seeds), checked against the dataset's
       spec:                    # flypipe_rl::evaluation
         # paper Table 1 (v cm/s, psi rad/s), each times the calibrated (speed_scale, yaw_scale) of calibration.json;
         # the turning demonstration (paper Sec. 4.2: 3 cm/s, 10 rad/s) scaled the same way, so it lies beyond the
@@ -397,7 +397,7 @@ stages:
           # (its smallest CPG magnitude still walks: v = 0.75 scales to ~0.5 cm/s, the demo map's floor)
           - {name: composite, start: walking, schedule: [[0.16, 3, 0], [0.12, 1.5, 0], [0.12, 0.75, 0], [0.12, 3, 0], [0.16, 3, 7], [0.32, 3, 0]]}
         mirror_turns: true     # our choice: each turn also to the right (psi -> -psi), as trained (rollouts.mirror_turns)
-        episodes: 4            # our choice: per condition and checkpoint (paper: not stated); the horizon is rollouts.walk.episode_steps (1 s)
+        episodes: 8            # per condition and checkpoint, each from its own start (paper: not stated; issue 35: >= 8); horizon = rollouts.walk.episode_steps
         seed: 5000             # our choice: episode seeds apart from training (ppo.eval 1000, il.closed_loop 1000-3000)
 
   eval:
@@ -527,7 +527,7 @@ profiles:
     # report (12 policy + 12 expert episodes) and one DAgger round, a FlyGM instance costs ~13 min
     # at -j 2 (two instances share the memory bandwidth: 1.2 s per update each); all 16 FlyGM-like
     # instances x 2 seeds would take ~100 min before PPO. So the demo runs the paper's main
-    # comparison (connectome weighted / unweighted, rewired, Erdos-Renyi, MLP, SNN) with one seed,
+    # comparison (connectome weighted / unweighted, rewired, Erdos-Renyi, MLP, SNN, the five GNNs) with one seed,
     # and leaves the descriptor ablations (App. G) and more seeds to the paper profile (or
     # -S il.matrix.model=[...] -S il.matrix.seed=[...] with the same for ppo).
     il.matrix.model: [flygm, flygm_unweighted, rewired, erdos_renyi, mlp, snn, gcn, edgecnn, gat, sage, pna]
@@ -545,10 +545,9 @@ profiles:
     il.closed_loop: {report: {episodes_per_task: 1}}
     ppo.matrix.model: [flygm, flygm_unweighted, rewired, erdos_renyi, mlp, snn, gcn, edgecnn, gat, sage, pna]   # = il.matrix.model
     ppo.matrix.seed: [0]
-    ppo.train: {actor_lr: 2.0e-5, iterations: 6, segment_iterations: 3}   # 3,072 environment steps per instance: what the hour leaves on a machine without AVX-512 (FlyGM inference 5x slower than the 24-iteration measurement below); actor_lr: measured on six demo instances (flygm, mlp x seeds 0-1, erdos_renyi seed 1, snn seed 0), closed-loop return after - before PPO: mean -5.7 at 1e-4, -0.3 at 2e-5  # our choice for the demo's 12,288-step budget (paper: 1e-4). Measured on six demo instances (flygm, mlp x seeds 0-1, erdos_renyi seed 1, snn seed 0), closed-loop return after - before PPO: mean -5.7 at 1e-4 (mlp -11.7 and -12.6, erdos_renyi -11.7), -0.3 at 2e-5; the IL policies' sigma ~0.05 makes every step of the mean a large change of the ratio
+    ppo.train: {actor_lr: 2.0e-5, iterations: 6, segment_iterations: 3}   # 3,072 environment steps per instance: what the hour leaves on a machine without AVX-512. actor_lr (paper: 1e-4): closed-loop return after - before PPO on six demo instances (flygm, mlp x seeds 0-1, erdos_renyi seed 1, snn seed 0), mean -5.7 at 1e-4 (mlp -11.7 and -12.6, erdos_renyi -11.7), -0.3 at 2e-5; the IL policies' sigma ~0.05 makes every step of the mean a large change of the ratio
     eval.matrix.model: [flygm, flygm_unweighted, rewired, erdos_renyi, mlp, snn, gcn, edgecnn, gat, sage, pna]   # = il.matrix.model
     eval.matrix.seed: [0]
-    eval_expert.spec: {episodes: 2}   # 22 episodes per checkpoint (11 conditions with the mirrored turns and the composite): ~2.8 min per FlyGM instance on this CPU
   paper:                       # real FlyWire v783 at the paper's sizes, on a CUDA GPU machine (FLYPIPE_TORCH=cuda ./flypipe setup): the model stages compute on cuda; on the 2-core dev machine's CPU the full v783-size FlyGM costs 1.35 s per training step at B = 1 (README, "Full size")
     fetch.enabled: true
     synthetic.enabled: false
@@ -563,6 +562,7 @@ profiles:
     il.device: cuda              # the model stages on the GPU (scripts/gpu-check measures them first)
     ppo.device: cuda
     eval.device: cuda
+    ppo.train: {iterations: 2000, segment_iterations: 50}   # 1,024,000 environment steps per instance (CleanRL's and flybody's MuJoCo runs: 10^6 and more); ~3.5 s per iteration on one H100 (README estimate, not measured): ~2 h
     # Slurm resources at v783 size: our estimates, not measured at this size (the demo's peaks are
     # in executor.resources); one GPU per model-stage job.
     connectome.resources: {mem: 16G}             # the 16.8M-row no-threshold edge table, parsed and aggregated

@@ -67,7 +67,7 @@ n = 0
 for d in sys.argv[1:]:
     for f in sorted(pathlib.Path(d).rglob("*")):
         if f.suffix == ".parquet":
-            t = pq.read_table(f); assert t.num_rows >= 0; n += 1
+            t = pq.read_table(f); assert t.num_columns > 0 and t.num_rows > 0, f"{f}: {t.num_rows} rows, {t.num_columns} columns"; n += 1
         elif f.suffix == ".safetensors":
             arrays = load_file(str(f)); assert arrays, f; n += 1
         elif f.suffix == ".json":

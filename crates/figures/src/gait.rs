@@ -1,4 +1,4 @@
-//! Fig. 8 of the paper: coxa joint angles and their actuator commands over several gait cycles,
+//! Fig. 7 of the paper: coxa joint angles and their actuator commands over several gait cycles,
 //! with phase lines at the left front coxa's troughs, for one driver (a policy or the expert).
 //!
 //! The commands are the normalised joint targets of the action (`a` in [-1, 1], before the
@@ -36,7 +36,7 @@ pub struct Coxa {
 /// over `w` samples, split into the runs where it lies below its own mean, and each run gives
 /// its minimum (a run touching either end of the series is cut off and gives none). A dip
 /// that stays above the mean (a double bump within one swing) adds no line. The phase lines of
-/// Fig. 8.
+/// Fig. 7.
 pub fn troughs(y: &[f64], w: usize) -> Vec<usize> {
     let s = crate::curves::smooth(y, w.max(1));
     if s.is_empty() {

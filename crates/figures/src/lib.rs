@@ -2,7 +2,7 @@
 //! run: [`style`] (the repository's font, colours, sizes), [`table`] (numeric Parquet columns),
 //! [`curves`] (lines with shaded bands: the IL and PPO curves of Fig. 3), [`trajectory`]
 //! (top-down paths against the reference), [`connectome`] (Fig. 2: the aggregated synapse graph
-//! and the force-directed layout), [`gait`] (Fig. 8: coxa angles and commands with phase lines), [`representation`] (Figs. 6c, 7:
+//! and the force-directed layout), [`gait`] (Fig. 7: coxa angles and commands with phase lines), [`representation`] (Figs. 6c, 8:
 //! the neurons' reduced representation over an episode), [`snapshots`] (strips of rendered frames).
 
 #![deny(missing_docs)]

@@ -132,10 +132,39 @@ pub fn differences(study: &Study) -> Vec<Difference> {
     }
     if let Some(p) = ppo {
         let steps = ["num_envs", "rollout_steps", "iterations"].iter().map(|k| p.param(&format!("/train/{k}")).and_then(|v| v.as_u64())).collect::<Option<Vec<u64>>>();
+        let horizon = p.metrics["horizon_steps"].as_u64();
+        let budget = match (&steps, horizon) {
+            (Some(s), Some(h)) => format!(
+                "{} environment steps per instance ({} envs x {} steps x {} iterations, about {} episodes of the {h}-step horizon)",
+                thousands(s.iter().product()),
+                s[0],
+                s[1],
+                s[2],
+                s.iter().product::<u64>() / h.max(1)
+            ),
+            (Some(s), None) => format!("{} environment steps per instance", thousands(s.iter().product())),
+            _ => "? environment steps per instance".into(),
+        };
         out.push(diff(
             "PPO",
-            "PPO after IL, AdamW 1e-4 (Sec. 3.2, App. A; budget not stated)",
-            format!("{} environment steps per instance, actor lr {}", steps.map_or("?".into(), |s| thousands(s.iter().product())), text(p.param("/train/actor_lr"))),
+            "PPO after IL, AdamW 1e-4 (Sec. 3.2, App. A; budget not stated; CleanRL's and flybody's MuJoCo runs take 10^6 steps and more)",
+            format!(
+                "{budget}, episodes ending by termination or the evaluation's horizon only (carried across checkpoints), actor lr {}",
+                text(p.param("/train/actor_lr"))
+            ),
+            false,
+        ));
+    }
+    if let Some(e) = study.of_stage("eval_expert").next() {
+        let held_out = e.param("/bank/episodes").and_then(|v| v.as_str()) == Some("per_state");
+        out.push(diff(
+            "Evaluation episodes",
+            "not stated (Table 1: mean +- std over runs)",
+            format!(
+                "{} episodes per condition and checkpoint, each from its own walking start{}; a turn and its mirror image pooled in the tables",
+                text(e.param("/spec/episodes")),
+                if held_out { " taken from an expert episode of its own that no rollouts, IL or PPO episode used (held out)" } else { " (NOT held out: eval_expert.bank.episodes is not per_state)" }
+            ),
             false,
         ));
     }

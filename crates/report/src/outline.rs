@@ -67,9 +67,9 @@ pub const OUTLINE: &[SectionSpec] = &[
     SectionSpec {
         id: "representation",
         title: "Neural representation",
-        paper: "Sec. 4.3, Figs. 6-7, App. E",
+        paper: "Sec. 4.3, Figs. 6 and 8, App. E",
         what: "The composite episode (walk, slow down, the slowest walk the expert's drive reaches for the paper's pause, speed up, turn, walk) in rendered snapshots, and the reduced representation intensity of every neuron over it (PCA over channels, clipped and normalised, stratified by super_class, ordered by the Fiedler vector), for FlyGM and the Erdos-Renyi control, and the layout shaded by intensity at 200 ms.",
-        figures: &["snapshots_composite", "fig6a_layout_intensity", "fig6c_representation_flygm", "fig7_representation_erdos_renyi"],
+        figures: &["snapshots_composite", "fig6a_layout_intensity", "fig6c_representation_flygm", "fig8_representation_erdos_renyi"],
         tables: &[],
     },
     SectionSpec {
@@ -107,9 +107,9 @@ pub const OUTLINE: &[SectionSpec] = &[
     SectionSpec {
         id: "kinematics",
         title: "Joint kinematics",
-        paper: "App. (Fig. 8)",
+        paper: "App. (Fig. 7)",
         what: "Coxa joint angles and actuator commands over several gait cycles, with phase lines at the left front coxa's troughs, for FlyGM and the expert.",
-        figures: &["fig8_coxa_flygm", "fig8_coxa_expert"],
+        figures: &["fig7_coxa_flygm", "fig7_coxa_expert"],
         tables: &[],
     },
 ];

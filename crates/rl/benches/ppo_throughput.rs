@@ -26,7 +26,7 @@ use flypipe_rl::{train, Models, PpoParams, TrainOptions};
 use flypipe_sim::calibrate::{measure, DriveMap, TrackingGains};
 use flypipe_sim::expert::ExpertConfig;
 use flypipe_sim::rollout::{EpisodeConfig, StartKind};
-use flypipe_sim::start_bank::StartBank;
+use flypipe_sim::start_bank::{BankConfig, BankEpisodes, StartBank};
 use flypipe_sim::steps::PreprogrammedSteps;
 use flypipe_sim::vec_env::{sample_task, AutoReset, Task, VecEnv};
 use flypipe_sim::walk::{obs_layout, Command, WalkConfig};
@@ -116,7 +116,7 @@ fn main() -> anyhow::Result<()> {
     let pts = flypipe_sim::par::par_map(cells.len(), 2, |i| measure(&fly, &steps, &walk, &ex, &ep, cells[i].0, cells[i].1, 60, i as u64));
     let inverse = DriveMap::new(12.0, ms, ds, pts)?.inverse();
     let cmds = [Command { v: 10.0, psi: 0.0 }, Command { v: 8.0, psi: 1.5 }];
-    let bank = Arc::new(StartBank::build(&fly, &steps, &ex, &ep, &walk, &inverse, &gains, &cmds, 8, 10, 0, 2)?);
+    let bank = Arc::new(StartBank::build(&fly, &steps, &ex, &ep, &walk, &inverse, &gains, &cmds, &BankConfig { per_command: 8, spacing: 10, seed: 0, episodes: BankEpisodes::One }, 2)?);
     let tasks: Vec<Task> = cmds.iter().flat_map(|&cmd| [StartKind::Rest, StartKind::Walking].map(|start| Task::new(cmd, start))).collect();
     let l = fly.layout();
     let (obs, act) = (obs_layout(&walk, l.n_joints(), l.n_adhesion()).iter().map(|b| b.1).sum::<usize>(), l.n_action());
@@ -137,8 +137,8 @@ fn main() -> anyhow::Result<()> {
                 let mut pol = policy::build(&policy_cfg(model, obs, act), graph, 0)?;
                 let mut value = ValueNet::new(obs, &ValueConfig { hidden: vec![512, 512, 256], layer_norm: true }, 0)?;
                 let p = params();
-                let mut make_env = |seg: usize| -> anyhow::Result<Box<dyn VecEnvironment + '_>> {
-                    let seed = 7 + seg as u64;
+                let mut make_env = || -> anyhow::Result<Box<dyn VecEnvironment + '_>> {
+                    let seed = 7;
                     let mut v = VecEnv::new(&fly, steps.clone(), ex.clone(), inverse.clone(), gains.clone(), bank.clone(), walk.clone(), p.num_envs, threads, true, AutoReset::Sample { tasks: tasks.clone(), seed })?;
                     let first: Vec<(Task, u64)> = (0..p.num_envs).map(|i| sample_task(&tasks, seed ^ 1, i, 0)).collect();
                     v.reset_all(&first.iter().map(|f| f.0.clone()).collect::<Vec<_>>(), &first.iter().map(|f| f.1).collect::<Vec<_>>())?;

@@ -10,7 +10,7 @@ use flypipe_rl::closed_loop::{self, Driver};
 use flypipe_sim::calibrate::{Calibration, TrackingGains};
 use flypipe_sim::expert::ExpertConfig;
 use flypipe_sim::rollout::{EpisodeConfig, StartKind};
-use flypipe_sim::start_bank::StartBank;
+use flypipe_sim::start_bank::{BankConfig, BankEpisodes, StartBank};
 use flypipe_sim::steps::PreprogrammedSteps;
 use flypipe_sim::vec_env::{AutoReset, Task, VecEnv};
 use flypipe_sim::walk::{Command, WalkConfig};
@@ -31,7 +31,7 @@ fn main() -> anyhow::Result<()> {
     let mut cmds: Vec<Command> = cal.grid.iter().map(|c| Command { v: c[0] * 10.0, psi: c[1] }).collect();
     cmds.extend(cal.grid.iter().filter(|c| c[1] != 0.0).map(|c| Command { v: c[0] * 10.0, psi: -c[1] }));
     let tasks: Vec<Task> = cmds.iter().flat_map(|&cmd| [StartKind::Rest, StartKind::Walking].map(|start| Task::new(cmd, start))).collect();
-    let bank = Arc::new(StartBank::build(&fly, &steps, &expert, &ep, &walk, &inverse, &gains, &cmds, 8, 10, 0, 2)?);
+    let bank = Arc::new(StartBank::build(&fly, &steps, &expert, &ep, &walk, &inverse, &gains, &cmds, &BankConfig { per_command: 8, spacing: 10, seed: 0, episodes: BankEpisodes::One }, 2)?);
     let episodes: Vec<(Task, u64)> = tasks.iter().enumerate().map(|(i, t)| (t.clone(), 1000u64.wrapping_mul(1_000_003).wrapping_add(i as u64))).collect();
     let mut env = VecEnv::new(&fly, steps.clone(), expert.clone(), inverse.clone(), gains.clone(), bank, walk.clone(), 8, 2, true, AutoReset::Off)?;
     let (results, _) = closed_loop::run(Driver::Expert, &mut env, &episodes, false)?;

@@ -1,6 +1,8 @@
 //! What the PPO loop needs from a world: `N` environments stepped together, each resetting
-//! itself when its episode ends. The walking body ([`flypipe_sim::vec_env::VecEnv`]) is one;
-//! the memory task of the tests is another.
+//! itself when its episode ends, and able to hand its running episodes to another process
+//! ([`VecEnvironment::carry`], [`VecEnvironment::restore`]), so that a resumed run continues them
+//! instead of cutting them at a checkpoint. The walking body ([`flypipe_sim::vec_env::VecEnv`])
+//! is one; the memory task of the tests is another.
 
 use anyhow::Result;
 
@@ -39,6 +41,17 @@ pub struct Transition {
     pub teacher: Option<Vec<f32>>,
 }
 
+/// The running episodes of a [`VecEnvironment`], as a resume snapshot stores them: a JSON
+/// description and a flat vector of numbers (actions, observations), their meaning the
+/// environment's own.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EnvCarry {
+    /// What the environment needs besides `data` (tasks, seeds, counters).
+    pub meta: serde_json::Value,
+    /// Its numbers.
+    pub data: Vec<f32>,
+}
+
 /// `N` environments stepped together with automatic reset.
 pub trait VecEnvironment {
     /// `N`.
@@ -51,4 +64,10 @@ pub trait VecEnvironment {
     fn observe(&self) -> Vec<f32>;
     /// Applies `actions` (`[N * act_dim]`; the environment clips them to its bounds).
     fn step(&mut self, actions: &[f32]) -> Result<Transition>;
+    /// Every environment's running episode.
+    fn carry(&self) -> Result<EnvCarry>;
+    /// Continues the episodes of `carry` (from [`VecEnvironment::carry`] of an environment
+    /// built the same way): afterwards `observe` and every later step are as they would have
+    /// been without the interruption, or it is an error.
+    fn restore(&mut self, carry: &EnvCarry) -> Result<()>;
 }

@@ -24,6 +24,7 @@ use flypipe_sim::calibrate::Calibration;
 use flypipe_sim::rollout::StartKind;
 use flypipe_sim::vec_env::{AutoReset, Task};
 use flypipe_sim::walk::{Command, Segment};
+use flypipe_sim::start_bank::{BankConfig, BankEpisodes};
 use flypipe_sim::world::World;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -162,18 +163,49 @@ impl EvalSpec {
     }
 
     /// The episode list: every condition `episodes` times, condition-major; the seeds of
-    /// [`World::eval_list`] (the same list for every policy and the expert).
+    /// [`World::eval_list`] (the same list for every policy and the expert). Repetition k of a
+    /// walking condition starts from the bank's capture k, so no two episodes of a condition
+    /// start alike (the bank needs `episodes` captures per command: [`check_bank`]).
     pub fn plan<'a>(&self, resolved: &'a [Resolved]) -> Vec<Planned<'a>> {
         let tasks: Vec<Task> = resolved.iter().map(Resolved::task).collect();
         let list = World::eval_list(&tasks, self.episodes, self.seed);
         let mut out: Vec<Planned> = list
             .into_iter()
             .enumerate()
-            .map(|(k, (task, seed))| Planned { condition: resolved[k % resolved.len()].name.as_str(), task, seed })
+            .map(|(k, (task, seed))| {
+                let task = if task.start == StartKind::Walking { task.with_capture(k / resolved.len()) } else { task };
+                Planned { condition: resolved[k % resolved.len()].name.as_str(), task, seed }
+            })
             .collect();
         out.sort_by_key(|p| resolved.iter().position(|r| r.name == p.condition));
         out
     }
+}
+
+/// Errors unless `bank` can start `spec`'s episodes held out and distinct: at least `episodes`
+/// walking captures per command, each from its own expert episode ([`BankEpisodes::PerState`]),
+/// and no bank seed nor rest-start seed of `plan` among `training_seeds` (the rollouts
+/// dataset's episode seeds: an equal seed would replay a training episode's start).
+pub fn check_bank(spec: &EvalSpec, bank: &BankConfig, plan: &[Planned], bank_seeds: &[u64], training_seeds: &[u64]) -> Result<()> {
+    ensure!(
+        bank.episodes == BankEpisodes::PerState,
+        "eval bank: episodes must be per_state (each start its own expert episode, held out from training), not {:?}",
+        bank.episodes
+    );
+    ensure!(
+        bank.per_command >= spec.episodes,
+        "eval bank: {} episodes per condition need as many distinct walking starts, bank.per_command is {}",
+        spec.episodes,
+        bank.per_command
+    );
+    let train: std::collections::BTreeSet<u64> = training_seeds.iter().copied().collect();
+    if let Some(s) = bank_seeds.iter().find(|s| train.contains(s)) {
+        anyhow::bail!("eval bank: expert episode seed {s} is also a rollouts episode's seed (not held out)");
+    }
+    if let Some(p) = plan.iter().find(|p| p.task.start == StartKind::Rest && train.contains(&p.seed)) {
+        anyhow::bail!("eval plan: rest start of {} has seed {}, also a rollouts episode's seed (not held out)", p.condition, p.seed);
+    }
+    Ok(())
 }
 
 /// Runs `driver` (a policy or the expert) over `plan` on `world`, `num_envs` at a time; also
@@ -328,8 +360,12 @@ pub struct Summary {
     pub mean_length: f64,
 }
 
-/// Per condition (in plan order, then `all`): the summary of `results` (one per planned
-/// episode).
+/// Suffix of the summary that pools a turning condition with its mirror image.
+pub const BOTH_DIRECTIONS: &str = "_both";
+
+/// Per condition (in plan order), then per mirrored pair `{name}_both` (the turn and its
+/// mirror image pooled: what the tables print), then `all`: the summary of `results` (one per
+/// planned episode).
 pub fn summarize(plan: &[Planned], results: &[EpisodeResult]) -> BTreeMap<String, Summary> {
     assert_eq!(plan.len(), results.len(), "one result per planned episode");
     let mut groups: Vec<(String, Vec<&EpisodeResult>)> = Vec::new();
@@ -339,6 +375,14 @@ pub fn summarize(plan: &[Planned], results: &[EpisodeResult]) -> BTreeMap<String
             None => groups.push((p.condition.to_string(), vec![r])),
         }
     }
+    let pairs: Vec<(String, Vec<&EpisodeResult>)> = groups
+        .iter()
+        .filter_map(|(name, rs)| {
+            let m = groups.iter().find(|g| g.0 == format!("{name}_mirrored"))?;
+            Some((format!("{name}{BOTH_DIRECTIONS}"), rs.iter().chain(&m.1).copied().collect()))
+        })
+        .collect();
+    groups.extend(pairs);
     groups.push(("all".to_string(), results.iter().collect()));
     groups
         .into_iter()
@@ -371,6 +415,7 @@ pub fn plan_json(plan: &[Planned]) -> serde_json::Value {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use flypipe_sim::metrics::HorizonMetrics;
 
     fn spec() -> EvalSpec {
         EvalSpec {
@@ -422,7 +467,7 @@ mod tests {
         assert_eq!(t.cmd, Command { v: 10.0, psi: 0.0 });
         assert_eq!(t.schedule.as_ref().unwrap()[1], Segment { duration_s: 0.3, cmd: Command { v: 15.0, psi: 1.0 } });
         let plan = spec.plan(&r);
-        assert!(plan.iter().all(|p| p.task == t) && plan.len() == 3);
+        assert!(plan.iter().enumerate().all(|(k, p)| p.task == t.clone().with_capture(k)) && plan.len() == 3);
         let both = Condition { v: Some(2.0), psi: Some(0.0), ..comp.clone() };
         let err = EvalSpec { conditions: vec![both], ..spec.clone() }.resolve_scaled(0.5, 0.25).unwrap_err().to_string();
         assert!(err.contains("composite") && err.contains("not both"), "{err}");
@@ -430,6 +475,74 @@ mod tests {
         assert!(EvalSpec { conditions: vec![neither], ..spec.clone() }.resolve_scaled(1.0, 1.0).is_err());
         let zero = Condition { schedule: Some(vec![[0.0, 2.0, 0.0]]), ..comp };
         assert!(EvalSpec { conditions: vec![zero], ..spec }.resolve_scaled(1.0, 1.0).unwrap_err().to_string().contains("duration"));
+    }
+
+    /// Repetition k of a walking condition starts from capture k; rest starts differ by seed:
+    /// no two episodes of one condition start alike.
+    #[test]
+    fn every_episode_of_a_condition_starts_apart() {
+        let r = spec().resolve_scaled(0.5, 0.25).unwrap();
+        let plan = spec().plan(&r);
+        for c in &r {
+            let eps: Vec<&Planned> = plan.iter().filter(|p| p.condition == c.name).collect();
+            assert_eq!(eps.len(), 3);
+            for (i, a) in eps.iter().enumerate() {
+                for b in &eps[i + 1..] {
+                    assert!(a.task != b.task || a.seed != b.seed, "{}: two equal episodes", c.name);
+                }
+                match c.start {
+                    StartKind::Walking => assert_eq!(a.task.capture, Some(i), "{}", c.name),
+                    StartKind::Rest => assert_eq!(a.task.capture, None),
+                }
+            }
+        }
+    }
+
+    /// The eval bank must be per_state, hold `episodes` captures per command, and share no seed
+    /// with the dataset (bank episodes or rest starts); each error says which.
+    #[test]
+    fn the_eval_bank_is_checked_held_out_and_large_enough() {
+        let r = spec().resolve_scaled(0.5, 0.25).unwrap();
+        let plan = spec().plan(&r);
+        let ok = BankConfig { per_command: 3, spacing: 10, seed: 9, episodes: BankEpisodes::PerState };
+        check_bank(&spec(), &ok, &plan, &[101, 102], &[0, 1, 2]).unwrap();
+        let one = BankConfig { episodes: BankEpisodes::One, ..ok.clone() };
+        assert!(check_bank(&spec(), &one, &plan, &[101], &[0]).unwrap_err().to_string().contains("per_state"));
+        let small = BankConfig { per_command: 2, ..ok.clone() };
+        assert!(check_bank(&spec(), &small, &plan, &[101], &[0]).unwrap_err().to_string().contains("bank.per_command is 2"));
+        assert!(check_bank(&spec(), &ok, &plan, &[101, 2], &[0, 1, 2]).unwrap_err().to_string().contains("seed 2"));
+        let rest_seed = plan.iter().find(|p| p.task.start == StartKind::Rest).unwrap().seed;
+        let err = check_bank(&spec(), &ok, &plan, &[101], &[rest_seed]).unwrap_err().to_string();
+        assert!(err.contains("rest start of init"), "{err}");
+    }
+
+    /// A turn and its mirror image are pooled as `{name}_both`; the straight ones are not.
+    #[test]
+    fn mirrored_turns_are_pooled() {
+        let r = spec().resolve_scaled(0.5, 0.25).unwrap();
+        let plan = spec().plan(&r);
+        let results: Vec<EpisodeResult> = plan
+            .iter()
+            .map(|p| {
+                let left = p.condition == "turn";
+                EpisodeResult {
+                    task: p.task.clone(),
+                    seed: p.seed,
+                    ret: 0.0,
+                    metrics: Default::default(),
+                    horizon_angle_error_deg: 0.0,
+                    horizon: HorizonMetrics { survived: left, angle_error_deg: if left { 10.0 } else { 30.0 }, ..Default::default() },
+                    expert_mse: f64::NAN,
+                }
+            })
+            .collect();
+        let s = summarize(&plan, &results);
+        let both = &s["turn_both"];
+        assert_eq!(both.episodes, 6);
+        assert_eq!(both.survival_rate, 0.5);
+        assert_eq!((both.angle_error_deg.mean, both.angle_error_deg.std), (20.0, 10.0));
+        assert!(!s.contains_key("straight_both") && !s.contains_key("init_both"));
+        assert_eq!(s["all"].episodes, 12);
     }
 
     #[test]

@@ -26,18 +26,22 @@
 //! stop after an epoch; the first `critic_warmup` iterations train the critic alone (the actor
 //! frozen, so a random critic's advantages cannot damage the imitation prior).
 //!
-//! **Segments, checkpoints, resume.** Every `segment_iterations` iterations the environments
-//! are rebuilt and reset (tasks drawn from the segment's seed), a checkpoint of policy and
+//! **Segments, checkpoints, resume.** The environments are built once and run on across
+//! segments: an episode ends by termination or its time limit only, so PPO sees whole episodes
+//! of the evaluation's horizon. Every `segment_iterations` iterations a checkpoint of policy and
 //! critic is written, and so is a snapshot of the whole training state (weights and
-//! normaliser, both optimisers, the sampling generator, the reward normaliser, the schedules,
-//! the logs). A killed run resumes from the last snapshot and ends with the same bytes as an
-//! uninterrupted one, because nothing crosses a segment boundary but what the snapshot holds.
+//! normaliser, both optimisers, the sampling generator, the reward normaliser with its running
+//! returns, the schedules, the logs, and the running episodes: each environment's
+//! [`crate::env::EnvCarry`], the policy's and the reference's recurrent state, the episode
+//! returns so far). A killed run resumes from the last snapshot, the environments replaying
+//! their episodes to where they were, and ends with the same bytes as an uninterrupted one,
+//! because nothing crosses a segment boundary but what the snapshot holds.
 //!
 //! **Guards.** A non-finite observation, loss, gradient norm or parameter stops the run with
 //! a message naming the update and the last good checkpoint; a checkpoint is written only
 //! after its parameters were checked finite.
 
-use crate::env::VecEnvironment;
+use crate::env::{EnvCarry, VecEnvironment};
 use crate::gae::{gae, Trajectory};
 use crate::logs::{self, EpisodeLog, UpdateLog};
 use crate::loss::{explained_variance, ppo_loss, value_loss, Batch, LossCoefs};
@@ -216,6 +220,16 @@ struct LoopState {
     updates: Vec<UpdateLog>,
     episodes: Vec<EpisodeLog>,
     checkpoints: Vec<(usize, PathBuf)>,
+    /// Each environment's return so far in its running episode.
+    ep_ret: Vec<f64>,
+}
+
+/// The running episodes a resume snapshot hands over: the environments' carry and the
+/// recurrent states of the policy and the reference (empty for a model without state).
+struct Running {
+    env: EnvCarry,
+    policy: Vec<Tensor>,
+    reference: Vec<Tensor>,
 }
 
 /// The explicit state of `policy` for `n` environments (the cleared one when it has none yet).
@@ -236,14 +250,15 @@ fn all_finite(vars: &[Tensor]) -> bool {
     tch::no_grad(|| vars.iter().all(|v| v.isfinite().all().int64_value(&[]) != 0))
 }
 
-/// Trains `m.policy` and `m.value` with PPO. `make_env(segment)` builds the environments of a
-/// segment, already reset (its tasks and seeds must be a function of the segment). `on_update`
-/// sees every iteration's row; `note` is told about resumes and ignored snapshots.
+/// Trains `m.policy` and `m.value` with PPO. `make_env()` builds the environments, already
+/// reset (their tasks and seeds a function of the run's inputs), once per process; a resume
+/// then restores their running episodes from the snapshot. `on_update` sees every iteration's
+/// row; `note` is told about resumes and ignored snapshots.
 pub fn train<'e>(
     m: Models,
     p: &PpoParams,
     seed: u64,
-    make_env: &mut dyn FnMut(usize) -> Result<Box<dyn VecEnvironment + 'e>>,
+    make_env: &mut dyn FnMut() -> Result<Box<dyn VecEnvironment + 'e>>,
     opts: &TrainOptions,
     on_update: &mut dyn FnMut(&UpdateLog),
     note: &mut dyn FnMut(&str),
@@ -269,15 +284,18 @@ pub fn train<'e>(
         updates: Vec::new(),
         episodes: Vec::new(),
         checkpoints: Vec::new(),
+        ep_ret: vec![0.0; p.num_envs],
     };
     let mut resumed_from = None;
+    let mut running = None;
     if let Some(dir) = opts.resume_dir {
         match load_snapshot(dir, &key, &mut st, policy, value, &mut actor_opt, &mut critic_opt) {
-            Ok(true) => {
+            Ok(Some(r)) => {
                 note(&format!("resuming after segment {} (iteration {}) from the snapshot in {}", st.segment, st.iteration, dir.display()));
                 resumed_from = Some(st.segment);
+                running = Some(r);
             }
-            Ok(false) => {}
+            Ok(None) => {}
             Err(e) => note(&format!("ignoring the resume snapshot in {}: {e:#}", dir.display())),
         }
     }
@@ -287,22 +305,30 @@ pub fn train<'e>(
         _ => lr0,
     };
 
-    for seg in st.segment..n_segments {
-        let mut env = make_env(seg).with_context(|| format!("building the environments of segment {seg}"))?;
-        ensure!(env.num_envs() == p.num_envs, "the environments are {}, num_envs is {}", env.num_envs(), p.num_envs);
-        let (od, ad) = (env.obs_dim(), env.act_dim());
-        ensure!(od == policy.config().obs_dim && ad == policy.config().act_dim, "the environment is {od} -> {ad}, the policy {} -> {}", policy.config().obs_dim, policy.config().act_dim);
-        policy.reset();
-        if let Some(r) = reference.as_deref_mut() {
-            r.reset();
+    let mut env = make_env().context("building the environments")?;
+    ensure!(env.num_envs() == p.num_envs, "the environments are {}, num_envs is {}", env.num_envs(), p.num_envs);
+    let (od, ad) = (env.obs_dim(), env.act_dim());
+    ensure!(od == policy.config().obs_dim && ad == policy.config().act_dim, "the environment is {od} -> {ad}, the policy {} -> {}", policy.config().obs_dim, policy.config().act_dim);
+    policy.reset();
+    if let Some(r) = reference.as_deref_mut() {
+        r.reset();
+    }
+    if let Some(r) = running {
+        env.restore(&r.env).context("continuing the snapshot's episodes")?;
+        if !r.policy.is_empty() {
+            policy.set_state(r.policy);
         }
-        st.reward_norm.restart_returns();
-        let mut obs = env.observe();
-        let mut ep_ret = vec![0f64; p.num_envs];
-        let last_good = |st: &LoopState| match st.checkpoints.last() {
-            Some((it, path)) => format!("{} (iteration {it})", path.display()),
-            None => "the IL checkpoint (no PPO checkpoint yet)".to_string(),
-        };
+        if let (Some(rf), false) = (reference.as_deref_mut(), r.reference.is_empty()) {
+            rf.set_state(r.reference);
+        }
+    }
+    let mut obs = env.observe();
+    let last_good = |st: &LoopState| match st.checkpoints.last() {
+        Some((it, path)) => format!("{} (iteration {it})", path.display()),
+        None => "the IL checkpoint (no PPO checkpoint yet)".to_string(),
+    };
+
+    for seg in st.segment..n_segments {
 
         for it in seg * p.segment_iterations..((seg + 1) * p.segment_iterations).min(p.iterations) {
             let t_iter = Instant::now();
@@ -358,11 +384,11 @@ pub fn train<'e>(
                 }
                 let done: Vec<bool> = tr.terminated.iter().zip(&tr.truncated).map(|(a, b)| *a || *b).collect();
                 for i in 0..n {
-                    ep_ret[i] += tr.reward[i] as f64;
+                    st.ep_ret[i] += tr.reward[i] as f64;
                     raw_sum += tr.reward[i] as f64;
                     if let Some(e) = &tr.ended[i] {
-                        ended_rows.push(EpisodeLog { iteration: update_no, env: i, ret: ep_ret[i], length: e.length, success: e.success, angle_error_deg: e.angle_error_deg, reason: e.reason.clone() });
-                        ep_ret[i] = 0.0;
+                        ended_rows.push(EpisodeLog { iteration: update_no, env: i, ret: st.ep_ret[i], length: e.length, success: e.success, angle_error_deg: e.angle_error_deg, reason: e.reason.clone() });
+                        st.ep_ret[i] = 0.0;
                     }
                     if tr.truncated[i] {
                         let f = tr.final_obs[i].as_ref().context("a truncated episode without its final observation")?;
@@ -506,7 +532,8 @@ pub fn train<'e>(
             st.checkpoints.push((st.iteration, d));
         }
         if let Some(dir) = opts.resume_dir {
-            save_snapshot(dir, &key, &st, policy, value, &actor_opt, &critic_opt).with_context(|| format!("writing the resume snapshot in {}", dir.display()))?;
+            let running = Running { env: env.carry()?, policy: policy.state().iter().map(|t| t.detach().copy()).collect(), reference: reference.as_deref().map(|r| r.state().iter().map(|t| t.detach().copy()).collect()).unwrap_or_default() };
+            save_snapshot(dir, &key, &st, &running, policy, value, &actor_opt, &critic_opt).with_context(|| format!("writing the resume snapshot in {}", dir.display()))?;
         }
         if opts.stop_after_segment == Some(seg) {
             bail!("stopped after segment {seg} as asked (stop_after_segment)");
@@ -683,7 +710,7 @@ fn minibatch(
 /// Name and format of the snapshot files ([`flypipe_nn::snapshot`]).
 pub const SNAPSHOT: &str = "ppo_resume";
 /// Format tag of the snapshot.
-pub const SNAPSHOT_FORMAT: &str = "flypipe-ppo-resume/1";
+pub const SNAPSHOT_FORMAT: &str = "flypipe-ppo-resume/2";
 
 fn resume_key(extra: &str, policy: &dyn Policy, p: &PpoParams, seed: u64) -> String {
     let head = json!({"format": SNAPSHOT_FORMAT, "extra": extra, "params": p, "config": policy.config(), "graph": policy.graph_fingerprint(), "seed": seed, "torch_threads": tch::get_num_threads()});
@@ -704,7 +731,8 @@ fn f64_tensor(v: &[f64]) -> Tensor {
     Tensor::from_slice(v)
 }
 
-fn save_snapshot(dir: &Path, key: &str, st: &LoopState, policy: &dyn Policy, value: &ValueNet, a: &AdamW, c: &AdamW) -> Result<()> {
+#[allow(clippy::too_many_arguments)]
+fn save_snapshot(dir: &Path, key: &str, st: &LoopState, running: &Running, policy: &dyn Policy, value: &ValueNet, a: &AdamW, c: &AdamW) -> Result<()> {
     let mut tensors: Vec<(String, Tensor)> = checkpoint::named_tensors(policy).into_iter().map(|(k, t)| (format!("policy/{k}"), t)).collect();
     tensors.extend(value.named_tensors());
     tensors.extend(a.state_tensors("actor_adamw/"));
@@ -714,20 +742,29 @@ fn save_snapshot(dir: &Path, key: &str, st: &LoopState, policy: &dyn Policy, val
     tensors.push(("log/updates".into(), f64_tensor(&um)));
     let (em, reasons) = logs::episodes_matrix(&st.episodes);
     tensors.push(("log/episodes".into(), f64_tensor(&em)));
+    tensors.push(("running/ep_ret".into(), f64_tensor(&st.ep_ret)));
+    tensors.push(("running/env".into(), Tensor::from_slice(&running.env.data)));
+    for (k, t) in running.policy.iter().enumerate() {
+        tensors.push((format!("running/policy/{k}"), t.shallow_clone()));
+    }
+    for (k, t) in running.reference.iter().enumerate() {
+        tensors.push((format!("running/reference/{k}"), t.shallow_clone()));
+    }
     let (best, bad) = st.plateau.state();
     let meta = json!({
         "segment": st.segment, "iteration": st.iteration, "env_steps": st.env_steps,
         "rng": format!("{:016x}", st.rng.state()), "plateau_best": snapshot::f64_bits(best), "plateau_bad": bad,
         "plateau_lr": snapshot::f64_bits(st.plateau_lr), "reasons": reasons,
         "checkpoints": st.checkpoints.iter().map(|(i, p)| json!([i, p.to_string_lossy()])).collect::<Vec<_>>(),
+        "running": {"env": running.env.meta, "policy_state": running.policy.len(), "reference_state": running.reference.len()},
     });
     snapshot::save(dir, SNAPSHOT, SNAPSHOT_FORMAT, key, meta, tensors, st.segment)
 }
 
-/// Restores the snapshot in `dir` into `st` and the networks; `Ok(false)` when there is none.
-/// Everything is checked before anything is changed.
-fn load_snapshot(dir: &Path, key: &str, st: &mut LoopState, policy: &mut dyn Policy, value: &mut ValueNet, a: &mut AdamW, c: &mut AdamW) -> Result<bool> {
-    let Some((meta, t)) = snapshot::load(dir, SNAPSHOT, SNAPSHOT_FORMAT, key)? else { return Ok(false) };
+/// Restores the snapshot in `dir` into `st` and the networks and returns its running episodes;
+/// `Ok(None)` when there is none. Everything is checked before anything is changed.
+fn load_snapshot(dir: &Path, key: &str, st: &mut LoopState, policy: &mut dyn Policy, value: &mut ValueNet, a: &mut AdamW, c: &mut AdamW) -> Result<Option<Running>> {
+    let Some((meta, t)) = snapshot::load(dir, SNAPSHOT, SNAPSHOT_FORMAT, key)? else { return Ok(None) };
     let get = |k: &str| t.get(k).map(|x| x.shallow_clone());
     let f64s = |k: &str| -> Result<Vec<f64>> { Ok(Vec::<f64>::try_from(t.get(k).with_context(|| format!("no {k}"))?.to_kind(Kind::Double))?) };
     let current = checkpoint::named_tensors(policy);
@@ -741,6 +778,14 @@ fn load_snapshot(dir: &Path, key: &str, st: &mut LoopState, policy: &mut dyn Pol
     let reasons: Vec<String> = serde_json::from_value(meta["reasons"].clone()).context("reasons")?;
     let episodes = logs::episodes_from_matrix(&f64s("log/episodes")?, &reasons)?;
     let int = |k: &str| meta[k].as_u64().map(|x| x as usize).with_context(|| format!("no {k}"));
+    let ep_ret = f64s("running/ep_ret")?;
+    ensure!(ep_ret.len() == st.ep_ret.len(), "running/ep_ret: {} environments, num_envs is {}", ep_ret.len(), st.ep_ret.len());
+    let env_data = Vec::<f32>::try_from(t.get("running/env").context("no running/env")?.to_kind(Kind::Float))?;
+    let states = |what: &str| -> Result<Vec<Tensor>> {
+        let n = meta["running"][format!("{what}_state")].as_u64().with_context(|| format!("no running.{what}_state"))? as usize;
+        (0..n).map(|k| t.get(&format!("running/{what}/{k}")).map(|x| x.shallow_clone()).with_context(|| format!("no running/{what}/{k}"))).collect()
+    };
+    let running = Running { env: EnvCarry { meta: meta["running"]["env"].clone(), data: env_data }, policy: states("policy")?, reference: states("reference")? };
     let (segment, iteration, env_steps) = (int("segment")?, int("iteration")?, int("env_steps")?);
     ensure!(updates.len() == iteration, "the log has {} updates, the snapshot is at iteration {iteration}", updates.len());
     let rng = u64::from_str_radix(meta["rng"].as_str().context("no rng")?, 16)?;
@@ -770,6 +815,7 @@ fn load_snapshot(dir: &Path, key: &str, st: &mut LoopState, policy: &mut dyn Pol
         updates,
         episodes,
         checkpoints,
+        ep_ret,
     };
-    Ok(true)
+    Ok(Some(running))
 }

@@ -40,11 +40,6 @@ impl RewardNorm {
         }
     }
 
-    /// Forgets every environment's running return (new episodes everywhere), keeping the statistics.
-    pub fn restart_returns(&mut self) {
-        self.returns.iter_mut().for_each(|g| *g = 0.0);
-    }
-
     /// The current standard deviation of the discounted return.
     pub fn std(&self) -> f64 {
         (self.var + self.eps).sqrt()

@@ -1,8 +1,8 @@
 //! The PPO loop's view ([`VecEnvironment`]) of the walking body's [`VecEnv`].
 
-use crate::env::{EpisodeEnd, Transition, VecEnvironment};
-use anyhow::Result;
-use flypipe_sim::vec_env::VecEnv;
+use crate::env::{EnvCarry, EpisodeEnd, Transition, VecEnvironment};
+use anyhow::{ensure, Context, Result};
+use flypipe_sim::vec_env::{Carry, SlotCarry, VecEnv};
 
 impl VecEnvironment for VecEnv<'_> {
     fn num_envs(&self) -> usize {
@@ -32,5 +32,18 @@ impl VecEnvironment for VecEnv<'_> {
             })
             .collect();
         Ok(Transition { obs: o.obs, reward: o.reward, terminated: o.terminated, truncated: o.truncated, final_obs: o.final_obs, ended, teacher: o.teacher })
+    }
+    /// `meta`: the slots ([`SlotCarry`]); `data`: the observation rows, then the actions.
+    fn carry(&self) -> Result<EnvCarry> {
+        let c = VecEnv::carry(self);
+        let mut data = c.obs;
+        data.extend(c.actions);
+        Ok(EnvCarry { meta: serde_json::json!({"slots": c.slots}), data })
+    }
+    fn restore(&mut self, carry: &EnvCarry) -> Result<()> {
+        let slots: Vec<SlotCarry> = serde_json::from_value(carry.meta["slots"].clone()).context("the carried environment's slots")?;
+        let n_obs = slots.len() * VecEnv::obs_dim(self);
+        ensure!(carry.data.len() >= n_obs, "the carried environment holds {} numbers, fewer than its {n_obs} observation values", carry.data.len());
+        VecEnv::restore(self, &Carry { slots, obs: carry.data[..n_obs].to_vec(), actions: carry.data[n_obs..].to_vec() })
     }
 }

@@ -33,7 +33,7 @@ fn world() -> World {
     let map = DriveMap::new(12.0, ms, ds, pts).unwrap();
     let cal = Calibration::choose(vec![map], &[[1.0, 0.0], [1.0, 1.0]], 0.9, action).unwrap();
     let spec = EnvSpec { physics: Physics::fast(), walk, episode: ep, tracking: TrackingGains::default(), action_std: 0.05, starts: vec![StartKind::Walking, StartKind::Rest], mirror_turns: false };
-    World::build(&dir, cal, spec, &BankConfig { per_command: 2, spacing: 10, seed: 0 }, 2).unwrap()
+    World::build(&dir, cal, spec, &BankConfig { per_command: 2, spacing: 10, seed: 0, episodes: Default::default() }, 2).unwrap()
 }
 
 fn empty_dataset(w: &World) -> Dataset {

@@ -19,8 +19,13 @@ fn build(flygm: bool, seed: u64) -> (Box<dyn Policy>, ValueNet) {
 }
 
 fn run(pol: &mut dyn Policy, value: &mut ValueNet, p: &PpoParams, seed: u64, opts: &TrainOptions) -> anyhow::Result<Report> {
+    run_len(pol, value, p, seed, opts, 4)
+}
+
+/// [`run`] on memory episodes of `len` steps.
+fn run_len(pol: &mut dyn Policy, value: &mut ValueNet, p: &PpoParams, seed: u64, opts: &TrainOptions, len: usize) -> anyhow::Result<Report> {
     let n = p.num_envs;
-    let mut make = |seg: usize| -> anyhow::Result<Box<dyn VecEnvironment>> { Ok(Box::new(MemoryEnv::new(n, 4, seed * 1000 + seg as u64))) };
+    let mut make = || -> anyhow::Result<Box<dyn VecEnvironment>> { Ok(Box::new(MemoryEnv::new(n, len, seed * 1000))) };
     train(Models { policy: pol, value, reference: None }, p, seed, &mut make, opts, &mut |_| {}, &mut |_| {})
 }
 
@@ -75,23 +80,37 @@ fn the_first_minibatch_reproduces_the_rollout() {
     assert!(r.updates[0].first_ratio_max_dev < 1e-6, "{}", r.updates[0].first_ratio_max_dev);
 }
 
-/// Killed after its first segment and rerun, the run ends where an uninterrupted one does:
-/// the same logs (timings aside) and the same weights.
+/// Episodes run on across segment boundaries: with 7-step episodes and 48 steps per segment,
+/// every logged episode ends by its time limit at 7 steps and each environment completes
+/// floor(96 / 7) = 13 of them in two segments (cut at the boundary, it would be 2 x 6).
+#[test]
+fn episodes_cross_segment_boundaries() {
+    let p = PpoParams { iterations: 6, segment_iterations: 3, ..ppo_params(6) };
+    let (mut a, mut va) = build(true, 5);
+    let r = run_len(a.as_mut(), &mut va, &p, 5, &TrainOptions::default(), 7).unwrap();
+    assert!(r.episodes.iter().all(|e| e.length == 7 && e.reason == "time_limit"), "an episode cut short");
+    assert_eq!(r.episodes.len(), 13 * p.num_envs);
+}
+
+/// Killed after its first segment, in the middle of every environment's episode (7-step
+/// episodes, 48 steps per segment), and rerun, the run ends where an uninterrupted one does:
+/// the same logs (timings aside) and the same weights; the recurrent FlyGM's state and the
+/// running episodes are carried through the snapshot.
 #[test]
 fn resume_after_a_stop_equals_the_straight_run() {
     let p = PpoParams { iterations: 6, segment_iterations: 3, ..ppo_params(6) };
     let (mut a, mut va) = build(true, 5);
-    let straight = run(a.as_mut(), &mut va, &p, 5, &TrainOptions::default()).unwrap();
+    let straight = run_len(a.as_mut(), &mut va, &p, 5, &TrainOptions::default(), 7).unwrap();
 
     let dir = tempfile::tempdir().unwrap();
     let (mut b, mut vb) = build(true, 5);
     let opts = TrainOptions { resume_dir: Some(dir.path()), resume_key: "test".into(), stop_after_segment: Some(0), ..Default::default() };
-    let err = run(b.as_mut(), &mut vb, &p, 5, &opts).unwrap_err();
+    let err = run_len(b.as_mut(), &mut vb, &p, 5, &opts, 7).unwrap_err();
     assert!(format!("{err:#}").contains("stopped after segment 0"));
     // A fresh process: new models from the same seed, then the resume.
     let (mut c, mut vc) = build(true, 5);
     let opts = TrainOptions { stop_after_segment: None, ..opts };
-    let resumed = run(c.as_mut(), &mut vc, &p, 5, &opts).unwrap();
+    let resumed = run_len(c.as_mut(), &mut vc, &p, 5, &opts, 7).unwrap();
     assert_eq!(resumed.resumed_from, Some(1));
     assert_eq!(resumed.updates.len(), straight.updates.len());
     for (x, y) in straight.updates.iter().zip(&resumed.updates) {
@@ -115,7 +134,7 @@ fn resume_after_a_stop_equals_the_straight_run() {
     let (mut d, mut vd) = build(true, 5);
     let mut notes = vec![];
     let n = p.num_envs;
-    let mut make = |seg: usize| -> anyhow::Result<Box<dyn VecEnvironment>> { Ok(Box::new(MemoryEnv::new(n, 4, 5 * 1000 + seg as u64))) };
+    let mut make = || -> anyhow::Result<Box<dyn VecEnvironment>> { Ok(Box::new(MemoryEnv::new(n, 4, 5 * 1000))) };
     let opts = TrainOptions { resume_dir: Some(dir.path()), resume_key: "other".into(), ..Default::default() };
     let r = train(Models { policy: d.as_mut(), value: &mut vd, reference: None }, &PpoParams { iterations: 1, ..p.clone() }, 5, &mut make, &opts, &mut |_| {}, &mut |m| notes.push(m.to_string())).unwrap();
     assert_eq!(r.resumed_from, None);
@@ -150,11 +169,17 @@ fn a_non_finite_observation_stops_the_run() {
             }
             Ok(t)
         }
+        fn carry(&self) -> anyhow::Result<flypipe_rl::env::EnvCarry> {
+            self.0.carry()
+        }
+        fn restore(&mut self, c: &flypipe_rl::env::EnvCarry) -> anyhow::Result<()> {
+            self.0.restore(c)
+        }
     }
     let (mut pol, mut value) = build(false, 0);
     let p = PpoParams { segment_iterations: 1, ..ppo_params(4) };
     let dir = tempfile::tempdir().unwrap();
-    let mut make = |_seg: usize| -> anyhow::Result<Box<dyn VecEnvironment>> { Ok(Box::new(Bad(MemoryEnv::new(16, 4, 0)))) };
+    let mut make = || -> anyhow::Result<Box<dyn VecEnvironment>> { Ok(Box::new(Bad(MemoryEnv::new(16, 4, 0)))) };
     let opts = TrainOptions { checkpoint_dir: Some(dir.path()), ..Default::default() };
     // 16 steps per iteration, one iteration per segment (a checkpoint after each): the 40th
     // step overall is in iteration 3, after the checkpoint of iteration 2.

@@ -7,7 +7,7 @@
 use flypipe_sim::calibrate::{measure, DriveMap, TrackingGains};
 use flypipe_sim::expert::ExpertConfig;
 use flypipe_sim::rollout::{EpisodeConfig, StartKind};
-use flypipe_sim::start_bank::StartBank;
+use flypipe_sim::start_bank::{BankConfig, BankEpisodes, StartBank};
 use flypipe_sim::steps::PreprogrammedSteps;
 use flypipe_sim::vec_env::{AutoReset, Task, VecEnv};
 use flypipe_sim::walk::{Command, WalkConfig};
@@ -31,7 +31,7 @@ fn main() {
     for ts in [1e-4, 2e-4] {
         let fly = NeuroMechFly::build(&dir, &FlyConfig::default(), &Physics { timestep: ts, ..Physics::fast() }).unwrap();
         let t = std::time::Instant::now();
-        let bank = Arc::new(StartBank::build(&fly, &steps, &ex, &ep, &walk, &inverse, &gains, &[cmd], n_envs, 7, 0, 2).unwrap());
+        let bank = Arc::new(StartBank::build(&fly, &steps, &ex, &ep, &walk, &inverse, &gains, &[cmd], &BankConfig { per_command: n_envs, spacing: 7, seed: 0, episodes: BankEpisodes::One }, 2).unwrap());
         println!("timestep {ts}: bank of {} states built in {:.2} s", bank.len(), t.elapsed().as_secs_f64());
         for threads in [1, 2] {
             let mut v = VecEnv::new(&fly, steps.clone(), ex.clone(), inverse.clone(), gains.clone(), bank.clone(), walk.clone(), n_envs, threads, true, AutoReset::Off).unwrap();

@@ -14,6 +14,15 @@
 //! reference) before every capture is taken; then the command's episode is drawn again with
 //! seed `seed + i + j * 1_000_003` for attempt j, up to [`CAPTURE_ATTEMPTS`] times.
 //!
+//! **Held-out banks.** With [`BankEpisodes::PerState`] every capture comes from its own expert
+//! episode instead: capture k of command i is taken `warmup_s` + k x `spacing` control steps
+//! into an episode whose CPG phases come from `Rng::new(s)`, `s` = [`held_out_seed`]`(seed, i x
+//! per_command + k, attempt)`, a 64-bit hash. The training side of the study (the rollouts
+//! dataset: `seed x 1_000_003 + i`; the IL and PPO banks: `seed + i + j x 1_000_003`, small
+//! numbers) never draws such a seed, so an evaluation bank built this way starts every episode
+//! from a state no training episode passed through (the `eval_expert` stage also checks its
+//! seeds against the dataset's), and no two captures share an expert episode.
+//!
 //! **Physics state.** Not a `Data` clone: MuJoCo sizes this model's arena at ~0.9 GB (virtual)
 //! per `MjData`, so a bank of clones would reserve that much per entry. A [`PhysicsSnapshot`]
 //! holds the `mjSTATE_INTEGRATION` state (qpos, qvel, act, warm start, ctrl, applied forces,
@@ -33,7 +42,9 @@
 //!
 //! **Picking a walking start.** The bank command nearest to the requested one, distance
 //! |dv| in cm/s + |dpsi| in rad/s (1 cm/s weighs as 1 rad/s, as in the drive map's inverse;
-//! the first on ties), and one of its captures, index `Rng::new(seed).next_u64() % per_command`.
+//! the first on ties), and one of its captures: the task's `capture` index where it names one
+//! (the evaluation gives episode k of a condition capture k, so no two of its episodes start
+//! alike), else index `Rng::new(seed).next_u64() % per_command`.
 //!
 //! Commands are rolled out in parallel ([`crate::par::par_map`]); each command's episode depends
 //! only on its own inputs, so the bank does not depend on the thread count.
@@ -45,7 +56,7 @@ use crate::rng::Rng;
 use crate::rollout::{Drive, EpisodeConfig, StartKind};
 use crate::steps::PreprogrammedSteps;
 use crate::walk::{Command, WalkConfig, WalkEnv};
-use anyhow::{bail, Result};
+use anyhow::{bail, ensure, Result};
 use mujoco_rs::prelude::*;
 use std::sync::Arc;
 
@@ -53,6 +64,38 @@ use std::sync::Arc;
 pub const CAPTURE_ATTEMPTS: u64 = 8;
 /// Seed offset between two attempts of one command.
 const RETRY_SEED_STRIDE: u64 = 1_000_003;
+
+/// Where a bank's walking captures come from (see the module docs).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BankEpisodes {
+    /// Every capture of a command from one expert episode seeded `seed + i` (the training banks).
+    #[default]
+    One,
+    /// Each capture from its own expert episode, seeded [`held_out_seed`] (the evaluation bank).
+    PerState,
+}
+
+/// What a start bank holds and where its walking states come from (`bank:` in `pipeline.yaml`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BankConfig {
+    /// States per command.
+    pub per_command: usize,
+    /// Control steps between two captures of one command.
+    pub spacing: usize,
+    /// Seed of the bank's expert episodes.
+    pub seed: u64,
+    /// One expert episode per command, or one per state (held out).
+    #[serde(default)]
+    pub episodes: BankEpisodes,
+}
+
+/// The expert-episode seed of capture `index` (= command x per_command + k) of a
+/// [`BankEpisodes::PerState`] bank, try `attempt`: a SplitMix64 hash of the three.
+pub fn held_out_seed(seed: u64, index: usize, attempt: u64) -> u64 {
+    Rng::stream(Rng::stream(seed ^ 0x6865_6c64_5f6f_7574, index as u64).next_u64(), attempt).next_u64()
+}
 
 /// The MuJoCo state components a snapshot holds: `mjSTATE_INTEGRATION` (everything
 /// `mj_step` reads).
@@ -108,6 +151,8 @@ pub struct StartState {
     pub adhesion: Vec<f64>,
     /// The expert at that moment (CPG phases and magnitudes, rule corrections).
     pub expert: HybridTurningController,
+    /// The seed of the expert episode the state comes from (a rest start: the pick's seed).
+    pub source_seed: u64,
 }
 
 /// Rest state and walking captures per command (see the module docs).
@@ -120,6 +165,7 @@ pub struct StartBank {
     rest_adhesion: Vec<f64>,
     commands: Vec<Command>,
     per_command: usize,
+    episodes: BankEpisodes,
     /// `entries[c][k]`: capture k of command c.
     entries: Vec<Vec<StartState>>,
 }
@@ -149,10 +195,11 @@ fn adhesion_of(body: &dyn Body, data: &Data) -> Vec<f64> {
 }
 
 impl StartBank {
-    /// Builds the bank: the rest state, then one expert episode per command (in parallel over
-    /// `threads`) captured `per_command` times, `spacing` control steps apart, after the
-    /// warm-up. Command i's expert phases come from `Rng::new(seed + i)`. An error names the
-    /// command whose episode terminated before its last capture.
+    /// Builds the bank: the rest state, then per command (in parallel over `threads`) its
+    /// `cfg.per_command` walking captures, `cfg.spacing` control steps apart after the warm-up:
+    /// from one expert episode seeded `cfg.seed + i` ([`BankEpisodes::One`]) or each from its own
+    /// ([`BankEpisodes::PerState`], module docs). An error names the command whose episode
+    /// terminated before its capture in every try.
     #[allow(clippy::too_many_arguments)]
     pub fn build(
         body: &dyn Body,
@@ -163,44 +210,45 @@ impl StartBank {
         inverse: &DriveInverse,
         gains: &TrackingGains,
         commands: &[Command],
-        per_command: usize,
-        spacing: usize,
-        seed: u64,
+        cfg: &BankConfig,
         threads: usize,
     ) -> Result<StartBank> {
+        let BankConfig { per_command, spacing, seed, episodes } = *cfg;
         if commands.is_empty() {
             bail!("a start bank needs at least one command");
         }
         if per_command == 0 {
             bail!("a start bank needs at least one capture per command");
         }
-        if spacing == 0 && per_command > 1 {
-            bail!("captures of one command must be at least 1 control step apart (spacing 0)");
+        if spacing == 0 && per_command > 1 && episodes == BankEpisodes::One {
+            bail!("captures of one command's episode must be at least 1 control step apart (spacing 0)");
         }
         let (rest_data, rest) = settle(body, steps, ep.settle_s);
         let rest_adhesion = adhesion_of(body, &rest_data);
         drop(rest_data);
         let drive = Drive::Tracking(inverse, gains);
-        let capture = |ci: usize, attempt: u64| -> Result<Vec<StartState>> {
+        // One expert episode under command `ci` with phases from `Rng::new(ep_seed)`, captured
+        // `offsets[j]` control steps after the warm-up (ascending).
+        let walk_and_capture = |ci: usize, ep_seed: u64, offsets: &[usize]| -> Result<Vec<StartState>> {
             let cmd = commands[ci];
-            let mut rng = Rng::new(seed.wrapping_add(ci as u64).wrapping_add(attempt.wrapping_mul(RETRY_SEED_STRIDE)));
+            let mut rng = Rng::new(ep_seed);
             let mut data = body.spawn();
             rest.restore(&mut data)?;
             let mut ex = HybridTurningController::new(expert.clone(), steps.clone(), &mut rng);
             let mut warm = WalkEnv::new(body, WalkConfig { episode_steps: usize::MAX, ..walk.clone() }, data, cmd);
             let dt = warm.control_dt();
             let n_warm = (ep.warmup_s / dt).round() as usize;
-            let capture_at = |k: usize| n_warm + k * spacing;
-            let mut out = Vec::with_capacity(per_command);
+            let capture_at = |k: usize| n_warm + offsets[k];
+            let mut out = Vec::with_capacity(offsets.len());
             let mut pre = Vec::new();
             let mut k = 0;
             if capture_at(0) == 0 {
-                // No warm-up: capture 0 is the rest state itself.
-                out.push(StartState { cmd, kind: StartKind::Walking, physics: rest.clone(), adhesion: rest_adhesion.clone(), expert: ex.clone() });
+                // No warm-up: the first capture is the rest state itself.
+                out.push(StartState { cmd, kind: StartKind::Walking, physics: rest.clone(), adhesion: rest_adhesion.clone(), expert: ex.clone(), source_seed: ep_seed });
                 k = 1;
             }
             let mut done = 0usize;
-            while k < per_command {
+            while k < offsets.len() {
                 let a = drive.step_expert(&mut ex, &warm);
                 let act = warm.normalise(&a.joints, &a.adhesion);
                 let capture = done + 1 == capture_at(k);
@@ -226,21 +274,38 @@ impl StartBank {
                         physics: PhysicsSnapshot { state: pre.clone(), replay_last_step: true, time: warm.data.time() },
                         adhesion: warm.adhesion().to_vec(),
                         expert: ex.clone(),
+                        source_seed: ep_seed,
                     });
                     k += 1;
                 }
             }
             Ok(out)
         };
-        let results = crate::par::par_map(commands.len(), threads, |ci| -> Result<Vec<StartState>> {
+        // Up to CAPTURE_ATTEMPTS episodes, `seed_of(attempt)`, until one reaches every offset.
+        let with_retries = |ci: usize, seed_of: &dyn Fn(u64) -> u64, offsets: &[usize]| -> Result<Vec<StartState>> {
             let mut last = None;
             for attempt in 0..CAPTURE_ATTEMPTS {
-                match capture(ci, attempt) {
+                match walk_and_capture(ci, seed_of(attempt), offsets) {
                     Ok(out) => return Ok(out),
                     Err(e) => last = Some(e),
                 }
             }
             Err(last.expect("at least one attempt").context(format!("start bank: {CAPTURE_ATTEMPTS} expert episodes tried")))
+        };
+        let results = crate::par::par_map(commands.len(), threads, |ci| -> Result<Vec<StartState>> {
+            match episodes {
+                BankEpisodes::One => {
+                    let offsets: Vec<usize> = (0..per_command).map(|k| k * spacing).collect();
+                    with_retries(ci, &|j| seed.wrapping_add(ci as u64).wrapping_add(j.wrapping_mul(RETRY_SEED_STRIDE)), &offsets)
+                }
+                BankEpisodes::PerState => {
+                    let mut out = Vec::with_capacity(per_command);
+                    for k in 0..per_command {
+                        out.extend(with_retries(ci, &|j| held_out_seed(seed, ci * per_command + k, j), &[k * spacing])?);
+                    }
+                    Ok(out)
+                }
+            }
         });
         let mut entries = Vec::with_capacity(commands.len());
         for r in results {
@@ -257,14 +322,19 @@ impl StartBank {
             rest_adhesion,
             commands: commands.to_vec(),
             per_command,
+            episodes,
             entries,
         })
     }
 
     /// A start state for `cmd`: the rest state with a fresh expert seeded `seed`, or a walking
-    /// capture of the nearest bank command chosen by `seed` (module docs).
-    pub fn pick(&self, cmd: Command, kind: StartKind, seed: u64) -> StartState {
-        match kind {
+    /// capture of the nearest bank command: capture `capture` where given (an error beyond the
+    /// bank's captures per command), else one chosen by `seed` (module docs).
+    pub fn pick(&self, cmd: Command, kind: StartKind, seed: u64, capture: Option<usize>) -> Result<StartState> {
+        if let (StartKind::Walking, Some(k)) = (kind, capture) {
+            ensure!(k < self.per_command, "walking start {k} asked of a bank with {} per command", self.per_command);
+        }
+        Ok(match kind {
             StartKind::Rest => {
                 let mut rng = Rng::new(seed);
                 StartState {
@@ -273,14 +343,25 @@ impl StartBank {
                     physics: self.rest.clone(),
                     adhesion: self.rest_adhesion.clone(),
                     expert: HybridTurningController::new(self.expert_cfg.clone(), self.steps.clone(), &mut rng),
+                    source_seed: seed,
                 }
             }
             StartKind::Walking => {
                 let c = self.nearest(cmd);
-                let k = (Rng::new(seed).next_u64() % self.per_command as u64) as usize;
+                let k = capture.unwrap_or_else(|| (Rng::new(seed).next_u64() % self.per_command as u64) as usize);
                 self.entries[c][k].clone()
             }
-        }
+        })
+    }
+
+    /// Where the walking captures came from.
+    pub fn episodes(&self) -> BankEpisodes {
+        self.episodes
+    }
+
+    /// The expert-episode seed of every walking capture, command-major.
+    pub fn source_seeds(&self) -> Vec<u64> {
+        self.entries.iter().flatten().map(|e| e.source_seed).collect()
     }
 
     /// Index of the bank command nearest to `cmd`: least |dv| (cm/s) + |dpsi| (rad/s), the

@@ -60,18 +60,27 @@ pub struct Task {
     /// throughout.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub schedule: Option<Vec<Segment>>,
+    /// Which walking capture of the bank command starts the episode; `None`: one drawn from the
+    /// episode seed ([`crate::start_bank`]). Ignored by rest starts.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub capture: Option<usize>,
 }
 
 impl Task {
     /// A constant command.
     pub fn new(cmd: Command, start: StartKind) -> Task {
-        Task { cmd, start, schedule: None }
+        Task { cmd, start, schedule: None, capture: None }
     }
 
     /// A command schedule (at least one segment; `cmd` is the first segment's).
     pub fn scheduled(segments: Vec<Segment>, start: StartKind) -> Task {
         assert!(!segments.is_empty(), "a schedule needs at least one segment");
-        Task { cmd: segments[0].cmd, start, schedule: Some(segments) }
+        Task { cmd: segments[0].cmd, start, schedule: Some(segments), capture: None }
+    }
+
+    /// The same task started from walking capture `k` of the bank command.
+    pub fn with_capture(self, k: usize) -> Task {
+        Task { capture: Some(k), ..self }
     }
 }
 
@@ -98,6 +107,34 @@ pub struct EpisodeEnd {
     pub seed: u64,
     /// Its metrics over the steps survived.
     pub metrics: EpisodeMetrics,
+}
+
+/// One env's running episode, as [`VecEnv::carry`] records it: enough for [`VecEnv::restore`]
+/// to continue it in another process (PPO's resume across a segment boundary).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SlotCarry {
+    /// The episode's task; `None`: the env was never reset.
+    pub task: Option<Task>,
+    /// The episode seed.
+    pub seed: u64,
+    /// Episodes started in the env so far (the auto-reset stream's position).
+    pub episodes: u64,
+    /// Whether the env is stepped.
+    pub active: bool,
+    /// Control steps taken in the episode (rows of the carried actions).
+    pub steps: usize,
+}
+
+/// Every env's running episode: the slots, the actions applied since each episode's start
+/// (concatenated, `act_dim` per step) and the observation rows they led to.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Carry {
+    /// Per env.
+    pub slots: Vec<SlotCarry>,
+    /// Each active env's episode actions in env order, `sum(steps) * act_dim`.
+    pub actions: Vec<f32>,
+    /// The observation rows at the carry, `[N * obs_dim]` (checked after a replay).
+    pub obs: Vec<f32>,
 }
 
 /// The result of one [`VecEnv::step`]; per-env vectors have length N, row blocks N rows.
@@ -134,6 +171,9 @@ struct Slot<'a> {
     active: bool,
     /// The teacher's label for the current state, once asked ([`VecEnv::teacher_actions`]).
     label: Option<Vec<f64>>,
+    /// The actions applied in the current episode, as given to [`VecEnv::step`] (what a
+    /// [`VecEnv::restore`] replays).
+    actions: Vec<f32>,
 }
 
 /// Read-only context shared by the slots during a step.
@@ -160,7 +200,7 @@ struct EnvStep {
 impl<'a> Slot<'a> {
     /// Starts an episode of `task` from the bank in this slot.
     fn start(&mut self, ctx: &Ctx<'_, 'a>, task: Task, seed: u64) -> Result<()> {
-        let st = ctx.bank.pick(task.cmd, task.start, seed);
+        let st = ctx.bank.pick(task.cmd, task.start, seed, task.capture)?;
         let mut data = match self.env.take() {
             Some(e) => e.data,
             None => self.spare.take().expect("a slot holds its Data in its env or as spare"),
@@ -182,6 +222,7 @@ impl<'a> Slot<'a> {
         self.episodes += 1;
         self.active = true;
         self.label = None;
+        self.actions.clear();
         Ok(())
     }
 
@@ -208,6 +249,7 @@ impl<'a> Slot<'a> {
             }
         }
         self.label = None;
+        self.actions.extend_from_slice(action);
         let act: Vec<f64> = action.iter().map(|&a| (a as f64).clamp(-1.0, 1.0)).collect();
         let env = self.env.as_mut().expect("active slot has an env");
         let mut out = EnvStep { reward: env.step(&act) as f32, ..EnvStep::default() };
@@ -287,7 +329,7 @@ impl<'a> VecEnv<'a> {
         let act_dim = l.n_action();
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads.max(1)).build().context("building the VecEnv thread pool")?;
         let slots = (0..n_envs)
-            .map(|_| Slot { env: None, spare: Some(body.spawn()), expert: None, task: None, seed: 0, episodes: 0, active: false, label: None })
+            .map(|_| Slot { env: None, spare: Some(body.spawn()), expert: None, task: None, seed: 0, episodes: 0, active: false, label: None, actions: Vec::new() })
             .collect();
         Ok(VecEnv { body, inverse, gains, bank, walk, teacher, auto_reset, pool, slots, obs_dim, act_dim, obs: vec![0.0; n_envs * obs_dim] })
     }
@@ -380,6 +422,69 @@ impl<'a> VecEnv<'a> {
     /// Whether env `i` is stepped (reset and its episode not ended, or auto-reset).
     pub fn active(&self, i: usize) -> bool {
         self.slots[i].active
+    }
+
+    /// Every env's running episode (module docs of [`Carry`]): what [`VecEnv::restore`] needs
+    /// to continue the episodes in a VecEnv built the same way, in this or another process.
+    pub fn carry(&self) -> Carry {
+        let slots = self
+            .slots
+            .iter()
+            .map(|s| SlotCarry { task: s.task.clone(), seed: s.seed, episodes: s.episodes, active: s.active, steps: if s.active { s.actions.len() / self.act_dim } else { 0 } })
+            .collect();
+        let actions = self.slots.iter().filter(|s| s.active).flat_map(|s| s.actions.iter().copied()).collect();
+        Carry { slots, actions, obs: self.obs.clone() }
+    }
+
+    /// Continues the episodes of `carry` (from [`VecEnv::carry`] of a VecEnv on the same body,
+    /// bank, tasks and auto-reset): each active env restarts its episode from the bank and
+    /// replays the episode's actions alone, teacher and clock included, so its physics, expert
+    /// and reference are where they were, bit for bit (MuJoCo is deterministic on one machine
+    /// and build). Errors, leaving the envs in no defined state, when the carry does not fit
+    /// this VecEnv, a replayed episode ends early, or an observation differs from the carried
+    /// one (another build, machine or configuration).
+    pub fn restore(&mut self, carry: &Carry) -> Result<()> {
+        let (n, ad, od) = (self.slots.len(), self.act_dim, self.obs_dim);
+        if carry.slots.len() != n || carry.obs.len() != n * od {
+            bail!("restore: a carry of {} envs ({} obs values) for {n} envs of {od}", carry.slots.len(), carry.obs.len());
+        }
+        let total: usize = carry.slots.iter().filter(|c| c.active).map(|c| c.steps).sum();
+        if carry.actions.len() != total * ad {
+            bail!("restore: {} carried action values for {total} steps of {ad}", carry.actions.len());
+        }
+        let mut offset = 0;
+        let (ctx, slots, obs, _) = self.parts();
+        for (i, c) in carry.slots.iter().enumerate() {
+            let slot = &mut slots[i];
+            let row = &mut obs[i * od..(i + 1) * od];
+            match (&c.task, c.active) {
+                (Some(task), true) => {
+                    slot.start(&ctx, task.clone(), c.seed).with_context(|| format!("restore: restarting env {i}"))?;
+                    slot.episodes = c.episodes;
+                    row.copy_from_slice(&slot.env.as_ref().expect("a started slot has an env").observe());
+                    let mut trash = vec![0f32; if ctx.teacher { ad } else { 0 }];
+                    for k in 0..c.steps {
+                        let a = &carry.actions[offset + k * ad..offset + (k + 1) * ad];
+                        let r = slot.step(&ctx, i, a, row, &mut trash)?;
+                        if r.ended.is_some() {
+                            bail!("restore: env {i}'s replayed episode ended at step {} of {} (not the carried environment)", k + 1, c.steps);
+                        }
+                    }
+                    offset += c.steps * ad;
+                }
+                (_, false) => {
+                    // Never reset, or ended under AutoReset::Off: not stepped until a reset.
+                    slot.active = false;
+                    slot.episodes = c.episodes;
+                    row.copy_from_slice(&carry.obs[i * od..(i + 1) * od]);
+                }
+                (None, true) => bail!("restore: env {i} is active without a task"),
+            }
+        }
+        if let Some(k) = (0..n * od).find(|&k| obs[k].to_bits() != carry.obs[k].to_bits()) {
+            bail!("restore: env {}'s observation {} is {} after the replay, {} when carried (not the same environment)", k / od, k % od, obs[k], carry.obs[k]);
+        }
+        Ok(())
     }
 
     /// The teacher's labels for the current states, `[N * act_dim]` (inactive rows 0): computed

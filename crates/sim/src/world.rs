@@ -74,17 +74,7 @@ pub fn grid_commands(cal: &Calibration, mirror: bool) -> Vec<Command> {
     cmds
 }
 
-/// Where the start bank takes its walking states (see [`StartBank::build`]).
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct BankConfig {
-    /// States per command.
-    pub per_command: usize,
-    /// Control steps between two captures of one command.
-    pub spacing: usize,
-    /// Seed of the bank's expert episodes.
-    pub seed: u64,
-}
+pub use crate::start_bank::BankConfig;
 
 /// The body, the teacher and the start bank (module docs).
 pub struct World {
@@ -119,7 +109,7 @@ impl World {
         let expert = ExpertConfig { cpg_freq: cal.cpg_freq, action_std: spec.action_std, phase: spec.walk.clock_obs.teacher_phase(), ..ExpertConfig::default() };
         let commands = grid_commands(&cal, spec.mirror_turns);
         let tasks = commands.iter().flat_map(|&cmd| spec.starts.iter().map(move |&start| Task::new(cmd, start))).collect();
-        let bank = StartBank::build(&fly, &steps, &expert, &spec.episode, &spec.walk, &inverse, &spec.tracking, &commands, bank.per_command, bank.spacing, bank.seed, threads)?;
+        let bank = StartBank::build(&fly, &steps, &expert, &spec.episode, &spec.walk, &inverse, &spec.tracking, &commands, bank, threads)?;
         Ok(World { fly, steps, cal, inverse, expert, spec, commands, tasks, bank: Arc::new(bank) })
     }
 

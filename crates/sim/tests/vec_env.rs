@@ -9,7 +9,7 @@ use flypipe_sim::calibrate::{measure, DriveInverse, DriveMap, TrackingGains};
 use flypipe_sim::expert::{ExpertConfig, PhaseSource};
 use flypipe_sim::rng::Rng;
 use flypipe_sim::rollout::{run_episode, Drive, EpisodeConfig, StartKind};
-use flypipe_sim::start_bank::StartBank;
+use flypipe_sim::start_bank::{held_out_seed, BankConfig, BankEpisodes, StartBank};
 use flypipe_sim::steps::PreprogrammedSteps;
 use flypipe_sim::vec_env::{sample_task, AutoReset, StepOut, Task, VecEnv};
 use flypipe_sim::walk::{ClockObs, Command, WalkConfig, WalkEnv};
@@ -51,7 +51,7 @@ fn setup() -> &'static Setup {
         let inverse = DriveMap::new(12.0, ms, ds, points).unwrap().inverse();
         let bank = StartBank::build(
             &fly, &steps, &ExpertConfig::default(), &ep, &walk(), &inverse, &TrackingGains::default(),
-            &[STRAIGHT, TURN], PER_COMMAND, SPACING, BANK_SEED, 2,
+            &[STRAIGHT, TURN], &BankConfig { per_command: PER_COMMAND, spacing: SPACING, seed: BANK_SEED, episodes: BankEpisodes::One }, 2,
         )
         .unwrap();
         Setup { fly, steps, inverse, bank: Arc::new(bank) }
@@ -108,6 +108,81 @@ fn bank_starts_are_run_episodes_starts() {
     // Nearest command: |dv| cm/s + |dpsi| rad/s.
     assert_eq!(s.bank.nearest(Command { v: 9.0, psi: 0.2 }), 0);
     assert_eq!(s.bank.nearest(Command { v: 12.0, psi: 1.0 }), 1);
+}
+
+/// A held-out bank ([`BankEpisodes::PerState`]): every capture from its own expert episode,
+/// seeded by `held_out_seed` (never a small training seed), capture 0 being run_episode's
+/// walking start at that seed bit for bit; a task's `capture` index starts exactly that state,
+/// distinct captures are distinct states, and an index beyond the bank is an error.
+#[test]
+fn a_held_out_bank_gives_each_start_its_own_expert_episode() {
+    let s = setup();
+    let cfg = BankConfig { per_command: 3, spacing: 4, seed: 7, episodes: BankEpisodes::PerState };
+    let bank = Arc::new(
+        StartBank::build(&s.fly, &s.steps, &ExpertConfig::default(), &EpisodeConfig::default(), &walk(), &s.inverse, &TrackingGains::default(), &[STRAIGHT, TURN], &cfg, 2).unwrap(),
+    );
+    let seeds = bank.source_seeds();
+    assert_eq!(seeds.len(), 6);
+    let mut uniq = seeds.clone();
+    uniq.sort_unstable();
+    uniq.dedup();
+    assert_eq!(uniq.len(), 6, "one expert episode per capture: {seeds:?}");
+    assert!(seeds.iter().all(|&x| x > 1 << 32), "hashed seeds, far from the training side's small ones: {seeds:?}");
+    assert_eq!(seeds[3], held_out_seed(7, 3, 0), "capture 0 of command 1 is index 3, first try");
+    // Capture 0 of TURN: run_episode's walking start at that seed.
+    let gains = TrackingGains::default();
+    let one = WalkConfig { episode_steps: 1, ..walk() };
+    let walking = run_episode(&s.fly, &s.steps, &one, &ExpertConfig::default(), &EpisodeConfig::default(), TURN, Drive::Tracking(&s.inverse, &gains), StartKind::Walking, seeds[3]);
+    let mut v = VecEnv::new(&s.fly, s.steps.clone(), ExpertConfig::default(), s.inverse.clone(), gains.clone(), bank.clone(), walk(), 3, 1, false, AutoReset::Off).unwrap();
+    let od = v.obs_dim();
+    let turn = Task::new(TURN, StartKind::Walking);
+    let tasks: Vec<Task> = (0..3).map(|k| turn.clone().with_capture(k)).collect();
+    v.reset_all(&tasks, &[5, 5, 5]).unwrap();
+    let obs = v.observe_all();
+    assert_eq!(row(&obs, 0, od), &walking.obs[0][..], "capture 0 = run_episode's walking start at its seed");
+    for (i, j) in [(0, 1), (0, 2), (1, 2)] {
+        assert_ne!(row(&obs, i, od), row(&obs, j, od), "captures {i} and {j} start alike");
+    }
+    // Capture k at warm-up + k x spacing control steps.
+    assert!((bank.entry(1, 2).physics.time - bank.entry(1, 0).physics.time - 8.0 * 2e-3).abs() < 1e-9);
+    let err = v.reset(0, turn.with_capture(3), 5).unwrap_err();
+    assert!(format!("{err:#}").contains("walking start 3 asked of a bank with 3 per command"), "{err:#}");
+}
+
+/// A VecEnv carried mid-episode and restored into a fresh one (as PPO's resume does across a
+/// segment boundary) continues exactly: the same observations, rewards, ends and auto-resets,
+/// bit for bit; a carry whose observation does not match the replay is refused.
+#[test]
+fn a_carried_vec_env_continues_its_episodes_bit_for_bit() {
+    let tasks = vec![Task::new(STRAIGHT, StartKind::Walking), Task::new(TURN, StartKind::Rest)];
+    let auto = AutoReset::Sample { tasks: tasks.clone(), seed: 3 };
+    let w = WalkConfig { episode_steps: 30, ..walk() };
+    let mut a = venv(w.clone(), 2, 2, true, auto.clone());
+    a.reset_all(&tasks, &[1, 2]).unwrap();
+    let ad = a.act_dim();
+    let action = |t: usize| -> Vec<f32> { (0..2 * ad).map(|k| (((t * 31 + k * 7) % 13) as f32 / 13.0 - 0.5) * 0.2).collect() };
+    for t in 0..45 {
+        a.step(&action(t)).unwrap();
+    }
+    let carry = a.carry();
+    assert!(carry.slots.iter().all(|c| c.active && c.episodes >= 2), "every env in its second episode or later: {:?}", carry.slots);
+    assert!(carry.slots.iter().any(|c| c.steps > 0), "{:?}", carry.slots);
+    let mut b = venv(w.clone(), 2, 1, true, auto.clone());
+    b.restore(&carry).unwrap();
+    assert_eq!(b.observe_all(), a.observe_all());
+    for t in 45..80 {
+        let (x, y) = (a.step(&action(t)).unwrap(), b.step(&action(t)).unwrap());
+        assert_eq!(x.obs, y.obs, "step {t}");
+        assert_eq!((x.reward, x.terminated, x.truncated), (y.reward, y.terminated, y.truncated), "step {t}");
+        assert_eq!(x.teacher, y.teacher, "step {t}");
+    }
+    assert_eq!((b.episodes(0), b.episodes(1)), (a.episodes(0), a.episodes(1)), "the auto-reset stream went on from the carried count");
+    assert!(a.episodes(0) >= 3, "an auto-reset after the restore");
+    let mut bad = a.carry();
+    bad.obs[5] += 1.0;
+    let mut c = venv(w, 2, 1, true, auto);
+    let err = c.restore(&bad).unwrap_err().to_string();
+    assert!(err.contains("env 0's observation 5"), "{err}");
 }
 
 /// The expert drives the VecEnv (its labels fed back as the actions): walking starts survive a
@@ -361,7 +436,7 @@ fn bank_resets_are_deterministic_and_cheap() {
     let obs = v.observe_all();
     assert_eq!(&obs[..od], &first[..]);
     assert_eq!(&obs[od..], &first[..]);
-    let picked = s.bank.pick(task.cmd, task.start, 17);
+    let picked = s.bank.pick(task.cmd, task.start, 17, None).unwrap();
     assert_eq!(v.env(0).data.time(), picked.physics.time, "restored at the captured time: no warm-up ran");
     assert_eq!(v.expert(0).unwrap().cpg.phases, picked.expert.cpg.phases);
     assert_eq!(v.env(0).adhesion(), &picked.adhesion[..]);
@@ -426,7 +501,7 @@ fn the_command_clock_carries_no_feedback() {
         let walk = WalkConfig { clock_obs: clock, ..walk() };
         let expert = ExpertConfig { phase: clock.teacher_phase(), ..ExpertConfig::default() };
         let ep = EpisodeConfig::default();
-        let bank = Arc::new(StartBank::build(&s.fly, &s.steps, &expert, &ep, &walk, &s.inverse, &TrackingGains::default(), &[TURN], 2, SPACING, BANK_SEED, 2).unwrap());
+        let bank = Arc::new(StartBank::build(&s.fly, &s.steps, &expert, &ep, &walk, &s.inverse, &TrackingGains::default(), &[TURN], &BankConfig { per_command: 2, spacing: SPACING, seed: BANK_SEED, episodes: BankEpisodes::One }, 2).unwrap());
         let gains = [TrackingGains::default(), TrackingGains { k_heading: 12.0, k_lateral: 3.0, k_forward: 1.5 }];
         let mut envs: Vec<VecEnv> = gains
             .iter()

@@ -26,17 +26,34 @@ fn f(v: &Json, what: &str) -> Result<f64> {
 }
 
 impl Records {
-    /// The resolved condition name of each Table 1 column (the walking start at the paper's
-    /// command, constant (not a schedule), not mirrored), from the expert's record.
+    /// The summary key of each Table 1 column: the walking start at the paper's command,
+    /// constant (not a schedule), and for a turn the pool of both directions
+    /// (`{name}_both`, where the evaluation ran the mirror image), from the expert's record.
     fn columns(&self) -> Result<Vec<Option<String>>> {
         let conds = self.expert["conditions"].as_array().context("eval_expert eval.json: no `conditions`")?;
         Ok(CONDITIONS
             .iter()
             .map(|&(v, psi)| {
-                conds
+                let name = conds
                     .iter()
                     .find(|c| c["paper"][0].as_f64() == Some(v) && c["paper"][1].as_f64() == Some(psi) && c["start"] == "walking" && c.get("schedule").is_none_or(Json::is_null))
-                    .and_then(|c| c["name"].as_str().map(str::to_string))
+                    .and_then(|c| c["name"].as_str().map(str::to_string))?;
+                let both = format!("{name}_both");
+                Some(if self.expert["summary"].get(&both).is_some() { both } else { name })
+            })
+            .collect())
+    }
+
+    /// Column heads: the paper's command, then ours on this body (± where both turn
+    /// directions are pooled).
+    fn column_heads(&self, cols: &[Option<String>]) -> Result<Vec<String>> {
+        let (kv, kp) = (f(&self.expert["grid"]["speed_scale"], "grid.speed_scale")?, f(&self.expert["grid"]["yaw_scale"], "grid.yaw_scale")?);
+        Ok(CONDITIONS
+            .iter()
+            .zip(cols)
+            .map(|(&(v, p), c)| {
+                let pm = if c.as_deref().is_some_and(|c| c.ends_with("_both")) { "±" } else { "" };
+                format!("v={v}, ψ={p} (ours {:.2}, {pm}{:.2})", v * kv, p * kp)
             })
             .collect())
     }
@@ -101,11 +118,13 @@ impl Records {
             "Columns: the paper's commands (v cm/s, ψ rad/s), run on this body scaled by (v × {kv:.3}, ψ × {kp:.3}) = {} (the scaled grid of calibration.json){}. \
              Angle error over the whole {:.2} s horizon ({steps} control steps), every step after a termination counted at 180 degrees, so a fall never scores better than walking; \
              survival: the share of episodes reaching the horizon; the survived-steps mean is the second angle row. \
-             Ours: each seed's mean over {episodes} episodes per condition (walking starts, deterministic mean action); {}. \
+             Ours: each seed's mean over {episodes} episodes per condition{}, each from its own walking start{} (deterministic mean action), and the spread of those episodes (std, mean over seeds); {}. \
              Data: {}; body: {}; profile: {}. Paper rows: the paper's own numbers (FlyWire v783, the flybody fly, the unscaled grid).",
             scaled.join(", "),
             if missing > 0 { format!("; {missing} column(s) not in eval_expert.spec") } else { String::new() },
             steps as f64 * dt,
+            if cols.iter().flatten().any(|c| c.ends_with("_both")) { format!(" ({} on a turn: both directions pooled)", 2 * episodes) } else { String::new() },
+            if self.expert.get("held_out").is_some() { " held out from training (expert episodes no rollouts, IL or PPO episode used)" } else { "" },
             self.seeds(models),
             self.sources(models),
             self.expert["body"].as_str().unwrap_or("unknown"),
@@ -119,6 +138,7 @@ impl Records {
         let angle = |s: &Json| f(&s["angle_error_deg"]["mean"], "angle_error_deg");
         let survived = |s: &Json| f(&s["survived_angle_error_deg"]["mean"], "survived_angle_error_deg");
         let survival = |s: &Json| f(&s["survival_rate"], "survival_rate");
+        let spread = |s: &Json| f(&s["angle_error_deg"]["std"], "angle_error_deg.std");
         let mut groups = Vec::new();
         for &m in models {
             let ran = !self.evals_of(m).is_empty();
@@ -127,6 +147,7 @@ impl Records {
                 MetricRow { metric: "Angle err (deg) ↓".into(), cells: cells(&angle)?, compare: Some("angle".into()), better: Better::Lower, digits: 2 },
                 MetricRow { metric: "Survival ↑".into(), cells: cells(&survival)?, compare: Some("survival".into()), better: Better::Higher, digits: 2 },
                 MetricRow { metric: "Angle err, survived steps (deg)".into(), cells: cells(&survived)?, compare: None, better: Better::Neither, digits: 2 },
+                MetricRow { metric: "Angle err, std over episodes (deg)".into(), cells: cells(&spread)?, compare: None, better: Better::Neither, digits: 2 },
             ];
             if let Some((_, p)) = paper.iter().find(|(k, _)| *k == m) {
                 rows.push(MetricRow {
@@ -146,7 +167,7 @@ impl Records {
                 MetricRow { metric: "Survival".into(), cells: self.expert_row(&cols, &survival)?, compare: None, better: Better::Neither, digits: 2 },
             ],
         });
-        let columns = CONDITIONS.iter().map(|&(v, p)| format!("v={v}, ψ={p}")).collect();
+        let columns = self.column_heads(&cols)?;
         Ok(Table { name: name.to_string(), columns, column_better: vec![], groups, caption: format!("{what} {}", self.provenance(models, &cols)?) })
     }
 
@@ -385,6 +406,36 @@ mod tests {
                 "goal": {"met": met},
             },
         })
+    }
+
+    /// Table 1 reads a turn's pooled summary (`_both`) where the evaluation ran the mirror image,
+    /// heads each column with the paper's command and ours, and adds the spread over episodes.
+    #[test]
+    fn table1_pools_both_turn_directions_and_names_the_scaled_commands() {
+        let sum = |a: f64, sd: f64, surv: f64| json!({"angle_error_deg": {"mean": a, "std": sd}, "survived_angle_error_deg": {"mean": a, "std": 0.0}, "survival_rate": surv});
+        let cond = |name: &str, v: f64, psi: f64| json!({"name": name, "paper": [v, psi], "start": "walking"});
+        let expert = json!({
+            "grid": {"speed_scale": 0.5, "yaw_scale": 0.25}, "horizon_steps": 500, "control_dt_s": 0.002, "episodes_per_condition": 8, "body": "neuromechfly",
+            "held_out": {"bank_episode_seeds": [1]},
+            "conditions": [cond("s2", 2.0, 0.0), cond("s3", 3.0, 0.0), cond("t4", 3.0, 4.0), cond("t4_mirrored", 3.0, -4.0), cond("t7", 3.0, 7.0)],
+            "summary": {"s2": sum(5.0, 1.0, 1.0), "s3": sum(6.0, 1.0, 1.0), "t4": sum(7.0, 1.0, 1.0), "t4_mirrored": sum(9.0, 1.0, 1.0), "t4_both": sum(8.0, 1.5, 1.0), "t7": sum(10.0, 2.0, 0.5)},
+        });
+        let eval = |seed: u64, t4: f64| {
+            json!({"model": "mlp", "seed": seed, "data_source": "no connectome", "summary": {"ppo": {"s2": sum(6.0, 2.0, 1.0), "s3": sum(7.0, 2.0, 1.0), "t4": sum(1.0, 0.0, 1.0), "t4_both": sum(t4, 3.0, 0.75), "t7": sum(20.0, 4.0, 0.5)}}})
+        };
+        let r = Records { evals: vec![eval(0, 10.0), eval(1, 14.0)], expert, ils: vec![], profile: "test".into() };
+        let t = r.condition_table("t1", "Table 1.", &["mlp"], "ppo", &[]).unwrap();
+        assert_eq!(t.columns, vec!["v=2, ψ=0 (ours 1.00, 0.00)", "v=3, ψ=0 (ours 1.50, 0.00)", "v=3, ψ=4 (ours 1.50, ±1.00)", "v=3, ψ=7 (ours 1.50, 1.75)"]);
+        let row = |name: &str| t.groups[0].rows.iter().find(|r| r.metric.starts_with(name)).unwrap().cells.clone();
+        // The pooled turn, not the left one alone: (10 + 14) / 2.
+        assert_eq!(row("Angle err (deg)")[2].unwrap().mean, 12.0);
+        assert_eq!(row("Survival")[2].unwrap().mean, 0.75);
+        assert_eq!(row("Angle err, std over episodes")[2].unwrap().mean, 3.0);
+        // A turn run one way only stays as it is.
+        assert_eq!(row("Angle err (deg)")[3].unwrap().mean, 20.0);
+        let expert_angle = t.groups[1].rows[0].cells.clone();
+        assert_eq!(expert_angle[2].unwrap().mean, 8.0);
+        assert!(t.caption.contains("(16 on a turn: both directions pooled)") && t.caption.contains("held out from training"), "{}", t.caption);
     }
 
     #[test]

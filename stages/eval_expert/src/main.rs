@@ -4,7 +4,8 @@
 //! the evaluation's one definition: the `eval` stage reads `spec` and `bank` from its
 //! `eval.json`, so every policy runs the very episodes the expert ran.
 //!
-//! Inputs: `calibrate` (grid scales, drive map), `rollouts` (`env.json`).
+//! Inputs: `calibrate` (grid scales, drive map), `rollouts` (`env.json`; `episodes.parquet`,
+//! whose seeds the held-out bank must avoid: `flypipe_rl::evaluation::check_bank`).
 //!
 //! Outputs: `episodes.parquet` (checkpoint `expert`; the columns of `eval`'s),
 //! `trajectories.parquet` (the first episode of each condition, step by step) and `eval.json`
@@ -38,6 +39,11 @@ fn main() {
         let threads = job.threads.max(1);
         let t0 = Instant::now();
         let world = World::build(&flygym, cal, env_spec, &p.bank, threads)?;
+        // Held out: no start replays a rollouts episode's, and every episode of a condition
+        // starts from its own state.
+        let dataset_seeds: Vec<u64> = flypipe_dataset::read_episodes(&job.input("rollouts")?.join("episodes.parquet"))?.iter().map(|e| e.seed as u64).collect();
+        let bank_seeds = world.bank.source_seeds();
+        evaluation::check_bank(&p.spec, &p.bank, &plan, &bank_seeds, &dataset_seeds)?;
         let (r, steps) = evaluation::run(&world, Driver::Expert, &plan, p.num_envs, threads)?;
         let s = evaluation::summarize(&plan, &r);
         eprintln!("eval_expert: survival {:.2}, angle error {:.1} deg over the horizon", s["all"].survival_rate, s["all"].angle_error_deg.mean);
@@ -51,6 +57,7 @@ fn main() {
             "horizon_steps": world.spec.walk.episode_steps, "control_dt_s": world.spec.walk.control_dt,
             "conditions": resolved, "episodes_per_condition": p.spec.episodes,
             "spec": p.spec, "plan": evaluation::plan_json(&plan), "bank": p.bank, "summary": s,
+            "held_out": {"bank_episode_seeds": bank_seeds, "checked_against_rollouts_episodes": dataset_seeds.len()},
         });
         flypipe_stage::write_json(&out.join("eval.json"), &record)?;
         job.write_metrics(&json!({

@@ -14,10 +14,10 @@
 //! - `fig3c_ppo_return`: the PPO curves beside them (mean episode return per iteration, every model);
 //! - `trajectories_il`, `trajectories_ppo`: top-down thorax paths against the reference, one panel
 //!   per evaluation condition (its first episode; the first seed), FlyGM, MLP and the expert;
-//! - `fig8_coxa_flygm`, `fig8_coxa_expert`: Fig. 8, coxa angles and commands of the six legs over
+//! - `fig7_coxa_flygm`, `fig7_coxa_expert`: Fig. 7, coxa angles and commands of the six legs over
 //!   the first episode of the slow straight condition (FlyGM after IL + PPO, first seed; the
 //!   expert), phase lines at the left front coxa's troughs;
-//! - `fig6c_representation_flygm`, `fig7_representation_erdos_renyi`: Figs. 6c and 7, the reduced
+//! - `fig6c_representation_flygm`, `fig8_representation_erdos_renyi`: Figs. 6c and 8, the reduced
 //!   representation intensity of the sampled neurons over the episode `eval` recorded
 //!   (`neuron_states.safetensors`; `flypipe_repr::analyse` with `params.representation`);
 //! - `fig6a_layout_intensity`: Fig. 6a, the layout with FlyGM's neurons shaded by their
@@ -137,18 +137,18 @@ fn snapshot_strips(dir: &Path, out: &Path, note: &str) -> Result<Vec<(String, St
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Params {
-    /// App. E's analysis (Figs. 6-7).
+    /// App. E's analysis (Figs. 6 and 8).
     representation: flypipe_repr::Params,
 }
 
 /// Figs. 6c and 7: which model makes which figure.
-const REPRESENTATIONS: [(&str, &str, &str); 2] = [("flygm", "fig6c_representation_flygm", "FlyGM"), ("erdos_renyi", "fig7_representation_erdos_renyi", "Erdos-Renyi control")];
+const REPRESENTATIONS: [(&str, &str, &str); 2] = [("flygm", "fig6c_representation_flygm", "FlyGM"), ("erdos_renyi", "fig8_representation_erdos_renyi", "Erdos-Renyi control")];
 
-/// The condition Fig. 8 shows (paper: "stable walking"), and at most how many steps of it.
+/// The condition Fig. 7 shows (paper: "stable walking"), and at most how many steps of it.
 const COXA_CONDITION: &str = "table1_v2_psi0";
 const COXA_MAX_STEPS: usize = 250;
 
-/// Fig. 8's signals: the first episode of `condition` for `checkpoint` in a `trajectories.parquet`
+/// Fig. 7's signals: the first episode of `condition` for `checkpoint` in a `trajectories.parquet`
 /// (`None` if it has none), the first `max_steps` steps.
 fn coxa(file: &Path, checkpoint: &str, condition: &str, control_dt_s: f64, max_steps: usize, title: String, note: String) -> Result<Option<Coxa>> {
     let c = Columns::read(file)?;
@@ -195,7 +195,7 @@ fn main() {
         let mut fig2b = ForceLayout::new(&positions, &neurons.flow, &kept);
         fig2b.note = format!("{graph_source} connectome; connections over {LAYOUT_MIN_SYNAPSES} synapses: {}; {note}", kept.len());
         fig2b.save(out, "fig2b_layout", 1600)?;
-        made.insert("fig2b_layout".into(), json!({"what": format!("paper Fig. 2b: ForceAtlas2 layout of every neuron (stage layout), the {} connections over {LAYOUT_MIN_SYNAPSES} synapses coloured by the presynaptic neuron's flow, {graph_source} connectome", kept.len())}));
+        made.insert("fig2b_layout".into(), json!({"what": format!("paper Fig. 2b: ForceAtlas2 layout of every neuron over its weighted connections (stage layout), the {} connections over {LAYOUT_MIN_SYNAPSES} synapses coloured by the presynaptic neuron's flow, {graph_source} connectome", kept.len())}));
 
         // Fig. 3: IL curves across topologies.
         for (stem, column, what) in [("fig3a_il_total_loss", "loss", "IL total loss"), ("fig3b_il_mu_mse", "mu_mse", "IL mu MSE")] {
@@ -248,7 +248,7 @@ fn main() {
             save(&fig, out, &stem, (1200, 800))?;
             made.insert(stem, json!({"what": "top-down thorax paths against the reference, first episode of each condition, first seed"}));
         }
-        // Fig. 8: coxa kinematics of FlyGM (after IL + PPO, first seed) and the expert.
+        // Fig. 7: coxa kinematics of FlyGM (after IL + PPO, first seed) and the expert.
         let dt = expert["control_dt_s"].as_f64().context("eval_expert's eval.json has no control_dt_s")?;
         let flygm = job.inputs("eval").iter().filter(|i| model(i) == "flygm").min_by_key(|i| seed(i));
         let mut drivers = vec![("expert", expert_dir.join("trajectories.parquet"), "expert", "Expert".to_string())];
@@ -259,9 +259,9 @@ fn main() {
             let title = format!("Coxa angles and commands: {who}, {COXA_CONDITION}");
             let fig_note = format!("first episode, phase lines at LF coxa troughs; {note}");
             if let Some(fig) = coxa(&file, checkpoint, COXA_CONDITION, dt, COXA_MAX_STEPS, title, fig_note)? {
-                let stem = format!("fig8_coxa_{name}");
+                let stem = format!("fig7_coxa_{name}");
                 save(&fig, out, &stem, (1000, 700))?;
-                made.insert(stem, json!({"what": format!("paper Fig. 8: coxa joint angles and actuator commands of the six legs, {who}, first episode of {COXA_CONDITION} (first {} ms at most), phase lines at the left front coxa's troughs", (COXA_MAX_STEPS as f64 * dt * 1000.0).round())}));
+                made.insert(stem, json!({"what": format!("paper Fig. 7: coxa joint angles and actuator commands of the six legs, {who}, first episode of {COXA_CONDITION} (first {} ms at most), phase lines at the left front coxa's troughs", (COXA_MAX_STEPS as f64 * dt * 1000.0).round())}));
             }
         }
         // Figs. 6c and 7: the neurons' reduced representation over the recorded episode.

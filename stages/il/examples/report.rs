@@ -36,7 +36,7 @@ fn main() -> Result<()> {
     let (dirs, opts): (Vec<&String>, Vec<&String>) = args.iter().partition(|a| !a.contains('='));
     let [il_out, rollouts, calibrate, connectome, controls] = dirs.as_slice() else { bail!("{usage}") };
     let (mut episodes, mut seed, mut threads, mut num_envs) = (8usize, 1000u64, 2usize, 8usize);
-    let mut bank = BankConfig { per_command: 8, spacing: 10, seed: 0 };
+    let mut bank = BankConfig { per_command: 8, spacing: 10, seed: 0, episodes: Default::default() };
     let (mut json_out, mut snapshot): (Option<PathBuf>, Option<PathBuf>) = (None, None);
     let mut clock: Option<flypipe_sim::walk::ClockObs> = None;
     let mut with_expert = true;
@@ -51,7 +51,7 @@ fn main() -> Result<()> {
             "bank" => {
                 let n: Vec<u64> = v.split(',').map(|x| x.parse()).collect::<Result<_, _>>().with_context(bad)?;
                 let [p, s, sd] = n.as_slice() else { bail!(bad()) };
-                bank = BankConfig { per_command: *p as usize, spacing: *s as usize, seed: *sd };
+                bank = BankConfig { per_command: *p as usize, spacing: *s as usize, seed: *sd, episodes: Default::default() };
             }
             "json" => json_out = Some(PathBuf::from(v)),
             "snapshot" => snapshot = Some(PathBuf::from(v)),

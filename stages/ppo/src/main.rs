@@ -144,11 +144,11 @@ fn main() {
         let opts = TrainOptions { checkpoint_dir: Some(&ckpt_dir), resume_dir: Some(scratch), resume_key, stop_after_segment };
         let n = p.train.num_envs;
         let train_seed = seed.wrapping_mul(0x9e37_79b9).wrapping_add(17);
-        let mut make_env = |segment: usize| -> Result<Box<dyn VecEnvironment + '_>> {
-            // A segment's tasks: env i's first episode is draw 0 of its stream, later ones follow.
-            let seg_seed = train_seed ^ (segment as u64).wrapping_mul(0xd1b5_4a32_d192_ed03);
-            let mut env = new_env(n, AutoReset::Sample { tasks: tasks.clone(), seed: seg_seed })?;
-            let first: Vec<(Task, u64)> = (0..n).map(|i| sample_task(&tasks, seg_seed ^ 0xa5a5, i, 0)).collect();
+        let mut make_env = || -> Result<Box<dyn VecEnvironment + '_>> {
+            // Env i's first episode is draw 0 of its stream, later ones (auto-resets) follow;
+            // the episodes run on across segments (a resume replays them from the snapshot).
+            let mut env = new_env(n, AutoReset::Sample { tasks: tasks.clone(), seed: train_seed })?;
+            let first: Vec<(Task, u64)> = (0..n).map(|i| sample_task(&tasks, train_seed ^ 0xa5a5, i, 0)).collect();
             env.reset_all(&first.iter().map(|f| f.0.clone()).collect::<Vec<_>>(), &first.iter().map(|f| f.1).collect::<Vec<_>>())?;
             Ok(Box::new(env))
         };
@@ -192,6 +192,7 @@ fn main() {
         write_json(&out.join("ppo.json"), &record)?;
         job.write_metrics(&json!({
             "data_source": data_source, "model": name, "seed": seed, "device": p.device, "env_steps": env_steps,
+            "horizon_steps": world.spec.walk.episode_steps,
             "updates": report.updates.len(), "resumed_from_segment": report.resumed_from,
             "return_before": sb["mean_return"], "return_after": sa["mean_return"],
             "survival_before": sb["survival_rate"], "survival_after": sa["survival_rate"],

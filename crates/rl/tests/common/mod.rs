@@ -12,7 +12,7 @@ use flypipe_nn::mlp::MlpConfig;
 use flypipe_nn::policy::{Descriptors, ModelConfig, PolicyConfig, Topology};
 use flypipe_nn::rng::Rng;
 use flypipe_nn::schedule::LrSchedule;
-use flypipe_rl::env::{EpisodeEnd, Transition, VecEnvironment};
+use flypipe_rl::env::{EnvCarry, EpisodeEnd, Transition, VecEnvironment};
 use flypipe_rl::PpoParams;
 
 /// The memory task (sb3-contrib's CartPole-without-velocity idea, reduced to its core): at an
@@ -88,6 +88,17 @@ impl VecEnvironment for MemoryEnv {
         }
         tr.obs = self.observe();
         Ok(tr)
+    }
+    fn carry(&self) -> Result<EnvCarry> {
+        Ok(EnvCarry { meta: serde_json::json!({"t": self.t, "rng": format!("{:016x}", self.rng.state())}), data: self.cue.clone() })
+    }
+    fn restore(&mut self, c: &EnvCarry) -> Result<()> {
+        let t: Vec<usize> = serde_json::from_value(c.meta["t"].clone())?;
+        ensure!(t.len() == self.n && c.data.len() == self.n, "a carry of {} envs for {}", t.len(), self.n);
+        self.t = t;
+        self.cue = c.data.clone();
+        self.rng = Rng::from_state(u64::from_str_radix(c.meta["rng"].as_str().unwrap_or(""), 16)?);
+        Ok(())
     }
 }
 
