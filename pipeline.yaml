@@ -361,7 +361,7 @@ stages:
         plateau_patience: 5    # as IL (iterations here)
         plateau_threshold: 1.0e-4  # PyTorch default
         min_lr: 0.0            # PyTorch default
-        target_kl: 0.05        # our choice (CleanRL: off): stop an iteration's epochs once an epoch's mean approximate KL exceeds it; measured on the demo FlyGM without it: the first actor iteration reached KL 4.5 and clip fraction 0.92 (IL's std ~0.05 makes the ratio very sensitive to the mean)
+        target_kl: 0.05        # our choice (CleanRL: off): SB3's rule, the iteration's update ends at the first minibatch whose approximate KL exceeds it (not applied); measured on the demo FlyGM without it: the first actor iteration reached KL 4.5 and clip fraction 0.92 (IL's std ~0.05 makes the ratio very sensitive to the mean); checked after each epoch only, the toy MLP's first actor iteration reached KL 0.32 within one epoch (tests/ppo_toy.rs)
         critic_warmup: 2       # DPPO: 2 critic-only iterations (PIRLNav: 50 updates); the actor is frozen meanwhile
         kl_to_il: 0.0          # our choice: off, the paper has no KL term; > 0 adds c KL(pi || pi_IL) (kickstarting)
         norm_reward: true      # CleanRL: NormalizeReward(gamma)
@@ -485,7 +485,7 @@ profiles:
     ppo.matrix.seed: [0]
     ppo.bank: {per_command: 2}
     ppo.value: {hidden: [64, 64]}
-    ppo.train: {num_envs: 4, rollout_steps: 32, seq_len: 8, iterations: 6, segment_iterations: 3, critic_warmup: 1, actor_lr: 1.0e-4}   # CI: 768 environment steps per instance, at the paper's actor lr (measured: 3e-4 cost the toy snn 17% of its IL return)
+    ppo.train: {num_envs: 4, rollout_steps: 32, seq_len: 8, iterations: 6, segment_iterations: 3, critic_warmup: 2, actor_lr: 1.0e-4}   # CI: 768 environment steps per instance, the paper's actor lr, the base's 2 critic-only iterations (tests/ppo_toy.rs: with 1, the toy MLP lost 9% of its IL return)
     eval_expert.bank: {per_command: 2}
     eval_expert.spec: {episodes: 1}   # CI: one 120-step episode per condition and checkpoint
     eval_expert.num_envs: 4

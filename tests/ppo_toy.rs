@@ -35,13 +35,16 @@ fn toy_ppo_keeps_the_il_return_and_resumes_after_a_kill() {
         befores.push(b);
     }
     // 768 steps cannot be expected to improve IL policies that already walk most of the toy's
-    // 120-step episodes (returns ~33 of at most 120 x 1; PPO learning itself is tested on the
+    // 120-step episodes (returns ~33-44 of at most 120 x 1; PPO learning itself is tested on the
     // memory task in crates/rl tests/ppo.rs). What the toy must show is that fine-tuning keeps
-    // the imitated gait: no model loses more than 15% of its return and the mean change is
-    // small (measured at the paper's actor lr 1e-4: mean -0.10, worst -6% (snn); at 3e-4 the snn
-    // lost 17% and the mean fell by 0.58).
-    let mean = gains.iter().sum::<f64>() / gains.len() as f64;
-    assert!(mean > -0.5, "PPO lowered the mean closed-loop return: gains {gains:?}");
+    // the imitated gait: no model loses more than 15% of its return and the mean relative change
+    // is small. Measured (2026-12-24, the command clock, episodes carried across segments, the
+    // per-minibatch target-KL stop, 2 critic-only iterations): mean -1.2%, worst -2.6% (the
+    // MLP, 43.9 -> 42.8); with 1 critic-only iteration the MLP lost 8.9% (13.9% with the
+    // target-KL check after each epoch only).
+    let rel: Vec<f64> = gains.iter().zip(&befores).map(|(g, b)| g / b).collect();
+    let mean = rel.iter().sum::<f64>() / rel.len() as f64;
+    assert!(mean > -0.03, "PPO lowered the mean closed-loop return by more than 3%: relative changes {rel:?}");
     for (m, (g, b)) in MODELS.iter().zip(gains.iter().zip(&befores)) {
         assert!(*g > -0.15 * b, "{m}: PPO lost more than 15% of the IL return ({b:.2} -> {:.2})", b + g);
     }

@@ -23,7 +23,8 @@
 //! the sequences in `minibatches` shuffled groups; the clipped surrogate, value and entropy
 //! terms and the optional KL penalty toward the IL policy; separate AdamW optimisers and
 //! learning rates for actor and critic, each with its gradient clipped; an optional target-KL
-//! stop after an epoch; the first `critic_warmup` iterations train the critic alone (the actor
+//! stop at the first minibatch past it (not applied); the first `critic_warmup` iterations
+//! train the critic alone (the actor
 //! frozen, so a random critic's advantages cannot damage the imitation prior).
 //!
 //! **Segments, checkpoints, resume.** The environments are built once and run on across
@@ -111,7 +112,8 @@ pub struct PpoParams {
     pub plateau_threshold: f64,
     /// See `plateau_factor`.
     pub min_lr: f64,
-    /// Stop an iteration's epochs once an epoch's mean approximate KL exceeds this (0: off).
+    /// End an iteration's update at the first minibatch whose approximate KL to the collecting
+    /// policy exceeds this, that minibatch not applied (SB3's rule; 0: off).
     pub target_kl: f64,
     /// Iterations at the start that train the critic alone.
     pub critic_warmup: usize,
@@ -435,11 +437,12 @@ pub fn train<'e>(
             let mut sums = Sums::default();
             let mut epochs_run = 0;
             let mut first_dev = f64::NAN;
+            let mut kl_stop = false;
             for _epoch in 0..p.epochs {
                 let mut order = seqs.clone();
                 st.rng.shuffle(&mut order);
-                let mut epoch_kl = 0f64;
                 let groups = split(&order, p.minibatches);
+                epochs_run += 1;
                 for mb in &groups {
                     let mb_sums = minibatch(policy, value, reference.as_deref_mut(), &ro, &adv, &ret, mb, p, &coefs, frozen, od, ad)?;
                     let check = [mb_sums.policy, mb_sums.value, mb_sums.actor_grad, mb_sums.critic_grad];
@@ -449,17 +452,24 @@ pub fn train<'e>(
                     if first_dev.is_nan() {
                         first_dev = mb_sums.ratio_dev;
                     }
+                    sums.add(&mb_sums);
+                    // Target KL (SB3's rule): a minibatch whose policy has already moved more
+                    // than target_kl from the collecting one is not applied, and the
+                    // iteration's update ends.
+                    if p.target_kl > 0.0 && !frozen && mb_sums.approx_kl > p.target_kl {
+                        actor_opt.zero_grad();
+                        critic_opt.zero_grad();
+                        kl_stop = true;
+                        break;
+                    }
                     if !frozen {
                         actor_opt.step()?;
                     }
                     critic_opt.step()?;
                     actor_opt.zero_grad();
                     critic_opt.zero_grad();
-                    epoch_kl += mb_sums.approx_kl / groups.len() as f64;
-                    sums.add(&mb_sums);
                 }
-                epochs_run += 1;
-                if p.target_kl > 0.0 && !frozen && epoch_kl > p.target_kl {
+                if kl_stop {
                     break;
                 }
             }

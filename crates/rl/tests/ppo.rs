@@ -80,6 +80,21 @@ fn the_first_minibatch_reproduces_the_rollout() {
     assert!(r.updates[0].first_ratio_max_dev < 1e-6, "{}", r.updates[0].first_ratio_max_dev);
 }
 
+/// The target-KL stop acts within an epoch: with a tiny target every actor iteration ends at
+/// its second minibatch (the first one's policy is the collecting one, KL 0, and is applied),
+/// so one epoch is started; off, every epoch runs.
+#[test]
+fn the_target_kl_stop_ends_the_update_at_the_first_minibatch_past_it() {
+    let (mut a, mut va) = build(false, 3);
+    let tight = PpoParams { target_kl: 1e-12, ..ppo_params(3) };
+    let r = run(a.as_mut(), &mut va, &tight, 3, &TrainOptions::default()).unwrap();
+    assert!(r.updates.iter().all(|u| u.epochs == 1.0 && u.approx_kl > 1e-12), "{:?}", r.updates.iter().map(|u| (u.epochs, u.approx_kl)).collect::<Vec<_>>());
+    let (mut b, mut vb) = build(false, 3);
+    let off = PpoParams { target_kl: 0.0, ..ppo_params(3) };
+    let r = run(b.as_mut(), &mut vb, &off, 3, &TrainOptions::default()).unwrap();
+    assert!(r.updates.iter().all(|u| u.epochs == off.epochs as f64));
+}
+
 /// Episodes run on across segment boundaries: with 7-step episodes and 48 steps per segment,
 /// every logged episode ends by its time limit at 7 steps and each environment completes
 /// floor(96 / 7) = 13 of them in two segments (cut at the boundary, it would be 2 x 6).
