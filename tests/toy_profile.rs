@@ -64,19 +64,29 @@ import json, pathlib, sys
 import pyarrow.parquet as pq
 from safetensors.numpy import load_file
 n = 0
-for d in sys.argv[1:]:
+args = sys.argv[1:]
+for name, d in zip(args[::2], args[1::2]):
     for f in sorted(pathlib.Path(d).rglob("*")):
         if f.suffix == ".parquet":
-            t = pq.read_table(f); assert t.num_columns > 0 and t.num_rows > 0, f"{f}: {t.num_rows} rows, {t.num_columns} columns"; n += 1
+            t = pq.read_table(f); n += 1
+            if t.num_columns == 0 or t.num_rows == 0:
+                print(f"EMPTY {name} {f.name}: {t.num_rows} rows, {t.num_columns} columns")
         elif f.suffix == ".safetensors":
             arrays = load_file(str(f)); assert arrays, f; n += 1
         elif f.suffix == ".json":
             json.loads(f.read_text()); n += 1
 print(n)
 "#;
-    let o = Command::new(python()).arg("-c").arg(script).args(dirs.iter().map(|(_, d)| d)).output().expect("run the venv python");
+    let o = Command::new(python()).arg("-c").arg(script).args(dirs.iter().flat_map(|(name, d)| [name.clone(), d.display().to_string()])).output().expect("run the venv python");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let n: usize = String::from_utf8_lossy(&o.stdout).trim().parse().unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    let empty: Vec<&str> = out.lines().filter(|l| l.starts_with("EMPTY ")).collect();
+    for e in &empty {
+        let name = e.split(' ').nth(1).unwrap_or("");
+        eprintln!("{e}; the instance's metrics: {}", p.manifest(name)["metrics"]);
+    }
+    assert!(empty.is_empty(), "empty Parquet files: {empty:?}");
+    let n: usize = out.lines().last().unwrap_or("").trim().parse().unwrap();
     assert!(n >= dirs.len(), "only {n} readable files in {dirs:?}");
 
     // The published tables: the paper's structure (rows, metrics, columns, the paper's numbers),
@@ -159,28 +169,37 @@ fn report_opens_in_a_browser(dir: &Path) {
 }
 
 /// Our numbers (and their bold marks) replaced by `#`, the paper's rows kept, the caption dropped.
+/// Every number in `s` as `#`.
+fn mask_numbers(s: &str) -> String {
+    let mut out = String::new();
+    let mut in_num = false;
+    for c in s.chars() {
+        if c.is_ascii_digit() || (in_num && c == '.') {
+            if !in_num {
+                out.push('#');
+            }
+            in_num = true;
+        } else {
+            in_num = false;
+            out.push(c);
+        }
+    }
+    out
+}
+
 fn mask_ours(md: &str) -> String {
     md.lines()
         .filter(|l| l.starts_with('|'))
         .map(|l| {
-            if l.contains(", paper |") || l.starts_with("| Model |") {
+            if l.contains(", paper |") {
                 return l.to_string();
             }
-            let mut out = String::new();
-            let mut in_num = false;
-            for c in l.chars() {
-                if c.is_ascii_digit() || (in_num && c == '.') {
-                    if !in_num {
-                        out.push('#');
-                    }
-                    in_num = true;
-                } else {
-                    in_num = false;
-                    out.push(c);
-                }
+            if l.starts_with("| Model |") {
+                // The paper's commands stay; ours move with the calibration.
+                return l.split("(ours ").enumerate().map(|(i, part)| if i == 0 { part.to_string() } else { let (num, rest) = part.split_once(')').unwrap_or((part, "")); format!("(ours {})", mask_numbers(num)) + rest }).collect();
             }
             // Which of our rows is best moves with the numbers too.
-            out.replace("**#**", "#")
+            mask_numbers(l).replace("**#**", "#")
         })
         .collect::<Vec<_>>()
         .join("\n")

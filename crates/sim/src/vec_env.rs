@@ -424,8 +424,8 @@ impl<'a> VecEnv<'a> {
         self.slots[i].active
     }
 
-    /// Every env's running episode (module docs of [`Carry`]): what [`VecEnv::restore`] needs
-    /// to continue the episodes in a VecEnv built the same way, in this or another process.
+    /// Every env's running episode ([`Carry`]): what [`VecEnv::restore`] needs to continue the
+    /// episodes in a VecEnv built the same way, in this or another process.
     pub fn carry(&self) -> Carry {
         let slots = self
             .slots
@@ -462,10 +462,10 @@ impl<'a> VecEnv<'a> {
                     slot.start(&ctx, task.clone(), c.seed).with_context(|| format!("restore: restarting env {i}"))?;
                     slot.episodes = c.episodes;
                     row.copy_from_slice(&slot.env.as_ref().expect("a started slot has an env").observe());
-                    let mut trash = vec![0f32; if ctx.teacher { ad } else { 0 }];
+                    let mut labels = vec![0f32; if ctx.teacher { ad } else { 0 }];
                     for k in 0..c.steps {
                         let a = &carry.actions[offset + k * ad..offset + (k + 1) * ad];
-                        let r = slot.step(&ctx, i, a, row, &mut trash)?;
+                        let r = slot.step(&ctx, i, a, row, &mut labels)?;
                         if r.ended.is_some() {
                             bail!("restore: env {i}'s replayed episode ended at step {} of {} (not the carried environment)", k + 1, c.steps);
                         }
