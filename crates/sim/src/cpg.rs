@@ -48,10 +48,9 @@ impl Cpg {
             for j in 0..6 {
                 dth += r[j] * self.weights[i][j] * (th[j] - th[i] - self.biases[i][j]).sin();
             }
-            let dr = self.convergence[i] * (self.amps[i] - r[i]);
             self.phases[i] += dth * dt;
-            self.magnitudes[i] += dr * dt;
         }
+        self.step_magnitudes(dt);
     }
 
     /// One Euler step of the magnitudes alone (the phases are set from elsewhere:

@@ -127,8 +127,6 @@ pub struct HybridTurningController {
     persistence: [f64; 6],
     /// Last descending drive.
     pub drive: [f64; 2],
-    /// Last open-loop drive (the command clock's).
-    pub open_loop: [f64; 2],
 }
 
 /// The expert's output for one control step.
@@ -160,7 +158,7 @@ impl HybridTurningController {
         let phases = std::array::from_fn(|_| rng.uniform() * 2.0 * PI);
         let cpg = Cpg::tripod(cfg.cpg_freq, phases);
         let clock = cpg.clone();
-        HybridTurningController { cfg, steps, cpg, clock, retraction: [0.0; 6], stumbling: [0.0; 6], persistence: [0.0; 6], drive: [0.0; 2], open_loop: [0.0; 2] }
+        HybridTurningController { cfg, steps, cpg, clock, retraction: [0.0; 6], stumbling: [0.0; 6], persistence: [0.0; 6], drive: [0.0; 2] }
     }
 
     fn phase_gain(&self, leg: usize, phase: f64) -> f64 {
@@ -190,7 +188,6 @@ impl HybridTurningController {
     /// control step. With [`PhaseSource::Own`] `open_loop` moves only the clock.
     pub fn step(&mut self, d: &Data, l: &BodyLayout, drive: [f64; 2], open_loop: [f64; 2], dt: f64) -> ExpertAction {
         self.drive = drive;
-        self.open_loop = open_loop;
         let against_clock = [0, 1].map(|s| direction(drive[s]) != direction(open_loop[s]));
         for i in 0..6 {
             let side = if i < 3 { 0 } else { 1 };
