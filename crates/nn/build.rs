@@ -26,6 +26,8 @@ fn main() {
         .warnings(false)
         .include(&include)
         .flag("-std=c++17")
+        // The kernels pass 32- and 64-byte vectors between inlined functions only.
+        .flag("-Wno-psabi")
         .opt_level(3)
         .flag(format!("-D_GLIBCXX_USE_CXX11_ABI={abi}"))
         .flag("-DGLOG_USE_GLOG_EXPORT")

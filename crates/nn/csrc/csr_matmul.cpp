@@ -12,7 +12,8 @@
 //    row is never split between threads, so the result does not depend on the thread count.
 //    Other devices use at::mm.
 // 2. Y = act(X W^T + bias) (LinearAct): a linear layer fused with its bias (optionally one
-//    row per group of rows) and activation, blockwise, forward and backward.
+//    row per group of rows) and activation, blockwise, forward and backward; tanh in f32 is
+//    our own vectorised one (tanh_f32, within 3.2 ulp).
 // 3. AdamW's update with caller-owned state (libtorch's own optimizer keeps its state out of
 //    tch's reach, and a resumable run has to save it).
 // 4. The accelerator's memory statistics (peak bytes of libtorch's caching allocator), which
@@ -21,8 +22,10 @@
 //    without --no-as-needed, so a binary that references none of its symbols does not load it,
 //    and libtorch then sees no CUDA device even where one exists.
 //
-// The kernels are compiled in clones for AVX-512, FMA (AVX2-class) and baseline x86-64, picked
-// at load time. Everything is called through a C ABI with the torch::Tensor pointers
+// The kernels are compiled for AVX-512, FMA (AVX2-class) and baseline x86-64, picked at load
+// time (the sparse kernel with a register width per level, the others as GCC target clones); a
+// kernel clock counts the time spent in the two custom functions (the roofline benchmark's
+// attribution). Everything is called through a C ABI with the torch::Tensor pointers
 // tch/torch-sys use (torch-sys: `typedef torch::Tensor *tensor`).
 #include <torch/csrc/autograd/custom_function.h>
 #include <ATen/ATen.h>
@@ -31,6 +34,8 @@
 
 #include <dlfcn.h>
 
+#include <atomic>
+#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <cstdlib>
@@ -99,67 +104,110 @@ inline __attribute__((always_inline)) void row_block(const int32_t* col, const T
 
 // Y[rows r0..r1) = W H for W in CSR (row pointers ptr, columns col, values val) and a dense,
 // row-major H with f columns: column blocks of 8, 2 and 1 64-byte vectors, then one 32- and one
-// 16-byte vector, then single values.
-template <typename T, bool PREFETCH>
+// 16-byte vector, then single values. A block of 8 64-byte vectors is summed REG bytes of
+// registers at a time (REG = 64 with AVX-512's 32 zmm registers; 32 with AVX2's 16 ymm and 16
+// with SSE's 16 xmm, so that its accumulators stay in registers: 8 64-byte accumulators are 16
+// ymm, all of AVX2's registers, and spill). Every column is still one sum in CSR order, so
+// the result does not depend on REG. Rows are the outer loop: a row's entries gather from the
+// same rows of H for each of its column blocks, which are then still in cache.
+template <typename T, bool PREFETCH, int REG>
 inline __attribute__((always_inline)) void spmm_rows(const int32_t* ptr, const int32_t* col, const T* val,
                                                      const T* h, int64_t f, T* y, int64_t r0, int64_t r1) {
   typedef typename Vec<T, 64>::type V64;
+  typedef typename Vec<T, REG>::type VR;
   const int64_t nnz = ptr[r1];  // prefetch no further than this task's last entry
   typedef typename Vec<T, 32>::type V32;
   typedef typename Vec<T, 16>::type V16;
   constexpr int64_t L = 64 / sizeof(T);
-  // Columns in chunks of 8 vectors, all rows per chunk: a chunk of H (N x 512 bytes in f32) is
-  // what one pass gathers from, and stays in cache for graphs of a few thousand neurons.
-  for (int64_t c0 = 0; c0 < f; c0 += 8 * L) {
-    const int64_t c1 = std::min(f, c0 + 8 * L);
-    for (int64_t r = r0; r < r1; ++r) {
-      const int64_t k0 = ptr[r], k1 = ptr[r + 1];
-      T* out = y + r * f;
-      int64_t j = c0;
-      if (j + 8 * L <= c1) {
-        row_block<V64, T, 8, PREFETCH>(col, val, k0, k1, nnz, h, f, j, out);
-        continue;
-      }
-      for (; j + 2 * L <= c1; j += 2 * L) row_block<V64, T, 2, PREFETCH>(col, val, k0, k1, nnz, h, f, j, out);
-      for (; j + L <= c1; j += L) row_block<V64, T, 1, false>(col, val, k0, k1, nnz, h, f, j, out);
-      if (j + L / 2 <= c1) {
-        row_block<V32, T, 1, false>(col, val, k0, k1, nnz, h, f, j, out);
-        j += L / 2;
-      }
-      if (j + L / 4 <= c1) {
-        row_block<V16, T, 1, false>(col, val, k0, k1, nnz, h, f, j, out);
-        j += L / 4;
-      }
-      for (; j < c1; ++j) {
-        T acc[4] = {};
-        int64_t k = k0;
-        for (; k + 4 <= k1; k += 4)
-          for (int p = 0; p < 4; ++p) acc[p] += val[k + p] * h[static_cast<int64_t>(col[k + p]) * f + j];
-        for (int p = 0; k < k1; ++k, ++p) acc[p] += val[k] * h[static_cast<int64_t>(col[k]) * f + j];
-        out[j] = (acc[0] + acc[1]) + (acc[2] + acc[3]);
-      }
+  constexpr int64_t LR = REG / sizeof(T);
+  for (int64_t r = r0; r < r1; ++r) {
+    const int64_t k0 = ptr[r], k1 = ptr[r + 1];
+    T* out = y + r * f;
+    int64_t j = 0;
+    for (; j + 8 * L <= f; j += 8 * L) {
+      // 8 64-byte vectors as 8 REG-byte accumulators per pass (P = 1 either way).
+      for (int64_t s = 0; s < 8 * L; s += 8 * LR) row_block<VR, T, 8, PREFETCH>(col, val, k0, k1, nnz, h, f, j + s, out);
+    }
+    for (; j + 2 * L <= f; j += 2 * L) row_block<V64, T, 2, PREFETCH>(col, val, k0, k1, nnz, h, f, j, out);
+    for (; j + L <= f; j += L) row_block<V64, T, 1, false>(col, val, k0, k1, nnz, h, f, j, out);
+    if (j + L / 2 <= f) {
+      row_block<V32, T, 1, false>(col, val, k0, k1, nnz, h, f, j, out);
+      j += L / 2;
+    }
+    if (j + L / 4 <= f) {
+      row_block<V16, T, 1, false>(col, val, k0, k1, nnz, h, f, j, out);
+      j += L / 4;
+    }
+    for (; j < f; ++j) {
+      T acc[4] = {};
+      int64_t k = k0;
+      for (; k + 4 <= k1; k += 4)
+        for (int p = 0; p < 4; ++p) acc[p] += val[k + p] * h[static_cast<int64_t>(col[k + p]) * f + j];
+      for (int p = 0; k < k1; ++k, ++p) acc[p] += val[k] * h[static_cast<int64_t>(col[k]) * f + j];
+      out[j] = (acc[0] + acc[1]) + (acc[2] + acc[3]);
     }
   }
 }
 
-// One clone per instruction-set level, chosen at load time.
+// One kernel per instruction-set level (AVX-512, FMA i.e. AVX2-class, baseline x86-64), each
+// with its own register width, picked once at load time by the rule scripts/setup.sh records
+// as `cpu_isa` (and env_facts::host_cpu_isa): avx512f if the CPU has it, else fma, else default.
+#define FLYPIPE_SPMM_KERNELS(T, SUFFIX)                                                                        \
+  template <int REG>                                                                                          \
+  inline __attribute__((always_inline)) void spmm_##SUFFIX(const int32_t* ptr, const int32_t* col,            \
+                                                           const T* val, const T* h, int64_t f, T* y,         \
+                                                           int64_t r0, int64_t r1, bool prefetch) {           \
+    if (prefetch) {                                                                                           \
+      spmm_rows<T, true, REG>(ptr, col, val, h, f, y, r0, r1);                                                \
+    } else {                                                                                                  \
+      spmm_rows<T, false, REG>(ptr, col, val, h, f, y, r0, r1);                                               \
+    }                                                                                                         \
+  }                                                                                                           \
+  __attribute__((target("avx512f"))) void spmm_##SUFFIX##_avx512f(const int32_t* p, const int32_t* c,        \
+                                                                    const T* v, const T* h, int64_t f, T* y,  \
+                                                                    int64_t r0, int64_t r1, bool pf) {        \
+    spmm_##SUFFIX<64>(p, c, v, h, f, y, r0, r1, pf);                                                          \
+  }                                                                                                           \
+  __attribute__((target("fma"))) void spmm_##SUFFIX##_fma(const int32_t* p, const int32_t* c, const T* v,    \
+                                                            const T* h, int64_t f, T* y, int64_t r0,          \
+                                                            int64_t r1, bool pf) {                            \
+    spmm_##SUFFIX<32>(p, c, v, h, f, y, r0, r1, pf);                                                          \
+  }                                                                                                           \
+  void spmm_##SUFFIX##_default(const int32_t* p, const int32_t* c, const T* v, const T* h, int64_t f, T* y,   \
+                               int64_t r0, int64_t r1, bool pf) {                                             \
+    spmm_##SUFFIX<16>(p, c, v, h, f, y, r0, r1, pf);                                                          \
+  }                                                                                                           \
+  typedef void (*spmm_##SUFFIX##_fn)(const int32_t*, const int32_t*, const T*, const T*, int64_t, T*, int64_t, \
+                                     int64_t, bool);                                                          \
+  spmm_##SUFFIX##_fn pick_spmm_##SUFFIX() {                                                                   \
+    __builtin_cpu_init();                                                                                     \
+    if (__builtin_cpu_supports("avx512f")) return spmm_##SUFFIX##_avx512f;                                    \
+    if (__builtin_cpu_supports("fma")) return spmm_##SUFFIX##_fma;                                            \
+    return spmm_##SUFFIX##_default;                                                                           \
+  }                                                                                                           \
+  const spmm_##SUFFIX##_fn spmm_rows_##SUFFIX = pick_spmm_##SUFFIX();
+FLYPIPE_SPMM_KERNELS(float, f32)
+FLYPIPE_SPMM_KERNELS(double, f64)
+
+// The row kernels of LinearAct below: one clone per instruction-set level, chosen at load time.
 #define FLYPIPE_CLONES __attribute__((target_clones("avx512f", "fma", "default")))
-FLYPIPE_CLONES void spmm_rows_f32(const int32_t* ptr, const int32_t* col, const float* val, const float* h,
-                                  int64_t f, float* y, int64_t r0, int64_t r1, bool prefetch) {
-  if (prefetch) {
-    spmm_rows<float, true>(ptr, col, val, h, f, y, r0, r1);
-  } else {
-    spmm_rows<float, false>(ptr, col, val, h, f, y, r0, r1);
+
+// Wall time and calls per kernel (sparse forward, sparse backward, fused linear forward,
+// backward) since the last read: the roofline benchmark's attribution of an update's time.
+// Two clock reads per call (tens of nanoseconds against calls of a millisecond or more).
+enum Kernel : int { kSpmmFwd = 0, kSpmmBwd = 1, kLinearFwd = 2, kLinearBwd = 3, kKernels = 4 };
+std::atomic<int64_t> kernel_ns[kKernels];
+std::atomic<int64_t> kernel_calls[kKernels];
+struct KernelTimer {
+  Kernel k;
+  std::chrono::steady_clock::time_point t0 = std::chrono::steady_clock::now();
+  explicit KernelTimer(Kernel k) : k(k) {}
+  ~KernelTimer() {
+    const auto ns = std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() - t0).count();
+    kernel_ns[k].fetch_add(ns, std::memory_order_relaxed);
+    kernel_calls[k].fetch_add(1, std::memory_order_relaxed);
   }
-}
-FLYPIPE_CLONES void spmm_rows_f64(const int32_t* ptr, const int32_t* col, const double* val, const double* h,
-                                  int64_t f, double* y, int64_t r0, int64_t r1, bool prefetch) {
-  if (prefetch) {
-    spmm_rows<double, true>(ptr, col, val, h, f, y, r0, r1);
-  } else {
-    spmm_rows<double, false>(ptr, col, val, h, f, y, r0, r1);
-  }
-}
+};
 
 // W H for a CSR tensor W (int32 indices) and a dense H, on CPU.
 at::Tensor spmm(const at::Tensor& w, const at::Tensor& h_in) {
@@ -201,6 +249,7 @@ struct CsrMatmul : public torch::autograd::Function<CsrMatmul> {
   static at::Tensor forward(AutogradContext* ctx, const at::Tensor& h, const at::Tensor& w,
                             const at::Tensor& wt) {
     ctx->saved_data["wt"] = wt;
+    KernelTimer timer(kSpmmFwd);
     return spmm(w, h);
   }
 
@@ -209,6 +258,7 @@ struct CsrMatmul : public torch::autograd::Function<CsrMatmul> {
     at::Tensor g = grads[0];
     at::Tensor gh;
     if (g.defined()) {
+      KernelTimer timer(kSpmmBwd);
       gh = spmm(wt, g);
     }
     return {gh, at::Tensor(), at::Tensor()};
@@ -267,6 +317,47 @@ inline __attribute__((always_inline)) void act_grad_rows(const T* __restrict gy,
   }
 }
 
+// tanh of n floats in place, vectorised: tanh|x| = e / (e + 2) with e = expm1(2|x|), the sign
+// put back, |x| > 9.5 taken as 9.5 (tanh rounds to 1 there). expm1(y): y = k ln2 + r with
+// |r| <= ln2 / 2 (ln2 in two parts, so that k ln2 is exact), expm1(r) by its Taylor series to
+// r^7, then 2^k (expm1(r) + 1) - 1 = 2^k expm1(r) + (2^k - 1). NaN stays NaN, +-0 and the
+// infinities map as tanh does. Measured against tanh in double over every 37th positive float
+// and its negative: at most 3.2 ulp off (libtorch's own tanh, Sleef's 1-ulp version, is 5x
+// slower at f_psi's shape on AVX2). With FMA (the avx512f and fma clones) the products and sums
+// contract to fused multiply-adds, so the default clone's results differ in the last bits, as
+// for every other kernel here.
+template <int BYTES>
+inline __attribute__((always_inline)) typename Vec<float, BYTES>::type tanh_vec(typename Vec<float, BYTES>::type x) {
+  typedef typename Vec<float, BYTES>::type V;
+  typedef typename Vec<int32_t, BYTES>::type VI;
+  typedef typename Vec<uint32_t, BYTES>::type VU;
+  const VU sign = __builtin_bit_cast(VU, x) & 0x80000000u;
+  const V ax = __builtin_bit_cast(V, __builtin_bit_cast(VU, x) & 0x7fffffffu);
+  const V y = 2.0f * (ax > 9.5f ? V{} + 9.5f : ax);  // NaN stays NaN
+  const V yc = y >= 0.0f ? y : V{};                   // NaN -> 0 for the exponent only
+  const VI k = __builtin_convertvector(yc * 1.44269504088896341f + 0.5f, VI);
+  const V kf = __builtin_convertvector(k, V);
+  const V r = (y - kf * 0.693359375f) + kf * 2.12194440e-4f;
+  const V p = r * (1.0f + r * (0.5f + r * (1.0f / 6 + r * (1.0f / 24 + r * (1.0f / 120 + r * (1.0f / 720 + r * (1.0f / 5040)))))));
+  const V s = __builtin_bit_cast(V, (__builtin_bit_cast(VU, k) + 127u) << 23);
+  const V e = s * p + (s - 1.0f);
+  const V t = e / (e + 2.0f);
+  return __builtin_bit_cast(V, __builtin_bit_cast(VU, t) | sign);
+}
+
+FLYPIPE_CLONES void tanh_f32(float* y, int64_t n) {
+  typedef Vec<float, 32>::type V;
+  constexpr int64_t L = 8;
+  int64_t i = 0;
+  for (; i + L <= n; i += L) store(y + i, tanh_vec<32>(load<V>(y + i)));
+  if (i < n) {
+    V v{};
+    __builtin_memcpy(&v, y + i, (n - i) * sizeof(float));
+    v = tanh_vec<32>(v);
+    __builtin_memcpy(y + i, &v, (n - i) * sizeof(float));
+  }
+}
+
 #define FLYPIPE_ROW_KERNELS(T, SUFFIX)                                                                        \
   FLYPIPE_CLONES void add_bias_act_##SUFFIX(T* y, const T* bias, int64_t r0, int64_t rows, int64_t o,         \
                                             int64_t group, bool bias_rows, int64_t act) {                     \
@@ -293,6 +384,7 @@ struct LinearAct : public torch::autograd::Function<LinearAct> {
     TORCH_CHECK(x_in.dim() == 2 && w.dim() == 2 && x_in.size(1) == w.size(1), "linear_act: X is ", x_in.sizes(),
                 ", W is ", w.sizes());
     TORCH_CHECK(act == kIdentity || act == kRelu || act == kTanh, "linear_act: unknown activation ", act);
+    KernelTimer timer(kLinearFwd);
     const at::Tensor x = x_in.contiguous();
     const at::Tensor bias = bias_in.contiguous();
     const int64_t r = x.size(0), o = w.size(0);
@@ -310,7 +402,13 @@ struct LinearAct : public torch::autograd::Function<LinearAct> {
         add_bias_act(yb.data_ptr<scalar_t>(), bias.data_ptr<scalar_t>(), r0, n, o, group, bias_rows,
                                     act);
       });
-      if (act == kTanh) yb.tanh_();
+      if (act == kTanh) {
+        if (y.scalar_type() == at::kFloat) {
+          tanh_f32(yb.data_ptr<float>(), n * o);
+        } else {
+          yb.tanh_();  // double (the gradient checks): libtorch's
+        }
+      }
     }
     ctx->save_for_backward({x, w, y});
     ctx->saved_data["group"] = group;
@@ -320,6 +418,7 @@ struct LinearAct : public torch::autograd::Function<LinearAct> {
   }
 
   static variable_list backward(AutogradContext* ctx, variable_list grads) {
+    KernelTimer timer(kLinearBwd);
     const auto saved = ctx->get_saved_variables();
     const at::Tensor &x = saved[0], &w = saved[1], &y = saved[2];
     const int64_t group = ctx->saved_data["group"].toInt(), act = ctx->saved_data["act"].toInt();
@@ -469,5 +568,21 @@ int flypipe_device_reset_peak(int64_t index, char** err) {
 }
 
 void flypipe_free_error(char* err) { std::free(err); }
+
+// Copies the kernel clock (nanoseconds and calls of the sparse forward, sparse backward, fused
+// linear forward and backward; 4 each) into ns and calls, and starts it again from zero.
+void flypipe_kernel_clock(int64_t* ns, int64_t* calls) {
+  for (int k = 0; k < kKernels; ++k) {
+    ns[k] = kernel_ns[k].exchange(0);
+    calls[k] = kernel_calls[k].exchange(0);
+  }
+}
+
+// The instruction-set level of the sparse kernel picked at load time (avx512f, fma, default).
+const char* flypipe_spmm_isa() {
+  if (spmm_rows_f32 == spmm_f32_avx512f) return "avx512f";
+  if (spmm_rows_f32 == spmm_f32_fma) return "fma";
+  return "default";
+}
 
 }  // extern "C"

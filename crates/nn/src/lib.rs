@@ -17,6 +17,7 @@
 //! - [`optim`]: AdamW with saveable state, gradient-norm clipping;
 //! - [`rng`], [`schedule`], [`logs`], [`snapshot`]: what the training loops share: the seeded
 //!   generator, learning-rate schedules, Parquet logs, atomic resume snapshots;
+//! - [`roofline`]: the FLOPs and bytes of one FlyGM training update, counted from its shapes;
 //! - [`il`]: the imitation-learning loss and training loop (paper Sec. 3.2, App. A, E), resumable.
 //!
 //! ```no_run
@@ -47,6 +48,7 @@ pub mod memory;
 pub mod mlp;
 pub mod optim;
 pub mod policy;
+pub mod roofline;
 pub mod rng;
 pub mod running_norm;
 pub mod schedule;

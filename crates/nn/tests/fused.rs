@@ -80,3 +80,47 @@ fn fused_layer_rejects_shapes_that_do_not_fit() {
     assert!(linear_act_unfused(&x, &w, &Tensor::zeros([4, 3], (Kind::Float, Device::Cpu)), 2, Act::Relu).is_err(), "unfused: groups do not cover the rows");
     assert!(linear_act_unfused(&x, &Tensor::zeros([3, 5], (Kind::Float, Device::Cpu)), &Tensor::zeros([3], (Kind::Float, Device::Cpu)), 1, Act::Relu).is_err(), "unfused: W's width");
 }
+
+/// The fused layer's own f32 tanh (the shim's `tanh_f32`) against tanh in double: within 4 ulp of
+/// the correctly rounded value over a sweep of the float range (every 4099th bit pattern, both
+/// signs), and exact on the special values. `X I^T + 0` is exact, so the layer's output is the
+/// tanh of the input itself.
+#[test]
+fn the_f32_tanh_is_within_4_ulp() {
+    let mut xs: Vec<f32> = (0..0x7f80_0000u32).step_by(4099).map(f32::from_bits).flat_map(|x| [x, -x]).collect();
+    let special = [0.0f32, -0.0, f32::INFINITY, f32::NEG_INFINITY, f32::NAN, 9.0, 9.5, 9.6, 20.0, -1e-40, 1e-30];
+    xs.extend(special);
+    let n = xs.len() as i64;
+    let x = Tensor::from_slice(&xs).view([n, 1]);
+    let w = Tensor::ones([1, 1], (Kind::Float, Device::Cpu));
+    let y = Vec::<f32>::try_from(linear_act(&x, &w, &Tensor::zeros([1], (Kind::Float, Device::Cpu)), 1, Act::Tanh).unwrap().view([n])).unwrap();
+    let mut worst = (0.0f64, 0.0f32);
+    for (&x, &t) in xs.iter().zip(&y) {
+        let truth = (x as f64).tanh();
+        if x.is_nan() {
+            assert!(t.is_nan(), "tanh(NaN) = {t}");
+            continue;
+        }
+        // (-0 + the zero bias is +0, so zeros are checked by value only.)
+        assert!(x == 0.0 || t.is_sign_negative() == x.is_sign_negative(), "tanh({x:e}) = {t:e}: sign");
+        let r = truth as f32;
+        let ulp = (r.abs().next_up_or(f32::MAX) - r.abs()) as f64;
+        let err = (truth - t as f64).abs() / ulp;
+        if err > worst.0 {
+            worst = (err, x);
+        }
+    }
+    assert!(worst.0 <= 4.0, "tanh is {:.2} ulp off at {:e}", worst.0, worst.1);
+    assert_eq!(&y[y.len() - special.len()..][..4], &[0.0, -0.0, 1.0, -1.0]);
+}
+
+trait NextUp {
+    fn next_up_or(self, max: f32) -> f32;
+}
+
+impl NextUp for f32 {
+    /// The next float above `self` (non-negative, finite), or `max`.
+    fn next_up_or(self, max: f32) -> f32 {
+        if self >= max { max } else { f32::from_bits(self.to_bits() + 1) }
+    }
+}

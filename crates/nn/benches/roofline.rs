@@ -1,0 +1,296 @@
+//! The roofline of one FlyGM training update on this machine: the FLOPs and bytes of each part
+//! of the update (counted from the model's shapes: `flypipe_nn::roofline`), the time each part
+//! takes inside a real update (the shim's kernel clock times the sparse product and `f_psi`'s
+//! fused layers; the rest is the difference), and the machine's limits measured here
+//! (libtorch `mm` at a size that reaches its SGEMM rate, the `f_psi` GEMM's own shape, and the
+//! memory bandwidth of a large copy), at 1 and 2 libtorch threads. Printed per part: achieved
+//! GFLOP/s, its fraction of the SGEMM rate, and its fraction of its roofline bound (the slower of
+//! compute at the SGEMM rate and traffic at the copy bandwidth). The whole update's line is the
+//! one the speed goal is about.
+//!
+//! `cargo bench --workspace --bench roofline` (demo size: 2,000 neurons, B = 8, 8 steps, the
+//! paper's C = 32, K = 4); `FLYPIPE_BENCH_NEURONS=139255` for v783 size (the graph build needs
+//! several GB and minutes, once: cached under `$CARGO_TARGET_TMPDIR`), `FLYPIPE_BENCH_BATCH`
+//! (default 8), `FLYPIPE_BENCH_SEQ` (default 8), `FLYPIPE_BENCH_REPS` (default 5, median),
+//! `FLYPIPE_BENCH_THREADS` (default `1,2`). The v783 update's counted FLOPs are always printed
+//! (from the synthetic stand-in's size at 139,255 neurons; nothing is timed at that size unless
+//! asked).
+//!
+//! The graph is the synthetic stand-in through the real `connectome` stage code: labelled
+//! synthetic, never FlyWire.
+
+use flypipe_connectome::pipeline::{self, ConnectomeParams};
+use flypipe_connectome::synthetic::{FeatherCompression, Format, SyntheticParams};
+use flypipe_nn::flygm::{FlyGmConfig, Inject, LayerInit, PsiOutput, PsiWeights, Update};
+use flypipe_nn::graph::{ModelGraph, OperatorScale, Weights};
+use flypipe_nn::fused::{linear_act, Act};
+use flypipe_nn::il::{il_loss, KlDirection};
+use flypipe_nn::optim::AdamW;
+use flypipe_nn::policy::{self, Descriptors, ModelConfig, PolicyConfig, Topology};
+use flypipe_nn::roofline::{bound, flygm_params, flygm_update, sparse_kernel_isa, take_kernel_times, FlyGmShape, PartCost};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use tch::{Kind, Tensor};
+
+const OBS: usize = 224;
+const ACT: usize = 48;
+const C: usize = 32;
+const K: usize = 4;
+const ENC: usize = 32;
+const D: usize = 16;
+const PSI: [usize; 1] = [32];
+const DEC: [usize; 1] = [256];
+
+fn env_or<T: std::str::FromStr>(k: &str, d: T) -> T {
+    std::env::var(k).ok().and_then(|s| s.parse().ok()).unwrap_or(d)
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    v[v.len() / 2]
+}
+
+/// Median seconds of `reps` runs of `f` after one warm-up run.
+fn time(reps: usize, mut f: impl FnMut()) -> f64 {
+    f();
+    median((0..reps).map(|_| {
+        let t = Instant::now();
+        f();
+        t.elapsed().as_secs_f64()
+    }).collect())
+}
+
+/// The CPU's model name and its widest vector instruction set (what the shim's kernels pick).
+fn cpu() -> (String, &'static str) {
+    let s = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
+    let model = s.lines().find(|l| l.starts_with("model name")).and_then(|l| l.split(':').nth(1)).unwrap_or("?").trim().to_owned();
+    let flags: Vec<&str> = s.lines().find(|l| l.starts_with("flags")).map(|l| l.split_whitespace().collect()).unwrap_or_default();
+    let isa = if flags.contains(&"avx512f") {
+        "avx512f"
+    } else if flags.contains(&"fma") && flags.contains(&"avx2") {
+        "fma (avx2)"
+    } else {
+        "baseline x86-64"
+    };
+    (model, isa)
+}
+
+/// libtorch SGEMM rate (GFLOP/s) of `[m, k] x [k, n]`, median of `reps`.
+fn gemm_gflops(m: i64, k: i64, n: i64, reps: usize) -> f64 {
+    let a = Tensor::randn([m, k], (Kind::Float, tch::Device::Cpu));
+    let b = Tensor::randn([k, n], (Kind::Float, tch::Device::Cpu));
+    let mut y = Tensor::empty([m, n], (Kind::Float, tch::Device::Cpu));
+    let s = time(reps, || {
+        let _ = a.mm_out(&mut y, &b);
+    });
+    2.0 * (m * k * n) as f64 / s / 1e9
+}
+
+/// Memory bandwidth (GB/s) of copying 512 MiB (read + write counted), median of `reps`.
+fn copy_gbs(reps: usize) -> f64 {
+    let n = 128 << 20;
+    let a = Tensor::ones([n], (Kind::Float, tch::Device::Cpu));
+    let mut b = Tensor::zeros([n], (Kind::Float, tch::Device::Cpu));
+    let s = time(reps, || {
+        b.copy_(&a);
+    });
+    2.0 * 4.0 * n as f64 / s / 1e9
+}
+
+fn graph_dir(n: usize) -> anyhow::Result<PathBuf> {
+    let root = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("flypipe-nn-graph-{n}"));
+    let graph = root.join("connectome");
+    if !graph.join("w.csr.safetensors").exists() {
+        let t = Instant::now();
+        let p = SyntheticParams { neurons: n, formats: vec![Format::Feather], feather_compression: FeatherCompression::Lz4, ..Default::default() };
+        pipeline::synthetic_stage(&root.join("synthetic"), &p)?;
+        pipeline::connectome_stage(&root.join("synthetic"), &graph, &ConnectomeParams::default())?;
+        println!("built the synthetic graph ({n} neurons) in {:.1} s", t.elapsed().as_secs_f64());
+    }
+    Ok(graph)
+}
+
+fn config() -> PolicyConfig {
+    PolicyConfig {
+        obs_dim: OBS,
+        act_dim: ACT,
+        norm_clip: 10.0,
+        norm_eps: 1e-8,
+        min_std: 1e-3,
+        blind: vec![],
+        model: ModelConfig::Flygm(FlyGmConfig {
+            channels: C,
+            rounds: K,
+            enc_dim: ENC,
+            descriptors: Descriptors::PerNeuron,
+            descriptor_dim: D,
+            psi_hidden: PSI.to_vec(),
+            psi_output: PsiOutput::Tanh,
+            psi_weights: PsiWeights::Tied,
+            update: Update::Replace,
+            inject: Inject::Once,
+            dec_hidden: DEC.to_vec(),
+            init: LayerInit::He,
+            weights: Weights::Weighted,
+            topology: Topology::Connectome,
+            operator: OperatorScale::AsStored,
+        }),
+    }
+}
+
+fn shape(n: usize, edges: usize, aff: usize, eff: usize, b: usize, t: usize) -> FlyGmShape {
+    let mut s = FlyGmShape {
+        neurons: n,
+        edges,
+        afferent: aff,
+        efferent: eff,
+        obs: OBS,
+        act: ACT,
+        channels: C,
+        rounds: K,
+        enc_dim: ENC,
+        descriptor_dim: D,
+        psi_hidden: PSI.to_vec(),
+        dec_hidden: DEC.to_vec(),
+        batch: b,
+        steps: t,
+        params: 0,
+    };
+    s.params = flygm_params(&s);
+    s
+}
+
+/// Seconds per update of each part (the names of `flypipe_nn::roofline::flygm_update`): the
+/// whole update timed, the sparse product and `f_psi` (the fused layers) by the shim's kernel
+/// clock inside it, the rest the difference.
+fn measure(graph: &Path, b: usize, t: usize, reps: usize) -> anyhow::Result<(FlyGmShape, Vec<(&'static str, f64)>)> {
+    let g = ModelGraph::read(graph, Weights::Weighted)?;
+    let s = shape(g.n(), g.w.nnz(), g.afferent.len(), g.efferent.len(), b, t);
+    let opts = (Kind::Float, tch::Device::Cpu);
+    tch::manual_seed(3);
+    let mut p = policy::build(&config(), Some(g), 0)?;
+    let real: usize = p.var_store().trainable_variables().iter().map(|t| t.numel()).sum();
+    anyhow::ensure!(s.params == real, "flygm_params counts {} parameters, the model has {real}", s.params);
+    let mut opt = AdamW::new(p.var_store(), 1e-4, 0.0);
+    let obs: Vec<Tensor> = (0..t).map(|_| Tensor::randn([b as i64, OBS as i64], opts)).collect();
+    let mu = Tensor::zeros([b as i64, ACT as i64], opts);
+    let sd = Tensor::ones([b as i64, ACT as i64], opts) * 0.1;
+    let mut rows: Vec<[f64; 7]> = vec![];
+    for r in 0..reps + 1 {
+        p.reset();
+        take_kernel_times();
+        let t0 = Instant::now();
+        let mut loss = Tensor::zeros([], opts);
+        for o in &obs {
+            let g = p.step(o);
+            loss = loss + il_loss(&g, &mu, &sd, 1.0, 1.0, KlDirection::PolicyExpert).total;
+        }
+        let t1 = Instant::now();
+        let kf = take_kernel_times();
+        opt.zero_grad();
+        loss.backward();
+        let t2 = Instant::now();
+        let kb = take_kernel_times();
+        opt.step()?;
+        let t3 = Instant::now();
+        anyhow::ensure!(kf.sparse_fwd.calls as usize == t * K && kb.sparse_bwd.calls as usize == t * K, "the kernel clock saw {kf:?} / {kb:?}");
+        let (fw, bw) = ((t1 - t0).as_secs_f64(), (t2 - t1).as_secs_f64());
+        let (sf, pf) = (kf.sparse_fwd.seconds, kf.linear_fwd.seconds);
+        let (sb, pb) = (kb.sparse_bwd.seconds, kb.linear_bwd.seconds);
+        if r > 0 {
+            rows.push([sf, sb, pf, pb, fw - sf - pf, bw - sb - pb, (t3 - t2).as_secs_f64()]);
+        }
+    }
+    let names = ["sparse_fwd", "sparse_bwd", "f_psi_fwd", "f_psi_bwd", "rest_fwd", "rest_bwd", "optimizer"];
+    Ok((s, names.iter().enumerate().map(|(i, &n)| (n, median(rows.iter().map(|r| r[i]).collect()))).collect()))
+}
+
+/// One fused `f_psi` layer's forward at the update's shape (`[N B, 32] -> 32`) with each
+/// activation and bias form, against the bare GEMM: what the bias and activation cost.
+fn psi_layer_pieces(n: usize, b: usize, reps: usize) {
+    let opts = (Kind::Float, tch::Device::Cpu);
+    let rows = (n * b) as i64;
+    let x = Tensor::randn([rows, C as i64], opts);
+    let w = Tensor::randn([C as i64, C as i64], opts) * 0.2;
+    let bias = Tensor::randn([C as i64], opts);
+    let bias_rows = Tensor::randn([n as i64, C as i64], opts);
+    let mut y = Tensor::empty([rows, C as i64], opts);
+    let us = |s: f64| s * 1e6;
+    let gemm = time(reps, || {
+        let _ = x.mm_out(&mut y, &w.tr());
+    });
+    let mut line = format!("  one f_psi layer forward, us per call: GEMM alone {:.0}", us(gemm));
+    tch::no_grad(|| {
+        for (name, act, bias, group) in [("identity", Act::Identity, &bias, 1), ("relu", Act::Relu, &bias, 1), ("relu, bias per neuron", Act::Relu, &bias_rows, b), ("tanh", Act::Tanh, &bias, 1)] {
+            let t = time(reps, || {
+                let _ = linear_act(&x, &w, bias, group, act).unwrap();
+            });
+            line += &format!("; {name} {:.0}", us(t));
+        }
+    });
+    println!("{line}");
+}
+
+fn print_counts(title: &str, parts: &[PartCost]) {
+    let (f, by): (f64, f64) = parts.iter().fold((0.0, 0.0), |a, p| (a.0 + p.flops, a.1 + p.bytes));
+    println!("{title}: {:.2} GFLOP, {:.0} MB compulsory traffic per update", f / 1e9, by / 1e6);
+    for p in parts {
+        println!("  {:11} {:9.3} GFLOP {:9.1} MB  {:6.2} FLOP/B  ({} calls)", p.name, p.flops / 1e9, p.bytes / 1e6, p.intensity(), p.calls);
+    }
+}
+
+fn main() -> anyhow::Result<()> {
+    let n: usize = env_or("FLYPIPE_BENCH_NEURONS", 2000);
+    let b: usize = env_or("FLYPIPE_BENCH_BATCH", 8);
+    let t: usize = env_or("FLYPIPE_BENCH_SEQ", 8);
+    let reps: usize = env_or("FLYPIPE_BENCH_REPS", 5);
+    let threads: Vec<i32> = std::env::var("FLYPIPE_BENCH_THREADS").unwrap_or_else(|_| "1,2".into()).split(',').filter_map(|s| s.parse().ok()).collect();
+    assert!(flypipe_nn::memory::keep_freed_memory(), "mallopt refused");
+    let (model, isa) = cpu();
+    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    println!("CPU: {model}; vector ISA {isa} (sparse kernel: {}),", sparse_kernel_isa());
+    println!("  {} logical CPUs; load average {}", std::thread::available_parallelism().map_or(0, |p| p.get()), load.split_whitespace().next().unwrap_or("?"));
+    println!("FlyGM C={C} K={K} d_enc={ENC} D={D} f_psi {PSI:?} dec {DEC:?}, batch {b} x {t} steps, obs {OBS}, act {ACT}; median of {reps}");
+    // v783 size, counted only: the synthetic stand-in at 139,255 neurons has 2,696,459 edges;
+    // afferent and efferent as FlyWire's flow classes (flywire.md: ~19,300 and ~1,491).
+    print_counts("v783 size (139,255 neurons, 2,696,459 edges, 19,300 afferent, 1,491 efferent; counted)", &flygm_update(&shape(139_255, 2_696_459, 19_300, 1_491, b, t)));
+    let graph = graph_dir(n)?;
+    let mut whole = vec![];
+    for &th in &threads {
+        tch::set_num_threads(th);
+        let sgemm = gemm_gflops(2048, 2048, 2048, reps);
+        let psi_gemm = gemm_gflops((n * b) as i64, C as i64, PSI[0] as i64, reps);
+        let bw = copy_gbs(reps);
+        let (s, times) = measure(&graph, b, t, reps)?;
+        let parts = flygm_update(&s);
+        if th == threads[0] {
+            print_counts(&format!("this graph ({} neurons, {} edges, {} afferent, {} efferent; synthetic stand-in)", s.neurons, s.edges, s.afferent, s.efferent), &parts);
+        }
+        println!("threads {th}: SGEMM (2048^3) {sgemm:.1} GFLOP/s; GEMM at f_psi's shape ([{}, {C}] x [{C}, {}]) {psi_gemm:.1} GFLOP/s; copy bandwidth {bw:.1} GB/s", n * b, PSI[0]);
+        println!("  {:11} {:>9} {:>9} {:>8} {:>9} {:>8}  limit", "part", "ms", "GFLOP/s", "%SGEMM", "bound ms", "%bound");
+        let (mut tf, mut tt, mut tb) = (0.0, 0.0, 0.0);
+        for p in &parts {
+            let sec = times.iter().find(|x| x.0 == p.name).map(|x| x.1).unwrap();
+            let (bsec, limit) = bound(p, sgemm, bw);
+            let gf = p.flops / sec / 1e9;
+            println!("  {:11} {:9.1} {:9.2} {:7.1}% {:9.2} {:7.1}%  {limit}", p.name, sec * 1e3, gf, 100.0 * gf / sgemm, bsec * 1e3, 100.0 * bsec / sec);
+            (tf, tt, tb) = (tf + p.flops, tt + sec, tb + bsec);
+        }
+        let gf = tf / tt / 1e9;
+        println!("  {:11} {:9.1} {:9.2} {:7.1}% {:9.2} {:7.1}%  (goal: >= 50% of SGEMM)", "update", tt * 1e3, gf, 100.0 * gf / sgemm, tb * 1e3, 100.0 * tb / tt);
+        psi_layer_pieces(n, b, reps);
+        whole.push((th, tt, sgemm));
+    }
+    if let (Some(a), Some(z)) = (whole.first(), whole.last()) {
+        if a.0 != z.0 {
+            println!(
+                "update at {} threads vs {}: {:.2}x faster (goal: >= 1.7x at 2 vs 1); the machine's own SGEMM: {:.2}x",
+                z.0,
+                a.0,
+                a.1 / z.1,
+                z.2 / a.2
+            );
+        }
+    }
+    Ok(())
+}
