@@ -12,7 +12,9 @@
 //! paper's C = 32, K = 4); `FLYPIPE_BENCH_NEURONS=139255` for v783 size (the graph build needs
 //! several GB and minutes, once: cached under `$CARGO_TARGET_TMPDIR`), `FLYPIPE_BENCH_BATCH`
 //! (default 8), `FLYPIPE_BENCH_SEQ` (default 8), `FLYPIPE_BENCH_REPS` (default 5, median),
-//! `FLYPIPE_BENCH_THREADS` (default `1,2`). The v783 update's counted FLOPs are always printed
+//! `FLYPIPE_BENCH_THREADS` (default `1,2`). Last, two 1-thread updates run at once in two
+//! processes: their combined throughput against one alone is the most that two threads inside
+//! one instance could give on this machine (shared caches, memory bandwidth, the hypervisor). The v783 update's counted FLOPs are always printed
 //! (from the synthetic stand-in's size at 139,255 neurons; nothing is timed at that size unless
 //! asked).
 //!
@@ -75,23 +77,36 @@ fn cpu() -> (String, &'static str) {
     (model, isa)
 }
 
-/// libtorch SGEMM rate (GFLOP/s) of `[m, k] x [k, n]`, median of `reps`.
+/// Fastest of `reps` runs of `f` after one warm-up run, in seconds (for the machine's limits:
+/// what it can do, not what it usually does beside other work).
+fn best(reps: usize, mut f: impl FnMut()) -> f64 {
+    f();
+    (0..reps)
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            t.elapsed().as_secs_f64()
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// libtorch SGEMM rate (GFLOP/s) of `[m, k] x [k, n]`, best of `reps`.
 fn gemm_gflops(m: i64, k: i64, n: i64, reps: usize) -> f64 {
     let a = Tensor::randn([m, k], (Kind::Float, tch::Device::Cpu));
     let b = Tensor::randn([k, n], (Kind::Float, tch::Device::Cpu));
     let mut y = Tensor::empty([m, n], (Kind::Float, tch::Device::Cpu));
-    let s = time(reps, || {
+    let s = best(reps, || {
         let _ = a.mm_out(&mut y, &b);
     });
     2.0 * (m * k * n) as f64 / s / 1e9
 }
 
-/// Memory bandwidth (GB/s) of copying 512 MiB (read + write counted), median of `reps`.
+/// Memory bandwidth (GB/s) of copying 512 MiB (read + write counted), best of `reps`.
 fn copy_gbs(reps: usize) -> f64 {
     let n = 128 << 20;
     let a = Tensor::ones([n], (Kind::Float, tch::Device::Cpu));
     let mut b = Tensor::zeros([n], (Kind::Float, tch::Device::Cpu));
-    let s = time(reps, || {
+    let s = best(reps, || {
         b.copy_(&a);
     });
     2.0 * 4.0 * n as f64 / s / 1e9
@@ -246,6 +261,13 @@ fn main() -> anyhow::Result<()> {
     let reps: usize = env_or("FLYPIPE_BENCH_REPS", 5);
     let threads: Vec<i32> = std::env::var("FLYPIPE_BENCH_THREADS").unwrap_or_else(|_| "1,2".into()).split(',').filter_map(|s| s.parse().ok()).collect();
     assert!(flypipe_nn::memory::keep_freed_memory(), "mallopt refused");
+    if let Ok(dir) = std::env::var("FLYPIPE_BENCH_CHILD") {
+        // One of two concurrent 1-thread updates: print its time per update.
+        tch::set_num_threads(1);
+        let (_, times) = measure(Path::new(&dir), b, t, reps)?;
+        println!("{}", times.iter().map(|x| x.1).sum::<f64>());
+        return Ok(());
+    }
     let (model, isa) = cpu();
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     println!("CPU: {model}; vector ISA {isa} (sparse kernel: {}),", sparse_kernel_isa());
@@ -280,6 +302,26 @@ fn main() -> anyhow::Result<()> {
         println!("  {:11} {:9.1} {:9.2} {:7.1}% {:9.2} {:7.1}%  (goal: >= 50% of SGEMM)", "update", tt * 1e3, gf, 100.0 * gf / sgemm, tb * 1e3, 100.0 * tb / tt);
         psi_layer_pieces(n, b, reps);
         whole.push((th, tt, sgemm));
+    }
+    // What two cores give this workload at best: two independent 1-thread updates at once (two
+    // processes, nothing shared), against one alone.
+    if let Some(&(1, alone, _)) = whole.first() {
+        let kids: Vec<_> = (0..2)
+            .map(|_| std::process::Command::new(std::env::current_exe()?).env("FLYPIPE_BENCH_CHILD", &graph).stdout(std::process::Stdio::piped()).spawn())
+            .collect::<Result<_, _>>()?;
+        let mut each = vec![];
+        for k in kids {
+            let out = k.wait_with_output()?;
+            anyhow::ensure!(out.status.success(), "a concurrent child failed");
+            each.push(String::from_utf8_lossy(&out.stdout).trim().lines().last().unwrap_or("").parse::<f64>()?);
+        }
+        let mean = each.iter().sum::<f64>() / each.len() as f64;
+        println!(
+            "two 1-thread updates at once (two processes): {:.1} ms each against {:.1} ms alone, {:.2}x the throughput of one: the most 2 threads in one instance could give",
+            mean * 1e3,
+            alone * 1e3,
+            2.0 * alone / mean
+        );
     }
     if let (Some(a), Some(z)) = (whole.first(), whole.last()) {
         if a.0 != z.0 {

@@ -61,13 +61,13 @@ template <typename V, typename T> inline __attribute__((always_inline)) void sto
 }
 
 // out[j0 .. j0 + NV * lanes(V)) = sum_k val[k] * h[col[k], same columns] over k in [k0, k1) of
-// one row. With few accumulators (NV < 4) the sum is split into P = 4 / NV interleaved partial
-// sums over k (k mod P), added up at the end ((s0 + s1) + (s2 + s3)), so that the adds do not
-// wait on each other; the order is fixed, so the result is too.
-template <typename V, typename T, int NV, bool PREFETCH>
+// one row. The sum of each column is split into P interleaved partial sums over k (k mod P),
+// added up at the end ((s0 + s1) + (s2 + s3)), so that with few accumulators the adds do not
+// wait on each other; the order is fixed, so the result is too, and it depends on P only (not
+// on V or NV).
+template <typename V, typename T, int NV, int P, bool PREFETCH>
 inline __attribute__((always_inline)) void row_block(const int32_t* col, const T* val, int64_t k0, int64_t k1,
                                                      int64_t nnz, const T* h, int64_t f, int64_t j0, T* out) {
-  constexpr int P = NV >= 4 ? 1 : 4 / NV;
   constexpr int64_t L = sizeof(V) / sizeof(T);
   constexpr int64_t PF = 16;
   V acc[P][NV];
@@ -78,7 +78,7 @@ inline __attribute__((always_inline)) void row_block(const int32_t* col, const T
     // Rows of H are gathered at random: ask for the block of the row PF entries ahead (it may be
     // the next output row's) so that several cache misses are in flight at once.
     for (int p = 0; p < P; ++p) {
-      if (PREFETCH && NV >= 2 && k + p + PF < nnz) {
+      if (PREFETCH && k + p + PF < nnz) {
         const T* ahead = h + static_cast<int64_t>(col[k + p + PF]) * f + j0;
         for (int i = 0; i < NV; ++i) __builtin_prefetch(ahead + i * L);
       }
@@ -102,40 +102,46 @@ inline __attribute__((always_inline)) void row_block(const int32_t* col, const T
   for (int i = 0; i < NV; ++i) store(out + j0 + i * L, acc[0][i]);
 }
 
+// Columns [j0, j0 + BYTES / sizeof(T)) of one row with P partial sums per column, as passes of
+// at most 8 / P vectors of REG bytes (8 accumulators a pass: AVX-512 has 32 registers, AVX2 and
+// SSE 16, and a 64-byte vector on AVX2 or SSE is two or four registers).
+template <typename T, int BYTES, int REG, int P, bool PREFETCH>
+inline __attribute__((always_inline)) void col_block(const int32_t* col, const T* val, int64_t k0, int64_t k1,
+                                                     int64_t nnz, const T* h, int64_t f, int64_t j0, T* out) {
+  constexpr int W = REG < BYTES ? REG : BYTES;  // vector bytes
+  typedef typename Vec<T, W>::type V;
+  constexpr int NVEC = BYTES / W;
+  constexpr int NV = NVEC < 8 / P ? NVEC : 8 / P;
+  constexpr int64_t LANES = W / sizeof(T);
+  for (int v = 0; v < NVEC; v += NV) row_block<V, T, NV, P, PREFETCH>(col, val, k0, k1, nnz, h, f, j0 + v * LANES, out);
+}
+
 // Y[rows r0..r1) = W H for W in CSR (row pointers ptr, columns col, values val) and a dense,
-// row-major H with f columns: column blocks of 8, 2 and 1 64-byte vectors, then one 32- and one
-// 16-byte vector, then single values. A block of 8 64-byte vectors is summed REG bytes of
-// registers at a time (REG = 64 with AVX-512's 32 zmm registers; 32 with AVX2's 16 ymm and 16
-// with SSE's 16 xmm, so that its accumulators stay in registers: 8 64-byte accumulators are 16
-// ymm, all of AVX2's registers, and spill). Every column is still one sum in CSR order, so
-// the result does not depend on REG. Rows are the outer loop: a row's entries gather from the
-// same rows of H for each of its column blocks, which are then still in cache.
+// row-major H with f columns. Each row's columns go in blocks of 512, 128 and 64 bytes, then one
+// of 32 and one of 16, then single values; the blocks sum with 1, 2, 4, 4 and 4 partial sums
+// and the single values with 4. The vectors are REG bytes wide at most (64 with AVX-512, 32
+// with AVX2, 16 with SSE), so the accumulators stay in registers; GCC spills 64-byte vectors
+// without AVX-512, which cost 7x on AVX2 (measured at FlyGM's demo size). The result depends on
+// the block structure only: the same for every REG. Rows are the outer loop: a row's entries
+// gather from the same rows of H for each of its column blocks, which are then still in cache.
 template <typename T, bool PREFETCH, int REG>
 inline __attribute__((always_inline)) void spmm_rows(const int32_t* ptr, const int32_t* col, const T* val,
                                                      const T* h, int64_t f, T* y, int64_t r0, int64_t r1) {
-  typedef typename Vec<T, 64>::type V64;
-  typedef typename Vec<T, REG>::type VR;
   const int64_t nnz = ptr[r1];  // prefetch no further than this task's last entry
-  typedef typename Vec<T, 32>::type V32;
-  typedef typename Vec<T, 16>::type V16;
   constexpr int64_t L = 64 / sizeof(T);
-  constexpr int64_t LR = REG / sizeof(T);
   for (int64_t r = r0; r < r1; ++r) {
     const int64_t k0 = ptr[r], k1 = ptr[r + 1];
     T* out = y + r * f;
     int64_t j = 0;
-    for (; j + 8 * L <= f; j += 8 * L) {
-      // 8 64-byte vectors as 8 REG-byte accumulators per pass (P = 1 either way).
-      for (int64_t s = 0; s < 8 * L; s += 8 * LR) row_block<VR, T, 8, PREFETCH>(col, val, k0, k1, nnz, h, f, j + s, out);
-    }
-    for (; j + 2 * L <= f; j += 2 * L) row_block<V64, T, 2, PREFETCH>(col, val, k0, k1, nnz, h, f, j, out);
-    for (; j + L <= f; j += L) row_block<V64, T, 1, false>(col, val, k0, k1, nnz, h, f, j, out);
+    for (; j + 8 * L <= f; j += 8 * L) col_block<T, 512, REG, 1, PREFETCH>(col, val, k0, k1, nnz, h, f, j, out);
+    for (; j + 2 * L <= f; j += 2 * L) col_block<T, 128, REG, 2, PREFETCH>(col, val, k0, k1, nnz, h, f, j, out);
+    for (; j + L <= f; j += L) col_block<T, 64, REG, 4, false>(col, val, k0, k1, nnz, h, f, j, out);
     if (j + L / 2 <= f) {
-      row_block<V32, T, 1, false>(col, val, k0, k1, nnz, h, f, j, out);
+      col_block<T, 32, REG, 4, false>(col, val, k0, k1, nnz, h, f, j, out);
       j += L / 2;
     }
     if (j + L / 4 <= f) {
-      row_block<V16, T, 1, false>(col, val, k0, k1, nnz, h, f, j, out);
+      col_block<T, 16, REG, 4, false>(col, val, k0, k1, nnz, h, f, j, out);
       j += L / 4;
     }
     for (; j < f; ++j) {
