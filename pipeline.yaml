@@ -521,6 +521,8 @@ profiles:
   demo:                        # the default: offline, a laptop-class 2-core machine, real physics, synthetic connectome
     synthetic.neurons: 2000      # a few thousand neurons: trains on 2 cores in minutes
     synthetic.mean_degree: 108.4 # v783's per-neuron partner count (~19 edges per neuron at >= 5)
+    # Since 2026-12-24 (issue 36's kernels, docs/findings/training-speed.md) FlyGM trains at ~0.23 s
+    # per update on that CPU (flygm_step: 620 -> 225 ms); the sizing below predates it.
     # Sizing (2026-12-17, on an AMD EPYC without AVX-512, cpu_isa fma): FlyGM trains at ~0.63 s per
     # update (B = 8 sequences of 8 steps; flygm_step bench: 632 ms, 3x the AVX-512 machine's 203 ms)
     # and infers at 38 ms per step for 8 envs; the MLP at ~16 ms per update. With the closed-loop
