@@ -8,9 +8,10 @@
 //! `csrc/csr_matmul.cpp`, because `tch` does not expose custom autograd functions) whose
 //! backward is `W^T · G` with that CSR copy. The gradient is exact (the same sums, in a
 //! different order). No gradient flows to the values of `W`: the matrix is fixed. On the CPU
-//! both products use the shim's own CSR kernel (3.5x faster than libtorch's at 2,000 neurons
-//! and 256 columns, 1.5-2x at v783 size; independent of the thread count); elsewhere
-//! libtorch's.
+//! both products use the shim's own CSR kernel, one per instruction-set level with its register
+//! width (`examples/sparse_bench.rs`, 2,000 neurons, 256 columns, 1 thread: forward + backward
+//! 1.6x faster than libtorch's on AVX2, 2026-12-24; 3.5x on AVX-512 and 1.5-2x at v783 size,
+//! measured before); its result does not depend on the thread count; elsewhere libtorch's.
 
 use anyhow::{bail, ensure, Result};
 use std::ffi::c_char;
