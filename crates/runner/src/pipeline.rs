@@ -487,11 +487,31 @@ fn apply_override(stages: &mut [Stage], key: &str, v: Value, span: Option<Span>)
     if STAGE_KEYS.contains(&rest) {
         return Err((span, format!("`{key}`: only parameters, `matrix.AXIS`, `resources` (or `resources.FIELD`), `deps` and `enabled` can be overridden")));
     }
+    // A dotted path into a mapping parameter (`il.train.lr=1e-3` sets one key of `train`, as
+    // `il.train={lr: 1e-3}` does).
+    let (head, path) = match rest.split_once('.') {
+        Some((h, p)) if !stage.params.contains_key(rest) => (h, Some(p)),
+        _ => (rest, None),
+    };
     let declared: Vec<String> = stage.params.keys().cloned().collect();
-    let slot = stage.params.get_mut(rest).ok_or_else(|| {
-        (span, format!("`{key}`: stage `{sname}` has no parameter `{rest}` (parameters: {})", if declared.is_empty() { "none".into() } else { declared.join(", ") }))
+    let mut target = stage.params.get_mut(head).ok_or_else(|| {
+        (span, format!("`{key}`: stage `{sname}` has no parameter `{head}` (parameters: {})", if declared.is_empty() { "none".into() } else { declared.join(", ") }))
     })?;
-    *slot = v.coerce_to(slot).map_err(|m| (span, format!("`{key}`: {m}")))?;
+    let mut walked = format!("{sname}.{head}");
+    for seg in path.into_iter().flat_map(|p| p.split('.')) {
+        target = match target {
+            Value::Map(m) => {
+                if !m.contains_key(seg) {
+                    let keys: Vec<&str> = m.keys().map(String::as_str).collect();
+                    return Err((span, format!("`{key}`: `{walked}` has no key `{seg}` (keys: {})", keys.join(", "))));
+                }
+                m.get_mut(seg).expect("checked above")
+            }
+            other => return Err((span, format!("`{key}`: `{walked}` is {} {other}, not a mapping", other.type_name()))),
+        };
+        walked = format!("{walked}.{seg}");
+    }
+    *target = v.coerce_to(target).map_err(|m| (span, format!("`{key}`: {m}")))?;
     Ok(())
 }
 
@@ -513,6 +533,26 @@ mod tests {
         assert_eq!(a.params["n"], Value::Int(7));
         assert_eq!(a.matrix[0].1, vec![Value::Int(1)]);
         assert_eq!(parse(GOOD).unwrap().profile, "demo");
+    }
+
+    #[test]
+    fn dotted_paths_reach_into_mappings() {
+        let t = "version: 1\nstages:\n  a:\n    bin: a\n    params: {n: 3, train: {lr: 1.0e-4, epochs: 3, sched: {kind: plateau}}}\n";
+        let with = |o: &str| Pipeline::parse(t, "pipeline.yaml", Path::new("/p/pipeline.yaml"), None, &[o.into()]);
+        let p = with("a.train.lr=0.5").unwrap();
+        let Value::Map(train) = &p.stage("a").unwrap().params["train"] else { panic!("train is a mapping") };
+        assert_eq!((&train["lr"], &train["epochs"]), (&Value::Float(0.5), &Value::Int(3)), "one key set, the others kept");
+        let p = with("a.train.sched.kind=fixed").unwrap();
+        let Value::Map(train) = &p.stage("a").unwrap().params["train"] else { panic!("train is a mapping") };
+        assert_eq!(train["sched"], Value::Map([("kind".to_string(), Value::Str("fixed".into()))].into()));
+        for (o, want) in [
+            ("a.train.lr=abc", "-S: `a.train.lr=abc`: `a.train.lr`: expected float (like the default 1e-4), found string abc"),
+            ("a.train.nope=1", "-S: `a.train.nope=1`: `a.train.nope`: `a.train` has no key `nope` (keys: epochs, lr, sched)"),
+            ("a.n.x=1", "-S: `a.n.x=1`: `a.n.x`: `a.n` is integer 3, not a mapping"),
+            ("a.m.x=1", "-S: `a.m.x=1`: `a.m.x`: stage `a` has no parameter `m` (parameters: n, train)"),
+        ] {
+            assert_eq!(with(o).unwrap_err().to_string(), want);
+        }
     }
 
     #[test]
