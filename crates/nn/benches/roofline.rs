@@ -246,6 +246,59 @@ fn psi_layer_pieces(n: usize, b: usize, reps: usize) {
     println!("{line}");
 }
 
+/// Seconds per IL update of `il::train_with` on a synthetic dataset (TEST DATA: sinusoid
+/// observations, constant teacher) at the bench's shapes, with the batch in `parts` parts (2: the
+/// second on a replica on another thread); one epoch of `updates` updates, validation excluded
+/// by timing a zero-update run and subtracting it.
+fn il_update_seconds(graph: &Path, b: usize, t: usize, parts: usize, updates: usize) -> anyhow::Result<f64> {
+    use flypipe_dataset::Demonstrations;
+    use flypipe_nn::il::{self, Balance, IlParams, SelectBy, SplitRule, WindowOrder};
+    let spec = Demonstrations { obs_dim: OBS, act_dim: ACT, episodes: 24, len: 100, start: "rest", control_dt: 0.002, data_source: "test data: roofline bench", obs_doc: "test data: sinusoids", heldout: 0 };
+    let data = spec.build(|e, s| ((0..OBS).map(|i| ((i * 7 + e * 3 + s) as f32 * 0.05).sin()).collect(), vec![0.1; ACT], vec![0.2; ACT]));
+    let p = |seqs: usize| IlParams {
+        epochs: 1,
+        batch_size: b,
+        seq_len: t,
+        burn_in: 0,
+        lr: 1e-4,
+        weight_decay: 0.01,
+        decay_on: flypipe_nn::optim::DecayOn::Weights,
+        grad_clip: 1.0,
+        alpha: 1.0,
+        lambda0: 10.0,
+        lambda_steps: 100.0,
+        plateau_factor: 0.5,
+        plateau_patience: 5,
+        plateau_threshold: 1e-4,
+        min_lr: 0.0,
+        val_fraction: 0.2,
+        split_seed: 0,
+        max_sequences_per_epoch: seqs,
+        max_val_sequences: b,
+        select_by: SelectBy::Kl,
+        kl_direction: KlDirection::PolicyExpert,
+        balance: Balance::Sum,
+        split: SplitRule::Random,
+        closed_loop_every: 0,
+        order: WindowOrder::Shuffled,
+        ema: 0.0,
+        batch_parts: parts,
+    };
+    let run = |seqs: usize| -> anyhow::Result<f64> {
+        let mut pol = policy::build(&config(), Some(ModelGraph::read(graph, Weights::Weighted)?), 0)?;
+        let mut rep = policy::build(&config(), Some(ModelGraph::read(graph, Weights::Weighted)?), 0)?;
+        let replica: Option<&mut dyn policy::Policy> = if parts == 2 { Some(rep.as_mut()) } else { None };
+        let mut opts = il::TrainOptions { replica, ..Default::default() };
+        let t0 = Instant::now();
+        il::train_with(pol.as_mut(), &data, &p(seqs), 0, &mut opts, |_| {}, |_| {})?;
+        Ok(t0.elapsed().as_secs_f64())
+    };
+    // max_sequences_per_epoch 0 means all: the baseline is one update's worth.
+    let base = run(b)?;
+    let full = run((updates + 1) * b)?;
+    Ok((full - base) / updates as f64)
+}
+
 fn print_counts(title: &str, parts: &[PartCost]) {
     let (f, by): (f64, f64) = parts.iter().fold((0.0, 0.0), |a, p| (a.0 + p.flops, a.1 + p.bytes));
     println!("{title}: {:.2} GFLOP, {:.0} MB compulsory traffic per update", f / 1e9, by / 1e6);
@@ -323,6 +376,17 @@ fn main() -> anyhow::Result<()> {
             2.0 * alone / mean
         );
     }
+    // The IL loop itself, one part against two (each part on one libtorch thread).
+    tch::set_num_threads(1);
+    let updates: usize = env_or("FLYPIPE_BENCH_IL_UPDATES", 12);
+    let one = il_update_seconds(&graph, b, t, 1, updates)?;
+    let two = il_update_seconds(&graph, b, t, 2, updates)?;
+    println!(
+        "il::train_with, {updates} updates: batch_parts 1 {:.1} ms per update, batch_parts 2 (two threads) {:.1} ms: {:.2}x (goal: >= 1.7x)",
+        one * 1e3,
+        two * 1e3,
+        one / two
+    );
     if let (Some(a), Some(z)) = (whole.first(), whole.last()) {
         if a.0 != z.0 {
             println!(

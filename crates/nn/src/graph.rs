@@ -98,6 +98,21 @@ pub struct ModelGraph {
 }
 
 impl ModelGraph {
+    /// Another handle on the same graph (the operator's tensors shared, not copied): for a
+    /// second model on the same graph, e.g. IL's replica ([`crate::il::TrainOptions::replica`]).
+    pub fn shallow_copy(&self) -> Self {
+        Self {
+            w: self.w.shallow_copy(),
+            afferent: self.afferent.clone(),
+            efferent: self.efferent.clone(),
+            super_class: self.super_class.clone(),
+            super_classes: self.super_classes.clone(),
+            fingerprint: self.fingerprint.clone(),
+            radius_before: self.radius_before,
+            radius_after: self.radius_after,
+        }
+    }
+
     /// Reads `dir/w.csr.safetensors` and `dir/nodes.parquet`, values as stored.
     pub fn read(dir: &Path, weights: Weights) -> Result<Self> {
         Self::read_with(dir, weights, &OperatorScale::AsStored)

@@ -112,6 +112,17 @@ pub struct IlParams {
     /// training goes on from the live weights. 0 (the default): off, the weights as trained.
     #[serde(default)]
     pub ema: f64,
+    /// The batch's sequences in this many parts (1 or 2), each part's forward and backward on
+    /// its own thread ([`TrainOptions::replica`] runs the second) and the gradients added in part
+    /// order: the same update as one part in exact arithmetic, rounded differently, and the same
+    /// bytes whatever the machine's core count (each part on one libtorch thread). 1 (absent in
+    /// older configurations): one part, on the calling thread.
+    #[serde(default = "one_part")]
+    pub batch_parts: usize,
+}
+
+fn one_part() -> usize {
+    1
 }
 
 /// The order of the training windows and the state each one starts from.
@@ -470,6 +481,81 @@ fn sequence_loss(policy: &mut dyn Policy, data: &Dataset, wins: &[Window], p: &I
     Ok((total / p.seq_len as f64, parts))
 }
 
+/// One update's forward and backward with the batch in two parts: the first
+/// `ceil(len / 2)` windows on `policy` (this thread), the rest on `rep` (another thread, one
+/// libtorch thread), each part's loss weighted by its share of the batch; then `rep`'s gradients
+/// are added to `policy`'s, in that order. `rep`'s parameters share `policy`'s storage and its
+/// normaliser is `policy`'s (both set here first). A batch of one window runs on `policy` alone.
+#[allow(clippy::too_many_arguments)]
+fn two_part_backward(policy: &mut dyn Policy, rep: &mut dyn Policy, data: &Dataset, batch: &[Window], p: &IlParams, lam: f64, w: &Tensor, carried: Option<&[bool]>) -> Result<Parts> {
+    share_parameters(policy, rep)?;
+    let n = batch.len();
+    let na = n.div_ceil(2);
+    let (wa, wb) = batch.split_at(na);
+    let (ca, cb) = match carried {
+        Some(c) => (Some(&c[..na]), Some(&c[na..])),
+        None => (None, None),
+    };
+    // (A tensor is Send but not Sync: the second thread gets its own handle on the weights.)
+    let part = |pol: &mut dyn Policy, wins: &[Window], c: Option<&[bool]>, w: &Tensor| -> Result<Parts> {
+        let (loss, parts) = sequence_loss(pol, data, wins, p, lam, w, c)?;
+        (loss * (wins.len() as f64 / n as f64)).backward();
+        Ok(parts)
+    };
+    if wb.is_empty() {
+        return part(policy, wa, ca, w);
+    }
+    let part = &part;
+    let w2 = w.shallow_clone();
+    let rep_t: &mut dyn Policy = &mut *rep;
+    let (ra, rb) = std::thread::scope(|s| {
+        let second = s.spawn(move || {
+            tch::set_num_threads(1);
+            part(rep_t, wb, cb, &w2)
+        });
+        let first = part(policy, wa, ca, w);
+        (first, second.join())
+    });
+    let (pa, pb) = (ra?, rb.map_err(|_| anyhow::anyhow!("the second part's thread panicked"))??);
+    for ((name, o), r) in named_trainables(policy).iter().zip(named_trainables(rep).iter().map(|x| &x.1)) {
+        let rg = r.grad();
+        if rg.defined() {
+            let mut og = o.grad();
+            ensure!(og.defined(), "`{name}` has a gradient from the second part only");
+            let _ = og.f_add_(&rg)?;
+        }
+    }
+    for (_, r) in named_trainables(rep) {
+        let mut g = r.grad();
+        if g.defined() {
+            let _ = g.zero_();
+        }
+    }
+    let mut parts = Parts::default();
+    parts.add(pa, na as f64 / n as f64);
+    parts.add(pb, (n - na) as f64 / n as f64);
+    Ok(parts)
+}
+
+/// The trainable variables of `policy` by name, sorted.
+fn named_trainables(policy: &dyn Policy) -> Vec<(String, Tensor)> {
+    let mut v: Vec<(String, Tensor)> = policy.var_store().variables().into_iter().filter(|(_, t)| t.requires_grad()).collect();
+    v.sort_by(|a, b| a.0.cmp(&b.0));
+    v
+}
+
+/// Points every variable of `rep` at the storage of `policy`'s variable of the same name and
+/// copies the normaliser, so that `rep` computes what `policy` would (its gradients stay its own).
+fn share_parameters(policy: &dyn Policy, rep: &mut dyn Policy) -> Result<()> {
+    let src = policy.var_store().variables();
+    for (name, mut t) in rep.var_store().variables() {
+        let s = src.get(&name).ok_or_else(|| anyhow::anyhow!("the replica has a variable `{name}` the policy lacks"))?;
+        tch::no_grad(|| t.set_data(s));
+    }
+    let norm = policy.obs_norm().tensors("n");
+    rep.obs_norm_mut().load(&norm[0].1, &norm[1].1, &norm[2].1)
+}
+
 /// The per-dimension loss weights of `data`'s action layout under `p.balance`, as a tensor.
 pub fn loss_weights(data: &Dataset, p: &IlParams) -> Result<Tensor> {
     let blocks: Vec<usize> = data.summary.act_layout.iter().map(|b| b.size).collect();
@@ -800,6 +886,10 @@ pub struct TrainOptions<'a> {
     /// of this run's own training (a DAgger round whose aggregated data must take effect even
     /// when the held-out score, measured on expert-visited states, does not improve).
     pub exclude_start: bool,
+    /// A second policy with the same configuration (and graph), for `batch_parts: 2`: it runs the
+    /// second part of each batch on another thread, its parameters sharing the trained policy's
+    /// storage (re-shared before every update) and its state its own lanes'.
+    pub replica: Option<&'a mut dyn Policy>,
 }
 
 /// Trains `policy` on `data`; at the end the policy holds the weights (and normaliser) of the
@@ -880,6 +970,13 @@ pub fn train_with(
     ensure!(policy.config().obs_dim == data.summary.obs_dim && policy.config().act_dim == data.summary.act_dim,
         "the policy is {} -> {}, the dataset {} -> {}", policy.config().obs_dim, policy.config().act_dim, data.summary.obs_dim, data.summary.act_dim);
     ensure!(p.select_by != SelectBy::ClosedLoop || (p.closed_loop_every > 0 && opts.closed_loop.is_some()), "select_by: closed_loop needs closed_loop_every > 0 and a closed-loop check");
+    ensure!(matches!(p.batch_parts, 1 | 2), "batch_parts is 1 or 2, not {}", p.batch_parts);
+    if p.batch_parts == 2 {
+        let rep = opts.replica.as_deref().ok_or_else(|| anyhow::anyhow!("batch_parts: 2 needs a replica of the policy (TrainOptions::replica)"))?;
+        ensure!(rep.config() == policy.config(), "the replica's configuration differs from the policy's");
+        ensure!(policy.device() == tch::Device::Cpu, "batch_parts: 2 splits the batch over CPU threads; the policy is on {:?}", policy.device());
+        ensure!(p.batch_size >= 2, "batch_parts: 2 needs batch_size >= 2");
+    }
     let w = loss_weights(data, p)?.to_device(policy.device());
     let (train_spans, _) = split_by(data, p.split, p.val_fraction, p.split_seed)?;
     let train_w = windows(&train_spans, p.seq_len, p.burn_in);
@@ -955,6 +1052,9 @@ pub fn train_with(
                     plan.truncate(p.max_sequences_per_epoch.div_ceil(p.batch_size));
                 }
                 policy.reset();
+                if let Some(rep) = opts.replica.as_deref_mut() {
+                    rep.reset();
+                }
                 plan.into_iter().map(|b| (b.windows, Some(b.fresh))).collect()
             }
         };
@@ -969,11 +1069,20 @@ pub fn train_with(
             }
             policy.obs_norm_mut().update(&seen)?;
             let lam = lambda(p, opts.update_offset + st.update);
-            let (loss, parts) = sequence_loss(policy, data, batch, p, lam, &w, carried.as_deref())?;
             opt.zero_grad();
-            loss.backward();
+            let parts = match (p.batch_parts, opts.replica.as_deref_mut()) {
+                (2, Some(rep)) => two_part_backward(policy, rep, data, batch, p, lam, &w, carried.as_deref())?,
+                _ => {
+                    let (loss, parts) = sequence_loss(policy, data, batch, p, lam, &w, carried.as_deref())?;
+                    loss.backward();
+                    parts
+                }
+            };
             if carried.is_some() {
                 policy.detach_state();
+                if let Some(rep) = opts.replica.as_deref_mut() {
+                    rep.detach_state();
+                }
             }
             let gn = clip_grad_norm(&vars, p.grad_clip);
             opt.step()?;
@@ -986,6 +1095,9 @@ pub fn train_with(
             n_batches += 1;
         }
         policy.reset();
+        if let Some(rep) = opts.replica.as_deref_mut() {
+            rep.reset();
+        }
         let mut train_mean = Parts::default();
         train_mean.add(train_sum, 1.0 / n_batches.max(1) as f64);
         // With averaging, the epoch is judged (and kept) by the average; training goes on from

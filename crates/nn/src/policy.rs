@@ -31,7 +31,7 @@ use tch::{nn::VarStore, Tensor};
 pub use crate::gaussian::Gaussian;
 
 /// Observation in, Gaussian out, recurrent state inside.
-pub trait Policy {
+pub trait Policy: Send {
     /// One control step for a batch of environments: `obs` `[B, obs_dim]` (raw).
     fn step(&mut self, obs: &Tensor) -> Gaussian;
     /// Clears the state of every environment.

@@ -167,6 +167,11 @@ impl SparseMatrix {
         &self.wt
     }
 
+    /// Another handle on the same matrix (the tensors shared, not copied).
+    pub fn shallow_copy(&self) -> Self {
+        Self { n_rows: self.n_rows, n_cols: self.n_cols, nnz: self.nnz, w: self.w.shallow_clone(), wt: self.wt.shallow_clone() }
+    }
+
     /// A copy on `device` (both CSR tensors moved).
     pub fn to_device(&self, device: Device) -> Self {
         Self {

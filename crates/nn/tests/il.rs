@@ -433,3 +433,51 @@ fn a_snapshots_kept_weights_are_the_runs_kept_weights() {
     let empty = tempfile::tempdir().unwrap();
     assert!(il::resume::restore_kept(empty.path(), fresh.as_mut()).unwrap_err().to_string().contains("no il_resume.json"));
 }
+
+/// `batch_parts: 2` (the batch in two parts, the second on a replica on another thread): the
+/// first update equals one part's up to rounding (same loss and gradient norm; the replica is
+/// built from another seed, so its own weights would show), the run repeats to the byte, and at
+/// 2 libtorch threads gives the same bytes as at 1; for both window orders.
+#[test]
+fn two_batch_parts_are_one_batch_rounded_differently() {
+    let cfg = flygm_cfg(Descriptors::PerNeuron, Update::Replace, Weights::Weighted);
+    let data = teacher_dataset(20, 40, 1);
+    for order in [il::WindowOrder::Shuffled, il::WindowOrder::Carried] {
+        let run = |parts: usize, threads: i32| -> (il::Report, Vec<u8>) {
+            tch::set_num_threads(threads);
+            let mut pol = policy::build(&cfg, Some(graph(40, Weights::Weighted)), 3).unwrap();
+            let mut rep = policy::build(&cfg, Some(graph(40, Weights::Weighted)), 99).unwrap();
+            let p = il::IlParams { batch_parts: parts, batch_size: 4, order, ..il_params(2, 1e-3) };
+            let replica: Option<&mut dyn policy::Policy> = if parts == 2 { Some(rep.as_mut()) } else { None };
+            let mut opts = il::TrainOptions { replica, ..Default::default() };
+            let r = il::train_with(pol.as_mut(), &data, &p, 3, &mut opts, |_| {}, |_| {}).unwrap();
+            let dir = tempfile::tempdir().unwrap();
+            checkpoint::save(pol.as_ref(), dir.path(), "policy").unwrap();
+            (r, std::fs::read(dir.path().join("policy.safetensors")).unwrap())
+        };
+        let (one, _) = run(1, 1);
+        let (two, bytes) = run(2, 1);
+        let (_, again) = run(2, 2);
+        tch::set_num_threads(1);
+        assert!(bytes == again, "{order:?}: two parts at 2 libtorch threads wrote other bytes than at 1");
+        let rel = |a: f64, b: f64| (a - b).abs() / a.abs().max(1e-12);
+        let (a, b) = (&one.steps[0], &two.steps[0]);
+        assert!(rel(a.parts.loss, b.parts.loss) < 1e-5, "{order:?}: first loss {} vs {}", a.parts.loss, b.parts.loss);
+        assert!(rel(a.grad_norm, b.grad_norm) < 1e-4, "{order:?}: first gradient norm {} vs {}", a.grad_norm, b.grad_norm);
+        assert_eq!(one.steps.len(), two.steps.len());
+        let (va, vb) = (one.epochs.last().unwrap().val.kl, two.epochs.last().unwrap().val.kl);
+        assert!(rel(va, vb) < 0.05, "{order:?}: final validation KL {va} vs {vb}");
+    }
+}
+
+#[test]
+fn two_batch_parts_need_a_replica() {
+    let cfg = flygm_cfg(Descriptors::PerNeuron, Update::Replace, Weights::Weighted);
+    let data = teacher_dataset(4, 40, 1);
+    let mut pol = policy::build(&cfg, Some(graph(40, Weights::Weighted)), 3).unwrap();
+    let p = il::IlParams { batch_parts: 2, ..il_params(1, 1e-3) };
+    let e = il::train_with(pol.as_mut(), &data, &p, 3, &mut il::TrainOptions::default(), |_| {}, |_| {}).unwrap_err();
+    assert!(e.to_string().contains("needs a replica"), "{e}");
+    let e = il::train_with(pol.as_mut(), &data, &il::IlParams { batch_parts: 3, ..p }, 3, &mut il::TrainOptions::default(), |_| {}, |_| {}).unwrap_err();
+    assert!(e.to_string().contains("batch_parts is 1 or 2"), "{e}");
+}

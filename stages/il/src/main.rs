@@ -249,6 +249,11 @@ fn main() {
             }
             _ => (None, serde_json::Value::Null, format!("{} (no connectome)", data.summary.data_source)),
         };
+        // With the batch in two parts, the second part's model (same config, same graph).
+        let mut replica = match p.train.batch_parts {
+            2 => Some(policy::build(&cfg, graph.as_ref().map(ModelGraph::shallow_copy), seed)?),
+            _ => None,
+        };
         let mut pol = policy::build(&cfg, graph, seed)?;
         pol.to_device(device);
         let n_params: i64 = pol.var_store().trainable_variables().iter().map(|t| t.numel() as i64).sum();
@@ -331,6 +336,8 @@ fn main() {
                 closed_loop: if p.train.closed_loop_every > 0 { Some(&mut check) } else { None },
                 update_offset,
                 exclude_start: round > 0 && p.dagger.keep == dagger::Keep::Round,
+                // (A `&mut dyn Policy` of the options' lifetime, not the box's `'static` one.)
+                replica: replica.as_mut().map(|r| -> &mut dyn Policy { r.as_mut() }),
             };
             let report = il::train_with(pol.as_mut(), &data, &tp, seed.wrapping_add(round as u64), &mut opts, print_epoch, |msg| eprintln!("il[{name}, seed {seed}]: {msg}"))?;
             reports.push(report);

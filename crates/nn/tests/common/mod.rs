@@ -153,5 +153,6 @@ pub fn il_params(epochs: usize, lr: f64) -> IlParams {
         closed_loop_every: 0,
         order: il::WindowOrder::Shuffled,
         ema: 0.0,
+        batch_parts: 1,
     }
 }

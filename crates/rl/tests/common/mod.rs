@@ -227,5 +227,6 @@ pub fn il_params() -> flypipe_nn::il::IlParams {
         closed_loop_every: 0,
         order: flypipe_nn::il::WindowOrder::Shuffled,
         ema: 0.0,
+        batch_parts: 1,
     }
 }
