@@ -17,6 +17,9 @@
 #     `STAGE.enabled: bool`, `STAGE.resources: {...}`, `executor.FIELD: value`. An override must
 #     match the default's type.
 #
+# `→ parameters.md#NAME` after a comment: the measurements behind that value, in
+# docs/findings/parameters.md (one section per parameter, with dates and commands).
+#
 # Stages of the study, in order: connectome (fetch or synthetic -> connectome -> controls),
 # expert rollouts, IL, PPO, evaluation over the v/psi grid (eval_expert, eval), tables, figures,
 # report.
@@ -54,7 +57,7 @@ stages:
     enabled: false             # the paper profile turns it on; toy and demo run offline
     params:
       mirror: ""               # our choice: "" = the public origins; a folder or http://127.0.0.1:PORT replaces them
-      files:                   # name -> pinned sha256; "" = the first download records it in data/pins/flywire-v783.json (and says so), later ones must match. Alternative edge source: proofread_connections_783.feather (Zenodo 10676866)
+      files:                   # name -> pinned sha256; "" = the first download records it in data/pins/flywire-v783.json … → parameters.md#fetch-files
         classification.csv.gz: ""
         neurons.csv.gz: ""
         connections_no_threshold.csv.gz: ""
@@ -78,7 +81,7 @@ stages:
     bin: connectome
     deps: [synthetic]          # the paper profile reads [fetch] instead
     params:
-      threshold: 5             # our choice (paper does not state it): FlyWire/Codex and Pospisil 2024 convention; min synapses per (pre,post) pair summed over neuropils; v783 -> 2.70 M edges
+      threshold: 5             # our choice (paper does not state it): FlyWire/Codex and Pospisil 2024 convention … → parameters.md#connectome-threshold
       excitatory: [ACh, Glu, Asp, His]  # paper Sec. 3.1: S_exc
       inhibitory: [GABA, Gly]           # paper Sec. 3.1: S_inh; DA, 5-HT, OA (and unknown) are in neither set -> weight 0
       scaling: spectral_radius # our choice (paper silent): the effectome view the paper follows (Sec. 3.1, Pospisil 2024); also none | input_total
@@ -99,14 +102,15 @@ stages:
 
   # ---------------------------------------------------------------- body and expert (paper Sec. 4 opening, App. B)
   layout:
-    desc: ForceAtlas2 positions of every neuron over its weighted connections (Fig. 2b, Fig. 6a; the figures draw those over 25 synapses), layout.parquet (index, x, y, degree) and layout.json
+    desc: ForceAtlas2 positions of every neuron over its weighted connections (Fig. 2b, Fig. 6a; the figures draw those over 25 synapses), layout.parquet
+      (index, x, y, degree) and layout.json
     bin: layout
     resources: {cpus: 2}         # Barnes-Hut repulsion in parallel
     deps: [connectome]
     params:
-      min_synapses: 0          # deviation (paper App., Fig. 2b: syn_total > 25): laid out over every connection, drawn over those > 25 only; over the strong ones alone the rest formed a ring
+      min_synapses: 0          # deviation (paper App., Fig. 2b: syn_total > 25): laid out over every connection … → parameters.md#layout-min-synapses
       forceatlas2:             # Jacomy et al. 2014 with a Barnes-Hut quadtree (crates/layout); the same bytes on any thread count
-        iterations: 400        # our choice: measured 98 s at the full v783 size (139,255 nodes, 350,000 edges; cargo bench -p flypipe-layout, 2 cores under load)
+        iterations: 400        # our choice: measured 98 s at the full v783 size … → parameters.md#layout-forceatlas2-iterations
         theta: 1.2             # Gephi default
         scaling_ratio: 2.0     # Gephi default (>= 100 nodes)
         gravity: 1.0           # Gephi default
@@ -129,26 +133,27 @@ stages:
         solver: newton
         iterations: 1000
         tolerance: 1.0e-12
-        noslip_iterations: 0   # ... except our choice: no no-slip pass (file: 100), ~3x faster; crates/sim tests/expert.rs fast_physics_keeps_the_gait: speed within 10%, yaw within 0.5 rad/s, tripod kept
+        noslip_iterations: 0   # ... except our choice: no no-slip pass (file: 100), ~3x faster … → parameters.md#calibrate-physics-noslip-iterations
         multiccd: true
       cpg_freqs: [12, 18]      # NeuroMechFly v2: 12 Hz; our choice: also 18 Hz, since 12 Hz tops out below the paper's 3 cm/s
       ms: [0.4, 0.8, 1.2]      # our choice: mean descending drive grid (flygym range [-0.5, 1.5])
-      deltas: [0.0, 0.4, 0.8]  # our choice: half left/right difference grid (d_L = m - delta, d_R = m + delta). From 0: measured for left turns and mirrored for right ones (a mirrored map, which assumes a mirror-symmetric body); a grid over both signs, e.g. [-0.8, -0.4, 0.0, 0.4, 0.8], measures each side (a two-sided map; crates/sim calibrate.rs; the envelope's yaw reach is then the weaker side's). Measured (2026-12-19, 18 Hz, two-sided, measure_steps 500, repeats 3): the body is mirror-symmetric within the walks' spread (at (0.8, +-0.8) +7.29 +- 1.27 and -7.46 +- 1.52 rad/s; straight at m 0.8 -0.09 +- 0.09), so the mirror is kept
+      deltas: [0.0, 0.4, 0.8]  # our choice: half left/right difference grid (d_L = m - delta, d_R = m + delta). From 0 … → parameters.md#calibrate-deltas
       warmup_s: 0.2            # our choice: walking before measuring (the gait settles in ~0.1 s)
       measure_steps: 150       # our choice: 0.3 s per walk at 2 ms control steps ...
-      repeats: 1               # ... and 1 walk per grid point (> 1: that many walks, each from its own seed, i.e. its own initial CPG phases, averaged; the spread is in calibration.json). Measured (2026-12-19, 18 Hz): the sharpest point is not a function of the drive. At (m, delta) = (0.8, 0.8), drive (0, 1.5), one 0.3 s walk yawed 6.3 rad/s and another 10.9; three 1 s walks 7.29 +- 1.27. The sharpest point sets the envelope, hence the scaled grid's yaw rates: with measure_steps 500 and repeats 3 (two-sided) the grid's tightest turn would be 6.56 rad/s instead of 5.68, where the map predicts 1.48 cm/s for the 2.17 commanded (the envelope takes its speed and its yaw reach from different points). Kept at 150 x 1 until the grid scaling takes a joint speed-and-yaw reach: the study's measurements (il, ppo, eval) are on this grid. At 5.68 rad/s the expert itself is at its edge: from 16 rest starts with the tracking loop (cargo run --release -p flypipe-sim --example expert_mirror -- saturation CALIBRATION_JSON 2.089 5.684 16) it survives 10/16 turning left and 10/16 turning right (mean yaw 5.44 and -5.49 rad/s), with the drive map's largest delta asked for on 40% and 37% of steps
+      repeats: 1               # our choice: walks per grid point, each its own seed, averaged (spread in calibration.json) → parameters.md#calibrate-repeats
       control_dt: 0.002        # flybody walking task: 2 ms control step
       paper_grid: [[2, 0], [3, 0], [3, 4], [3, 7]]  # paper Table 1: (v cm/s, psi rad/s); kept for a body that reaches it
-      margin: 0.9              # our choice: scaled grid's largest v and psi at 90% of the envelope; grid = paper grid x (speed_scale, yaw_scale), both in calibration.json and every table
+      margin: 0.9              # our choice: scaled grid's largest v and psi at 90% of the envelope; grid = paper grid x … → parameters.md#calibrate-margin
       seed: 0                  # our choice
-      action_range:            # the action interface of every later stage (recorded in calibration.json; crates/sim action.rs). flybody maps each actuator's ctrlrange onto [-1, 1]; NeuroMechFly has none (+-1e6) and flygym bounds every joint by [-pi, pi], where the gait spans ~5% of [-1, 1] (median per-joint std of the expert's target 0.052, the teacher's sigma). Our choice: per joint, the preprogrammed step's excursion ...
+      action_range:            # our choice: each joint's own range for the action (crates/sim action.rs) → parameters.md#calibrate-action-range
         rule: gait             # ... (also: flygym, [-pi, pi] for every joint)
         magnitude: 1.5         # ... at the largest CPG magnitude (flygym's drive range tops at 1.5) ...
         margin: 0.25           # ... widened by 25% of its span on each side (room for the rule corrections and exploration) ...
         min_half_width: 0.1    # ... and to at least +-0.1 rad (joints the step barely moves)
 
   rollouts:
-    desc: the hybrid-CPG expert rolled out over the training commands from rest and from walking; successful episodes > 100 control steps as a Parquet dataset (steps, episodes, summary)
+    desc: the hybrid-CPG expert rolled out over the training commands from rest and from walking; successful episodes > 100 control steps as a Parquet dataset
+      (steps, episodes, summary)
     bin: rollouts
     deps: [calibrate]
     env: [flygym]
@@ -170,14 +175,14 @@ stages:
         sigma_heading: 0.5     # our choice: heading factor sigma (rad)
         min_height: 0.3        # our choice: thorax below 0.3 mm = fallen (stands at ~1.03 mm)
         max_distance: 3.0      # flybody: terminate beyond 0.3 cm from the reference
-        clock_obs: command     # deviation: a clock fed by the command only (sim walk.rs ClockObs); off: paper; feedback: the old leak (docs/findings/clock-leak.md)
-        vision:                # the eye images (paper Sec. 4, App. B; crates/sim vision.rs): flygym 1.2.1's two eye cameras (LEye_cam / REye_cam: pose from its config.yaml, fovy 157 deg per eye), rendered offscreen every control step (EGL; Mesa's llvmpipe on a CPU-only machine) and appended as the last observation block
-          enabled: false       # off here, in the demo and the toy; on in the paper profile. Measured (cargo bench -p flypipe-sim --bench eyes, 2026-12-18, this 2-core AMD EPYC, Mesa llvmpipe through EGL): both eyes at 32 x 32 cost 35 ms per control step against 3.0 ms for the whole control step without them (physics + observation: 12x); the arena alone 6 ms, the fly's own meshes (legs in view, as in flygym) the rest; 64 x 64 costs about the same. The rule for the demo is on only under about a third of the control step, so it stays off (it would make the demo study several times longer). On a GPU machine MuJoCo's EGL renders on the GPU
+        clock_obs: command  # deviation: a clock fed by the command only (sim walk.rs ClockObs); off: paper; feedback … → parameters.md#rollouts-walk-clock-obs
+        vision:                # the eye images (paper Sec. 4, App. B; crates/sim vision.rs) … → parameters.md#rollouts-walk-vision
+          enabled: false       # off here, in the demo and the toy; on in the paper profile. Measured … → parameters.md#rollouts-walk-vision-enabled
           render_px: 32        # paper App. B: 32 x 32 x 3 RGB per eye ...
           out_px: 16           # ... downsampled to 16 x 16 gray per eye (BT.601 luma, 2 x 2 block means): 512 values
-          arena:               # our choice: what the eyes (and the snapshots) see; visual only, no contact (the dynamics are bit for bit the same with or without it, crates/sim tests/vision.rs)
+          arena:               # our choice: what the eyes (and the snapshots) see; visual only, no contact … → parameters.md#rollouts-walk-vision-arena
             checker_mm: 2.0    # floor squares (mm; about a body length); 0 = plain grey floor
-            pillars:           # vertical cylinders around the start (mm; the fly starts at the origin facing +x, +y on its left), one per quadrant, each its own colour and height
+            pillars:           # cylinders around the start (mm), one per quadrant → parameters.md#rollouts-walk-vision-arena-pillars
               - {x: 17.5, y: 17.5, radius: 3.0, height: 12.0, rgb: [0.84, 0.15, 0.16]}
               - {x: -17.5, y: 17.5, radius: 3.0, height: 8.0, rgb: [0.12, 0.47, 0.71]}
               - {x: -17.5, y: -17.5, radius: 3.0, height: 16.0, rgb: [0.17, 0.63, 0.17]}
@@ -191,14 +196,14 @@ stages:
         k_lateral: 1.0         # rad/s per mm lateral offset
         k_forward: 0.5         # cm/s per mm longitudinal offset
       action_std: 0.05         # our choice: Gaussian teacher std in normalised action units ([-1, 1])
-      episodes_per_command: 4  # our choice. Measured (2026-12-19, MLP seed 1, IL with 5 DAgger rounds, 48 closed-loop episodes; docs/findings/imitation-that-walks.md): 8 (3 epochs first, 13,332 updates) survived 36/48 against 44/48 with 4 (6 epochs first, 9,472 updates): more expert data does not fix the tight turns
+      episodes_per_command: 4  # our choice: expert episodes per (command, start); 8 did no better (2026-12-19) → parameters.md#rollouts-episodes-per-command
       starts: [rest, walking]  # paper App. B: gait initiation (from rest) and walking
       mirror_turns: true       # our choice: right turns (psi -> -psi) too, so the data set is left/right balanced
       min_length: 100          # paper Sec. 4 (opening): keep only successful episodes exceeding 100 steps
       seed: 0                  # our choice
-      heldout_seeds: 1         # our choice: the last repetition of every (command, start) is held out (episodes.parquet split = val_seed), so validation episodes differ from training ones in more than the CPG's starting phase
-      heldout_commands: true   # our choice: also one episode per start of each command halfway between two grid commands (and mirrored), never trained on (split = val_command)
-      ambiguity_queries: 400   # our choice: steps whose 5 nearest observations (other episodes) measure the teacher's ambiguity, with and without the clock block (metrics: teacher_ambiguity)
+      heldout_seeds: 1         # our choice: the last repetition of every (command, start) is held out … → parameters.md#rollouts-heldout-seeds
+      heldout_commands: true   # our choice: also one episode per start of each command halfway between two grid … → parameters.md#rollouts-heldout-commands
+      ambiguity_queries: 400   # our choice: steps whose 5 nearest observations … → parameters.md#rollouts-ambiguity-queries
 
   # ---------------------------------------------------------------- imitation learning (paper Sec. 3.2, App. A, E, F)
   il:
@@ -226,11 +231,11 @@ stages:
         - pna                            # App. H
       seed: [0, 1, 2]          # our choice: the paper reports mean +- std over "multiple runs" (count not stated)
     params:
-      torch_threads: 1         # our choice: libtorch intra-op threads per instance; a parameter because results depend on it (dense-product reduction order; measured: MLP checkpoints differ at 1 vs 2), and 1 is also the fastest at demo sizes on a loaded 2-core machine (run instances in parallel with -j instead)
-      device: cpu              # where the model computes: cpu | cuda | cuda:N (flypipe_nn::device). In the cache key, so CPU and GPU results never mix. The model is built on the CPU and moved, so a seed gives the same initial weights anywhere; physics and the dataset stay on the CPU. CUDA needs FLYPIPE_TORCH=cuda ./flypipe setup (torch 2.13 is built for CUDA 13: NVIDIA driver >= 580); on CUDA a rerun is not bit-identical (cuSPARSE, atomic scatters)
+      torch_threads: 1         # our choice: libtorch intra-op threads per instance; a parameter because results depend on it … → parameters.md#il-torch-threads
+      device: cpu              # where the model computes: cpu | cuda | cuda:N (flypipe_nn::device). In the cache key … → parameters.md#il-device
       policy:                  # shared by every model
         norm_clip: 10.0        # our choice (paper: RunningNorm, App. A; clip not stated): CleanRL's observation clip
-        norm_eps: 1.0e-8       # our choice: variance floor of RunningNorm. Measured on the demo dataset (2026-12-17, 28,000 steps, 242 values): no value is near-constant (smallest std 4.6e-3, world z in the body frame; then actuator forces ~1.4e-2), so the floor binds nowhere below 1e-5; 10 values reach |z| > 10 (the clip) through real outliers (impacts) at any floor up to 1e-4
+        norm_eps: 1.0e-8       # our choice: variance floor of RunningNorm. Measured on the demo dataset … → parameters.md#il-policy-norm-eps
         min_std: 1.0e-3        # our choice: added after the softplus std head so log sigma stays finite
       flygm:                   # FlyGM architecture (paper Sec. 3.1, Alg. 1, App. A); the variant sets topology, weights, descriptors
         channels: 32           # paper App. A: 32 node channels
@@ -239,16 +244,16 @@ stages:
         descriptor_dim: 16     # our choice (paper: eta_v in R^D, D not stated)
         psi_hidden: [32]       # our choice (paper: "a shared MLP f_psi", widths not stated): [C+D] -> 32 -> ReLU -> C
         psi_output: tanh       # our choice: bounded states like the afferent gate's tanh; also identity
-        psi_weights: tied      # our choice (paper App. A: "4 message-passing layers", Alg. 1: one f_psi in a loop over K rounds): one f_psi shared by the K rounds; also untied (a separate f_psi per round, K x the f_psi parameters, the same compute)
-        update: replace        # paper Alg. 1: H[v] <- f_psi([M[v] || eta_v]); also gated (App. A: "gated updates combining previous states and incoming messages")
-        inject: once           # paper Alg. 1: the afferent gate once per control step before the K rounds, its "previous state" = H[V_a] left by the previous step (zeros at an episode's start); also every_round
+        psi_weights: tied      # our choice (Alg. 1 loops one f_psi): shared by the K rounds; also untied → parameters.md#il-flygm-psi-weights
+        update: replace        # paper Alg. 1: H[v] <- f_psi([M[v] || eta_v]); also gated … → parameters.md#il-flygm-update
+        inject: once           # paper Alg. 1: the afferent gate once per control step before the K rounds … → parameters.md#il-flygm-inject
         dec_hidden: [256]      # our choice (paper: "a multi-layer perceptron with ReLU", widths not stated)
-        init: he               # our choice: He-uniform, zero bias (measured: PyTorch's default init shrinks the signal ~3x per layer and learns several times slower on the test teacher); also torch
-        operator:              # our choice (paper silent): the connectome stage's rule for every graph a FlyGM variant runs on (weighted, unweighted, rewired, Erdos-Renyi), so the comparison is of wiring, not of gain (unit-weight graphs have raw spectral radius ~100); the radius before and after is in il.json; also {rule: as_stored}
+        init: he               # our choice: He-uniform, zero bias; also torch (PyTorch's default: learns several times slower) → parameters.md#il-flygm-init
+        operator:              # our choice (paper silent): one scaling rule for every FlyGM graph → parameters.md#il-flygm-operator
           rule: spectral_radius
           target: 0.99         # = connectome.spectral_radius
           iterations: 200      # = connectome.power_iterations
-          rows: as_stored      # paper Sec. 4 ("injective sum aggregation", Xu 2019): M[v] sums v's weighted inputs; also in_degree (our option, a deviation: each row of W divided by the neuron's in-degree before the global factor, so M[v] is their mean; applied to every graph alike). Measured (2026-12-18, demo graph, max in-degree 404, 600 updates with one DAgger round, held-out R^2 joints / val KL / closed-loop survival of 12): seed 0 as_stored 0.380 / 558 / 1, in_degree 0.666 / 328 / 1; seed 1 0.372 / 579 / 0, in_degree 0.568 / 421 / 0 (Erdos-Renyi as_stored: 0.572 / 411 / 2 and 0.612 / 415 / 1; Erdos-Renyi in_degree, seed 0, 2026-12-19: 0.594 / 404 / 0, its in-degrees being nearly uniform). Longer (seed 0, 6 epochs of every sequence + 3 DAgger rounds of 2 roll-outs per task, -S 'il.train={max_sequences_per_epoch: 0, epochs: 6}' -S 'il.dagger={rounds: 3, episodes_per_task: 2, epochs_per_round: 2}'): as_stored (2026-12-17) 0/12, R^2 0.70, DAgger roll-outs surviving 0.17 / 0.21 / 0.21; in_degree (2026-12-19) 6/12 (2/4 on the straight commands), R^2 0.913, val KL 100, roll-outs 0.38 / 0.54 / 0.62: the first FlyGM that walks. With 5 rounds and il.train.ema 0.998 (2026-12-20, 7,764 updates, 3,973 s alone at torch_threads 2): 57/96 report episodes, 29/32 on the straight commands (the goal's survival half), every walking start tracked like the expert's but at +-5.68 rad/s, held-out R^2 0.947, val KL 67 and still falling (docs/findings/imitation-that-walks.md); with epochs 10 and epochs_per_round 3 (13,440 updates, 6,508 s): 61/96, 30/32 straight, R^2 0.968, val KL 41.9 and still falling, angle ratios 1.17-5.59 (docs/findings/imitation-that-walks.md); seed 1 the same (12,666 updates): 66/96, 30/32 straight, R^2 0.970, val KL 39.6 and still falling, ratios 1.17-7.07; seed 2 (13,287 updates): 67/96, 31/32 straight, R^2 0.971, val KL 38.9, ratios 1.22-4.43. Kept as_stored by default: the paper's aggregation
+          rows: as_stored      # paper Sec. 4 ("injective sum aggregation", Xu 2019): M[v] sums v's weighted inputs … → parameters.md#il-flygm-operator-rows
       mlp:
         hidden: [512, 512, 512, 512]  # paper Sec. 4.1; layer pattern of the flybody expert (App. A): Linear -> LayerNorm -> tanh, then Linear -> ELU
       snn:                     # paper App. F (SpikingJelly LIFNode, surrogate.ATan)
@@ -257,22 +262,22 @@ stages:
         v_threshold: 1.0       # SpikingJelly default
         v_reset: 0.0           # SpikingJelly default (hard reset)
         surrogate_alpha: 2.0   # SpikingJelly ATan default
-      gnn:                     # the standard GNNs of paper App. H (flypipe_nn::gnn, checked against PyG 2.8.0): FlyGM's encoder (enc_dim), afferent gate, decoder (dec_hidden) and head around `depth` layers of `dim` channels, tanh after each (our choice: a bounded recurrent state like FlyGM's), on the connectome's edges with unit weights (our choice: GCN's normalisation needs non-negative weights; PyG's SAGE, EdgeConv and PNA take none); EdgeConv's MLP without batch norm (our choice: it would couple the environments of a batch)
+      gnn:                     # the standard GNNs of paper App. H (flypipe_nn::gnn, checked against PyG 2.8.0): FlyGM's encoder … → parameters.md#il-gnn
         gcn: {dim: 16, depth: 4}       # paper App. H, Table: the largest that fit one A100 80 GB
         edgecnn: {dim: 4, depth: 2}    # paper App. H
         gat: {dim: 8, depth: 2}        # paper App. H (one head)
         sage: {dim: 16, depth: 4}      # paper App. H (mean aggregation, root weight)
         pna: {dim: 4, depth: 2}        # paper App. H (mean/min/max/std x identity/amplification/attenuation)
-        memory_budget_gib: 16          # our choice: what one update may keep for backward (batch_size x seq_len steps, estimated before the model is built); the paper sized for 80 GB
+        memory_budget_gib: 16          # our choice: what one update may keep for backward … → parameters.md#il-gnn-memory-budget-gib
       train:                   # the IL loop (flypipe_nn::il)
         epochs: 100            # our choice (paper: "trained to convergence"); the best-validation epoch is kept
         batch_size: 16         # our choice: sequences per update (= environments batched along FlyGM's channels)
-        seq_len: 8             # our choice (paper: not stated): truncated-BPTT length; the state is reset at each sequence's start (App. F: reset_net per sequence)
-        burn_in: 0             # our choice: no state warm-up before a sequence. > 0: each window is first run (no loss, no gradient) on up to this many steps before it within its episode (fewer at the episode start, where the state starts from zeros as in closed loop; R2D2's burn-in), so the state it trains from is one the model itself reached; seq_len sets the BPTT length. Measured (2026-12-17, SNN seed 0, demo data, 6 epochs + 3 DAgger rounds, 24 closed-loop episodes): burn_in 0: survival 6/24, horizon angle error 84.7 deg, val KL 186; burn_in 16: 4/24, 100.8 deg, val KL 155 (a better fit, a worse closed loop), hence 0
-        order: shuffled        # our choice (paper silent): windows shuffled across episodes, each from a cleared state (after burn_in); also carried: each of batch_size lanes walks one episode's windows in order with the state the model reached carried (detached) into the next window, a cleared state only at an episode's start (truncated BPTT over whole episodes: the state a window trains from is the model's own, as in closed loop; needs burn_in 0; validation windows still start cleared). Measured (2026-12-19, SNN seed 0, demo data, 6 epochs of every sequence + 3 DAgger rounds, 24 closed-loop episodes): shuffled 6/24 survive, horizon angle error 84.7 deg, val KL 186, held-out R^2 joints 0.85 (4,160 updates); carried 3/24, 105.6 deg, 350, 0.67 (3,916 updates: consecutive windows of 8 lanes make correlated batches), hence shuffled
+        seq_len: 8             # our choice (paper: not stated): truncated-BPTT length … → parameters.md#il-train-seq-len
+        burn_in: 0             # our choice: no state warm-up before a sequence. > 0: each window is first run … → parameters.md#il-train-burn-in
+        order: shuffled        # our choice (paper silent): windows shuffled across episodes, each from a cleared state … → parameters.md#il-train-order
         lr: 1.0e-4             # paper App. A/E: AdamW, 1e-4 (walking)
         weight_decay: 0.01     # our choice: PyTorch's AdamW default
-        decay_on: weights      # our choice (paper silent): decay weight matrices only; biases, LayerNorm gains and FlyGM's descriptor tables (eta) are exempt, the usual two parameter groups (decaying a per-neuron embedding pulls every neuron's identity to 0); also all (one group, torch.optim.AdamW(model.parameters()))
+        decay_on: weights      # our choice (paper silent): decay weight matrices only; biases … → parameters.md#il-train-decay-on
         grad_clip: 1.0         # our choice (paper App. A: "gradient clipping", norm not stated)
         alpha: 1.0             # our choice (paper Sec. 3.2: "a constant balancing the scale of mu and log sigma", value not stated)
         lambda0: 10.0          # paper App. F: lambda = max(0, 10 (1 - step/100))
@@ -285,44 +290,47 @@ stages:
         split_seed: 0          # our choice: one split for every model and seed
         max_sequences_per_epoch: 0  # our choice: 0 = every training sequence each epoch
         max_val_sequences: 0   # our choice: 0 = every validation sequence; else a fixed subset drawn with split_seed
-        select_by: kl          # our choice: the kept (best) epoch is the one with the lowest validation KL, what the paper's validation curves report (Fig. 3); also loss (KL + the annealed lambda MSE term, which favours later epochs while lambda decays)
-        kl_direction: policy_expert  # paper Sec. 3.2: KL(N(mu_t, sigma_t) || N(mu_s, sigma_s)) with (mu_t, sigma_t) the policy and (mu_s, sigma_s) the expert ("source"), i.e. KL(policy || expert), mode-seeking; also expert_policy, KL(expert || policy), mass-covering (what il.rs computed before 2026-12-15)
-        balance: blocks        # our choice (the paper: one Gaussian, every dimension summed): each block of the action layout (42 joint targets, 6 adhesion levels) weighs the same in the loss (dimension weights act_dim / (blocks x block size)), so 6 binary adhesion dimensions (variance ~1 each) cannot drown the joint targets; the reported KL stays the plain sum. also sum
-        split: dataset         # our choice: validate on the dataset's held-out episodes (rollouts.heldout_seeds, rollouts.heldout_commands), not on a random fraction (val_fraction, split_seed: used by split: random only)
-        closed_loop_every: 0   # our choice: closed-loop check every N epochs (0: none); select_by: closed_loop needs it. Measured (2026-12-19, MLP seed 1, 6 epochs + 5 DAgger rounds, 48 closed-loop episodes in the report): select_by closed_loop with a check every epoch survives 41/48 (1,637 s), select_by kl 44/48 (966 s); the 12-episode check (il.closed_loop.check) swings by 0.1-0.25 in survival from epoch to epoch
-        ema: 0.998             # our choice (paper silent): Polyak averaging of the weights, decay per update (flypipe_nn::il: validation, the closed-loop check, the kept epoch and the result use the average, training continues from the live weights; each DAgger round's average starts from the weights the round starts from; time constant ~500 updates). 0: off, the weights as trained. Measured (2026-12-19, MLP, demo data, the walking schedule -S 'il.train={max_sequences_per_epoch: 0, epochs: 6, ema: 0.998}' -S 'il.dagger={rounds: 5, episodes_per_task: 2, epochs_per_round: 2}', 96 report episodes, the expert 94/96 and 8.5 deg on the same): seed 1 93/96 survive (without averaging 87/96), horizon angle error 10.9 deg (19.5), held-out R^2 joints 0.995 (0.974); seed 0 92/96, 11.6 deg, R^2 0.995; seed 2 92/96, 11.8 deg, R^2 0.994, the issue's goal met (every angle ratio <= 1.79; seeds 0 and 1 miss it at 3.25 rad/s, 2.05 and 2.21). The demo and toy profiles set 0 (their ~600 and ~60 updates are too few for a 500-update average, which would still hold 30% or more of the initial weights)
+        select_by: kl          # our choice: the kept (best) epoch is the one with the lowest validation KL … → parameters.md#il-train-select-by
+        kl_direction: policy_expert  # paper Sec. 3.2: KL(N(mu_t, sigma_t) || N(mu_s, sigma_s)) with … → parameters.md#il-train-kl-direction
+        balance: blocks  # our choice (the paper: one Gaussian, every dimension summed): each block of the action layout … → parameters.md#il-train-balance
+        split: dataset         # our choice: validate on the dataset's held-out episodes … → parameters.md#il-train-split
+        closed_loop_every: 0   # our choice: closed-loop check every N epochs (0: none); select_by … → parameters.md#il-train-closed-loop-every
+        ema: 0.998             # our choice (paper silent): Polyak averaging of the weights, decay per update … → parameters.md#il-train-ema
         batch_parts: 1         # our choice: 1 or 2 parts per batch on 2 threads, 1.87x alone (docs/findings/training-speed.md); -j 2 fills the cores
 
-      dagger:                  # flypipe_rl::dagger (Ross et al. 2011): roll the policy out, label the states it visits with the expert, aggregate, retrain; the original data set is round 0
-        rounds: 0              # our choice: off by default. Measured (2026-12-17, MLP seed 0, demo data, 6 epochs of every sequence first, 2 roll-outs per task and 2 epochs per round): closed-loop survival 1/24 with 0 rounds, 18/24 with 3, 22/24 with 5 (8/8 on the straight commands; angle error within 2x the expert's on 5 of 6 commands); the demo profile affords 1. The FlyGM (seed 0) on the 3-round schedule (4,242 updates, 120 min on this CPU at one thread beside other work): 0/12, roll-outs surviving 0.17, 0.21, 0.21 in rounds 1-3 where the MLP's survived 0.96, 0.79, 0.62; held-out R^2 joints 0.70 against the MLP's 0.97
+      dagger:                  # flypipe_rl::dagger (Ross et al. 2011): roll the policy out … → parameters.md#il-dagger
+        rounds: 0              # our choice: off by default; the walking schedule uses 5 (Ross et al. 2011) → parameters.md#il-dagger-rounds
         episodes_per_task: 1   # roll-outs per (command, start) per round
         beta: 0.5              # probability per step that the expert acts in round 1 (DAgger's mixing) ...
         beta_decay: 0.5        # ... times this per round
         epochs_per_round: 2    # training epochs after each aggregation
         min_steps: 8           # shortest labelled episode kept (at least one training window)
         seed: 3000             # episode seeds and mixing draws, apart from the report's and the check's
-        keep: round            # our choice: each round keeps the best epoch (train.select_by) of its own training on the aggregated data; also any (the weights the round started from compete too). Measured (2026-12-19, MLP seed 0, demo, 8 rounds under any): rounds 4-8 never beat round 3's val KL on the expert's held-out episodes (40.9; theirs 41.5-77.0 at lr 1e-3), so all five were discarded and the kept policy was round 3's: a held-out score on expert-visited states cannot see what DAgger fixes. Under round (same schedule: -S 'il.train={max_sequences_per_epoch: 0, epochs: 6}' -S 'il.dagger={rounds: 5, episodes_per_task: 2, epochs_per_round: 2}' -S 'il.closed_loop={report: {episodes_per_task: 2}}'): 5 rounds 21/24 survive, 8/8 on the straight commands, horizon angle error 15.0 deg (expert 6.8); 8 rounds 20/24, 8/8, 25.6 deg; any, 8 rounds: 19/24, 7/8, 30.8 deg
-        focus: 12              # our choice: extra roll-outs per round from round 2 on, given to the tasks (command x start) whose roll-outs failed in the round before, in proportion to their failures (flypipe_rl::dagger::focus_list; evenly when none failed); the same count for every model, so the DAgger budget stays equal. 0: off. Acts only with rounds >= 2 (not in the demo and toy profiles). Measured (2026-12-22, MLP, demo data, the walking schedule with train.ema 0.998 and 5 rounds of 2 roll-outs per task, the stage's report on 16 episodes per task, the expert 187/192): with 12, seeds 0 / 1 / 2 survive 184 / 182 / 180 of 192, every straight episode, largest angle ratio 1.25 / 1.34 / 1.88 at the grid commands, the goal met on every seed; with 0, seed 0 177/192 and 2.44 at 5.68 rad/s (missed: 9/16 rest starts there against 13/16), seed 1 180/192 and 2.23 (missed: 11/16 against 13/16), seed 2 184/192 and 1.62 (met). Without averaging (2026-12-19, 96 episodes) 12 changed nothing beyond the run-to-run spread. FlyGM seed 0 (2026-12-23, the long schedule, stopped after 3 of 5 rounds, 8,340 updates): 62/96 on the report's 96 episodes, as many as 13,440 updates without focus (61/96), but still 2/16 at each of +-5.68 rad/s (docs/findings/imitation-that-walks.md)
+        keep: round            # our choice: each round keeps the best epoch … → parameters.md#il-dagger-keep
+        focus: 12              # our choice: extra roll-outs per round from round 2 on, given to the tasks … → parameters.md#il-dagger-focus
       closed_loop:             # the policy in the loop (the walking world of env.json; the expert as the teacher)
         enabled: true
         num_envs: 8            # environments stepped together
         bank: {per_command: 8, spacing: 10, seed: 0}   # = ppo.bank
         check: {episodes_per_task: 1, seed: 2000}      # the check every train.closed_loop_every epochs
-        report: {episodes_per_task: 16, seed: 1000}    # the final report: the policy and the expert on the same episodes (tasks: grid x mirrored turns x starts; 16 per task = 192 episodes). our choice of size, measured (2026-12-20, MLP seeds 0-2 with il.train.ema 0.998, demo data, the report example on two banks of 8 per task, seeds 1000 and 3000): the goal's angle ratio at (2.09 cm/s, 3.25 rad/s) moved from 2.05 / 2.21 / 1.06 to 1.09 / 0.97 / 2.43 and at 5.68 rad/s from 1.45 / 1.20 / 1.79 to 2.99 / 2.00 / 3.46, each swing one to three falls from rest in eight (the expert falls from rest there 1 in 8 and at -5.68 rad/s 4 in 8 on the second bank): 8 per task does not decide the goal, 16 halves the weight of one fall. The demo and toy profiles keep 1 (their budget)
+        report: {episodes_per_task: 16, seed: 1000}  # the final report: the policy and the expert on the same episodes … → parameters.md#il-closed-loop-report
 
   # ---------------------------------------------------------------- PPO after imitation (paper Sec. 3.2, App. A)
   ppo:
-    desc: PPO fine-tuning of each IL instance in closed loop (the policy drives the body; MLP critic); per-update and per-episode logs, checkpoints, closed-loop returns before and after
+    desc: PPO fine-tuning of each IL instance in closed loop (the policy drives the body; MLP critic); per-update and per-episode logs, checkpoints,
+      closed-loop returns before and after
     bin: ppo
     resources: {cpus: 2, mem: 3G, time: "4:00:00"}
     deps: [il, connectome, controls, calibrate, rollouts]   # one instance per il instance (same matrix values); rollouts for env.json
     env: [flygym, cpu_isa]
     matrix:
-      model: [flygm, flygm_unweighted, flygm_shared_desc, flygm_shared_desc_unweighted, flygm_no_desc, flygm_no_desc_unweighted, rewired, erdos_renyi, mlp, snn, gcn, edgecnn, gat, sage, pna]   # = il.matrix.model
+      # = il.matrix.model
+      model: [flygm, flygm_unweighted, flygm_shared_desc, flygm_shared_desc_unweighted, flygm_no_desc, flygm_no_desc_unweighted, rewired, erdos_renyi, mlp,
+              snn, gcn, edgecnn, gat, sage, pna]
       seed: [0, 1, 2]          # = il.matrix.seed
     params:
       torch_threads: 1         # our choice: as il.torch_threads (results depend on it); the environments use the runner's threads
-      device: cpu              # = il.device: the policy, the IL reference and the value network; one policy call per control step for all environments, physics on the runner's CPU threads
+      device: cpu              # = il.device: the policy, the IL reference and the value network … → parameters.md#ppo-device
       # The task set-up (physics, walk, episode starts, the teacher's tracking loop and std,
       # mirrored turns) is the rollouts' own: read from their env.json, so the policy meets the
       # observation and body it imitated; tasks = calibrated grid (x mirrored turns) x starts,
@@ -341,8 +349,8 @@ stages:
         num_envs: 8            # our choice (CleanRL 1, flybody's PPO 32 actors): what 2 cores step at ~90% of 2x
         rollout_steps: 64      # our choice: 8 x 64 = 512 steps per update (CleanRL 2048)
         seq_len: 16            # our choice: recurrent re-run chunk (32 ms); the state is stored at chunk starts
-        iterations: 24         # 24 x 512 = 12,288 environment steps per instance (~25 episodes of 500 steps; the paper profile raises it, the demo lowers it). Measured (demo, one libtorch thread, -j 2): FlyGM-like instances 170-190 s at the demo's actor_lr 2e-5 (physics ~37 s, inference ~15 s, update ~110 s: all 4 epochs run) and 110-130 s at 1e-4 (the target-KL stop ends most iterations after one epoch); MLP 84-160 s, SNN 180-200 s (physics-bound: their bodies flail). The whole demo study ran in 29 min 10 s at -j 2 (build excluded; at 1e-4), about 37 min at 2e-5
-        segment_iterations: 8  # our choice: checkpoint + resume snapshot every 8 iterations (512 steps per env); episodes run on across it (the snapshot carries them)
+        iterations: 24         # 24 x 512 = 12,288 environment steps per instance … → parameters.md#ppo-train-iterations
+        segment_iterations: 8  # our choice: checkpoint + resume snapshot every 8 iterations (512 steps per env) … → parameters.md#ppo-train-segment-iterations
         epochs: 4              # flybody PPO / CleanRL LSTM: 4 (CleanRL continuous: 10)
         minibatches: 4         # CleanRL LSTM / flybody PPO: 4
         gamma: 0.99            # CleanRL, flybody
@@ -357,17 +365,17 @@ stages:
         critic_lr: 1.0e-3      # DPPO's Gaussian fine-tuning: critic 1e-3
         weight_decay: 0.0      # our choice: no decay in fine-tuning (AdamW as plain Adam + decoupled 0)
         decay_on: weights      # = il.train.decay_on (matters only with weight_decay > 0)
-        lr_schedule: linear    # CleanRL: linear anneal to 0; also constant, plateau (paper App. A: ReduceLROnPlateau, here on the iteration's mean episode return)
+        lr_schedule: linear    # CleanRL: linear anneal to 0; also constant, plateau … → parameters.md#ppo-train-lr-schedule
         plateau_factor: 0.5    # paper App. F's ReduceLROnPlateau factor (used with lr_schedule: plateau)
         plateau_patience: 5    # as IL (iterations here)
         plateau_threshold: 1.0e-4  # PyTorch default
         min_lr: 0.0            # PyTorch default
-        target_kl: 0.05        # our choice (CleanRL: off): SB3's rule, the iteration's update ends at the first minibatch whose approximate KL exceeds it (not applied); measured on the demo FlyGM without it: the first actor iteration reached KL 4.5 and clip fraction 0.92 (IL's std ~0.05 makes the ratio very sensitive to the mean); checked after each epoch only, the toy MLP's first actor iteration reached KL 0.32 within one epoch (tests/ppo_toy.rs)
+        target_kl: 0.05        # our choice (CleanRL: off): SB3's rule … → parameters.md#ppo-train-target-kl
         critic_warmup: 2       # DPPO: 2 critic-only iterations (PIRLNav: 50 updates); the actor is frozen meanwhile
         kl_to_il: 0.0          # our choice: off, the paper has no KL term; > 0 adds c KL(pi || pi_IL) (kickstarting)
         norm_reward: true      # CleanRL: NormalizeReward(gamma)
         reward_clip: 10.0      # CleanRL
-        update_obs_norm: true  # paper App. A: RunningNorm "operates online and is updated during training" (between iterations here); false freezes IL's statistics
+        update_obs_norm: true  # paper App. A: RunningNorm "operates online and is updated during training" … → parameters.md#ppo-train-update-obs-norm
 
   # ---------------------------------------------------------------- evaluation (paper Sec. 4, Table 1)
   eval_expert:
@@ -378,7 +386,7 @@ stages:
     env: [flygym]
     params:                    # the evaluation's one definition: eval reads spec and bank from this stage's eval.json, so both run the same episodes
       num_envs: 8              # our choice: episodes stepped together
-      bank: {per_command: 8, spacing: 10, seed: 7000, episodes: per_state}   # held out: each start its own expert episode (hashed seeds), checked against the dataset's
+      bank: {per_command: 8, spacing: 10, seed: 7000, episodes: per_state}   # held out: each start its own expert episode … → parameters.md#eval-expert-bank
       spec:                    # flypipe_rl::evaluation
         # paper Table 1 (v cm/s, psi rad/s), each times the calibrated (speed_scale, yaw_scale) of calibration.json;
         # the turning demonstration (paper Sec. 4.2: 3 cm/s, 10 rad/s) scaled the same way, so it lies beyond the
@@ -398,17 +406,20 @@ stages:
           # (its smallest CPG magnitude still walks: v = 0.75 scales to ~0.5 cm/s, the demo map's floor)
           - {name: composite, start: walking, schedule: [[0.16, 3, 0], [0.12, 1.5, 0], [0.12, 0.75, 0], [0.12, 3, 0], [0.16, 3, 7], [0.32, 3, 0]]}
         mirror_turns: true     # our choice: each turn also to the right (psi -> -psi), as trained (rollouts.mirror_turns)
-        episodes: 8            # per condition and checkpoint, each from its own start (paper: not stated; issue 35: >= 8); horizon = rollouts.walk.episode_steps
+        episodes: 8            # per condition and checkpoint, each from its own start … → parameters.md#eval-expert-spec-episodes
         seed: 5000             # our choice: episode seeds apart from training (ppo.eval 1000, il.closed_loop 1000-3000)
 
   eval:
-    desc: every trained model and seed, after IL and after PPO, in closed loop on the evaluation conditions (deterministic mean action); per-episode rows and per-condition summaries beside the expert's
+    desc: every trained model and seed, after IL and after PPO, in closed loop on the evaluation conditions (deterministic mean action); per-episode rows and
+      per-condition summaries beside the expert's
     bin: eval
     resources: {cpus: 2, mem: 3G}
-    deps: [il, ppo, connectome, controls, calibrate, rollouts, eval_expert]   # il, ppo: the instance with the same matrix values; eval_expert: the conditions, the bank, the episode list and the reference row
+    deps: [il, ppo, connectome, controls, calibrate, rollouts, eval_expert]   # il, ppo: the instance with the same matrix values … → parameters.md#eval-deps
     env: [flygym, cpu_isa]
     matrix:
-      model: [flygm, flygm_unweighted, flygm_shared_desc, flygm_shared_desc_unweighted, flygm_no_desc, flygm_no_desc_unweighted, rewired, erdos_renyi, mlp, snn, gcn, edgecnn, gat, sage, pna]   # = il.matrix.model
+      # = il.matrix.model
+      model: [flygm, flygm_unweighted, flygm_shared_desc, flygm_shared_desc_unweighted, flygm_no_desc, flygm_no_desc_unweighted, rewired, erdos_renyi, mlp,
+              snn, gcn, edgecnn, gat, sage, pna]
       seed: [0, 1, 2]          # = il.matrix.seed
     params:
       torch_threads: 1         # = il.torch_threads
@@ -416,51 +427,60 @@ stages:
       num_envs: 8              # our choice: episodes stepped together (the conditions, bank and episode seeds: eval_expert.params)
       states:                  # paper App. E (Figs. 6-7): the neurons' states T x N x C after IL + PPO, neuron_states.safetensors (F16)
         models: [flygm, erdos_renyi]   # paper: FlyGM and the Erdos-Renyi control
-        condition: composite           # paper App. E: one long composite sequence (eval_expert.spec's `composite`: walk, slow down, "pause", speed up, turn, walk), its first episode
+        condition: composite           # paper App. E: one long composite sequence … → parameters.md#eval-states-condition
         max_steps: 340                 # paper Fig. 6b: 0-680 ms at the 2 ms control step; at v783 size 139,255 x 32 x 340 F16 = 3.0 GB per instance
 
   # ---------------------------------------------------------------- snapshots (paper Figs. 4-6: the fly at chosen moments)
   snapshots:
-    desc: the fly rendered offscreen (MuJoCo through EGL; Mesa's software renderer without a GPU) at evenly spaced moments of the first episode of chosen evaluation conditions, for the listed models and the expert; the figures stage lays out the strips
+    desc: the fly rendered offscreen (MuJoCo through EGL; Mesa's software renderer without a GPU) at evenly spaced moments of the first episode of chosen
+      evaluation conditions, for the listed models and the expert; the figures stage lays out the strips
     bin: snapshots
     deps: [eval, eval_expert, rollouts]   # every eval instance (trajectories.parquet: qpos per step); rollouts: the body's physics options
     env: [flygym]
     params:
       models: [flygm, mlp]     # our choice: FlyGM and the MLP (first seed each), beside the expert
       checkpoint: ppo          # after IL + PPO, what the paper shows
-      conditions: [table1_v3_psi0, gait_initiation, turning_demo, composite]   # paper Figs. 4-5 (walking, gait initiation, turning) and 6b (the composite sequence)
+      conditions: [table1_v3_psi0, gait_initiation, turning_demo, composite]   # paper Figs. 4-5 … → parameters.md#snapshots-conditions
       frames: 6                # our choice: moments per strip, evenly spaced over the horizon (first to last step)
       size: [320, 240]         # our choice: pixels per frame (MuJoCo's default offscreen buffer is 640 x 480)
-      camera: {distance: 7.0, azimuth_deg: 120, elevation_deg: -30}   # our choice: mm from the thorax, degrees from the episode's initial reference heading (fixed over a strip), looking down
+      camera: {distance: 7.0, azimuth_deg: 120, elevation_deg: -30}   # our choice: mm from the thorax … → parameters.md#snapshots-camera
 
   # ---------------------------------------------------------------- tables (paper Table 1, App. F, G, H)
   tables:
-    desc: the paper's tables as Markdown and LaTeX (Table 1 after IL + PPO and after IL alone, SNN, ablations, Eval KL and return), the paper's numbers beside ours, the best per column in bold, captions naming data source, body, grid, profile and seeds
+    desc: the paper's tables as Markdown and LaTeX (Table 1 after IL + PPO and after IL alone, SNN, ablations, Eval KL and return), the paper's numbers beside
+      ours, the best per column in bold, captions naming data source, body, grid, profile and seeds
     bin: tables
     deps: [eval, eval_expert, il]   # every instance of eval and il
     publish: paper-tables
 
   # ---------------------------------------------------------------- figures (paper Figs. 2, 3, 6-8; trajectories)
   figures:
-    desc: the paper's figures the outputs support (Fig. 2a/2b the aggregated graph and the layout, Fig. 3 IL curves across topologies, PPO curves, top-down thorax paths per evaluation condition, Figs. 6a/6c/7 the App. E representation analysis, Fig. 8 coxa kinematics), PNG and SVG with the same bytes on every run
+    desc: the paper's figures the outputs support (Fig. 2a/2b the aggregated graph and the layout, Fig. 3 IL curves across topologies, PPO curves, top-down
+      thorax paths per evaluation condition, Figs. 6a/6c/7 the App. E representation analysis, Fig. 8 coxa kinematics), PNG and SVG with the same bytes on
+      every run
     bin: figures
-    deps: [il, ppo, eval, eval_expert, connectome, layout, snapshots]   # every instance; connectome: the graph (Fig. 2) and the neurons' super_class (Figs. 6-7); layout: Fig. 2b's positions; snapshots: the rendered frames of the strips
+    deps: [il, ppo, eval, eval_expert, connectome, layout, snapshots]   # every instance; connectome: the graph … → parameters.md#figures-deps
     params:
       representation:          # paper App. E (flypipe_repr::Params)
         clip_low: 5.0          # paper App. E: clip to the 5th-95th percentile
         clip_high: 95.0
-        caps: {sensory: 400, ascending: 200, optic: 1500, central: 400, visual_projection: 120, visual_centrifugal: 120, descending: 120, motor: 100, endocrine: 60}   # paper App. E: stratified downsampling thresholds
+        # paper App. E: stratified downsampling thresholds
+        caps: {sensory: 400, ascending: 200, optic: 1500, central: 400, visual_projection: 120, visual_centrifugal: 120,
+               descending: 120, motor: 100, endocrine: 60}
         default_cap: 120       # our choice: a class the paper does not list (none in v783) keeps at most the median cap
         beta: 0.7              # paper App. E: S = beta cos + (1 - beta) d
-        similarity: literal    # paper App. E as written (adds the normalised distance d); also affinity (adds 1 - d): measured on planted data, literal cannot order neurons that differ in level rather than shape (|rho| 0.02 vs 1.00)
+        similarity: literal    # paper App. E as written (adds the normalised distance d); also affinity … → parameters.md#figures-representation-similarity
         seed: 0                # our choice: the downsampling's seed
     publish: figures
 
   # ---------------------------------------------------------------- report (the study in the paper's order)
   report:
-    desc: the literate report, self-contained HTML (figures inlined, no network) and Markdown, every figure and table with its provenance (stage, cache key, parameters, input hashes, code identity, library versions), what differs from the paper (generated from this configuration) and the wall time per stage
+    desc: the literate report, self-contained HTML (figures inlined, no network) and Markdown, every figure and table with its provenance (stage, cache key,
+      parameters, input hashes, code identity, library versions), what differs from the paper (generated from this configuration) and the wall time per
+      stage
     bin: report
-    deps: [connectome, controls, layout, calibrate, rollouts, il, ppo, eval_expert, eval, snapshots, tables, figures]   # every instance: their manifests are the provenance
+    # every instance: their manifests are the provenance
+    deps: [connectome, controls, layout, calibrate, rollouts, il, ppo, eval_expert, eval, snapshots, tables, figures]
     publish: report
 
 profiles:
@@ -481,12 +501,13 @@ profiles:
     il.flygm: {channels: 8, enc_dim: 8, descriptor_dim: 4, psi_hidden: [8], dec_hidden: [32]}
     il.mlp: {hidden: [64, 64, 64, 64]}
     il.snn: {widths: [16, 64, 64, 64, 64]}
-    il.train: {epochs: 8, batch_size: 8, lr: 3.0e-3, max_sequences_per_epoch: 64, ema: 0.0}   # our choice: a larger lr so ~60 updates show learning; no weight averaging at ~60 updates
+    il.train: {epochs: 8, batch_size: 8, lr: 3.0e-3, max_sequences_per_epoch: 64, ema: 0.0}   # our choice: a larger lr … → parameters.md#profiles-toy-il-train
     il.closed_loop: {num_envs: 2, bank: {per_command: 2}, report: {episodes_per_task: 1}}   # CI: two 120-step episodes for the report
     ppo.matrix.seed: [0]
     ppo.bank: {per_command: 2}
     ppo.value: {hidden: [64, 64]}
-    ppo.train: {num_envs: 4, rollout_steps: 32, seq_len: 8, iterations: 6, segment_iterations: 3, critic_warmup: 2, actor_lr: 1.0e-4}   # CI: 768 environment steps per instance, the paper's actor lr, the base's 2 critic-only iterations (tests/ppo_toy.rs: with 1, the toy MLP lost 9% of its IL return)
+    # CI: 768 environment … → parameters.md#profiles-toy-ppo-train
+    ppo.train: {num_envs: 4, rollout_steps: 32, seq_len: 8, iterations: 6, segment_iterations: 3, critic_warmup: 2, actor_lr: 1.0e-4}
     eval_expert.bank: {per_command: 2}
     eval_expert.spec: {episodes: 1}   # CI: one 120-step episode per condition and checkpoint
     eval_expert.num_envs: 4
@@ -543,15 +564,16 @@ profiles:
     # GNNs: far past the study's hour. The same budget for every model is the rule, so the demo
     # keeps ~600 updates for all of them (its IL policies do not walk yet; PPO and eval start
     # from them) and the walking schedule is for a bigger machine or a GPU.
-    il.train: {epochs: 3, batch_size: 8, lr: 1.0e-3, max_sequences_per_epoch: 1200, max_val_sequences: 64, ema: 0.0}   # 450 updates + 150 per DAgger round, the same for every model; no weight averaging at this budget (il.train.ema)
+    # 450 updates + 150 per DAgger round, the same for every model; no weight averaging at this budget (il.train.ema)
+    il.train: {epochs: 3, batch_size: 8, lr: 1.0e-3, max_sequences_per_epoch: 1200, max_val_sequences: 64, ema: 0.0}
     il.dagger: {rounds: 1, epochs_per_round: 1}
     il.closed_loop: {report: {episodes_per_task: 1}}
     ppo.matrix.model: [flygm, flygm_unweighted, rewired, erdos_renyi, mlp, snn, gcn, edgecnn, gat, sage, pna]   # = il.matrix.model
     ppo.matrix.seed: [0]
-    ppo.train: {actor_lr: 2.0e-5, iterations: 6, segment_iterations: 3}   # 3,072 environment steps per instance: what the hour leaves on a machine without AVX-512. actor_lr (paper: 1e-4): closed-loop return after - before PPO on six demo instances (flygm, mlp x seeds 0-1, erdos_renyi seed 1, snn seed 0), mean -5.7 at 1e-4 (mlp -11.7 and -12.6, erdos_renyi -11.7), -0.3 at 2e-5; the IL policies' sigma ~0.05 makes every step of the mean a large change of the ratio
+    ppo.train: {actor_lr: 2.0e-5, iterations: 6, segment_iterations: 3}   # 3,072 environment steps per instance … → parameters.md#profiles-demo-ppo-train
     eval.matrix.model: [flygm, flygm_unweighted, rewired, erdos_renyi, mlp, snn, gcn, edgecnn, gat, sage, pna]   # = il.matrix.model
     eval.matrix.seed: [0]
-  paper:                       # real FlyWire v783 at the paper's sizes, on a CUDA GPU machine (FLYPIPE_TORCH=cuda ./flypipe setup): the model stages compute on cuda; on the 2-core dev machine's CPU the full v783-size FlyGM costs 1.35 s per training step at B = 1 (docs/stages.md, the GNN baselines)
+  paper:                       # real FlyWire v783 at the paper's sizes, on a CUDA GPU machine … → parameters.md#profiles-paper
     fetch.enabled: true
     synthetic.enabled: false
     connectome.deps: [fetch]     # real FlyWire v783 tables
@@ -559,13 +581,19 @@ profiles:
     rollouts.physics: {noslip_iterations: 100}
     rollouts.episodes_per_command: 16  # our choice: more data on a bigger machine
     rollouts.walk: {episode_steps: 1000, vision: {enabled: true}}  # our choice: 2 s; the paper's binocular vision
-    il.matrix.model: [flygm, flygm_unweighted, flygm_shared_desc, flygm_shared_desc_unweighted, flygm_no_desc, flygm_no_desc_unweighted, rewired, erdos_renyi, mlp, snn, gcn, edgecnn, gat, sage, pna, flygm_no_vision]   # the base list and our vision ablation (FlyGM blind to the eye images: table_vision)
-    ppo.matrix.model: [flygm, flygm_unweighted, flygm_shared_desc, flygm_shared_desc_unweighted, flygm_no_desc, flygm_no_desc_unweighted, rewired, erdos_renyi, mlp, snn, gcn, edgecnn, gat, sage, pna, flygm_no_vision]   # = il.matrix.model
-    eval.matrix.model: [flygm, flygm_unweighted, flygm_shared_desc, flygm_shared_desc_unweighted, flygm_no_desc, flygm_no_desc_unweighted, rewired, erdos_renyi, mlp, snn, gcn, edgecnn, gat, sage, pna, flygm_no_vision]   # = il.matrix.model
+    # the base list and our vision ablation (FlyGM blind to the eye images: table_vision)
+    il.matrix.model: [flygm, flygm_unweighted, flygm_shared_desc, flygm_shared_desc_unweighted, flygm_no_desc, flygm_no_desc_unweighted, rewired,
+                      erdos_renyi, mlp, snn, gcn, edgecnn, gat, sage, pna, flygm_no_vision]
+    # = il.matrix.model
+    ppo.matrix.model: [flygm, flygm_unweighted, flygm_shared_desc, flygm_shared_desc_unweighted, flygm_no_desc, flygm_no_desc_unweighted, rewired,
+                       erdos_renyi, mlp, snn, gcn, edgecnn, gat, sage, pna, flygm_no_vision]
+    # = il.matrix.model
+    eval.matrix.model: [flygm, flygm_unweighted, flygm_shared_desc, flygm_shared_desc_unweighted, flygm_no_desc, flygm_no_desc_unweighted, rewired,
+                        erdos_renyi, mlp, snn, gcn, edgecnn, gat, sage, pna, flygm_no_vision]
     il.device: cuda              # the model stages on the GPU (scripts/gpu-check measures them first)
     ppo.device: cuda
     eval.device: cuda
-    ppo.train: {iterations: 2000, segment_iterations: 50}   # 1,024,000 environment steps per instance (CleanRL's and flybody's MuJoCo runs: 10^6 and more); ~3.5 s per iteration on one H100 (docs/stages.md estimate, not measured): ~2 h
+    ppo.train: {iterations: 2000, segment_iterations: 50}   # 1,024,000 environment steps per instance … → parameters.md#profiles-paper-ppo-train
     # Slurm resources at v783 size: our estimates, not measured at this size (the demo's peaks are
     # in executor.resources); one GPU per model-stage job.
     connectome.resources: {mem: 16G}             # the 16.8M-row no-threshold edge table, parsed and aggregated
