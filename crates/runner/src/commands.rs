@@ -158,3 +158,35 @@ pub fn show(project: &Project, selector: &str) -> Result<Vec<String>> {
     }
     Ok(out)
 }
+
+/// `experiments`: every `experiments/*.yaml` under `root` with its profile, question, overrides,
+/// what it runs and whether it has run (its lock file), or the command that runs it.
+pub fn experiments(root: &std::path::Path) -> Result<Vec<String>> {
+    use crate::experiment::{list_names, Experiment};
+    let names = list_names(root)?;
+    if names.is_empty() {
+        return Ok(vec![format!("no experiments (add {}/NAME.yaml: question, profile, overrides, run)", crate::experiment::DIR)]);
+    }
+    let mut out = Vec::new();
+    for n in names {
+        let e = Experiment::load(root, &n)?;
+        let profile = e.profile.clone().unwrap_or_else(|| "(default)".into());
+        out.push(format!("{n}  [profile {profile}]  {}", e.question));
+        for (k, v, _) in &e.overrides {
+            out.push(format!("    {k}: {v}"));
+        }
+        if !e.run.is_empty() {
+            out.push(format!("    run: {}{}", e.run.join(" "), e.until.as_ref().map(|u| format!(" (until {u})")).unwrap_or_default()));
+        }
+        if let Some(f) = &e.finding {
+            out.push(format!("    finding: {f}"));
+        }
+        let ran: Vec<String> = crate::project::all_lock_files(root)
+            .into_iter()
+            .filter_map(|p| p.file_name().and_then(|f| f.to_str()).map(str::to_string))
+            .filter(|f| f.ends_with(&format!(".{n}.lock")))
+            .collect();
+        out.push(if ran.is_empty() { format!("    not run yet: ./flypipe -e {n} run") } else { format!("    last run recorded in {}", ran.join(", ")) });
+    }
+    Ok(out)
+}

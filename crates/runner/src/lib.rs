@@ -8,6 +8,7 @@
 
 pub mod graph;
 pub mod pipeline;
+pub mod experiment;
 pub mod value;
 pub mod code_id;
 pub mod env_facts;

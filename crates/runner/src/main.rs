@@ -24,6 +24,10 @@ struct Cli {
     /// Override one parameter: STAGE.KEY=VALUE (also STAGE.matrix.AXIS=[...], STAGE.deps=[...]).
     #[arg(short = 'S', value_name = "STAGE.KEY=VALUE", global = true)]
     set: Vec<String>,
+    /// A named experiment (`experiments/NAME.yaml`): its overrides on its profile, its own lock
+    /// file; `run` without targets builds its `run` list.
+    #[arg(long, short = 'e', value_name = "NAME", global = true)]
+    experiment: Option<String>,
     #[command(subcommand)]
     command: Command,
 }
@@ -32,8 +36,7 @@ struct Cli {
 enum Command {
     /// Bring instances up to date: `all`, or stages / instances and whatever depends on them.
     Run {
-        /// `all`, `STAGE`, `STAGE[axis=value,...]`.
-        #[arg(required = true)]
+        /// `all`, `STAGE`, `STAGE[axis=value,...]` (with `-e`, default: the experiment's `run`).
         targets: Vec<String>,
         /// Show what would run; run nothing.
         #[arg(long, short = 'n')]
@@ -86,6 +89,8 @@ enum Command {
         #[arg(long)]
         all: bool,
     },
+    /// The named experiments (`experiments/*.yaml`): name, profile, question, overrides.
+    Experiments,
     /// Where a stage's outputs are.
     Show {
         /// `STAGE` or `STAGE[axis=value,...]`.
@@ -115,10 +120,23 @@ fn real_main(cli: Cli) -> Result<ExitCode> {
         // On a compute node: no project to open, only the spec the runner wrote.
         return Ok(ExitCode::from(flypipe::task::run_task(spec)? as u8));
     }
-    let project = Project::open(&cli.file, cli.profile.as_deref(), &cli.set)?;
+    let root = cli.file.parent().map(|p| if p.as_os_str().is_empty() { std::path::Path::new(".") } else { p }).unwrap_or(std::path::Path::new("."));
+    if let Command::Experiments = &cli.command {
+        print(&commands::experiments(root)?);
+        return Ok(ExitCode::SUCCESS);
+    }
+    let experiment = cli.experiment.as_deref().map(|n| flypipe::experiment::Experiment::load(root, n)).transpose()?;
+    let project = Project::open_with(&cli.file, cli.profile.as_deref(), experiment.as_ref(), &cli.set)?;
     match cli.command {
-        Command::Task { .. } => unreachable!("handled above"),
-        Command::Run { targets, dry_run, force, until, jobs, plain, executor } => {
+        Command::Task { .. } | Command::Experiments => unreachable!("handled above"),
+        Command::Run { mut targets, dry_run, force, mut until, jobs, plain, executor } => {
+            if let Some(e) = &experiment {
+                if targets.is_empty() {
+                    targets = e.run.clone();
+                }
+                until = until.or_else(|| e.until.clone());
+            }
+            anyhow::ensure!(!targets.is_empty(), "run: name what to run (`all`, a stage, an instance){}", if experiment.is_some() { "; the experiment lists nothing under `run`" } else { "" });
             let ui = Ui::new(plain);
             let executor = executor.map(|e| ExecutorKind::parse(&e)).transpose().map_err(anyhow::Error::msg)?;
             let slurm = executor.unwrap_or(project.pipeline().executor.kind) == ExecutorKind::Slurm;

@@ -20,6 +20,7 @@
 //! ```
 
 use crate::executor::ExecutorConfig;
+use crate::experiment::Experiment;
 use crate::value::Value;
 use indexmap::IndexMap;
 use serde::Deserialize;
@@ -126,6 +127,8 @@ pub struct Pipeline {
     pub stages: Vec<Stage>,
     /// The `executor:` block after profile and overrides.
     pub executor: ExecutorConfig,
+    /// The named experiment overlaid on the profile (`flypipe -e NAME`), if any.
+    pub experiment: Option<String>,
 }
 
 #[derive(Deserialize)]
@@ -171,14 +174,31 @@ struct RawStage {
 impl Pipeline {
     /// Reads `file`, applies `profile` (or the file's default) and `-S` overrides, and validates.
     pub fn load(file: &Path, profile: Option<&str>, overrides: &[String]) -> Result<Pipeline, ConfigError> {
+        Pipeline::load_with(file, profile, None, overrides)
+    }
+
+    /// [`Pipeline::load`] with a named experiment overlaid on the profile (its overrides after the
+    /// profile's, before `-S`).
+    pub fn load_with(file: &Path, profile: Option<&str>, experiment: Option<&Experiment>, overrides: &[String]) -> Result<Pipeline, ConfigError> {
         let name = file.display().to_string();
         let text = std::fs::read_to_string(file)
             .map_err(|e| ConfigError { file: name.clone(), span: None, message: format!("cannot read: {e}") })?;
-        Pipeline::parse(&text, &name, file, profile, overrides)
+        Pipeline::parse_with(&text, &name, file, profile, experiment, overrides)
     }
 
     /// Like [`Pipeline::load`], from text (`name` is used in messages).
     pub fn parse(text: &str, name: &str, file: &Path, profile: Option<&str>, overrides: &[String]) -> Result<Pipeline, ConfigError> {
+        Pipeline::parse_with(text, name, file, profile, None, overrides)
+    }
+
+    /// [`Pipeline::parse`] with a named experiment (see [`Pipeline::load_with`]).
+    pub fn parse_with(text: &str, name: &str, file: &Path, profile: Option<&str>, experiment: Option<&Experiment>, overrides: &[String]) -> Result<Pipeline, ConfigError> {
+        if let (Some(e), Some(p), Some(ep)) = (experiment, profile, experiment.and_then(|e| e.profile.as_deref())) {
+            if p != ep {
+                return Err(ConfigError { file: e.file.clone(), span: None, message: format!("experiment `{}` runs on profile `{ep}`, and -p `{p}` was given", e.name) });
+            }
+        }
+        let profile = profile.or(experiment.and_then(|e| e.profile.as_deref()));
         let err = |span: Option<Span>, message: String| ConfigError { file: name.to_string(), span, message };
         let raw: RawFile = serde_saphyr::from_str(text).map_err(|e| {
             let span = e.location().map(|l| Span { line: l.line(), col: l.column() });
@@ -216,6 +236,16 @@ impl Pipeline {
                 apply_override(&mut stages, key, v.value.clone(), Some(v.into())).map_err(|(span, m)| err(span, m))?;
             }
         }
+        if let Some(e) = experiment {
+            let eerr = |span: Span, m: String| ConfigError { file: e.file.clone(), span: Some(span), message: m };
+            for (key, v, span) in &e.overrides {
+                if let Some(path) = key.strip_prefix("executor.") {
+                    executor.set(path, v).map_err(|m| eerr(*span, format!("`{key}`: {m}")))?;
+                    continue;
+                }
+                apply_override(&mut stages, key, v.clone(), Some(*span)).map_err(|(_, m)| eerr(*span, m))?;
+            }
+        }
         for o in overrides {
             let (key, val) = o
                 .split_once('=')
@@ -244,7 +274,8 @@ impl Pipeline {
         for s in &stages {
             executor.resources.with(&s.resources).map_err(|m| err(Some(s.resources_span), format!("stage `{}`: resources: {m}", s.name)))?;
         }
-        let p = Pipeline { file: file.to_path_buf(), root, profile, profiles, default_profile, stages, executor };
+        let experiment = experiment.map(|e| e.name.clone());
+        let p = Pipeline { file: file.to_path_buf(), root, profile, profiles, default_profile, stages, executor, experiment };
         p.validate_graph().map_err(|(span, m)| err(Some(span), m))?;
         Ok(p)
     }
@@ -334,7 +365,7 @@ pub fn join_values(v: &[Value]) -> String {
     v.iter().map(Value::to_string).collect::<Vec<_>>().join(", ")
 }
 
-fn yaml_message(e: &serde_saphyr::Error) -> String {
+pub(crate) fn yaml_message(e: &serde_saphyr::Error) -> String {
     // serde-saphyr renders a source snippet after the first line; the first line is the message.
     let s = e.to_string();
     let first = s.lines().find(|l| !l.trim().is_empty()).unwrap_or(&s).trim();
@@ -533,6 +564,29 @@ mod tests {
         assert_eq!(a.params["n"], Value::Int(7));
         assert_eq!(a.matrix[0].1, vec![Value::Int(1)]);
         assert_eq!(parse(GOOD).unwrap().profile, "demo");
+    }
+
+    #[test]
+    fn an_experiment_overlays_its_profile_before_the_command_line() {
+        let e = |t: &str| crate::experiment::Experiment::parse(t, "x", "experiments/x.yaml").unwrap();
+        let with = |x: &crate::experiment::Experiment, profile: Option<&str>, cli: &[&str]| {
+            let cli: Vec<String> = cli.iter().map(|s| s.to_string()).collect();
+            Pipeline::parse_with(GOOD, "pipeline.yaml", Path::new("/p/pipeline.yaml"), profile, Some(x), &cli)
+        };
+        let x = e("question: q\nprofile: toy\noverrides:\n  a.n: 9\n  a.matrix.seed: [2]\n  b.matrix.seed: [2]\n");
+        let p = with(&x, None, &[]).unwrap();
+        let a = p.stage("a").unwrap();
+        assert_eq!(p.profile, "toy");
+        assert_eq!((&a.params["lr"], &a.params["n"]), (&Value::Float(3e-4), &Value::Int(9)), "the profile's lr, the experiment's n");
+        assert_eq!(a.matrix[0].1, vec![Value::Int(2)]);
+        assert_eq!(crate::project::lock_file_name(&p), "pipeline.toy.x.lock");
+        assert_eq!(with(&x, None, &["a.n=4"]).unwrap().stage("a").unwrap().params["n"], Value::Int(4), "-S comes last");
+        assert_eq!(with(&x, Some("demo"), &[]).unwrap_err().to_string(), "experiments/x.yaml: experiment `x` runs on profile `toy`, and -p `demo` was given");
+        let bad = e("question: q\noverrides:\n  a.n: fast\n  a.nope: 1\n");
+        assert_eq!(with(&bad, None, &[]).unwrap_err().to_string(), "experiments/x.yaml:3:8: `a.n`: expected integer (like the default 3), found string fast");
+        let bad = e("question: q\noverrides:\n  a.nope: 1\n");
+        assert_eq!(with(&bad, None, &[]).unwrap_err().to_string(), "experiments/x.yaml:3:11: `a.nope`: stage `a` has no parameter `nope` (parameters: lr, n)");
+        assert_eq!(crate::project::lock_file_name(&parse(GOOD).unwrap()), "pipeline.lock");
     }
 
     #[test]

@@ -43,8 +43,12 @@ pub struct Project {
 }
 
 /// The lock file of `pipeline`'s profile: each profile keeps its own record, so a toy run
-/// leaves the committed record of the default profile alone.
+/// leaves the committed record of the default profile alone; a named experiment keeps its own
+/// (`pipeline.PROFILE.NAME.lock`).
 pub fn lock_file_name(pipeline: &Pipeline) -> String {
+    if let Some(e) = &pipeline.experiment {
+        return format!("pipeline.{}.{e}.lock", pipeline.profile);
+    }
     if pipeline.default_profile.as_deref().is_none_or(|d| d == pipeline.profile) {
         "pipeline.lock".to_string()
     } else {
@@ -68,7 +72,12 @@ pub fn all_lock_files(root: &Path) -> Vec<PathBuf> {
 impl Project {
     /// Opens the project whose pipeline file is `file`.
     pub fn open(file: &Path, profile: Option<&str>, overrides: &[String]) -> Result<Project> {
-        let pipeline = Pipeline::load(file, profile, overrides)?;
+        Project::open_with(file, profile, None, overrides)
+    }
+
+    /// [`Project::open`] with a named experiment overlaid on the profile.
+    pub fn open_with(file: &Path, profile: Option<&str>, experiment: Option<&crate::experiment::Experiment>, overrides: &[String]) -> Result<Project> {
+        let pipeline = Pipeline::load_with(file, profile, experiment, overrides)?;
         let root = pipeline.root.clone();
         let env = EnvFacts::load(&root)?;
         let n = pipeline.stages.len();
