@@ -17,6 +17,8 @@
 #     `STAGE.enabled: bool`, `STAGE.resources: {...}`, `executor.FIELD: value`. An override must
 #     match the default's type.
 #
+# "${STAGE.KEY}": a parameter that takes another stage's value (resolved after profiles and -S; an
+# explicit override of it wins), so values that must agree are written once.
 # `→ parameters.md#NAME` after a comment: the measurements behind that value, in
 # docs/findings/parameters.md (one section per parameter, with dates and commands).
 #
@@ -251,8 +253,8 @@ stages:
         init: he               # our choice: He-uniform, zero bias; also torch (PyTorch's default: learns several times slower) → parameters.md#il-flygm-init
         operator:              # our choice (paper silent): one scaling rule for every FlyGM graph → parameters.md#il-flygm-operator
           rule: spectral_radius
-          target: 0.99         # = connectome.spectral_radius
-          iterations: 200      # = connectome.power_iterations
+          target: "${connectome.spectral_radius}"     # a reference: the connectome stage's value, written once
+          iterations: "${connectome.power_iterations}"
           rows: as_stored      # paper Sec. 4 ("injective sum aggregation", Xu 2019): M[v] sums v's weighted inputs … → parameters.md#il-flygm-operator-rows
       mlp:
         hidden: [512, 512, 512, 512]  # paper Sec. 4.1; layer pattern of the flybody expert (App. A): Linear -> LayerNorm -> tanh, then Linear -> ELU

@@ -276,6 +276,8 @@ impl Pipeline {
         }
         let experiment = experiment.map(|e| e.name.clone());
         let p = Pipeline { file: file.to_path_buf(), root, profile, profiles, default_profile, stages, executor, experiment };
+        let mut p = p;
+        resolve_references(&mut p.stages).map_err(|(span, m)| err(Some(span), m))?;
         p.validate_graph().map_err(|(span, m)| err(Some(span), m))?;
         Ok(p)
     }
@@ -467,6 +469,9 @@ fn check_axis_values(stage: &str, axis: &str, values: &[Value]) -> Result<(), St
 /// Applies one `stage.key: value` override; `span` is its place in a profile (None for `-S`).
 fn apply_override(stages: &mut [Stage], key: &str, v: Value, span: Option<Span>) -> Result<(), (Option<Span>, String)> {
     let names: Vec<String> = stages.iter().map(|s| s.name.clone()).collect();
+    // What a `${STAGE.KEY}` reference currently stands for (an override of a referencing
+    // parameter is checked against the referenced value's type).
+    let snapshot: Vec<(String, BTreeMap<String, Value>)> = stages.iter().map(|s| (s.name.clone(), s.params.clone())).collect();
     let (sname, rest) = key.split_once('.').ok_or_else(|| (span, format!("`{key}`: expected STAGE.PARAM, STAGE.matrix.AXIS or STAGE.deps")))?;
     let stage = stages
         .iter_mut()
@@ -542,8 +547,73 @@ fn apply_override(stages: &mut [Stage], key: &str, v: Value, span: Option<Span>)
         };
         walked = format!("{walked}.{seg}");
     }
-    *target = v.coerce_to(target).map_err(|m| (span, format!("`{key}`: {m}")))?;
+    let proto = match reference(target) {
+        Some((rs, rp)) => lookup(&snapshot, rs, rp).cloned().unwrap_or(Value::Null),
+        None => target.clone(),
+    };
+    *target = v.coerce_to(&proto).map_err(|m| (span, format!("`{key}`: {m}")))?;
     Ok(())
+}
+
+/// `"${STAGE.KEY}"` (or `${STAGE.KEY.SUBKEY}`): a parameter that takes another stage's parameter
+/// value, so that values which must agree are written once. Resolved after every override.
+fn reference(v: &Value) -> Option<(&str, &str)> {
+    let Value::Str(s) = v else { return None };
+    s.strip_prefix("${")?.strip_suffix('}')?.split_once('.')
+}
+
+/// The value at `path` (dotted, into mappings) of stage `stage`'s parameters.
+fn lookup<'a>(stages: &'a [(String, BTreeMap<String, Value>)], stage: &str, path: &str) -> Option<&'a Value> {
+    let (_, params) = stages.iter().find(|(n, _)| n == stage)?;
+    let mut parts = path.split('.');
+    let mut v = params.get(parts.next()?)?;
+    for p in parts {
+        let Value::Map(m) = v else { return None };
+        v = m.get(p)?;
+    }
+    Some(v)
+}
+
+/// Replaces every `${STAGE.KEY}` reference by the value it names (after the profile and every
+/// override), following chains; an unknown target or a cycle is an error naming the parameter.
+fn resolve_references(stages: &mut [Stage]) -> Result<(), (Span, String)> {
+    fn walk(v: &mut Value, at: &str, snapshot: &[(String, BTreeMap<String, Value>)], span: Span) -> Result<bool, (Span, String)> {
+        if let Some((rs, rp)) = reference(v) {
+            let target = lookup(snapshot, rs, rp).ok_or_else(|| (span, format!("`{at}` refers to `{rs}.{rp}`, which is no parameter")))?;
+            *v = target.clone();
+            return Ok(true);
+        }
+        let mut changed = false;
+        match v {
+            Value::Map(m) => {
+                for (k, x) in m.iter_mut() {
+                    changed |= walk(x, &format!("{at}.{k}"), snapshot, span)?;
+                }
+            }
+            Value::List(l) => {
+                for x in l.iter_mut() {
+                    changed |= walk(x, at, snapshot, span)?;
+                }
+            }
+            _ => {}
+        }
+        Ok(changed)
+    }
+    for _round in 0..16 {
+        let snapshot: Vec<(String, BTreeMap<String, Value>)> = stages.iter().map(|s| (s.name.clone(), s.params.clone())).collect();
+        let mut changed = false;
+        for s in stages.iter_mut() {
+            let name = s.name.clone();
+            let span = s.span;
+            for (k, v) in s.params.iter_mut() {
+                changed |= walk(v, &format!("{name}.{k}"), &snapshot, span)?;
+            }
+        }
+        if !changed {
+            return Ok(());
+        }
+    }
+    Err((Span::default(), "parameter references form a cycle (or a chain longer than 16)".into()))
 }
 
 #[cfg(test)]
@@ -587,6 +657,29 @@ mod tests {
         let bad = e("question: q\noverrides:\n  a.nope: 1\n");
         assert_eq!(with(&bad, None, &[]).unwrap_err().to_string(), "experiments/x.yaml:3:11: `a.nope`: stage `a` has no parameter `nope` (parameters: lr, n)");
         assert_eq!(crate::project::lock_file_name(&parse(GOOD).unwrap()), "pipeline.lock");
+    }
+
+    #[test]
+    fn references_take_the_named_value_after_every_override() {
+        let t = "version: 1\nstages:\n  a:\n    bin: a\n    params: {radius: 0.99}\n  b:\n    bin: b\n    params: {op: {target: \"${a.radius}\", n: 3}, same: \"${b.op.target}\"}\nprofiles:\n  demo: {}\n  low: {a.radius: 0.5}\n";
+        let with = |profile: &str, cli: &[&str]| {
+            let cli: Vec<String> = cli.iter().map(|s| s.to_string()).collect();
+            Pipeline::parse(t, "pipeline.yaml", Path::new("/p/pipeline.yaml"), Some(profile), &cli)
+        };
+        let op = |p: &Pipeline| p.stage("b").unwrap().params["op"].clone();
+        let target = |p: &Pipeline| match op(p) { Value::Map(m) => m["target"].clone(), _ => panic!() };
+        assert_eq!(target(&with("demo", &[]).unwrap()), Value::Float(0.99));
+        assert_eq!(with("demo", &[]).unwrap().stage("b").unwrap().params["same"], Value::Float(0.99), "a chain");
+        assert_eq!(target(&with("low", &[]).unwrap()), Value::Float(0.5), "follows the profile");
+        assert_eq!(target(&with("demo", &["a.radius=0.7"]).unwrap()), Value::Float(0.7), "follows -S");
+        assert_eq!(target(&with("demo", &["b.op.target=0.3"]).unwrap()), Value::Float(0.3), "an explicit value wins");
+        assert_eq!(
+            with("demo", &["b.op.target=abc"]).unwrap_err().to_string(),
+            "-S: `b.op.target=abc`: `b.op.target`: expected float (like the default 0.99), found string abc"
+        );
+        let bad = t.replace("${a.radius}", "${a.nope}");
+        let e = Pipeline::parse(&bad, "pipeline.yaml", Path::new("/p/pipeline.yaml"), Some("demo"), &[]).unwrap_err();
+        assert_eq!(e.to_string(), "pipeline.yaml:7:5: `b.op.target` refers to `a.nope`, which is no parameter");
     }
 
     #[test]
