@@ -160,14 +160,7 @@ stages:
     deps: [calibrate]
     env: [flygym]
     params:
-      physics:                 # must equal calibrate.physics (the drive map is measured under it)
-        timestep: 0.0001
-        integrator: euler
-        solver: newton
-        iterations: 1000
-        tolerance: 1.0e-12
-        noslip_iterations: 0   # see calibrate.physics
-        multiccd: true
+      physics: "${calibrate.physics}"   # the drive map is measured under it, so the same settings, written once
       walk:
         control_dt: 0.002      # flybody walking task: 2 ms control step (20 physics steps)
         episode_steps: 500     # our choice: 1 s episodes (flybody: 10 s limit; we are CPU-bound)
@@ -579,8 +572,7 @@ profiles:
     fetch.enabled: true
     synthetic.enabled: false
     connectome.deps: [fetch]     # real FlyWire v783 tables
-    calibrate.physics: {noslip_iterations: 100}   # flygym's file settings, exactly
-    rollouts.physics: {noslip_iterations: 100}
+    calibrate.physics: {noslip_iterations: 100}   # flygym's file settings, exactly (rollouts.physics follows)
     rollouts.episodes_per_command: 16  # our choice: more data on a bigger machine
     rollouts.walk: {episode_steps: 1000, vision: {enabled: true}}  # our choice: 2 s; the paper's binocular vision
     # the base list and our vision ablation (FlyGM blind to the eye images: table_vision)
