@@ -25,28 +25,10 @@ fn toy_params() -> BTreeMap<String, Value> {
 
 /// `stages.il.params` of pipeline.yaml with a profile's `il.*` overrides merged in.
 fn profile_params(profile: &str) -> BTreeMap<String, Value> {
-    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../pipeline.yaml")).unwrap();
-    let f: Value = serde_saphyr::from_str(&text).unwrap();
-    let mut params = f["stages"]["il"]["params"].as_object().unwrap().clone();
-    fn merge(into: &mut Value, over: &Value) {
-        match (into, over) {
-            (Value::Object(a), Value::Object(b)) => {
-                for (k, v) in b {
-                    merge(a.entry(k.clone()).or_insert(Value::Null), v);
-                }
-            }
-            (a, b) => *a = b.clone(),
-        }
-    }
-    for (k, v) in f["profiles"][profile].as_object().unwrap() {
-        if let Some(key) = k.strip_prefix("il.") {
-            // Matrix values and Slurm resources are not parameters.
-            if !key.starts_with("matrix.") && key != "resources" && !key.starts_with("resources.") {
-                merge(params.get_mut(key).unwrap_or_else(|| panic!("toy overrides unknown il.{key}")), v);
-            }
-        }
-    }
-    params.into_iter().collect()
+    // The runner's loader: the profile's overrides and the parameter references resolved.
+    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../pipeline.yaml");
+    let p = flypipe::pipeline::Pipeline::load(&file, Some(profile), &[]).unwrap_or_else(|e| panic!("{profile}: {e}"));
+    p.stage("il").expect("the il stage").params.iter().map(|(k, v)| (k.clone(), v.to_json())).collect()
 }
 
 /// TEST DATA: 12 episodes of 48 steps, sinusoidal observations, expert mean = tanh(A obs).
