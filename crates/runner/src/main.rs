@@ -120,12 +120,12 @@ fn real_main(cli: Cli) -> Result<ExitCode> {
         // On a compute node: no project to open, only the spec the runner wrote.
         return Ok(ExitCode::from(flypipe::task::run_task(spec)? as u8));
     }
-    let root = cli.file.parent().map(|p| if p.as_os_str().is_empty() { std::path::Path::new(".") } else { p }).unwrap_or(std::path::Path::new("."));
+    let root = flypipe::pipeline::project_root(&cli.file);
     if let Command::Experiments = &cli.command {
-        print(&commands::experiments(root)?);
+        print(&commands::experiments(&root)?);
         return Ok(ExitCode::SUCCESS);
     }
-    let experiment = cli.experiment.as_deref().map(|n| flypipe::experiment::Experiment::load(root, n)).transpose()?;
+    let experiment = cli.experiment.as_deref().map(|n| flypipe::experiment::Experiment::load(&root, n)).transpose()?;
     let project = Project::open_with(&cli.file, cli.profile.as_deref(), experiment.as_ref(), &cli.set)?;
     match cli.command {
         Command::Task { .. } | Command::Experiments => unreachable!("handled above"),

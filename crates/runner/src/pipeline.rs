@@ -268,8 +268,7 @@ impl Pipeline {
                 }
             }
         }
-        let root = file.parent().map(Path::to_path_buf).unwrap_or_default();
-        let root = if root.as_os_str().is_empty() { PathBuf::from(".") } else { root };
+        let root = project_root(file);
         let default_profile = raw.default_profile.as_ref().map(|p| p.value.clone());
         for s in &stages {
             executor.resources.with(&s.resources).map_err(|m| err(Some(s.resources_span), format!("stage `{}`: resources: {m}", s.name)))?;
@@ -464,6 +463,14 @@ fn check_axis_values(stage: &str, axis: &str, values: &[Value]) -> Result<(), St
         }
     }
     Ok(())
+}
+
+/// The project root of a pipeline file: the folder holding it (`.` for a bare file name).
+pub fn project_root(file: &Path) -> PathBuf {
+    match file.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    }
 }
 
 /// Applies one `stage.key: value` override; `span` is its place in a profile (None for `-S`).
