@@ -26,14 +26,13 @@
 //! The graph is the synthetic stand-in through the real `connectome` stage code (threshold 5,
 //! spectral-radius scaling): labelled synthetic, never FlyWire.
 
-use flypipe_connectome::pipeline::{self, ConnectomeParams};
-use flypipe_connectome::synthetic::{FeatherCompression, Format, SyntheticParams};
-use flypipe_nn::flygm::{FlyGmConfig, Inject, LayerInit, PsiOutput, Update};
+#[path = "common/fixtures.rs"]
+mod fixtures;
 use flypipe_nn::graph::{ModelGraph, Weights};
 use flypipe_nn::il::il_loss;
 use flypipe_nn::mlp::MlpConfig;
 use flypipe_nn::snn::SnnConfig;
-use flypipe_nn::policy::{self, Descriptors, ModelConfig, PolicyConfig, Topology};
+use flypipe_nn::policy::{self, ModelConfig, PolicyConfig, Topology};
 use std::path::PathBuf;
 use std::time::Instant;
 use tch::nn::OptimizerConfig;
@@ -59,23 +58,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 fn cfg(model: &str) -> PolicyConfig {
     let m = match model {
-        "flygm" => ModelConfig::Flygm(FlyGmConfig {
-            channels: 32,
-            rounds: 4,
-            enc_dim: 32,
-            descriptors: Descriptors::PerNeuron,
-            descriptor_dim: 16,
-            psi_hidden: vec![32],
-            psi_output: PsiOutput::Tanh,
-            psi_weights: flypipe_nn::flygm::PsiWeights::Tied,
-            update: Update::Replace,
-            inject: Inject::Once,
-            dec_hidden: vec![256],
-            init: LayerInit::He,
-            weights: Weights::Weighted,
-            topology: Topology::Connectome,
-            operator: flypipe_nn::graph::OperatorScale::AsStored,
-        }),
+        "flygm" => ModelConfig::Flygm(fixtures::paper_flygm()),
         "mlp" => ModelConfig::Mlp(MlpConfig { hidden: vec![512; 4] }),
         "snn" => ModelConfig::Snn(SnnConfig { widths: vec![32, 512, 512, 512, 512], tau: 2.0, v_threshold: 1.0, v_reset: 0.0, surrogate_alpha: 2.0 }),
         gnn @ ("gcn" | "edgecnn" | "gat" | "sage" | "pna") => {
@@ -185,15 +168,7 @@ fn main() -> anyhow::Result<()> {
     let n: usize = std::env::var("FLYPIPE_BENCH_NEURONS").ok().and_then(|s| s.parse().ok()).unwrap_or(2000);
     let batches = std::env::var("FLYPIPE_BENCH_BATCHES").unwrap_or_else(|_| "1,8".into());
     let models = std::env::var("FLYPIPE_BENCH_MODELS").unwrap_or_else(|_| "flygm,mlp,snn".into());
-    let root = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("flypipe-nn-graph-{n}"));
-    let graph = root.join("connectome");
-    if !graph.join("w.csr.safetensors").exists() {
-        let t = Instant::now();
-        let p = SyntheticParams { neurons: n, formats: vec![Format::Feather], feather_compression: FeatherCompression::Lz4, ..Default::default() };
-        pipeline::synthetic_stage(&root.join("synthetic"), &p)?;
-        pipeline::connectome_stage(&root.join("synthetic"), &graph, &ConnectomeParams::default())?;
-        println!("built the synthetic graph ({n} neurons) in {:.1} s: {}", t.elapsed().as_secs_f64(), graph.display());
-    }
+    let graph = fixtures::synthetic_graph(n)?;
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     println!("threads {threads}, obs {OBS}, act {ACT}, FlyGM C=32 K=4 d_enc=32 D=16 f_psi [32] dec [256]; median of {reps}; load average {}", load.split_whitespace().next().unwrap_or("?"));
     for model in models.split(',') {

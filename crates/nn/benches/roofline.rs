@@ -21,27 +21,21 @@
 //! The graph is the synthetic stand-in through the real `connectome` stage code: labelled
 //! synthetic, never FlyWire.
 
-use flypipe_connectome::pipeline::{self, ConnectomeParams};
-use flypipe_connectome::synthetic::{FeatherCompression, Format, SyntheticParams};
-use flypipe_nn::flygm::{FlyGmConfig, Inject, LayerInit, PsiOutput, PsiWeights, Update};
-use flypipe_nn::graph::{ModelGraph, OperatorScale, Weights};
+use flypipe_nn::graph::{ModelGraph, Weights};
 use flypipe_nn::fused::{linear_act, Act};
 use flypipe_nn::il::{il_loss, KlDirection};
 use flypipe_nn::optim::AdamW;
-use flypipe_nn::policy::{self, Descriptors, ModelConfig, PolicyConfig, Topology};
+use flypipe_nn::policy::{self, ModelConfig, PolicyConfig};
 use flypipe_nn::roofline::{bound, flygm_params, flygm_update, sparse_kernel_isa, take_kernel_times, FlyGmShape, PartCost};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 use tch::{Kind, Tensor};
 
 const OBS: usize = 224;
 const ACT: usize = 48;
-const C: usize = 32;
-const K: usize = 4;
-const ENC: usize = 32;
-const D: usize = 16;
-const PSI: [usize; 1] = [32];
-const DEC: [usize; 1] = [256];
+#[path = "common/fixtures.rs"]
+mod fixtures;
+use fixtures::{C, D, DEC, ENC, K, PSI};
 
 fn env_or<T: std::str::FromStr>(k: &str, d: T) -> T {
     std::env::var(k).ok().and_then(|s| s.parse().ok()).unwrap_or(d)
@@ -52,14 +46,21 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-/// Median seconds of `reps` runs of `f` after one warm-up run.
-fn time(reps: usize, mut f: impl FnMut()) -> f64 {
+/// Seconds of each of `reps` runs of `f`, after one warm-up run.
+fn samples(reps: usize, mut f: impl FnMut()) -> Vec<f64> {
     f();
-    median((0..reps).map(|_| {
-        let t = Instant::now();
-        f();
-        t.elapsed().as_secs_f64()
-    }).collect())
+    (0..reps)
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            t.elapsed().as_secs_f64()
+        })
+        .collect()
+}
+
+/// Median seconds of `reps` runs of `f` after one warm-up run.
+fn time(reps: usize, f: impl FnMut()) -> f64 {
+    median(samples(reps, f))
 }
 
 /// The CPU's model name and its widest vector instruction set (what the shim's kernels pick).
@@ -79,15 +80,8 @@ fn cpu() -> (String, &'static str) {
 
 /// Fastest of `reps` runs of `f` after one warm-up run, in seconds (for the machine's limits:
 /// what it can do, not what it usually does beside other work).
-fn best(reps: usize, mut f: impl FnMut()) -> f64 {
-    f();
-    (0..reps)
-        .map(|_| {
-            let t = Instant::now();
-            f();
-            t.elapsed().as_secs_f64()
-        })
-        .fold(f64::INFINITY, f64::min)
+fn best(reps: usize, f: impl FnMut()) -> f64 {
+    samples(reps, f).into_iter().fold(f64::INFINITY, f64::min)
 }
 
 /// libtorch SGEMM rate (GFLOP/s) of `[m, k] x [k, n]`, best of `reps`.
@@ -112,19 +106,6 @@ fn copy_gbs(reps: usize) -> f64 {
     2.0 * 4.0 * n as f64 / s / 1e9
 }
 
-fn graph_dir(n: usize) -> anyhow::Result<PathBuf> {
-    let root = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("flypipe-nn-graph-{n}"));
-    let graph = root.join("connectome");
-    if !graph.join("w.csr.safetensors").exists() {
-        let t = Instant::now();
-        let p = SyntheticParams { neurons: n, formats: vec![Format::Feather], feather_compression: FeatherCompression::Lz4, ..Default::default() };
-        pipeline::synthetic_stage(&root.join("synthetic"), &p)?;
-        pipeline::connectome_stage(&root.join("synthetic"), &graph, &ConnectomeParams::default())?;
-        println!("built the synthetic graph ({n} neurons) in {:.1} s", t.elapsed().as_secs_f64());
-    }
-    Ok(graph)
-}
-
 fn config() -> PolicyConfig {
     PolicyConfig {
         obs_dim: OBS,
@@ -133,23 +114,7 @@ fn config() -> PolicyConfig {
         norm_eps: 1e-8,
         min_std: 1e-3,
         blind: vec![],
-        model: ModelConfig::Flygm(FlyGmConfig {
-            channels: C,
-            rounds: K,
-            enc_dim: ENC,
-            descriptors: Descriptors::PerNeuron,
-            descriptor_dim: D,
-            psi_hidden: PSI.to_vec(),
-            psi_output: PsiOutput::Tanh,
-            psi_weights: PsiWeights::Tied,
-            update: Update::Replace,
-            inject: Inject::Once,
-            dec_hidden: DEC.to_vec(),
-            init: LayerInit::He,
-            weights: Weights::Weighted,
-            topology: Topology::Connectome,
-            operator: OperatorScale::AsStored,
-        }),
+        model: ModelConfig::Flygm(fixtures::paper_flygm()),
     }
 }
 
@@ -329,7 +294,7 @@ fn main() -> anyhow::Result<()> {
     // v783 size, counted only: the synthetic stand-in at 139,255 neurons has 2,696,459 edges;
     // afferent and efferent as FlyWire's flow classes (flywire.md: ~19,300 and ~1,491).
     print_counts("v783 size (139,255 neurons, 2,696,459 edges, 19,300 afferent, 1,491 efferent; counted)", &flygm_update(&shape(139_255, 2_696_459, 19_300, 1_491, b, t)));
-    let graph = graph_dir(n)?;
+    let graph = fixtures::synthetic_graph(n)?;
     let mut whole = vec![];
     for &th in &threads {
         tch::set_num_threads(th);

@@ -517,31 +517,21 @@ fn two_part_backward(policy: &mut dyn Policy, rep: &mut dyn Policy, data: &Datas
         (first, second.join())
     });
     let (pa, pb) = (ra?, rb.map_err(|_| anyhow::anyhow!("the second part's thread panicked"))??);
-    for ((name, o), r) in named_trainables(policy).iter().zip(named_trainables(rep).iter().map(|x| &x.1)) {
-        let rg = r.grad();
+    // The replica's gradients into the policy's, then cleared for its next part.
+    let own = crate::optim::trainable_by_name(policy.var_store());
+    for ((name, o), (_, r)) in own.iter().zip(crate::optim::trainable_by_name(rep.var_store())) {
+        let mut rg = r.grad();
         if rg.defined() {
             let mut og = o.grad();
             ensure!(og.defined(), "`{name}` has a gradient from the second part only");
             let _ = og.f_add_(&rg)?;
-        }
-    }
-    for (_, r) in named_trainables(rep) {
-        let mut g = r.grad();
-        if g.defined() {
-            let _ = g.zero_();
+            let _ = rg.zero_();
         }
     }
     let mut parts = Parts::default();
     parts.add(pa, na as f64 / n as f64);
     parts.add(pb, (n - na) as f64 / n as f64);
     Ok(parts)
-}
-
-/// The trainable variables of `policy` by name, sorted.
-fn named_trainables(policy: &dyn Policy) -> Vec<(String, Tensor)> {
-    let mut v: Vec<(String, Tensor)> = policy.var_store().variables().into_iter().filter(|(_, t)| t.requires_grad()).collect();
-    v.sort_by(|a, b| a.0.cmp(&b.0));
-    v
 }
 
 /// Points every variable of `rep` at the storage of `policy`'s variable of the same name and

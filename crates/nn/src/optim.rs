@@ -56,6 +56,14 @@ impl DecayOn {
     }
 }
 
+/// The trainable variables of `vs` with their names, sorted by name (the order AdamW keeps its
+/// state in).
+pub fn trainable_by_name(vs: &VarStore) -> Vec<(String, Tensor)> {
+    let mut named: Vec<(String, Tensor)> = vs.variables().into_iter().filter(|(_, t)| t.requires_grad()).collect();
+    named.sort_by(|a, b| a.0.cmp(&b.0));
+    named
+}
+
 /// AdamW over the trainable variables of a [`VarStore`] (PyTorch's defaults: betas 0.9 and
 /// 0.999, eps 1e-8).
 pub struct AdamW {
@@ -81,8 +89,7 @@ impl AdamW {
 
     /// As [`AdamW::new`], decaying the variables `on` selects.
     pub fn with_decay(vs: &VarStore, lr: f64, weight_decay: f64, on: DecayOn) -> Self {
-        let mut named: Vec<(String, Tensor)> = vs.variables().into_iter().filter(|(_, t)| t.requires_grad()).collect();
-        named.sort_by(|a, b| a.0.cmp(&b.0));
+        let named = trainable_by_name(vs);
         let zeros = |t: &Tensor| t.zeros_like();
         AdamW {
             lr,
