@@ -11,7 +11,8 @@
 #     stage reads exactly these; their canonical values enter its cache key), matrix (one stage,
 #     many instances, addressed as NAME[axis=value,...]), env (environment facts beyond the
 #     automatic rustc/platform/libtorch/mujoco ones), publish (copy outputs to a folder), enabled,
-#     resources (what a Slurm job of the stage asks for; never part of a key).
+#     resources (what a Slurm job of the stage asks for; never part of a key), ranges (each
+#     number's valid interval, like "(0, inf)" or "[0, 1)"; the runner refuses a value outside it).
 #   executor: where stages run (local | slurm), Slurm polling, every stage's default resources.
 #   profiles.NAME: `STAGE.PARAM: value`, `STAGE.matrix.AXIS: [...]`, `STAGE.deps: [...]`,
 #     `STAGE.enabled: bool`, `STAGE.resources: {...}`, `executor.FIELD: value`. An override must
@@ -67,6 +68,11 @@ stages:
       timeout_s: 60            # our choice: per-request wait for the response head
       connect_timeout_s: 10    # our choice: a first connection not made in 10 s = offline -> fail at once with instructions
       backoff_ms: 1000         # our choice: first retry back-off, doubling
+    ranges:                    # each number's valid interval (see the format note at the top)
+      retries:           "[1, inf)"
+      timeout_s:         "[1, inf)"
+      connect_timeout_s: "[1, inf)"
+      backoff_ms:        "[0, inf)"
 
   synthetic:
     desc: a synthetic stand-in connectome in the FlyWire file formats (toy and demo profiles); always labelled synthetic
@@ -77,6 +83,10 @@ stages:
       seed: 0                  # our choice: the stand-in is a pure function of this seed
       formats: [csv, feather]  # our choice: both FlyWire forms (Codex CSV.gz, Zenodo Feather)
       feather_compression: lz4 # our choice: what pyarrow writes by default for Feather v2
+    ranges:                    # each number's valid interval (see the format note at the top)
+      neurons:     "[1, inf)"
+      mean_degree: "[0, inf)"
+      seed:        "[0, inf)"
 
   connectome:
     desc: the signed synapse graph W (CSR and its transpose), node table, stats, super_class matrix (Fig. 2a data)
@@ -93,6 +103,10 @@ stages:
       isolated: keep           # our choice: keep neurons without edges so V = the proofread v783 set; also drop
       zero_weight_edges: keep  # our choice: edges from modulatory/unknown neurons stay in the topology with W = 0; also drop
       edges: auto              # our choice: feather, else connections_no_threshold.csv.gz, else connections.csv.gz (>= 5 only)
+    ranges:                    # each number's valid interval (see the format note at the top)
+      threshold:        "[0, inf)"
+      spectral_radius:  "(0, inf)"
+      power_iterations: "[1, inf)"
 
   controls:
     desc: topology controls with the same node table, unit-weighted (paper Sec. 4.1) - degree-preserving rewiring and Erdos-Renyi
@@ -101,6 +115,9 @@ stages:
     params:
       seed: 0                  # our choice
       swaps_per_edge: 10       # our choice (paper: "randomly shuffled edges preserving in/out-degree", count not stated): 10 x |E| double-edge swaps
+    ranges:                    # each number's valid interval (see the format note at the top)
+      seed:           "[0, inf)"
+      swaps_per_edge: "[0, inf)"
 
   # ---------------------------------------------------------------- body and expert (paper Sec. 4 opening, App. B)
   layout:
@@ -121,6 +138,15 @@ stages:
         jitter_tolerance: 1.0  # Gephi default
         lin_log: false         # Gephi default
         seed: 0                # our choice: initial positions
+    ranges:                    # each number's valid interval (see the format note at the top)
+      min_synapses:                      "[0, inf)"
+      forceatlas2.iterations:            "[1, inf)"
+      forceatlas2.theta:                 "[0, inf)"
+      forceatlas2.scaling_ratio:         "(0, inf)"
+      forceatlas2.gravity:               "[0, inf)"
+      forceatlas2.edge_weight_influence: "[0, inf)"
+      forceatlas2.jitter_tolerance:      "(0, inf)"
+      forceatlas2.seed:                  "[0, inf)"
 
   calibrate:
     desc: the expert's drive -> (forward speed, yaw rate) map per CPG frequency, its envelope, and the command grid nearest to the paper's (calibration.json)
@@ -152,6 +178,24 @@ stages:
         magnitude: 1.5         # ... at the largest CPG magnitude (flygym's drive range tops at 1.5) ...
         margin: 0.25           # ... widened by 25% of its span on each side (room for the rule corrections and exploration) ...
         min_half_width: 0.1    # ... and to at least +-0.1 rad (joints the step barely moves)
+    ranges:                    # each number's valid interval (see the format note at the top)
+      physics.timestep:            "(0, inf)"
+      physics.iterations:          "[1, inf)"
+      physics.tolerance:           "[0, inf)"
+      physics.noslip_iterations:   "[0, inf)"
+      cpg_freqs:                   "(0, inf)"
+      ms:                          "[-0.5, 1.5]"
+      deltas:                      "[0, inf)"
+      warmup_s:                    "[0, inf)"
+      measure_steps:               "[1, inf)"
+      repeats:                     "[1, inf)"
+      control_dt:                  "(0, inf)"
+      paper_grid:                  "(-inf, inf)"
+      margin:                      "(0, 1]"
+      seed:                        "[0, inf)"
+      action_range.magnitude:      "(0, inf)"
+      action_range.margin:         "[0, inf)"
+      action_range.min_half_width: "[0, inf)"
 
   rollouts:
     desc: the hybrid-CPG expert rolled out over the training commands from rest and from walking; successful episodes > 100 control steps as a Parquet dataset
@@ -199,6 +243,33 @@ stages:
       heldout_seeds: 1         # our choice: the last repetition of every (command, start) is held out … → parameters.md#rollouts-heldout-seeds
       heldout_commands: true   # our choice: also one episode per start of each command halfway between two grid … → parameters.md#rollouts-heldout-commands
       ambiguity_queries: 400   # our choice: steps whose 5 nearest observations … → parameters.md#rollouts-ambiguity-queries
+    ranges:                    # each number's valid interval (see the format note at the top)
+      walk.control_dt:                  "(0, inf)"
+      walk.episode_steps:               "[1, inf)"
+      walk.n_ref:                       "[1, inf)"
+      walk.ref_stride:                  "[1, inf)"
+      walk.sigma_pos:                   "(0, inf)"
+      walk.sigma_heading:               "(0, inf)"
+      walk.min_height:                  "[0, inf)"
+      walk.max_distance:                "(0, inf)"
+      walk.vision.render_px:            "[1, inf)"
+      walk.vision.out_px:               "[1, inf)"
+      walk.vision.arena.checker_mm:     "[0, inf)"
+      walk.vision.arena.pillars.x:      "(-inf, inf)"
+      walk.vision.arena.pillars.y:      "(-inf, inf)"
+      walk.vision.arena.pillars.radius: "(0, inf)"
+      walk.vision.arena.pillars.height: "(0, inf)"
+      walk.vision.arena.pillars.rgb:    "[0, 1]"
+      episode.settle_s:                 "[0, inf)"
+      episode.warmup_s:                 "[0, inf)"
+      episode.action_noise:             "[0, inf)"
+      tracking:                         "[0, inf)"
+      action_std:                       "(0, inf)"
+      episodes_per_command:             "[1, inf)"
+      min_length:                       "[0, inf)"
+      seed:                             "[0, inf)"
+      heldout_seeds:                    "[0, inf)"
+      ambiguity_queries:                "[0, inf)"
 
   # ---------------------------------------------------------------- imitation learning (paper Sec. 3.2, App. A, E, F)
   il:
@@ -309,6 +380,62 @@ stages:
         bank: {per_command: 8, spacing: 10, seed: 0}   # = ppo.bank
         check: {episodes_per_task: 1, seed: 2000}      # the check every train.closed_loop_every epochs
         report: {episodes_per_task: 16, seed: 1000}  # the final report: the policy and the expert on the same episodes … → parameters.md#il-closed-loop-report
+    ranges:                    # each number's valid interval (see the format note at the top)
+      seed:                                 "[0, inf)"
+      torch_threads:                        "[1, inf)"
+      policy.norm_clip:                     "(0, inf)"
+      policy.norm_eps:                      "(0, inf)"
+      policy.min_std:                       "(0, inf)"
+      flygm.channels:                       "[1, inf)"
+      flygm.rounds:                         "[1, inf)"
+      flygm.enc_dim:                        "[1, inf)"
+      flygm.descriptor_dim:                 "[0, inf)"
+      flygm.psi_hidden:                     "[1, inf)"
+      flygm.dec_hidden:                     "[1, inf)"
+      mlp.hidden:                           "[1, inf)"
+      snn.widths:                           "[1, inf)"
+      snn.tau:                              "(0, inf)"
+      snn.v_threshold:                      "(0, inf)"
+      snn.v_reset:                          "(-inf, inf)"
+      snn.surrogate_alpha:                  "(0, inf)"
+      gnn:                                  "[1, inf)"
+      train.epochs:                         "[1, inf)"
+      train.batch_size:                     "[1, inf)"
+      train.seq_len:                        "[1, inf)"
+      train.burn_in:                        "[0, inf)"
+      train.lr:                             "(0, inf)"
+      train.weight_decay:                   "[0, inf)"
+      train.grad_clip:                      "(0, inf)"
+      train.alpha:                          "[0, inf)"
+      train.lambda0:                        "[0, inf)"
+      train.lambda_steps:                   "(0, inf)"
+      train.plateau_factor:                 "(0, 1)"
+      train.plateau_patience:               "[0, inf)"
+      train.plateau_threshold:              "[0, inf)"
+      train.min_lr:                         "[0, inf)"
+      train.val_fraction:                   "[0, 1)"
+      train.split_seed:                     "[0, inf)"
+      train.max_sequences_per_epoch:        "[0, inf)"
+      train.max_val_sequences:              "[0, inf)"
+      train.closed_loop_every:              "[0, inf)"
+      train.ema:                            "[0, 1)"
+      train.batch_parts:                    "[1, 2]"
+      dagger.rounds:                        "[0, inf)"
+      dagger.episodes_per_task:             "[1, inf)"
+      dagger.beta:                          "[0, 1]"
+      dagger.beta_decay:                    "[0, 1]"
+      dagger.epochs_per_round:              "[1, inf)"
+      dagger.min_steps:                     "[1, inf)"
+      dagger.seed:                          "[0, inf)"
+      dagger.focus:                         "[0, inf)"
+      closed_loop.num_envs:                 "[1, inf)"
+      closed_loop.bank.per_command:         "[1, inf)"
+      closed_loop.bank.spacing:             "[1, inf)"
+      closed_loop.bank.seed:                "[0, inf)"
+      closed_loop.check.episodes_per_task:  "[1, inf)"
+      closed_loop.check.seed:               "[0, inf)"
+      closed_loop.report.episodes_per_task: "[1, inf)"
+      closed_loop.report.seed:              "[0, inf)"
 
   # ---------------------------------------------------------------- PPO after imitation (paper Sec. 3.2, App. A)
   ppo:
@@ -371,6 +498,40 @@ stages:
         norm_reward: true      # CleanRL: NormalizeReward(gamma)
         reward_clip: 10.0      # CleanRL
         update_obs_norm: true  # paper App. A: RunningNorm "operates online and is updated during training" … → parameters.md#ppo-train-update-obs-norm
+    ranges:                    # each number's valid interval (see the format note at the top)
+      seed:                     "[0, inf)"
+      torch_threads:            "[1, inf)"
+      bank.per_command:         "[1, inf)"
+      bank.spacing:             "[1, inf)"
+      bank.seed:                "[0, inf)"
+      value.hidden:             "[1, inf)"
+      eval.episodes_per_task:   "[1, inf)"
+      eval.seed:                "[0, inf)"
+      train.num_envs:           "[1, inf)"
+      train.rollout_steps:      "[1, inf)"
+      train.seq_len:            "[1, inf)"
+      train.iterations:         "[1, inf)"
+      train.segment_iterations: "[1, inf)"
+      train.epochs:             "[1, inf)"
+      train.minibatches:        "[1, inf)"
+      train.gamma:              "[0, 1]"
+      train.gae_lambda:         "[0, 1]"
+      train.clip:               "(0, inf)"
+      train.value_clip:         "[0, inf)"
+      train.vf_coef:            "[0, inf)"
+      train.ent_coef:           "[0, inf)"
+      train.max_grad_norm:      "(0, inf)"
+      train.actor_lr:           "(0, inf)"
+      train.critic_lr:          "(0, inf)"
+      train.weight_decay:       "[0, inf)"
+      train.plateau_factor:     "(0, 1)"
+      train.plateau_patience:   "[0, inf)"
+      train.plateau_threshold:  "[0, inf)"
+      train.min_lr:             "[0, inf)"
+      train.target_kl:          "[0, inf)"
+      train.critic_warmup:      "[0, inf)"
+      train.kl_to_il:           "[0, inf)"
+      train.reward_clip:        "(0, inf)"
 
   # ---------------------------------------------------------------- evaluation (paper Sec. 4, Table 1)
   eval_expert:
@@ -403,6 +564,16 @@ stages:
         mirror_turns: true     # our choice: each turn also to the right (psi -> -psi), as trained (rollouts.mirror_turns)
         episodes: 8            # per condition and checkpoint, each from its own start … → parameters.md#eval-expert-spec-episodes
         seed: 5000             # our choice: episode seeds apart from training (ppo.eval 1000, il.closed_loop 1000-3000)
+    ranges:                    # each number's valid interval (see the format note at the top)
+      num_envs:                 "[1, inf)"
+      bank.per_command:         "[1, inf)"
+      bank.spacing:             "[1, inf)"
+      bank.seed:                "[0, inf)"
+      spec.conditions.v:        "[0, inf)"
+      spec.conditions.psi:      "(-inf, inf)"
+      spec.conditions.schedule: "(-inf, inf)"
+      spec.episodes:            "[1, inf)"
+      spec.seed:                "[0, inf)"
 
   eval:
     desc: every trained model and seed, after IL and after PPO, in closed loop on the evaluation conditions (deterministic mean action); per-episode rows and
@@ -424,6 +595,11 @@ stages:
         models: [flygm, erdos_renyi]   # paper: FlyGM and the Erdos-Renyi control
         condition: composite           # paper App. E: one long composite sequence … → parameters.md#eval-states-condition
         max_steps: 340                 # paper Fig. 6b: 0-680 ms at the 2 ms control step; at v783 size 139,255 x 32 x 340 F16 = 3.0 GB per instance
+    ranges:                    # each number's valid interval (see the format note at the top)
+      seed:             "[0, inf)"
+      torch_threads:    "[1, inf)"
+      num_envs:         "[1, inf)"
+      states.max_steps: "[1, inf)"
 
   # ---------------------------------------------------------------- snapshots (paper Figs. 4-6: the fly at chosen moments)
   snapshots:
@@ -439,6 +615,12 @@ stages:
       frames: 6                # our choice: moments per strip, evenly spaced over the horizon (first to last step)
       size: [320, 240]         # our choice: pixels per frame (MuJoCo's default offscreen buffer is 640 x 480)
       camera: {distance: 7.0, azimuth_deg: 120, elevation_deg: -30}   # our choice: mm from the thorax … → parameters.md#snapshots-camera
+    ranges:                    # each number's valid interval (see the format note at the top)
+      frames:               "[1, inf)"
+      size:                 "[1, inf)"
+      camera.distance:      "(0, inf)"
+      camera.azimuth_deg:   "[-360, 360]"
+      camera.elevation_deg: "[-90, 90]"
 
   # ---------------------------------------------------------------- tables (paper Table 1, App. F, G, H)
   tables:
@@ -467,6 +649,13 @@ stages:
         similarity: literal    # paper App. E as written (adds the normalised distance d); also affinity … → parameters.md#figures-representation-similarity
         seed: 0                # our choice: the downsampling's seed
     publish: figures
+    ranges:                    # each number's valid interval (see the format note at the top)
+      representation.clip_low:    "[0, 100]"
+      representation.clip_high:   "[0, 100]"
+      representation.caps:        "[1, inf)"
+      representation.default_cap: "[1, inf)"
+      representation.beta:        "[0, 1]"
+      representation.seed:        "[0, inf)"
 
   # ---------------------------------------------------------------- report (the study in the paper's order)
   report:

@@ -10,6 +10,7 @@ pub mod graph;
 pub mod pipeline;
 pub mod experiment;
 pub mod value;
+pub mod range;
 pub mod code_id;
 pub mod env_facts;
 pub mod hash;

@@ -14,6 +14,7 @@
 //!     env: [flygym]                # environment facts beyond the automatic ones
 //!     publish: figures             # copy outputs there after a run
 //!     resources: {cpus: 2, mem: 6G}  # what a Slurm job of it asks for (never in a key)
+//!     ranges: {lr: (0, inf)}       # each number's valid range (crate::range; never in a key)
 //! executor: {kind: local}          # or slurm (see [`crate::executor`])
 //! profiles:
 //!   toy: {il.lr: 1.0e-3, il.matrix.seed: [1], connectome.deps: [synthetic]}
@@ -21,6 +22,7 @@
 
 use crate::executor::ExecutorConfig;
 use crate::experiment::Experiment;
+use crate::range::{self, Range, Violation};
 use crate::value::Value;
 use indexmap::IndexMap;
 use serde::Deserialize;
@@ -93,6 +95,9 @@ pub struct Stage {
     pub deps: Vec<String>,
     /// Resolved parameters.
     pub params: BTreeMap<String, Value>,
+    /// The valid range of each numeric parameter (its `ranges:` block), checked on load.
+    pub ranges: Vec<ParamRange>,
+    param_spans: BTreeMap<String, Span>,
     /// Matrix axes in file order with their values.
     pub matrix: Vec<(String, Vec<Value>)>,
     /// Environment facts declared to enter its key.
@@ -108,6 +113,18 @@ pub struct Stage {
     pub span: Span,
     deps_spans: Vec<Span>,
     matrix_span: Span,
+}
+
+/// One entry of a stage's `ranges:` block: the numbers at `path` (a parameter, a dotted path
+/// into one, or a matrix axis) must lie in `range`.
+#[derive(Debug, Clone)]
+pub struct ParamRange {
+    /// Dotted path: `train.lr`, `hidden` (every element of a list), `seed` (a matrix axis).
+    pub path: String,
+    /// The interval.
+    pub range: Range,
+    /// Where it is declared.
+    pub span: Span,
 }
 
 /// A parsed, validated pipeline for one profile.
@@ -169,6 +186,8 @@ struct RawStage {
     enabled: Option<bool>,
     #[serde(default)]
     resources: Option<Spanned<IndexMap<String, Spanned<Value>>>>,
+    #[serde(default)]
+    ranges: IndexMap<String, Spanned<String>>,
 }
 
 impl Pipeline {
@@ -211,6 +230,7 @@ impl Pipeline {
         for (sname, rs) in &raw.stages {
             stages.push(convert_stage(sname, rs).map_err(|(span, m)| err(Some(span), m))?);
         }
+        inherit_reference_ranges(&mut stages);
         let mut executor = ExecutorConfig::default();
         if let Some(block) = &raw.executor {
             for (k, v) in &block.value {
@@ -277,6 +297,9 @@ impl Pipeline {
         let p = Pipeline { file: file.to_path_buf(), root, profile, profiles, default_profile, stages, executor, experiment };
         let mut p = p;
         resolve_references(&mut p.stages).map_err(|(span, m)| err(Some(span), m))?;
+        for s in &p.stages {
+            s.check_ranges().map_err(|(span, m)| err(Some(span), m))?;
+        }
         p.validate_graph().map_err(|(span, m)| err(Some(span), m))?;
         Ok(p)
     }
@@ -383,7 +406,7 @@ pub(crate) fn yaml_message(e: &serde_saphyr::Error) -> String {
     }
 }
 
-const STAGE_KEYS: &[&str] = &["desc", "bin", "cmd", "code", "deps", "params", "matrix", "env", "publish", "enabled", "resources"];
+const STAGE_KEYS: &[&str] = &["desc", "bin", "cmd", "code", "deps", "params", "matrix", "env", "publish", "enabled", "resources", "ranges"];
 
 fn convert_stage(name: &str, rs: &Spanned<RawStage>) -> Result<Stage, (Span, String)> {
     let span = Span::from(rs);
@@ -421,6 +444,16 @@ fn convert_stage(name: &str, rs: &Spanned<RawStage>) -> Result<Stage, (Span, Str
             matrix.push((axis.clone(), values.value.clone()));
         }
     }
+    let mut ranges = Vec::new();
+    for (path, text) in &r.ranges {
+        let span = Span::from(text);
+        let range = Range::parse(&text.value).map_err(|m| (span, format!("stage `{name}`: ranges: `{path}`: {m}")))?;
+        let head = path.split('.').next().unwrap_or_default();
+        if !params.contains_key(head) && !matrix.iter().any(|(a, _)| a == path) {
+            return Err((span, format!("stage `{name}`: ranges: `{path}` names no parameter or matrix axis")));
+        }
+        ranges.push(ParamRange { path: path.clone(), range, span });
+    }
     if let Some(p) = &r.publish {
         if p.value.is_empty() || Path::new(&p.value).is_absolute() || p.value.split('/').any(|c| c == ".." || c.is_empty()) {
             return Err((p.into(), format!("stage `{name}`: `publish` must be a relative folder inside the project")));
@@ -434,6 +467,8 @@ fn convert_stage(name: &str, rs: &Spanned<RawStage>) -> Result<Stage, (Span, Str
         deps: r.deps.iter().map(|d| d.value.clone()).collect(),
         deps_spans: r.deps.iter().map(Span::from).collect(),
         params,
+        ranges,
+        param_spans: r.params.iter().map(|(k, v)| (k.clone(), Span::from(v))).collect(),
         matrix,
         env: r.env.clone(),
         publish: r.publish.as_ref().map(|p| p.value.clone()),
@@ -496,7 +531,7 @@ fn apply_override(stages: &mut [Stage], key: &str, v: Value, span: Option<Span>)
         };
         check_axis_values(sname, axis, &values).map_err(|m| (span, m))?;
         slot.1 = values;
-        return Ok(());
+        return stage.check_ranges_under(axis).map_err(|m| (span, m));
     }
     if rest == "resources" {
         // A mapping merges field by field into the stage's own.
@@ -554,12 +589,73 @@ fn apply_override(stages: &mut [Stage], key: &str, v: Value, span: Option<Span>)
         };
         walked = format!("{walked}.{seg}");
     }
-    let proto = match reference(target) {
-        Some((rs, rp)) => lookup(&snapshot, rs, rp).cloned().unwrap_or(Value::Null),
-        None => target.clone(),
-    };
-    *target = v.coerce_to(&proto).map_err(|m| (span, format!("`{key}`: {m}")))?;
-    Ok(())
+    *target = v.coerce_to(&type_prototype(target, &snapshot, 0)).map_err(|m| (span, format!("`{key}`: {m}")))?;
+    stage.check_ranges_under(rest).map_err(|m| (span, m))
+}
+
+impl Stage {
+    /// What the numbers at `r.path` (a parameter path or a matrix axis) make of range `r`.
+    fn range_violation(&self, r: &ParamRange) -> Result<(), Violation> {
+        if let Some((_, values)) = self.matrix.iter().find(|(a, _)| *a == r.path) {
+            return range::check(&Value::List(values.clone()), &[], &r.range);
+        }
+        let parts: Vec<&str> = r.path.split('.').collect();
+        match self.params.get(parts[0]) {
+            Some(v) => range::check(v, &parts[1..], &r.range),
+            None => Err(Violation::Missing),
+        }
+    }
+
+    fn outside_message(&self, r: &ParamRange, x: &str) -> String {
+        format!("`{}.{}`: {x} is outside its range {}", self.name, r.path, r.range)
+    }
+
+    /// After an override of `path`: a number it set outside a declared range (the override's
+    /// place is the caller's to name; declaration errors wait for [`Stage::check_ranges`]).
+    fn check_ranges_under(&self, path: &str) -> Result<(), String> {
+        let overlaps = |a: &str, b: &str| a == b || a.strip_prefix(b).is_some_and(|t| t.starts_with('.')) || b.strip_prefix(a).is_some_and(|t| t.starts_with('.'));
+        for r in self.ranges.iter().filter(|r| overlaps(&r.path, path)) {
+            if let Err(Violation::Outside(x)) = self.range_violation(r) {
+                return Err(self.outside_message(r, &x));
+            }
+        }
+        Ok(())
+    }
+
+    /// Every declared range against the final values: a number outside is named at the place
+    /// of its parameter (or matrix), a range that names nothing or a non-number at its own.
+    fn check_ranges(&self) -> Result<(), (Span, String)> {
+        for r in &self.ranges {
+            match self.range_violation(r) {
+                Ok(()) => {}
+                Err(Violation::Outside(x)) => {
+                    let head = r.path.split('.').next().unwrap_or_default();
+                    let at = self.param_spans.get(head).copied().unwrap_or(self.matrix_span);
+                    return Err((at, self.outside_message(r, &x)));
+                }
+                Err(Violation::Missing) => return Err((r.span, format!("stage `{}`: ranges: `{}` names no parameter", self.name, r.path))),
+                Err(Violation::NotNumeric(what)) => {
+                    return Err((r.span, format!("stage `{}`: ranges: `{}` is {what}, not a number", self.name, r.path)))
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The value an override is type-checked against: `v` with every `${STAGE.KEY}` reference in it
+/// (at any depth, following chains) replaced by what it names, so that an override gets the type
+/// of the value a run would see.
+fn type_prototype(v: &Value, snapshot: &[(String, BTreeMap<String, Value>)], depth: usize) -> Value {
+    if depth > 16 {
+        return Value::Null;
+    }
+    match (reference(v), v) {
+        (Some((rs, rp)), _) => lookup(snapshot, rs, rp).map(|t| type_prototype(t, snapshot, depth + 1)).unwrap_or(Value::Null),
+        (None, Value::Map(m)) => Value::Map(m.iter().map(|(k, x)| (k.clone(), type_prototype(x, snapshot, depth))).collect()),
+        (None, Value::List(l)) => Value::List(l.iter().map(|x| type_prototype(x, snapshot, depth)).collect()),
+        (None, other) => other.clone(),
+    }
 }
 
 /// `"${STAGE.KEY}"` (or `${STAGE.KEY.SUBKEY}`): a parameter that takes another stage's parameter
@@ -579,6 +675,44 @@ fn lookup<'a>(stages: &'a [(String, BTreeMap<String, Value>)], stage: &str, path
         v = m.get(p)?;
     }
     Some(v)
+}
+
+/// A parameter written as `${STAGE.KEY}` takes the ranges declared for what it names (re-rooted
+/// at its own path), unless it declares its own; chains follow.
+fn inherit_reference_ranges(stages: &mut [Stage]) {
+    fn refs(v: &Value, at: &str, out: &mut Vec<(String, String, String)>) {
+        if let Some((rs, rp)) = reference(v) {
+            out.push((at.to_string(), rs.to_string(), rp.to_string()));
+        } else if let Value::Map(m) = v {
+            for (k, x) in m {
+                refs(x, &format!("{at}.{k}"), out);
+            }
+        }
+    }
+    for _round in 0..4 {
+        let mut added = Vec::new();
+        for (i, s) in stages.iter().enumerate() {
+            let mut found = Vec::new();
+            for (k, v) in &s.params {
+                refs(v, k, &mut found);
+            }
+            for (at, rs, rp) in found {
+                let Some(t) = stages.iter().find(|t| t.name == rs) else { continue };
+                for r in t.ranges.iter().filter(|r| range::covers(rp.as_str(), &r.path) || range::covers(&r.path, &rp)) {
+                    let path = if r.path.len() > rp.len() { format!("{at}{}", &r.path[rp.len()..]) } else { at.clone() };
+                    if !s.ranges.iter().any(|o| o.path == path) && !added.iter().any(|(j, o): &(usize, ParamRange)| *j == i && o.path == path) {
+                        added.push((i, ParamRange { path, range: r.range.clone(), span: r.span }));
+                    }
+                }
+            }
+        }
+        if added.is_empty() {
+            return;
+        }
+        for (i, r) in added {
+            stages[i].ranges.push(r);
+        }
+    }
 }
 
 /// Replaces every `${STAGE.KEY}` reference by the value it names (after the profile and every
@@ -668,7 +802,7 @@ mod tests {
 
     #[test]
     fn references_take_the_named_value_after_every_override() {
-        let t = "version: 1\nstages:\n  a:\n    bin: a\n    params: {radius: 0.99}\n  b:\n    bin: b\n    params: {op: {target: \"${a.radius}\", n: 3}, same: \"${b.op.target}\"}\nprofiles:\n  demo: {}\n  low: {a.radius: 0.5}\n";
+        let t = "version: 1\nstages:\n  a:\n    bin: a\n    params: {radius: 0.99}\n    ranges: {radius: \"(0, 1]\"}\n  b:\n    bin: b\n    params: {op: {target: \"${a.radius}\", n: 3}, same: \"${b.op.target}\"}\nprofiles:\n  demo: {}\n  low: {a.radius: 0.5}\n";
         let with = |profile: &str, cli: &[&str]| {
             let cli: Vec<String> = cli.iter().map(|s| s.to_string()).collect();
             Pipeline::parse(t, "pipeline.yaml", Path::new("/p/pipeline.yaml"), Some(profile), &cli)
@@ -686,7 +820,11 @@ mod tests {
         );
         let bad = t.replace("${a.radius}", "${a.nope}");
         let e = Pipeline::parse(&bad, "pipeline.yaml", Path::new("/p/pipeline.yaml"), Some("demo"), &[]).unwrap_err();
-        assert_eq!(e.to_string(), "pipeline.yaml:7:5: `b.op.target` refers to `a.nope`, which is no parameter");
+        assert_eq!(e.to_string(), "pipeline.yaml:8:5: `b.op.target` refers to `a.nope`, which is no parameter");
+        // A reference takes the range of what it names, for an override of either.
+        assert_eq!(with("demo", &["b.op.target=2"]).unwrap_err().to_string(), "-S: `b.op.target=2`: `b.op.target`: 2.0 is outside its range (0, 1]");
+        assert_eq!(with("demo", &["b.same=0"]).unwrap_err().to_string(), "-S: `b.same=0`: `b.same`: 0.0 is outside its range (0, 1]", "a chain");
+        assert_eq!(with("demo", &["a.radius=1.5"]).unwrap_err().to_string(), "-S: `a.radius=1.5`: `a.radius`: 1.5 is outside its range (0, 1]");
     }
 
     #[test]
@@ -710,6 +848,39 @@ mod tests {
     }
 
     #[test]
+    fn numbers_outside_their_declared_range_are_refused_where_they_are_written() {
+        let t = "version: 1\nstages:\n  a:\n    bin: a\n    params:\n      train: {lr: 1.0e-4, ema: 0.9}\n      hidden: [8, 8]\n    matrix: {seed: [1, 2]}\n    ranges:\n      train.lr: (0, inf)\n      train.ema: \"[0, 1)\"\n      hidden: \"[1, inf)\"\n      seed: \"[0, inf)\"\nprofiles:\n  demo: {}\n  bad: {a.train: {ema: 1.5}}\n";
+        let load = |text: &str, profile: &str, cli: &[&str]| {
+            let cli: Vec<String> = cli.iter().map(|s| s.to_string()).collect();
+            Pipeline::parse(text, "pipeline.yaml", Path::new("/p/pipeline.yaml"), Some(profile), &cli).map_err(|e| e.to_string())
+        };
+        assert_eq!(load(t, "demo", &[]).unwrap().stage("a").unwrap().ranges.len(), 4);
+        assert!(load(t, "demo", &["a.train.lr=3e-4", "a.hidden=[1, 2]", "a.matrix.seed=[0]"]).is_ok());
+        for (cli, want) in [
+            ("a.train={lr: -1}", "-S: `a.train={lr: -1}`: `a.train.lr`: -1.0 is outside its range (0, inf)"),
+            ("a.train.lr=0", "-S: `a.train.lr=0`: `a.train.lr`: 0.0 is outside its range (0, inf)"),
+            ("a.hidden=[8, 0]", "-S: `a.hidden=[8, 0]`: `a.hidden`: 0 is outside its range [1, inf)"),
+            ("a.matrix.seed=[-1]", "-S: `a.matrix.seed=[-1]`: `a.seed`: -1 is outside its range [0, inf)"),
+        ] {
+            assert_eq!(load(t, "demo", &[cli]).unwrap_err(), want);
+        }
+        assert_eq!(load(t, "bad", &[]).unwrap_err(), "pipeline.yaml:16:18: `a.train.ema`: 1.5 is outside its range [0, 1)", "a profile's entry");
+        let e = crate::experiment::Experiment::parse("question: q\noverrides:\n  a.train.lr: -2\n", "x", "experiments/x.yaml").unwrap();
+        let err = Pipeline::parse_with(t, "pipeline.yaml", Path::new("/p/pipeline.yaml"), Some("demo"), Some(&e), &[]).unwrap_err();
+        assert_eq!(err.to_string(), "experiments/x.yaml:3:15: `a.train.lr`: -2.0 is outside its range (0, inf)", "an experiment's entry");
+        for (from, to, want) in [
+            ("lr: 1.0e-4", "lr: -1.0e-4", "pipeline.yaml:6:14: `a.train.lr`: -1e-4 is outside its range (0, inf)"),
+            ("train.lr: (0, inf)", "train.lr: (0, 1", "pipeline.yaml:10:17: stage `a`: ranges: `train.lr`: range `(0, 1`: it must end with `]` or `)` (write it like `[0, 1]`, `(0, inf)` or `[1, inf)`)"),
+            ("train.lr: (0, inf)", "train.lrr: (0, inf)", "pipeline.yaml:10:18: stage `a`: ranges: `train.lrr` names no parameter"),
+            ("train.lr: (0, inf)", "tran.lr: (0, inf)", "pipeline.yaml:10:16: stage `a`: ranges: `tran.lr` names no parameter or matrix axis"),
+            ("hidden: [8, 8]", "hidden: [8, x]", "pipeline.yaml:12:15: stage `a`: ranges: `hidden` is string x, not a number"),
+        ] {
+            assert_eq!(load(&t.replace(from, to), "demo", &[]).unwrap_err(), want);
+        }
+        assert!(load(t, "demo", &["a.ranges={}"]).unwrap_err().contains("only parameters"), "ranges are not overridable");
+    }
+
+    #[test]
     fn cli_override_type_error() {
         let e = Pipeline::parse(GOOD, "pipeline.yaml", Path::new("/p/pipeline.yaml"), None, &["a.lr=fast".into()]).unwrap_err();
         assert_eq!(e.to_string(), "-S: `a.lr=fast`: `a.lr`: expected float (like the default 1e-4), found string fast");
@@ -720,7 +891,7 @@ mod tests {
         for (text, want) in [
             (
                 "version: 1\nstages:\n  a:\n    bin: a\n    dpes: [b]\n",
-                "pipeline.yaml:5:5: unknown field `dpes`, expected one of desc, bin, cmd, code, deps, params, matrix, env, publish, enabled, resources",
+                "pipeline.yaml:5:5: unknown field `dpes`, expected one of desc, bin, cmd, code, deps, params, matrix, env, publish, enabled, resources, ranges",
             ),
             ("version: 1\nstages:\n  a:\n    bin: a\n    deps: 3\n", "pipeline.yaml:5:11: expected sequence start"),
             ("version: one\nstages: {}\n", "pipeline.yaml:1:10: invalid u32"),

@@ -82,6 +82,27 @@ impl Value {
             (Value::Str(_), Value::Bool(b)) => Ok(Value::Str(b.to_string())),
             (Value::Null, v) => Ok(v),
             (_, Value::Null) => Ok(Value::Null),
+            (Value::List(d), Value::List(items)) if !d.is_empty() && d.iter().all(|x| matches!(x, Value::Map(_))) => {
+                // A list of mappings (conditions, pillars): items may differ in their keys, so each
+                // key is typed by the first default item that has it, and nothing is filled in.
+                let mut out = Vec::new();
+                for (i, item) in items.into_iter().enumerate() {
+                    let Value::Map(m) = item else { return Err(format!("item {}: expected mapping, found {} {item}", i + 1, item.type_name())) };
+                    let mut typed = BTreeMap::new();
+                    for (k, v) in m {
+                        let proto = d.iter().find_map(|p| match p { Value::Map(pm) => pm.get(&k), _ => None });
+                        let Some(proto) = proto else {
+                            let mut keys: Vec<&str> = d.iter().flat_map(|p| match p { Value::Map(pm) => pm.keys().map(String::as_str).collect(), _ => vec![] }).collect();
+                            keys.sort_unstable();
+                            keys.dedup();
+                            return Err(format!("item {}: unknown key `{k}` (declared: {})", i + 1, keys.join(", ")));
+                        };
+                        typed.insert(k.clone(), v.coerce_to(proto).map_err(|e| format!("item {}: key `{k}`: {e}", i + 1))?);
+                    }
+                    out.push(Value::Map(typed));
+                }
+                Ok(Value::List(out))
+            }
             (Value::List(d), Value::List(items)) => match d.first() {
                 Some(proto) => items.into_iter().map(|v| v.coerce_to(proto)).collect::<Result<_, _>>().map(Value::List),
                 None => Ok(Value::List(items)),
@@ -221,6 +242,17 @@ mod tests {
         assert_eq!(Value::Int(5).coerce_to(&Value::Str("x".into())), Ok(Value::Str("5".into())));
         let l = Value::List(vec![Value::Int(1), Value::Int(2)]);
         assert_eq!(l.coerce_to(&Value::List(vec![Value::Float(0.0)])), Ok(Value::List(vec![Value::Float(1.0), Value::Float(2.0)])));
+    }
+
+    #[test]
+    fn list_items_that_are_mappings_keep_their_own_keys() {
+        let d = Value::parse_cli("[{name: a, v: 2, psi: 0}, {name: c, schedule: [[0.16, 3, 0]]}]").unwrap();
+        let o = Value::parse_cli("[{name: x, schedule: [[1, 2, 3]]}, {name: z, v: 3}]").unwrap();
+        assert_eq!(o.coerce_to(&d).unwrap(), Value::parse_cli("[{name: x, schedule: [[1.0, 2.0, 3.0]]}, {name: z, v: 3}]").unwrap(), "no key of another item filled in");
+        let bad = Value::parse_cli("[{name: x, speed: 1}]").unwrap();
+        assert_eq!(bad.coerce_to(&d).unwrap_err(), "item 1: unknown key `speed` (declared: name, psi, schedule, v)");
+        let bad = Value::parse_cli("[{name: x}, {v: fast}]").unwrap();
+        assert_eq!(bad.coerce_to(&d).unwrap_err(), "item 2: key `v`: expected integer (like the default 2), found string fast");
     }
 
     #[test]
