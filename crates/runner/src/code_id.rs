@@ -4,7 +4,9 @@
 //! every workspace package it depends on (through `Cargo.lock`, transitively) with the content
 //! of its sources (every file of its folder but `tests/`, `benches/`, `examples/`: `Cargo.toml`,
 //! `build.rs`, `src/`, and e.g. the C++ a build script compiles), and the locked name, version
-//! and checksum of every registry crate in that closure. Editing a library only the model uses
+//! and checksum of every registry crate in that closure. Dev-dependencies are not in it (Cargo.lock
+//! lists them beside the others; the package's `Cargo.toml` tells them apart): a test that uses
+//! the runner does not make the runner part of a stage. Editing a library only the model uses
 //! reruns the model's stages and nothing else; editing a test, a bench or an example does not
 //! rerun anything. For a `cmd` stage it is the
 //! content of the files listed in `code`.
@@ -45,6 +47,22 @@ impl CodeRecord {
 struct Package {
     dir: PathBuf,
     bins: Vec<String>,
+    /// Packages it depends on only for its tests, benches and examples.
+    dev_only: BTreeSet<String>,
+}
+
+/// The package names in a manifest's dependency tables of `kind` (`dependencies`,
+/// `dev-dependencies`, `build-dependencies`), platform-specific tables included; a renamed
+/// dependency by its `package`.
+fn dependency_names(t: &toml::Table, kind: &str) -> BTreeSet<String> {
+    let mut tables: Vec<&toml::Table> = t.get(kind).and_then(|d| d.as_table()).into_iter().collect();
+    if let Some(targets) = t.get("target").and_then(|x| x.as_table()) {
+        tables.extend(targets.values().filter_map(|p| p.get(kind).and_then(|d| d.as_table())));
+    }
+    tables
+        .into_iter()
+        .flat_map(|d| d.iter().map(|(k, v)| v.get("package").and_then(|p| p.as_str()).unwrap_or(k).to_string()))
+        .collect()
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -136,7 +154,9 @@ impl Workspace {
             if bins.is_empty() && dir.join("src/main.rs").exists() {
                 bins.push(name.clone());
             }
-            packages.insert(name, Package { dir, bins });
+            let linked: BTreeSet<String> = dependency_names(&t, "dependencies").union(&dependency_names(&t, "build-dependencies")).cloned().collect();
+            let dev_only = dependency_names(&t, "dev-dependencies").difference(&linked).cloned().collect();
+            packages.insert(name, Package { dir, bins, dev_only });
         }
         let lock_path = root.join("Cargo.lock");
         let lock = if lock_path.exists() {
@@ -184,7 +204,11 @@ impl Workspace {
                 continue;
             }
             closure.push(p);
+            let dev_only = self.packages.get(&p.name).filter(|_| p.source.is_none()).map(|w| &w.dev_only);
             for d in &p.dependencies {
+                if dev_only.is_some_and(|dev| dev.contains(d.split(' ').next().unwrap_or(d))) {
+                    continue;
+                }
                 if let Some(q) = resolve(d) {
                     stack.push(q);
                 }

@@ -315,7 +315,8 @@ fn mini_workspace() -> Project {
     w("crates/liba/tests/t.rs", "#[test] fn t() {}\n");
     w("crates/stagex/Cargo.toml", "[package]\nname = \"stage-x\"\n[[bin]]\nname = \"x\"\npath = \"src/main.rs\"\n");
     w("crates/stagex/src/main.rs", "fn main() { liba::f() }\n");
-    w("crates/stagey/Cargo.toml", "[package]\nname = \"stage-y\"\n[[bin]]\nname = \"y\"\npath = \"src/main.rs\"\n");
+    // y uses liba in its tests only: liba is not part of y's code.
+    w("crates/stagey/Cargo.toml", "[package]\nname = \"stage-y\"\n[[bin]]\nname = \"y\"\npath = \"src/main.rs\"\n[dev-dependencies]\nliba = { path = \"../liba\" }\n");
     w("crates/stagey/src/main.rs", "fn main() {}\n");
     w("Cargo.lock", &lock_text("1.0.0"));
     w("env.json", r#"{"rustc": "1.95.0", "platform": "x86_64-linux"}"#);
@@ -325,7 +326,7 @@ fn mini_workspace() -> Project {
 
 fn lock_text(serde: &str) -> String {
     format!(
-        "version = 4\n\n[[package]]\nname = \"liba\"\nversion = \"0.1.0\"\n\n[[package]]\nname = \"serde\"\nversion = \"{serde}\"\nsource = \"registry+https://github.com/rust-lang/crates.io-index\"\nchecksum = \"00ff\"\n\n[[package]]\nname = \"stage-x\"\nversion = \"0.1.0\"\ndependencies = [\n \"liba\",\n \"serde\",\n]\n\n[[package]]\nname = \"stage-y\"\nversion = \"0.1.0\"\n"
+        "version = 4\n\n[[package]]\nname = \"liba\"\nversion = \"0.1.0\"\n\n[[package]]\nname = \"serde\"\nversion = \"{serde}\"\nsource = \"registry+https://github.com/rust-lang/crates.io-index\"\nchecksum = \"00ff\"\n\n[[package]]\nname = \"stage-x\"\nversion = \"0.1.0\"\ndependencies = [\n \"liba\",\n \"serde\",\n]\n\n[[package]]\nname = \"stage-y\"\nversion = \"0.1.0\"\ndependencies = [\n \"liba\",\n]\n"
     )
 }
 
