@@ -37,14 +37,16 @@ impl Project {
         self.dir.path()
     }
 
+    /// The runner as a command in this project (not started).
+    pub fn command(&self, args: &[&str]) -> Command {
+        let mut c = Command::new(repo().join("target/release/flypipe"));
+        c.current_dir(self.path()).args(args).env("CI", "1");
+        c
+    }
+
     /// Runs the runner with `args`; returns (exit code, stdout + stderr).
     pub fn flypipe(&self, args: &[&str]) -> (i32, String) {
-        let o = Command::new(repo().join("target/release/flypipe"))
-            .current_dir(self.path())
-            .args(args)
-            .env("CI", "1")
-            .output()
-            .expect("start flypipe");
+        let o = self.command(args).output().expect("start flypipe");
         (o.status.code().unwrap_or(-1), format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr)))
     }
 
@@ -71,6 +73,11 @@ impl Project {
     pub fn entry(&self, key: &str) -> PathBuf {
         self.path().join("cache/entries").join(key)
     }
+}
+
+/// The instances a run started (its `run     NAME` lines), in order.
+pub fn ran(text: &str) -> Vec<String> {
+    text.lines().filter_map(|l| l.strip_prefix("run     ")).map(|s| s.trim().to_string()).collect()
 }
 
 impl Default for Project {

@@ -4,12 +4,36 @@
 use flypipe_e2e::{chromium, python, slurm_cluster, Project};
 use std::path::Path;
 use std::process::Command;
+use std::sync::OnceLock;
+
+mod toy_faults;
+
+/// The toy study, run once from an empty cache, for every test of this binary: the ones here
+/// read it; the fault tests (`toy_faults.rs`) compare their own projects' bytes with it. Its
+/// folder is removed when the test binary exits.
+pub fn clean_study() -> &'static Project {
+    static STUDY: OnceLock<Project> = OnceLock::new();
+    STUDY.get_or_init(|| {
+        let a = Project::new();
+        let text = a.ok(&["-p", "toy", "run", "all", "-j", "2"]);
+        assert!(text.contains(" 0 failed, 0 skipped"), "{text}");
+        extern "C" fn remove_study() {
+            if let Some(p) = STUDY.get() {
+                let _ = std::fs::remove_dir_all(p.path());
+            }
+        }
+        extern "C" {
+            fn atexit(f: extern "C" fn()) -> i32;
+        }
+        // SAFETY: registering a plain function with the C runtime.
+        unsafe { atexit(remove_study) };
+        a
+    })
+}
 
 #[test]
 fn toy_study_runs_is_cached_and_reproducible() {
-    let a = Project::new();
-    let text = a.ok(&["-p", "toy", "run", "all", "-j", "2"]);
-    assert!(text.contains(" 0 failed, 0 skipped"), "{text}");
+    let a = clean_study();
     let lock = a.lock();
     let instances = lock["instances"].as_object().expect("instances");
     assert!(!instances.is_empty());
@@ -40,7 +64,7 @@ fn toy_study_runs_is_cached_and_reproducible() {
             // The report states the run's wall times; the rest of it is the same.
             let text = |p: &Project, file: &str| flypipe_report::markdown::without_timing(&std::fs::read_to_string(p.path().join("report").join(file)).unwrap());
             for file in ["report.md", "report.html"] {
-                assert_eq!(text(&a, file), text(&b, file), "{file} differs beyond its timings");
+                assert_eq!(text(a, file), text(&b, file), "{file} differs beyond its timings");
             }
             continue;
         }
@@ -52,8 +76,7 @@ fn toy_study_runs_is_cached_and_reproducible() {
 
 #[test]
 fn toy_outputs_open_from_python() {
-    let p = Project::new();
-    p.ok(&["-p", "toy", "run", "all"]);
+    let p = clean_study();
     let mut dirs = Vec::new();
     for (name, inst) in p.lock()["instances"].as_object().unwrap() {
         dirs.push((name.clone(), p.entry(inst["key"].as_str().unwrap()).join("out")));

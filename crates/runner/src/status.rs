@@ -60,6 +60,9 @@ pub fn assess(project: &Project) -> Result<Vec<Assessment>> {
                 }
                 Lookup::Miss => {
                     let mut r = reasons(locked.map(|l| (&l.key, &l.record)), &key, &record, &[]);
+                    if let Some(q) = project.store.quarantined(&key) {
+                        r.insert(0, format!("cache entry was corrupt and is in quarantine ({}; `flypipe verify` says which file)", q.display()));
+                    }
                     if let Some(job) = crate::slurm_run::read_record(&project.store, &key) {
                         r.insert(0, format!("being built by Slurm job {} (submitted by {})", job.job, job.runner));
                     }

@@ -276,6 +276,12 @@ impl Store {
         }
     }
 
+    /// The latest quarantine folder of `key` (`cache/quarantine/KEY.N`), if it was ever moved there.
+    pub fn quarantined(&self, key: &str) -> Option<PathBuf> {
+        let q = self.root.join("quarantine");
+        (0..).map(|n| q.join(format!("{key}.{n}"))).take_while(|d| d.exists()).last()
+    }
+
     /// Moves an entry to `cache/quarantine/` (where `verify` and lookups put corrupt entries).
     pub fn quarantine(&self, key: &str) -> Result<PathBuf> {
         let q = self.root.join("quarantine");
