@@ -14,7 +14,7 @@ use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::ffi::OsStr;
 use std::os::unix::ffi::OsStrExt;
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 extern "C" {
@@ -108,7 +108,8 @@ fn killed_stages_and_a_killed_runner_resume_to_the_clean_bytes() {
         runs += 1;
         assert!(runs <= 80, "the study did not complete after {runs} runs; killed so far: {killed:?}");
         let log = p.path().join(format!("run{runs}.log"));
-        let mut child = p.command(&["-p", "toy", "run", "all", "-j", "2", "--plain"]).stdout(std::fs::File::create(&log).unwrap()).stderr(Stdio::null()).spawn().unwrap();
+        let out = std::fs::File::create(&log).unwrap();
+        let mut child = p.command(&["-p", "toy", "run", "all", "-j", "2", "--plain"]).stdout(out.try_clone().unwrap()).stderr(out).spawn().unwrap();
         let mut seen: HashMap<i32, Instant> = HashMap::new();
         let status = loop {
             if let Some(s) = child.try_wait().unwrap() {

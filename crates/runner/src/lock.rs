@@ -53,9 +53,8 @@ impl InstanceLock {
         if !flock(&file, op)? {
             return Ok(None);
         }
-        file.set_len(0)?;
-        file.rewind()?;
-        write!(file, "{} {}", std::process::id(), crate::env_facts::hostname())?;
+        // Who holds it, for messages only: a full disk must not keep a run from locking.
+        let _ = file.set_len(0).and_then(|_| file.rewind()).and_then(|_| write!(file, "{} {}", std::process::id(), crate::env_facts::hostname()));
         Ok(Some(InstanceLock { file, path: path.to_path_buf() }))
     }
 

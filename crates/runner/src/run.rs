@@ -126,6 +126,15 @@ pub fn run(project: &Project, opts: &RunOptions, ui: &Ui) -> Result<RunReport> {
             forced[i] = true;
         }
     }
+    if !opts.dry_run {
+        // The guard of the lock-file update exists before any stage writes, so that recording
+        // what did complete needs no new space on a disk the stages filled.
+        let guard = project.lock_guard();
+        if let Some(dir) = guard.parent() {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        }
+        std::fs::OpenOptions::new().create(true).append(true).open(&guard).with_context(|| format!("creating {}", guard.display()))?;
+    }
     let jobs = opts.jobs.max(1);
     let kind = opts.executor.unwrap_or(project.pipeline().executor.kind);
     let slurm = match kind {
