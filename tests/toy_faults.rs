@@ -263,8 +263,8 @@ fn in_mount_namespace(script: &str, cwd: &Path) -> Option<std::process::Output> 
 fn a_full_disk_fails_clearly_leaves_no_entry_and_a_rerun_with_space_succeeds() {
     let clean = clean_study();
     let p = Project::new();
-    // The connectome stages and the calibration (~0.7 MB) fit; the rollouts' dataset (1.5 MB)
-    // does not.
+    // `--until rollouts` runs calibrate (24 KB of outputs), which fits, and the rollouts (a 1.5 MB
+    // dataset), which does not.
     let runner = flypipe_e2e::repo().join("target/release/flypipe");
     let state = p.path().join("state");
     let script = format!(
@@ -311,9 +311,9 @@ cp -a cache/entries {state}/entries
     // The instances the full disk stopped come out with the clean run's bytes.
     let clean_hashes = hashes(clean);
     let got = hashes(&p);
-    for name in ["synthetic", "connectome", "controls", "calibrate", "rollouts"] {
+    for name in ["calibrate", "rollouts"] {
         assert_eq!(got[name], clean_hashes[name], "{name} after the full disk");
     }
     assert!(!read("room.tree").lines().any(|l| l.starts_with("./tmp/") || l.starts_with("./scratch/")), "{}", read("room.tree"));
-    eprintln!("full-disk test: failed on a 2 MiB cache: {failed:?}; rerun with room ok");
+    eprintln!("full-disk test: on a 1.5 MiB cache {failed:?} failed with ENOSPC, no entry or temporary folder left; rerun with room: the clean run's bytes");
 }

@@ -57,6 +57,7 @@ fn every_numeric_parameter_declares_a_range() {
             }
         }
     }
+    eprintln!("{counted} numeric parameters over {} configurations (profiles and experiments), {} without a range", every_configuration().len(), missing.len());
     assert!(counted > 500, "{counted} numeric parameters over the configurations");
     assert!(missing.is_empty(), "numeric parameters without a range in pipeline.yaml's `ranges:`:\n{}", missing.join("\n"));
 }
