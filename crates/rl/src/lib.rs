@@ -11,6 +11,7 @@
 //! - [`report`]: an imitated policy next to the expert on the same episodes, per command and
 //!   per task, and the imitation goal measured on them;
 //! - [`dagger`]: the states a policy visits, labelled by the expert, added to the IL data;
+//! - [`imitation`]: the IL loop with its DAgger rounds, resumable per round (the `il` stage's);
 //! - [`gae`]: advantages with terminations and truncations apart;
 //! - [`reward_norm`]: reward scaling by the running std of the discounted return;
 //! - [`loss`]: the clipped surrogate, value, entropy and KL terms;
@@ -24,6 +25,7 @@ pub mod dagger;
 pub mod env;
 pub mod evaluation;
 pub mod gae;
+pub mod imitation;
 pub mod logs;
 pub mod loss;
 pub mod neuron_states;

@@ -1,7 +1,8 @@
 //! PPO after imitation (paper Sec. 3.2): the loop that fine-tunes a policy from its IL
-//! checkpoint with a separate MLP critic. Read top to bottom: the parameters, the rollout
-//! (collection with the policy in the loop), the update (recurrent re-run of stored sequences,
-//! the loss of [`crate::loss`]), the segment loop with its checkpoints and resume snapshot.
+//! checkpoint with a separate MLP critic. Read top to bottom: the parameters, the segment loop
+//! ([`train`]: checkpoints and the resume snapshot of `ppo/snapshot.rs`), one iteration's
+//! rollout (`collect`: the policy in the loop) and its update (`update`, `minibatch`: the
+//! recurrent re-run of stored sequences and the loss of [`crate::loss`]).
 //!
 //! **Rollout.** `num_envs` environments x `rollout_steps` control steps per iteration, the
 //! policy's recurrent state carried from step to step (cleared per environment where an
@@ -42,9 +43,9 @@
 //! a message naming the update and the last good checkpoint; a checkpoint is written only
 //! after its parameters were checked finite.
 
-use crate::env::{EnvCarry, VecEnvironment};
+use crate::env::VecEnvironment;
 use crate::gae::{gae, Trajectory};
-use crate::logs::{self, EpisodeLog, UpdateLog};
+use crate::logs::{EpisodeLog, UpdateLog};
 use crate::loss::{explained_variance, ppo_loss, value_loss, Batch, LossCoefs};
 use crate::reward_norm::RewardNorm;
 use anyhow::{bail, ensure, Context, Result};
@@ -52,12 +53,15 @@ use flypipe_nn::critic::ValueNet;
 use flypipe_nn::optim::{clip_grad_norm, AdamW, DecayOn};
 use flypipe_nn::rng::Rng;
 use flypipe_nn::schedule::{LinearAnneal, LrSchedule, Plateau};
-use flypipe_nn::{checkpoint, snapshot, state, Policy};
+use flypipe_nn::{checkpoint, state, Policy};
 use serde::{Deserialize, Serialize};
-use serde_json::json;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use tch::{Kind, Tensor};
+
+mod snapshot;
+use snapshot::{load_snapshot, resume_key, save_snapshot, LoopState, Running};
+pub use snapshot::{SNAPSHOT, SNAPSHOT_FORMAT};
 
 /// The PPO stage's loop parameters (defaults and provenance: `pipeline.yaml`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -210,30 +214,6 @@ impl Rollout {
     }
 }
 
-/// The loop's state between iterations (what the snapshot holds besides the networks).
-struct LoopState {
-    segment: usize,
-    iteration: usize,
-    env_steps: usize,
-    rng: Rng,
-    reward_norm: RewardNorm,
-    plateau: Plateau,
-    plateau_lr: f64,
-    updates: Vec<UpdateLog>,
-    episodes: Vec<EpisodeLog>,
-    checkpoints: Vec<(usize, PathBuf)>,
-    /// Each environment's return so far in its running episode.
-    ep_ret: Vec<f64>,
-}
-
-/// The running episodes a resume snapshot hands over: the environments' carry and the
-/// recurrent states of the policy and the reference (empty for a model without state).
-struct Running {
-    env: EnvCarry,
-    policy: Vec<Tensor>,
-    reference: Vec<Tensor>,
-}
-
 /// The explicit state of `policy` for `n` environments (the cleared one when it has none yet).
 fn current_state(policy: &dyn Policy, n: usize) -> Vec<Tensor> {
     let s = policy.state();
@@ -325,10 +305,6 @@ pub fn train<'e>(
         }
     }
     let mut obs = env.observe();
-    let last_good = |st: &LoopState| match st.checkpoints.last() {
-        Some((it, path)) => format!("{} (iteration {it})", path.display()),
-        None => "the IL checkpoint (no PPO checkpoint yet)".to_string(),
-    };
 
     for seg in st.segment..n_segments {
 
@@ -337,142 +313,13 @@ pub fn train<'e>(
             let update_no = it + 1;
             // ---- collection
             let (n, t_len) = (p.num_envs, p.rollout_steps);
-            let mut ro = Rollout {
-                n,
-                t_len,
-                obs: Vec::with_capacity(t_len * n * od),
-                actions: Vec::with_capacity(t_len * n * ad),
-                logp: Vec::with_capacity(t_len * n),
-                values: Vec::with_capacity(t_len * n),
-                rewards: Vec::with_capacity(t_len * n),
-                terminated: Vec::with_capacity(t_len * n),
-                truncated: Vec::with_capacity(t_len * n),
-                final_values: vec![0.0; t_len * n],
-                last_values: Vec::new(),
-                states: Vec::new(),
-                ref_states: Vec::new(),
-            };
-            let (mut t_phys, mut t_inf) = (0f64, 0f64);
-            let (mut ended_rows, mut expert_sq, mut expert_n, mut raw_sum) = (Vec::new(), 0f64, 0usize, 0f64);
-            for t in 0..t_len {
-                if t % p.seq_len == 0 {
-                    ro.states.push(current_state(policy, n));
-                    if let Some(r) = reference.as_deref() {
-                        ro.ref_states.push(current_state(r, n));
-                    }
-                }
-                if let Some(k) = obs.iter().position(|x| !x.is_finite()) {
-                    bail!("update {update_no}: observation {} of environment {} is not finite; the last good checkpoint is {}", k % od, k / od, last_good(&st));
-                }
-                let t0 = Instant::now();
-                let x = obs_tensor(&obs, n, od);
-                let (a, logp, v, mean) = tch::no_grad(|| -> Result<_> {
-                    let g = policy.step(&x);
-                    if let Some(r) = reference.as_deref_mut() {
-                        r.step(&x);
-                    }
-                    let v = value.forward(&policy.obs_norm().normalize(&x));
-                    let a = g.sample(&mut st.rng);
-                    let logp = g.log_prob(&a);
-                    Ok((to_vec(&a)?, to_vec(&logp)?, to_vec(&v)?, to_vec(&g.mean)?))
-                })?;
-                t_inf += t0.elapsed().as_secs_f64();
-                let t1 = Instant::now();
-                let tr = env.step(&a)?;
-                t_phys += t1.elapsed().as_secs_f64();
-                if let Some(teacher) = &tr.teacher {
-                    expert_sq += mean.iter().zip(teacher).map(|(m, e)| ((m - e) as f64).powi(2)).sum::<f64>();
-                    expert_n += n;
-                }
-                let done: Vec<bool> = tr.terminated.iter().zip(&tr.truncated).map(|(a, b)| *a || *b).collect();
-                for i in 0..n {
-                    st.ep_ret[i] += tr.reward[i] as f64;
-                    raw_sum += tr.reward[i] as f64;
-                    if let Some(e) = &tr.ended[i] {
-                        ended_rows.push(EpisodeLog { iteration: update_no, env: i, ret: st.ep_ret[i], length: e.length, success: e.success, angle_error_deg: e.angle_error_deg, reason: e.reason.clone() });
-                        st.ep_ret[i] = 0.0;
-                    }
-                    if tr.truncated[i] {
-                        let f = tr.final_obs[i].as_ref().context("a truncated episode without its final observation")?;
-                        let t2 = Instant::now();
-                        let fv = tch::no_grad(|| value.forward(&policy.obs_norm().normalize(&obs_tensor(f, 1, od))).double_value(&[0]));
-                        t_inf += t2.elapsed().as_secs_f64();
-                        ro.final_values[t * n + i] = fv as f32;
-                    }
-                }
-                let mut r = tr.reward.clone();
-                if p.norm_reward {
-                    st.reward_norm.scale(&mut r, &done);
-                }
-                ro.obs.extend_from_slice(&obs);
-                ro.actions.extend_from_slice(&a);
-                ro.logp.extend_from_slice(&logp);
-                ro.values.extend_from_slice(&v);
-                ro.rewards.extend_from_slice(&r);
-                ro.terminated.extend_from_slice(&tr.terminated);
-                ro.truncated.extend_from_slice(&tr.truncated);
-                if done.iter().any(|&d| d) {
-                    policy.reset_where(&done);
-                    if let Some(r) = reference.as_deref_mut() {
-                        r.reset_where(&done);
-                    }
-                }
-                obs = tr.obs;
-            }
-            ro.last_values = tch::no_grad(|| to_vec(&value.forward(&policy.obs_norm().normalize(&obs_tensor(&obs, n, od)))))?;
-            // The re-runs below overwrite the recurrent state: keep the live one for the next rollout.
-            let live = current_state(policy, n);
-            let live_ref = reference.as_deref().map(|r| current_state(r, n));
-            st.env_steps += n * t_len;
+            let Collected { ro, ended_rows, expert_sq, expert_n, raw_sum, t_phys, t_inf, live, live_ref } =
+                collect(policy, value, reference.as_deref_mut(), env.as_mut(), &mut obs, &mut st, p, update_no, od, ad)?;
 
             // ---- update
             let t_up = Instant::now();
-            let (adv, ret) = advantages(&ro, p);
-            let frozen = it < p.critic_warmup;
-            let lr_scale = if p.lr_schedule == LrSchedule::Plateau { st.plateau_lr } else { 1.0 };
-            let (actor_lr, critic_lr) = (anneal(p.actor_lr, it) * lr_scale, anneal(p.critic_lr, it) * lr_scale);
-            actor_opt.set_lr(actor_lr);
-            critic_opt.set_lr(critic_lr);
-            let seqs: Vec<(usize, usize)> = (0..t_len / p.seq_len).flat_map(|c| (0..n).map(move |i| (i, c))).collect();
-            let mut sums = Sums::default();
-            let mut epochs_run = 0;
-            let mut first_dev = f64::NAN;
-            let mut kl_stop = false;
-            for _epoch in 0..p.epochs {
-                let mut order = seqs.clone();
-                st.rng.shuffle(&mut order);
-                let groups = split(&order, p.minibatches);
-                epochs_run += 1;
-                for mb in &groups {
-                    let mb_sums = minibatch(policy, value, reference.as_deref_mut(), &ro, &adv, &ret, mb, p, &coefs, frozen, od, ad)?;
-                    let check = [mb_sums.policy, mb_sums.value, mb_sums.actor_grad, mb_sums.critic_grad];
-                    if check.iter().any(|x| !x.is_finite()) {
-                        bail!("update {update_no}: a non-finite loss or gradient (policy {}, value {}, grad norms {} / {}); the last good checkpoint is {}", mb_sums.policy, mb_sums.value, mb_sums.actor_grad, mb_sums.critic_grad, last_good(&st));
-                    }
-                    if first_dev.is_nan() {
-                        first_dev = mb_sums.ratio_dev;
-                    }
-                    sums.add(&mb_sums);
-                    // Target KL (SB3's rule): a minibatch whose policy has already moved more
-                    // than target_kl from the collecting one is not applied, and the
-                    // iteration's update ends.
-                    if p.target_kl > 0.0 && !frozen && mb_sums.approx_kl > p.target_kl {
-                        actor_opt.zero_grad();
-                        critic_opt.zero_grad();
-                        kl_stop = true;
-                        break;
-                    }
-                    if !frozen {
-                        actor_opt.step()?;
-                    }
-                    critic_opt.step()?;
-                    actor_opt.zero_grad();
-                    critic_opt.zero_grad();
-                }
-                if kl_stop {
-                    break;
-                }
-            }
+            let Updated { ret, frozen, actor_lr, critic_lr, sums, epochs_run, first_dev } =
+                update(policy, value, reference.as_deref_mut(), &mut actor_opt, &mut critic_opt, &ro, &mut st, p, &coefs, &anneal, it, od, ad)?;
             policy.set_state(live);
             if let (Some(r), Some(s)) = (reference.as_deref_mut(), live_ref) {
                 r.set_state(s);
@@ -550,6 +397,213 @@ pub fn train<'e>(
         }
     }
     Ok(Report { updates: st.updates, episodes: st.episodes, resumed_from, checkpoints: st.checkpoints })
+}
+
+/// What one iteration's collection made beside the rollout buffer.
+struct Collected {
+    ro: Rollout,
+    ended_rows: Vec<EpisodeLog>,
+    expert_sq: f64,
+    expert_n: usize,
+    raw_sum: f64,
+    t_phys: f64,
+    t_inf: f64,
+    /// The recurrent states the rollout ended in (the update's re-runs overwrite them).
+    live: Vec<Tensor>,
+    live_ref: Option<Vec<Tensor>>,
+}
+
+/// One iteration's rollout: `num_envs` x `rollout_steps` steps with the policy in the loop
+/// (see the module text), from `obs` on; `obs` ends as the next iteration's first observation.
+#[allow(clippy::too_many_arguments)]
+fn collect<'r, 'e>(
+    policy: &mut dyn Policy,
+    value: &ValueNet,
+    mut reference: Option<&mut (dyn Policy + 'r)>,
+    env: &mut (dyn VecEnvironment + 'e),
+    obs: &mut Vec<f32>,
+    st: &mut LoopState,
+    p: &PpoParams,
+    update_no: usize,
+    od: usize,
+    ad: usize,
+) -> Result<Collected> {
+    let (n, t_len) = (p.num_envs, p.rollout_steps);
+    let mut ro = Rollout {
+        n,
+        t_len,
+        obs: Vec::with_capacity(t_len * n * od),
+        actions: Vec::with_capacity(t_len * n * ad),
+        logp: Vec::with_capacity(t_len * n),
+        values: Vec::with_capacity(t_len * n),
+        rewards: Vec::with_capacity(t_len * n),
+        terminated: Vec::with_capacity(t_len * n),
+        truncated: Vec::with_capacity(t_len * n),
+        final_values: vec![0.0; t_len * n],
+        last_values: Vec::new(),
+        states: Vec::new(),
+        ref_states: Vec::new(),
+    };
+    let (mut t_phys, mut t_inf) = (0f64, 0f64);
+    let (mut ended_rows, mut expert_sq, mut expert_n, mut raw_sum) = (Vec::new(), 0f64, 0usize, 0f64);
+    for t in 0..t_len {
+        if t % p.seq_len == 0 {
+            ro.states.push(current_state(policy, n));
+            if let Some(r) = reference.as_deref() {
+                ro.ref_states.push(current_state(r, n));
+            }
+        }
+        if let Some(k) = obs.iter().position(|x| !x.is_finite()) {
+            bail!("update {update_no}: observation {} of environment {} is not finite; the last good checkpoint is {}", k % od, k / od, last_good(st));
+        }
+        let t0 = Instant::now();
+        let x = obs_tensor(obs, n, od);
+        let (a, logp, v, mean) = tch::no_grad(|| -> Result<_> {
+            let g = policy.step(&x);
+            if let Some(r) = reference.as_deref_mut() {
+                r.step(&x);
+            }
+            let v = value.forward(&policy.obs_norm().normalize(&x));
+            let a = g.sample(&mut st.rng);
+            let logp = g.log_prob(&a);
+            Ok((to_vec(&a)?, to_vec(&logp)?, to_vec(&v)?, to_vec(&g.mean)?))
+        })?;
+        t_inf += t0.elapsed().as_secs_f64();
+        let t1 = Instant::now();
+        let tr = env.step(&a)?;
+        t_phys += t1.elapsed().as_secs_f64();
+        if let Some(teacher) = &tr.teacher {
+            expert_sq += mean.iter().zip(teacher).map(|(m, e)| ((m - e) as f64).powi(2)).sum::<f64>();
+            expert_n += n;
+        }
+        let done: Vec<bool> = tr.terminated.iter().zip(&tr.truncated).map(|(a, b)| *a || *b).collect();
+        for i in 0..n {
+            st.ep_ret[i] += tr.reward[i] as f64;
+            raw_sum += tr.reward[i] as f64;
+            if let Some(e) = &tr.ended[i] {
+                ended_rows.push(EpisodeLog { iteration: update_no, env: i, ret: st.ep_ret[i], length: e.length, success: e.success, angle_error_deg: e.angle_error_deg, reason: e.reason.clone() });
+                st.ep_ret[i] = 0.0;
+            }
+            if tr.truncated[i] {
+                let f = tr.final_obs[i].as_ref().context("a truncated episode without its final observation")?;
+                let t2 = Instant::now();
+                let fv = tch::no_grad(|| value.forward(&policy.obs_norm().normalize(&obs_tensor(f, 1, od))).double_value(&[0]));
+                t_inf += t2.elapsed().as_secs_f64();
+                ro.final_values[t * n + i] = fv as f32;
+            }
+        }
+        let mut r = tr.reward.clone();
+        if p.norm_reward {
+            st.reward_norm.scale(&mut r, &done);
+        }
+        ro.obs.extend_from_slice(obs);
+        ro.actions.extend_from_slice(&a);
+        ro.logp.extend_from_slice(&logp);
+        ro.values.extend_from_slice(&v);
+        ro.rewards.extend_from_slice(&r);
+        ro.terminated.extend_from_slice(&tr.terminated);
+        ro.truncated.extend_from_slice(&tr.truncated);
+        if done.iter().any(|&d| d) {
+            policy.reset_where(&done);
+            if let Some(r) = reference.as_deref_mut() {
+                r.reset_where(&done);
+            }
+        }
+        *obs = tr.obs;
+    }
+    ro.last_values = tch::no_grad(|| to_vec(&value.forward(&policy.obs_norm().normalize(&obs_tensor(obs, n, od)))))?;
+    // The re-runs below overwrite the recurrent state: keep the live one for the next rollout.
+    let live = current_state(policy, n);
+    let live_ref = reference.as_deref().map(|r| current_state(r, n));
+st.env_steps += n * t_len;
+    Ok(Collected { ro, ended_rows, expert_sq, expert_n, raw_sum, t_phys, t_inf, live, live_ref })
+}
+
+/// What one iteration's update did, for its log row.
+struct Updated {
+    ret: Vec<f32>,
+    frozen: bool,
+    actor_lr: f64,
+    critic_lr: f64,
+    sums: Sums,
+    epochs_run: usize,
+    first_dev: f64,
+}
+
+/// One iteration's update: GAE, then `epochs` passes of shuffled minibatches through the
+/// recurrent re-run and both optimisers, with the target-KL stop (see the module text).
+#[allow(clippy::too_many_arguments)]
+fn update<'r>(
+    policy: &mut dyn Policy,
+    value: &mut ValueNet,
+    mut reference: Option<&mut (dyn Policy + 'r)>,
+    actor_opt: &mut AdamW,
+    critic_opt: &mut AdamW,
+    ro: &Rollout,
+    st: &mut LoopState,
+    p: &PpoParams,
+    coefs: &LossCoefs,
+    anneal: &dyn Fn(f64, usize) -> f64,
+    it: usize,
+    od: usize,
+    ad: usize,
+) -> Result<Updated> {
+    let (n, t_len) = (p.num_envs, p.rollout_steps);
+    let update_no = it + 1;
+    let (adv, ret) = advantages(ro, p);
+    let frozen = it < p.critic_warmup;
+    let lr_scale = if p.lr_schedule == LrSchedule::Plateau { st.plateau_lr } else { 1.0 };
+    let (actor_lr, critic_lr) = (anneal(p.actor_lr, it) * lr_scale, anneal(p.critic_lr, it) * lr_scale);
+    actor_opt.set_lr(actor_lr);
+    critic_opt.set_lr(critic_lr);
+    let seqs: Vec<(usize, usize)> = (0..t_len / p.seq_len).flat_map(|c| (0..n).map(move |i| (i, c))).collect();
+    let mut sums = Sums::default();
+    let mut epochs_run = 0;
+    let mut first_dev = f64::NAN;
+    let mut kl_stop = false;
+    for _epoch in 0..p.epochs {
+        let mut order = seqs.clone();
+        st.rng.shuffle(&mut order);
+        let groups = split(&order, p.minibatches);
+        epochs_run += 1;
+        for mb in &groups {
+            let mb_sums = minibatch(policy, value, reference.as_deref_mut(), ro, &adv, &ret, mb, p, coefs, frozen, od, ad)?;
+            let check = [mb_sums.policy, mb_sums.value, mb_sums.actor_grad, mb_sums.critic_grad];
+            if check.iter().any(|x| !x.is_finite()) {
+                bail!("update {update_no}: a non-finite loss or gradient (policy {}, value {}, grad norms {} / {}); the last good checkpoint is {}", mb_sums.policy, mb_sums.value, mb_sums.actor_grad, mb_sums.critic_grad, last_good(st));
+            }
+            if first_dev.is_nan() {
+                first_dev = mb_sums.ratio_dev;
+            }
+            sums.add(&mb_sums);
+            // Target KL (SB3's rule): a minibatch whose policy has already moved more
+            // than target_kl from the collecting one is not applied, and the
+            // iteration's update ends.
+            if p.target_kl > 0.0 && !frozen && mb_sums.approx_kl > p.target_kl {
+                actor_opt.zero_grad();
+                critic_opt.zero_grad();
+                kl_stop = true;
+                break;
+            }
+            if !frozen {
+                actor_opt.step()?;
+            }
+            critic_opt.step()?;
+            actor_opt.zero_grad();
+            critic_opt.zero_grad();
+        }
+        if kl_stop {
+            break;
+        }
+    }
+    Ok(Updated { ret, frozen, actor_lr, critic_lr, sums, epochs_run, first_dev })
+}
+/// The last checkpoint a failed run can go back to, for its error message.
+fn last_good(st: &LoopState) -> String {
+    match st.checkpoints.last() {
+        Some((it, path)) => format!("{} (iteration {it})", path.display()),
+        None => "the IL checkpoint (no PPO checkpoint yet)".to_string(),
+    }
 }
 
 /// Sums over an iteration's minibatches.
@@ -715,117 +769,3 @@ fn minibatch(
     Ok(out)
 }
 
-// ---------------------------------------------------------------- resume snapshot
-
-/// Name and format of the snapshot files ([`flypipe_nn::snapshot`]).
-pub const SNAPSHOT: &str = "ppo_resume";
-/// Format tag of the snapshot.
-pub const SNAPSHOT_FORMAT: &str = "flypipe-ppo-resume/2";
-
-fn resume_key(extra: &str, policy: &dyn Policy, p: &PpoParams, seed: u64) -> String {
-    let head = json!({"format": SNAPSHOT_FORMAT, "extra": extra, "params": p, "config": policy.config(), "graph": policy.graph_fingerprint(), "seed": seed, "torch_threads": tch::get_num_threads()});
-    digest(head.to_string().as_bytes())
-}
-
-/// FNV-1a of `b` as hex: a stable digest of the run's identity (not a security hash).
-fn digest(b: &[u8]) -> String {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for &x in b {
-        h ^= x as u64;
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    format!("{h:016x}")
-}
-
-fn f64_tensor(v: &[f64]) -> Tensor {
-    Tensor::from_slice(v)
-}
-
-#[allow(clippy::too_many_arguments)]
-fn save_snapshot(dir: &Path, key: &str, st: &LoopState, running: &Running, policy: &dyn Policy, value: &ValueNet, a: &AdamW, c: &AdamW) -> Result<()> {
-    let mut tensors: Vec<(String, Tensor)> = checkpoint::named_tensors(policy).into_iter().map(|(k, t)| (format!("policy/{k}"), t)).collect();
-    tensors.extend(value.named_tensors());
-    tensors.extend(a.state_tensors("actor_adamw/"));
-    tensors.extend(c.state_tensors("critic_adamw/"));
-    tensors.push(("reward_norm".into(), f64_tensor(&st.reward_norm.to_vec())));
-    let (um, _) = logs::updates_matrix(&st.updates);
-    tensors.push(("log/updates".into(), f64_tensor(&um)));
-    let (em, reasons) = logs::episodes_matrix(&st.episodes);
-    tensors.push(("log/episodes".into(), f64_tensor(&em)));
-    tensors.push(("running/ep_ret".into(), f64_tensor(&st.ep_ret)));
-    tensors.push(("running/env".into(), Tensor::from_slice(&running.env.data)));
-    for (k, t) in running.policy.iter().enumerate() {
-        tensors.push((format!("running/policy/{k}"), t.shallow_clone()));
-    }
-    for (k, t) in running.reference.iter().enumerate() {
-        tensors.push((format!("running/reference/{k}"), t.shallow_clone()));
-    }
-    let (best, bad) = st.plateau.state();
-    let meta = json!({
-        "segment": st.segment, "iteration": st.iteration, "env_steps": st.env_steps,
-        "rng": format!("{:016x}", st.rng.state()), "plateau_best": snapshot::f64_bits(best), "plateau_bad": bad,
-        "plateau_lr": snapshot::f64_bits(st.plateau_lr), "reasons": reasons,
-        "checkpoints": st.checkpoints.iter().map(|(i, p)| json!([i, p.to_string_lossy()])).collect::<Vec<_>>(),
-        "running": {"env": running.env.meta, "policy_state": running.policy.len(), "reference_state": running.reference.len()},
-    });
-    snapshot::save(dir, SNAPSHOT, SNAPSHOT_FORMAT, key, meta, tensors, st.segment)
-}
-
-/// Restores the snapshot in `dir` into `st` and the networks and returns its running episodes;
-/// `Ok(None)` when there is none. Everything is checked before anything is changed.
-fn load_snapshot(dir: &Path, key: &str, st: &mut LoopState, policy: &mut dyn Policy, value: &mut ValueNet, a: &mut AdamW, c: &mut AdamW) -> Result<Option<Running>> {
-    let Some((meta, t)) = snapshot::load(dir, SNAPSHOT, SNAPSHOT_FORMAT, key)? else { return Ok(None) };
-    let get = |k: &str| t.get(k).map(|x| x.shallow_clone());
-    let f64s = |k: &str| -> Result<Vec<f64>> { Ok(Vec::<f64>::try_from(t.get(k).with_context(|| format!("no {k}"))?.to_kind(Kind::Double))?) };
-    let current = checkpoint::named_tensors(policy);
-    for (k, cur) in &current {
-        let s = t.get(&format!("policy/{k}")).with_context(|| format!("no policy/{k}"))?;
-        ensure!(s.size() == cur.size(), "policy/{k}: shape {:?}, the policy's {:?}", s.size(), cur.size());
-    }
-    let mut rn = st.reward_norm.clone();
-    rn.load_vec(&f64s("reward_norm")?)?;
-    let updates = logs::updates_from_matrix(&f64s("log/updates")?)?;
-    let reasons: Vec<String> = serde_json::from_value(meta["reasons"].clone()).context("reasons")?;
-    let episodes = logs::episodes_from_matrix(&f64s("log/episodes")?, &reasons)?;
-    let int = |k: &str| meta[k].as_u64().map(|x| x as usize).with_context(|| format!("no {k}"));
-    let ep_ret = f64s("running/ep_ret")?;
-    ensure!(ep_ret.len() == st.ep_ret.len(), "running/ep_ret: {} environments, num_envs is {}", ep_ret.len(), st.ep_ret.len());
-    let env_data = Vec::<f32>::try_from(t.get("running/env").context("no running/env")?.to_kind(Kind::Float))?;
-    let states = |what: &str| -> Result<Vec<Tensor>> {
-        let n = meta["running"][format!("{what}_state")].as_u64().with_context(|| format!("no running.{what}_state"))? as usize;
-        (0..n).map(|k| t.get(&format!("running/{what}/{k}")).map(|x| x.shallow_clone()).with_context(|| format!("no running/{what}/{k}"))).collect()
-    };
-    let running = Running { env: EnvCarry { meta: meta["running"]["env"].clone(), data: env_data }, policy: states("policy")?, reference: states("reference")? };
-    let (segment, iteration, env_steps) = (int("segment")?, int("iteration")?, int("env_steps")?);
-    ensure!(updates.len() == iteration, "the log has {} updates, the snapshot is at iteration {iteration}", updates.len());
-    let rng = u64::from_str_radix(meta["rng"].as_str().context("no rng")?, 16)?;
-    let plateau_best = snapshot::from_bits(&meta["plateau_best"], "plateau_best")?;
-    let plateau_bad = int("plateau_bad")?;
-    let plateau_lr = snapshot::from_bits(&meta["plateau_lr"], "plateau_lr")?;
-    let checkpoints: Vec<(usize, PathBuf)> = meta["checkpoints"]
-        .as_array()
-        .context("no checkpoints")?
-        .iter()
-        .map(|x| Ok((x[0].as_u64().context("checkpoint iteration")? as usize, PathBuf::from(x[1].as_str().context("checkpoint path")?))))
-        .collect::<Result<_>>()?;
-    // Optimiser state and the critic are checked by their loaders before they change anything.
-    a.load_state("actor_adamw/", &get)?;
-    c.load_state("critic_adamw/", &get)?;
-    value.load_named(&get)?;
-    let pick: Vec<(String, Tensor)> = current.iter().map(|(k, _)| (k.clone(), t[&format!("policy/{k}")].shallow_clone())).collect();
-    checkpoint::restore(policy, &pick)?;
-    *st = LoopState {
-        segment,
-        iteration,
-        env_steps,
-        rng: Rng::from_state(rng),
-        reward_norm: rn,
-        plateau: Plateau::from_state(st.plateau.clone(), plateau_best, plateau_bad),
-        plateau_lr,
-        updates,
-        episodes,
-        checkpoints,
-        ep_ret,
-    };
-    Ok(Some(running))
-}

@@ -29,15 +29,15 @@
 
 use anyhow::{ensure, Context, Result};
 use flypipe_dataset::Dataset;
-use flypipe_rl::closed_loop::{self, Driver, RunOptions};
+use flypipe_rl::closed_loop;
+use flypipe_rl::dagger::DaggerParams;
+use flypipe_rl::imitation::{self, ClosedLoopParams, Loop, Resume};
 use flypipe_rl::report::{self, score};
-use flypipe_rl::dagger::{self, DaggerParams};
 use flypipe_sim::calibrate::Calibration;
-use flypipe_sim::vec_env::{AutoReset, Task};
-use flypipe_sim::world::{BankConfig, EnvSpec, World};
+use flypipe_sim::world::{EnvSpec, World};
 use flypipe_nn::flygm::{FlyGmConfig, Inject, LayerInit, PsiOutput, PsiWeights, Update};
 use flypipe_nn::graph::{ModelGraph, OperatorScale};
-use flypipe_nn::il::{self, ClosedLoopScore, IlParams};
+use flypipe_nn::il::{self, IlParams};
 use flypipe_nn::mlp::MlpConfig;
 use flypipe_nn::gnn::{Budget, GnnConfig, GnnLayer};
 use flypipe_nn::graph::Weights;
@@ -134,29 +134,6 @@ struct Params {
     closed_loop: ClosedLoopParams,
 }
 
-/// A fixed list of closed-loop episodes: every task `episodes_per_task` times.
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct EpisodeList {
-    episodes_per_task: usize,
-    seed: u64,
-}
-
-/// The policy in the loop: validation during training, DAgger's roll-outs, the final report.
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct ClosedLoopParams {
-    /// Off: no walking world is built (e.g. a test dataset without `env.json`); then
-    /// `train.closed_loop_every` must be 0 and `dagger.rounds` 0.
-    enabled: bool,
-    /// Environments stepped together.
-    num_envs: usize,
-    bank: BankConfig,
-    /// The check every `train.closed_loop_every` epochs.
-    check: EpisodeList,
-    /// The final report (policy and expert on the same episodes).
-    report: EpisodeList,
-}
 
 fn main() {
     // Large tensors are freed and reallocated every step: reuse their pages (flypipe_nn::memory).
@@ -264,7 +241,6 @@ fn main() {
 
         // The walking world, as the rollouts were made.
         let cl = &p.closed_loop;
-        ensure!(cl.enabled || (p.train.closed_loop_every == 0 && p.dagger.rounds == 0), "closed_loop.enabled is false: train.closed_loop_every and dagger.rounds must be 0");
         let world = if cl.enabled {
             let flygym = flypipe_sim::flygym_data_dir(&job.project_dir)?;
             let cal = Calibration::read(job.input("calibrate")?)?;
@@ -275,73 +251,24 @@ fn main() {
         } else {
             None
         };
-        let threads = job.threads.max(1);
-        let run_list = |pol: &mut dyn Policy, list: &[(Task, u64)], opts: &RunOptions| -> Result<closed_loop::RunOutput> {
-            let w = world.as_ref().expect("closed loop enabled");
-            let mut env = w.env(cl.num_envs.min(list.len()).max(1), threads, AutoReset::Off)?;
-            let out = closed_loop::run_with(Driver::Policy(pol), &mut env, list, opts)?;
-            pol.reset();
-            Ok(out)
-        };
-        let check_list = world.as_ref().map(|w| World::eval_list(&w.tasks, cl.check.episodes_per_task, cl.check.seed)).unwrap_or_default();
-        let mut check = |pol: &mut dyn Policy| -> Result<ClosedLoopScore> { Ok(score(&run_list(pol, &check_list, &RunOptions::default())?.results)) };
+        let cl_loop = Loop { world: world.as_ref(), params: cl, threads: job.threads.max(1) };
 
         // Resume: a snapshot in the scratch folder (kept by the runner across a killed run of
         // the same cache key) whose key also covers everything the job names; one per round.
         let inputs: Vec<(&String, Vec<&str>)> = job.inputs.iter().map(|(k, v)| (k, v.iter().map(|i| i.hash.as_str()).collect())).collect();
-        let resume_key = serde_json::to_string(&json!({"params": job.params, "matrix": job.matrix, "inputs": inputs, "env": job.env}))?;
-        let stop_after_epoch = match std::env::var(STOP_ENV) {
-            Ok(v) => Some(v.parse::<usize>().with_context(|| format!("{STOP_ENV}={v}: not an epoch number"))?),
-            Err(_) => None,
-        };
-        let print_epoch = |e: &il::EpochLog| {
-            let cl = e.closed_loop.map(|c| format!("  closed loop: survival {:.2}, angle {:6.1} deg", c.survival, c.horizon_angle_error_deg)).unwrap_or_default();
-            eprintln!(
-                "epoch {:3}  updates {:6}  lr {:.2e}  train loss {:9.4}  val loss {:9.4}  val KL {:8.4}  val mu MSE {:8.5}{cl}{}",
-                e.epoch, e.updates, e.lr, e.train.loss, e.val.loss, e.val.kl, e.val.mu_mse, if e.best { "  best" } else { "" }
-            );
+        let resume = Resume {
+            scratch: &job.scratch_dir,
+            key: serde_json::to_string(&json!({"params": job.params, "matrix": job.matrix, "inputs": inputs, "env": job.env}))?,
+            stop_after_epoch: match std::env::var(STOP_ENV) {
+                Ok(v) => Some(v.parse::<usize>().with_context(|| format!("{STOP_ENV}={v}: not an epoch number"))?),
+                Err(_) => None,
+            },
         };
         let t0 = Instant::now();
-        let mut data = data;
         let original_val = il::validation_windows(&data, &p.train)?;
-        let mut reports = Vec::new();
-        let mut rounds = Vec::new();
-        let mut previous: Vec<closed_loop::EpisodeResult> = Vec::new();
-        for round in 0..=p.dagger.rounds {
-            let mut tp = p.train.clone();
-            if round > 0 {
-                // Roll the current policy out, label what it visits, aggregate.
-                let w = world.as_ref().expect("dagger needs the closed loop (checked)");
-                let round_seed = p.dagger.seed.wrapping_add(round as u64 * 7919);
-                let mut list = World::eval_list(&w.tasks, p.dagger.episodes_per_task, round_seed);
-                // From round 2 on, `focus` extra roll-outs where the last round's failed.
-                let extra = if round > 1 { dagger::focus_list(&w.tasks, &previous, p.dagger.focus, round_seed, list.len()) } else { Vec::new() };
-                list.extend(extra.iter().cloned());
-                let beta = p.dagger.beta_of(round);
-                let out = run_list(pol.as_mut(), &list, &RunOptions { label: true, expert_mix: beta, mix_seed: p.dagger.seed ^ round as u64, ..RunOptions::default() })?;
-                let added = dagger::aggregate(&mut data, &out.labelled, w.spec.action_std as f32, p.dagger.min_steps.max(tp.seq_len))?;
-                let sc = score(&out.results);
-                eprintln!("il[{name}, seed {seed}]: DAgger round {round}: beta {beta:.2}, {} roll-outs ({} focused) survive {:.2} (angle {:.1} deg); added {} episodes, {} steps", list.len(), extra.len(), sc.survival, sc.horizon_angle_error_deg, added.episodes, added.steps);
-                rounds.push(json!({"round": round, "beta": beta, "rollouts": sc, "rollouts_by_task": report::by_task(&out.results), "focused": extra.len(), "added": added, "dataset_steps": data.steps.len()}));
-                previous = out.results;
-                tp.epochs = p.dagger.epochs_per_round;
-            }
-            let resume_dir = job.scratch_dir.join(format!("round{round}"));
-            std::fs::create_dir_all(&resume_dir)?;
-            let update_offset = reports.iter().map(|r: &il::Report| r.steps.len()).sum();
-            let mut opts = il::TrainOptions {
-                resume_dir: Some(&resume_dir),
-                resume_key: format!("{resume_key}/round{round}"),
-                stop_after_epoch: if round == p.dagger.rounds { stop_after_epoch } else { None },
-                closed_loop: if p.train.closed_loop_every > 0 { Some(&mut check) } else { None },
-                update_offset,
-                exclude_start: round > 0 && p.dagger.keep == dagger::Keep::Round,
-                // (A `&mut dyn Policy` of the options' lifetime, not the box's `'static` one.)
-                replica: replica.as_mut().map(|r| -> &mut dyn Policy { r.as_mut() }),
-            };
-            let report = il::train_with(pol.as_mut(), &data, &tp, seed.wrapping_add(round as u64), &mut opts, print_epoch, |msg| eprintln!("il[{name}, seed {seed}]: {msg}"))?;
-            reports.push(report);
-        }
+        let tag = format!("il[{name}, seed {seed}]");
+        let replica = replica.as_mut().map(|r| -> &mut dyn Policy { r.as_mut() });
+        let imitation::Rounds { reports, rounds, data } = imitation::train(pol.as_mut(), replica, data, &p.train, &p.dagger, &cl_loop, seed, &resume, &tag)?;
         let wall = t0.elapsed().as_secs_f64();
         let report = reports.last().expect("round 0 always runs").clone();
 
@@ -356,10 +283,8 @@ fn main() {
         let (fit, fit_rmse) = (fit_all.r2(), fit_all.rmse());
 
         // The closed-loop report: the policy and the expert on the same episodes.
-        let closed = match &world {
-            Some(w) => {
-                let list = World::eval_list(&w.tasks, cl.report.episodes_per_task, cl.report.seed);
-                let (pr, er) = report::run(w, pol.as_mut(), &list, cl.num_envs, threads)?;
+        let closed = match cl_loop.report(pol.as_mut())? {
+            Some((pr, er)) => {
                 eprintln!("il[{name}, seed {seed}]: closed loop: {}", closed_loop::summary(&pr));
                 eprintln!("il[{name}, seed {seed}]: expert on the same episodes: {}", closed_loop::summary(&er));
                 Some((pr, er))
