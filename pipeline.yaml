@@ -701,53 +701,13 @@ profiles:
     il.resources: {cpus: 1}      # under Slurm: two one-CPU jobs at a time on a 2-CPU node, as the local runner's -j 2
     ppo.resources: {cpus: 1}
     eval.resources: {cpus: 1}
-  # Demo sizing (measured with `FLYPIPE_BENCH_THREADS=1 cargo bench -p flypipe-nn --bench flygm_step`
-  # on the 2-core machine, load average ~1.1; synthetic 2,000-neuron demo graph, 36,790 edges,
-  # C = 32, K = 4, obs 224, act 48; medians of 3 runs):
-  #   FlyGM training (forward + loss + backward) 32 ms per 8-step sequence at B = 1 and 203 ms at
-  #   B = 8 (4.0 and 25 ms per step; the same model in PyTorch with torch.sparse: 6.1 and 39 ms);
-  #   inference 1.0 ms per step (B = 1), 7.6 ms (B = 8); AdamW 1.6-1.8 ms per update. MLP 4 x 512:
-  #   11.5 ms per 8-step sequence (B = 1), 14 ms (B = 8); SNN 18 and 23 ms. At 2 threads FlyGM was
-  #   5-10x SLOWER under load (idle-waiting OpenMP threads; measured before flypipe's CSR kernel),
-  #   hence torch_threads: 1 and -j 2.
-  # The demo dataset (rollouts defaults: 6 commands x 2 starts x 4 episodes x 500 steps, ~24k
-  # steps) holds ~2,400 training sequences of 8 steps: one full epoch is ~60 s per FlyGM instance.
-  # Budget: IL for every variant and seed should take ~1/4 of the study's hour on 2 cores, leaving
-  # the rest to rollouts, PPO and evaluation. With 2 seeds x 10 models:
-  #   FlyGM-like instance: 10 epochs x 15 batches of 8 sequences x ~205 ms = 31 s + validation
-  #   11 x 64 sequences (8 batches x 8 steps x ~7.6 ms = 0.5 s) = 5.4 s -> ~37 s; 16 of them =
-  #   ~600 core-s; MLP/SNN: 4 x ~6 s; total ~620 core-s = ~5 min wall at -j 2 (one libtorch thread each).
-  # Checked end to end (release `il` binary, demo profile, one thread, load ~1.4, demo graph and a
-  # TEST dataset of the real shape from `cargo run --release -p stage-il --example demo_inputs`):
-  # flygm 40 s, mlp 4.9 s, snn 7.6 s per instance -> 16 x 40 + 2 x 4.9 + 2 x 7.6 = ~665 core-s =
-  # ~5.5 min at -j 2. (Before the CSR kernel and fused layers: flygm 70 s, ~10 min at -j 2; the
-  # budget has room for more data per epoch.)
-  # 150 updates = 100 with the annealed MSE (lambda0 = 10 -> 0 over 100, App. F) + 50 KL-only;
-  # lr 10x the paper's so the curves move within that many updates.
+  # The demo's sizing (what each model costs on 2 cores, dated measurements) → parameters.md#profiles-demo-sizing
   demo:                        # the default: offline, a laptop-class 2-core machine, real physics, synthetic connectome
     synthetic.neurons: 2000      # a few thousand neurons: trains on 2 cores in minutes
     synthetic.mean_degree: 108.4 # v783's per-neuron partner count (~19 edges per neuron at >= 5)
-    # Since 2026-12-24 (issue 36's kernels, docs/findings/training-speed.md) FlyGM trains at ~0.23 s
-    # per update on that CPU (flygm_step: 620 -> 225 ms); the sizing below predates it.
-    # Sizing (2026-12-17, on an AMD EPYC without AVX-512, cpu_isa fma): FlyGM trains at ~0.63 s per
-    # update (B = 8 sequences of 8 steps; flygm_step bench: 632 ms, 3x the AVX-512 machine's 203 ms)
-    # and infers at 38 ms per step for 8 envs; the MLP at ~16 ms per update. With the closed-loop
-    # report (12 policy + 12 expert episodes) and one DAgger round, a FlyGM instance costs ~13 min
-    # at -j 2 (two instances share the memory bandwidth: 1.2 s per update each); all 16 FlyGM-like
-    # instances x 2 seeds would take ~100 min before PPO. So the demo runs the paper's main
-    # comparison (connectome weighted / unweighted, rewired, Erdos-Renyi, MLP, SNN, the five GNNs) with one seed,
-    # and leaves the descriptor ablations (App. G) and more seeds to the paper profile (or
-    # -S il.matrix.model=[...] -S il.matrix.seed=[...] with the same for ppo).
+    # One seed and the paper's main comparison, ~600 updates for every model: → parameters.md#profiles-demo-sizing
     il.matrix.model: [flygm, flygm_unweighted, rewired, erdos_renyi, mlp, snn, gcn, edgecnn, gat, sage, pna]
     il.matrix.seed: [0]
-    # Sized against closed-loop competence (issue 11): the MLP walks (>= 90% of the straight
-    # episodes) only after ~9,500 updates (6 epochs of every sequence + 5 DAgger rounds, the -S
-    # overrides next to il.dagger.keep; 1,584 updates without DAgger: 1/24 episodes), and that
-    # schedule costs ~100 min per FlyGM-like instance on this CPU (0.63 s per update alone,
-    # 0.8-0.9 at two instances at once or beside other work), times 4 FlyGM-like instances and 5
-    # GNNs: far past the study's hour. The same budget for every model is the rule, so the demo
-    # keeps ~600 updates for all of them (its IL policies do not walk yet; PPO and eval start
-    # from them) and the walking schedule is for a bigger machine or a GPU.
     # 450 updates + 150 per DAgger round, the same for every model; no weight averaging at this budget (il.train.ema)
     il.train: {epochs: 3, batch_size: 8, lr: 1.0e-3, max_sequences_per_epoch: 1200, max_val_sequences: 64, ema: 0.0}
     il.dagger: {rounds: 1, epochs_per_round: 1}
