@@ -613,8 +613,7 @@ impl Stage {
     /// After an override of `path`: a number it set outside a declared range (the override's
     /// place is the caller's to name; declaration errors wait for [`Stage::check_ranges`]).
     fn check_ranges_under(&self, path: &str) -> Result<(), String> {
-        let overlaps = |a: &str, b: &str| a == b || a.strip_prefix(b).is_some_and(|t| t.starts_with('.')) || b.strip_prefix(a).is_some_and(|t| t.starts_with('.'));
-        for r in self.ranges.iter().filter(|r| overlaps(&r.path, path)) {
+        for r in self.ranges.iter().filter(|r| range::covers(&r.path, path) || range::covers(path, &r.path)) {
             if let Err(Violation::Outside(x)) = self.range_violation(r) {
                 return Err(self.outside_message(r, &x));
             }
