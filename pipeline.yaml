@@ -665,6 +665,7 @@ stages:
     bin: report
     # every instance: their manifests are the provenance
     deps: [connectome, controls, layout, calibrate, rollouts, il, ppo, eval_expert, eval, snapshots, tables, figures]
+    experiments: true   # a section per named experiment (experiments/*.yaml) with its last run's metrics, or its command
     publish: report
 
 profiles:

@@ -49,6 +49,14 @@ impl Flow {
         }
     }
 
+    /// Reads a label of the node table back ([`Flow::as_str`]; an empty cell is unlabelled).
+    pub fn from_label(s: &str) -> Option<Flow> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "unlabelled" | "" => Some(Flow::Unlabelled),
+            other => Flow::ALL[..3].iter().copied().find(|f| f.as_str() == other),
+        }
+    }
+
     /// The label written to the node table.
     pub fn as_str(self) -> &'static str {
         match self {
@@ -497,5 +505,10 @@ mod tests {
         assert_eq!(Flow::parse("afferent"), Some(Flow::Afferent));
         assert_eq!(Flow::parse(""), Some(Flow::Unlabelled));
         assert_eq!(Flow::parse("sideways"), None);
+        // The node table's labels read back (the figures read them).
+        for f in Flow::ALL {
+            assert_eq!(Flow::from_label(f.as_str()), Some(f));
+        }
+        assert_eq!((Flow::from_label(""), Flow::from_label("nan")), (Some(Flow::Unlabelled), None));
     }
 }

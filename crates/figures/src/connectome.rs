@@ -56,46 +56,16 @@ use tiny_skia::{FillRule, Paint, PathBuilder, Pixmap, Stroke, Transform};
 /// The paper's threshold for Fig. 2b: connections with more than this many synapses are kept.
 pub const LAYOUT_MIN_SYNAPSES: u32 = 25;
 
-/// A neuron's flow class (the `flow` column of `nodes.parquet`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
-pub enum Flow {
-    /// Receives sensory input.
-    Afferent,
-    /// Inside the network.
-    Intrinsic,
-    /// Motor output.
-    Efferent,
-    /// Kept without a flow label by the connectome stage.
-    Unlabelled,
+pub use flypipe_connectome::tables::Flow;
+
+/// The figures' colour of a flow class (Figs. 2a and 2b and their legends).
+pub trait FlowColour {
+    /// Afferent blue, intrinsic green, efferent orange, unlabelled grey.
+    fn rgb(self) -> [u8; 3];
 }
 
-impl Flow {
-    /// All values, in drawing order (top to bottom in Fig. 2a, and in the legends).
-    pub const ALL: [Flow; 4] = [Flow::Afferent, Flow::Intrinsic, Flow::Efferent, Flow::Unlabelled];
-
-    /// Parses a `flow` cell as the connectome stage writes it (`unlabelled` or empty for no label).
-    pub fn parse(s: &str) -> Option<Flow> {
-        match s.trim().to_ascii_lowercase().as_str() {
-            "afferent" => Some(Flow::Afferent),
-            "intrinsic" => Some(Flow::Intrinsic),
-            "efferent" => Some(Flow::Efferent),
-            "unlabelled" | "" => Some(Flow::Unlabelled),
-            _ => None,
-        }
-    }
-
-    /// The label in `nodes.parquet` and in the legends.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Flow::Afferent => "afferent",
-            Flow::Intrinsic => "intrinsic",
-            Flow::Efferent => "efferent",
-            Flow::Unlabelled => "unlabelled",
-        }
-    }
-
-    /// The flow's colour: afferent blue, intrinsic green, efferent orange, unlabelled grey.
-    pub fn rgb(self) -> [u8; 3] {
+impl FlowColour for Flow {
+    fn rgb(self) -> [u8; 3] {
         let c = match self {
             Flow::Afferent => colour(0),
             Flow::Intrinsic => colour(2),
@@ -291,7 +261,7 @@ pub fn load_neurons(dir: &Path) -> Result<Neurons> {
     let (flow, super_class, side) = (t.strings("flow")?, t.strings("super_class")?, t.strings("side")?);
     let mut n = Neurons::default();
     for &r in &rows {
-        let f = Flow::parse(&flow[r]).with_context(|| format!("{}: column `flow`, row {r}: unknown value {:?}", t.path.display(), flow[r]))?;
+        let f = Flow::from_label(&flow[r]).with_context(|| format!("{}: column `flow`, row {r}: unknown value {:?}", t.path.display(), flow[r]))?;
         n.flow.push(f);
         n.super_class.push(super_class[r].clone());
         n.side.push(side[r].clone());

@@ -32,7 +32,8 @@ use flypipe_nn::graph::{ModelGraph, Weights};
 use flypipe_nn::il::il_loss;
 use flypipe_nn::mlp::MlpConfig;
 use flypipe_nn::snn::SnnConfig;
-use flypipe_nn::policy::{self, ModelConfig, PolicyConfig, Topology};
+use flypipe_nn::models;
+use flypipe_nn::policy::{ModelConfig, PolicyConfig, Topology};
 use std::path::PathBuf;
 use std::time::Instant;
 use tch::nn::OptimizerConfig;
@@ -85,7 +86,7 @@ fn child(dir: PathBuf, model: &str, b: usize, reps: usize, seq: usize, device: t
         _ => Some(ModelGraph::read(&dir, Weights::Unweighted)?),
     };
     let info = graph.as_ref().map(|g| format!("{} neurons, {} edges, {} aff, {} eff", g.n(), g.w.nnz(), g.afferent.len(), g.efferent.len()));
-    let mut p = policy::build(&cfg(model), graph, 0)?;
+    let mut p = models::build(&cfg(model), graph, 0)?;
     p.to_device(device);
     let n_params: i64 = p.var_store().trainable_variables().iter().map(|t| t.numel() as i64).sum();
     let mut opt = tch::nn::AdamW::default().build(p.var_store(), 1e-4)?;

@@ -25,6 +25,7 @@ use flypipe_nn::graph::{ModelGraph, Weights};
 use flypipe_nn::fused::{linear_act, Act};
 use flypipe_nn::il::{il_loss, KlDirection};
 use flypipe_nn::optim::AdamW;
+use flypipe_nn::models;
 use flypipe_nn::policy::{self, ModelConfig, PolicyConfig};
 use flypipe_nn::roofline::{bound, flygm_params, flygm_update, sparse_kernel_isa, take_kernel_times, FlyGmShape, PartCost};
 use std::path::Path;
@@ -148,7 +149,7 @@ fn measure(graph: &Path, b: usize, t: usize, reps: usize) -> anyhow::Result<(Fly
     let s = shape(g.n(), g.w.nnz(), g.afferent.len(), g.efferent.len(), b, t);
     let opts = (Kind::Float, tch::Device::Cpu);
     tch::manual_seed(3);
-    let mut p = policy::build(&config(), Some(g), 0)?;
+    let mut p = models::build(&config(), Some(g), 0)?;
     let real: usize = p.var_store().trainable_variables().iter().map(|t| t.numel()).sum();
     anyhow::ensure!(s.params == real, "flygm_params counts {} parameters, the model has {real}", s.params);
     let mut opt = AdamW::new(p.var_store(), 1e-4, 0.0);
@@ -250,8 +251,8 @@ fn il_update_seconds(graph: &Path, b: usize, t: usize, parts: usize, updates: us
         batch_parts: parts,
     };
     let run = |seqs: usize| -> anyhow::Result<f64> {
-        let mut pol = policy::build(&config(), Some(ModelGraph::read(graph, Weights::Weighted)?), 0)?;
-        let mut rep = policy::build(&config(), Some(ModelGraph::read(graph, Weights::Weighted)?), 0)?;
+        let mut pol = models::build(&config(), Some(ModelGraph::read(graph, Weights::Weighted)?), 0)?;
+        let mut rep = models::build(&config(), Some(ModelGraph::read(graph, Weights::Weighted)?), 0)?;
         let replica: Option<&mut dyn policy::Policy> = if parts == 2 { Some(rep.as_mut()) } else { None };
         let mut opts = il::TrainOptions { replica, ..Default::default() };
         let t0 = Instant::now();

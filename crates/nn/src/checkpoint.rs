@@ -10,7 +10,8 @@
 //! same bytes; the stage's determinism test hashes it.
 
 use crate::graph::ModelGraph;
-use crate::policy::{build, Policy, PolicyConfig};
+use crate::policy::{Policy, PolicyConfig};
+use crate::models::build;
 use anyhow::{bail, ensure, Context, Result};
 use serde_json::json;
 use std::collections::BTreeMap;

@@ -31,113 +31,16 @@
 //! CSR kernel ([`crate::sparse`]). The state is kept as `[N*B, C]` rows, neuron-major, so
 //! `W H` is one sparse product over all environments and `f_psi` one GEMM per layer.
 
+pub use crate::model_config::{FlyGmConfig, Inject, LayerInit, PsiOutput, PsiWeights, Update};
 use crate::fused::{linear_act, Act};
 use crate::graph::ModelGraph;
 use crate::layers::{GaussianHead, Linear};
-use crate::graph::{OperatorScale, Weights};
-use crate::policy::{Descriptors, Gaussian, ModelConfig, Policy, PolicyConfig, PolicyCore, Topology};
+use crate::policy::{Descriptors, Gaussian, ModelConfig, Policy, PolicyConfig, PolicyCore};
 use crate::running_norm::RunningNorm;
 use crate::state::NodeState;
 use anyhow::{bail, ensure, Result};
-use serde::{Deserialize, Serialize};
 use tch::nn::Init;
 use tch::{Kind, Tensor};
-
-/// How `f_psi` updates a neuron's state.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Update {
-    /// `H[v] <- f_psi([M[v] || eta_v])` (Alg. 1).
-    Replace,
-    /// A convex gate between the previous state and `f_psi`'s output (App. A: "gated updates
-    /// combining previous states and incoming messages").
-    Gated,
-}
-
-/// When observations enter the afferent neurons.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Inject {
-    /// Once per control step, before the K rounds (Alg. 1, line 5).
-    Once,
-    /// Before every round.
-    EveryRound,
-}
-
-/// Output non-linearity of `f_psi`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum PsiOutput {
-    /// `tanh`: states bounded in (-1, 1), like the afferent gate's.
-    Tanh,
-    /// No non-linearity after the last linear layer.
-    Identity,
-}
-
-/// Whether the K rounds of a control step share one `f_psi`.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum PsiWeights {
-    /// One `f_psi` applied K times (weight-tied rounds, our reading of Alg. 1's loop).
-    #[default]
-    Tied,
-    /// A separate `f_psi` per round (App. A's "four message-passing layers" read as distinct
-    /// layers); the update gate stays shared.
-    Untied,
-}
-
-/// Initialisation of FlyGM's encoder, gate, `f_psi` and decoder layers (the Gaussian head
-/// always uses PyTorch's default).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum LayerInit {
-    /// He-uniform weights (std `sqrt(2 / fan_in)`), zero biases: the signal keeps its scale
-    /// through the K rounds.
-    He,
-    /// PyTorch's `nn.Linear` default (weights and biases uniform in `±1/sqrt(fan_in)`): the
-    /// variance shrinks about 3x per layer, so at initialisation the action barely depends on
-    /// the observation after K rounds (measured: learning is several times slower).
-    Torch,
-}
-
-/// FlyGM's architecture parameters.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct FlyGmConfig {
-    /// Node channels `C` (paper App. A: 32).
-    pub channels: usize,
-    /// Message-passing rounds `K` per control step (paper App. A: 4).
-    pub rounds: usize,
-    /// Encoder width `d_enc` (paper Sec. 3.1: 32).
-    pub enc_dim: usize,
-    /// Descriptor variant (paper App. G).
-    pub descriptors: Descriptors,
-    /// Descriptor size `D` (ignored for `descriptors: none`).
-    pub descriptor_dim: usize,
-    /// Hidden widths of `f_psi` (ReLU between layers); its output has `C` channels.
-    pub psi_hidden: Vec<usize>,
-    /// Output non-linearity of `f_psi`.
-    pub psi_output: PsiOutput,
-    /// One `f_psi` for all rounds or one per round (absent in older checkpoints = tied).
-    #[serde(default)]
-    pub psi_weights: PsiWeights,
-    /// Replace or gated update.
-    pub update: Update,
-    /// When the afferent gate runs.
-    pub inject: Inject,
-    /// Hidden widths of the decoder MLP (ReLU).
-    pub dec_hidden: Vec<usize>,
-    /// Layer initialisation.
-    pub init: LayerInit,
-    /// Edge weights (applied when the graph is loaded; recorded here).
-    pub weights: Weights,
-    /// Which graph (recorded here; the stage picks the folder).
-    pub topology: Topology,
-    /// How `W` is scaled when the graph is loaded (recorded here so a checkpoint reloads onto
-    /// the same operator; absent in older checkpoints = as stored).
-    #[serde(default)]
-    pub operator: OperatorScale,
-}
 
 /// A FlyGM policy on one graph.
 pub struct FlyGm {

@@ -17,6 +17,18 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
 
+/// The graph folder a FlyGM variant runs on, relative to the connectome and controls stages.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Topology {
+    /// The `connectome` stage's graph.
+    Connectome,
+    /// `controls/rewired/`: degree-preserving rewiring (unit weights).
+    Rewired,
+    /// `controls/erdos_renyi/`: matched node and edge counts (unit weights).
+    ErdosRenyi,
+}
+
 /// Edge weights of `W` (paper App. G).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -199,7 +211,7 @@ impl ModelGraph {
 
 /// The graph folder a topology's model runs on, given the `connectome` and `controls` stages'
 /// output folders: the connectome itself, `controls/rewired/` or `controls/erdos_renyi/`.
-pub fn folder(t: crate::policy::Topology, connectome: &Path, controls: &Path) -> std::path::PathBuf {
+pub fn folder(t: Topology, connectome: &Path, controls: &Path) -> std::path::PathBuf {
     use crate::policy::Topology;
     match t {
         Topology::Connectome => connectome.to_path_buf(),

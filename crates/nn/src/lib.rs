@@ -21,9 +21,9 @@
 //! - [`il`]: the imitation-learning loss and training loop (paper Sec. 3.2, App. A, E), resumable.
 //!
 //! ```no_run
-//! use flypipe_nn::{checkpoint, policy::{self, Policy}};
+//! use flypipe_nn::{checkpoint, models, policy::{self, Policy}};
 //! # fn f(cfg: policy::PolicyConfig, obs: tch::Tensor) -> anyhow::Result<()> {
-//! let mut p = policy::build(&cfg, None, 0)?;      // an MLP or SNN config; FlyGM also takes a graph
+//! let mut p = models::build(&cfg, None, 0)?;      // an MLP or SNN config; FlyGM also takes a graph
 //! p.reset();                                       // start of an episode
 //! let g = p.step(&obs);                            // obs [B, obs_dim] -> N(g.mean, g.std)
 //! checkpoint::save(p.as_ref(), std::path::Path::new("out"), "policy")?;
@@ -48,6 +48,8 @@ pub mod memory;
 pub mod mlp;
 pub mod optim;
 pub mod policy;
+pub mod model_config;
+pub mod models;
 pub mod roofline;
 pub mod rng;
 pub mod running_norm;

@@ -3,20 +3,12 @@
 //! Linear -> ELU), with the same RunningNorm and Gaussian head as FlyGM. Feed-forward: it has
 //! no state, so `reset` and friends do nothing.
 
+pub use crate::model_config::MlpConfig;
 use crate::layers::{GaussianHead, LayerNorm, Linear};
 use crate::policy::{Gaussian, ModelConfig, Policy, PolicyConfig, PolicyCore};
 use crate::running_norm::RunningNorm;
 use anyhow::{bail, ensure, Result};
-use serde::{Deserialize, Serialize};
 use tch::Tensor;
-
-/// MLP widths.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct MlpConfig {
-    /// Hidden widths (paper: [512, 512, 512, 512]).
-    pub hidden: Vec<usize>,
-}
 
 /// The MLP policy.
 pub struct Mlp {

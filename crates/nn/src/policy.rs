@@ -15,16 +15,12 @@
 //! [`Policy::state_batch_dims`] says along which dimension each state tensor holds the
 //! environments, which is all [`crate::state::select`] and [`crate::state::cat`] need.
 //!
-//! [`PolicyConfig`] says what to build; [`build`] builds it. The same config, written as JSON
+//! [`PolicyConfig`] says what to build ([`crate::model_config`]); [`crate::models::build`] builds it. The same config, written as JSON
 //! next to the weights, is how a checkpoint is reloaded ([`crate::checkpoint`]).
 
-use crate::flygm::{FlyGm, FlyGmConfig};
-use crate::graph::{ModelGraph, Weights};
-use crate::mlp::{Mlp, MlpConfig};
+pub use crate::graph::Topology;
+pub use crate::model_config::{Descriptors, ModelConfig, PolicyConfig};
 use crate::running_norm::RunningNorm;
-use crate::snn::{Snn, SnnConfig};
-use anyhow::{bail, Result};
-use serde::{Deserialize, Serialize};
 use tch::{nn::VarStore, Tensor};
 
 /// What every policy step returns: [`crate::gaussian::Gaussian`].
@@ -157,43 +153,6 @@ pub(crate) fn warm_up_kernels() {
     });
 }
 
-/// Which model, with its architecture parameters.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "model", rename_all = "snake_case")]
-pub enum ModelConfig {
-    /// The connectome graph model (paper Sec. 3.1, Alg. 1).
-    Flygm(FlyGmConfig),
-    /// The MLP baseline (paper Sec. 4.1, App. A expert architecture).
-    Mlp(MlpConfig),
-    /// The spiking baseline (paper App. F).
-    Snn(SnnConfig),
-    /// A standard GNN on the connectome's edges (paper App. H).
-    Gnn(crate::gnn::GnnConfig),
-}
-
-/// Everything needed to build (or rebuild) a policy, except a FlyGM model's graph.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct PolicyConfig {
-    /// Observation length.
-    pub obs_dim: usize,
-    /// Action length.
-    pub act_dim: usize,
-    /// RunningNorm: clip normalised observations to `±norm_clip` (our choice: 10).
-    pub norm_clip: f64,
-    /// RunningNorm: variance floor (our choice: 1e-8).
-    pub norm_eps: f64,
-    /// Standard-deviation floor added after the softplus head (our choice).
-    pub min_std: f64,
-    /// Ranges `[start, end)` of observation values the model never sees: set to 0 after
-    /// normalisation, so no weight gets a signal from them (an ablation: the `flygm_no_vision`
-    /// variant is blind to the eye images). Empty: it sees everything.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub blind: Vec<[usize; 2]>,
-    /// The model.
-    pub model: ModelConfig,
-}
-
 /// libtorch's random generator is process-global: seeding it and drawing from it must not
 /// interleave between threads (tests run in parallel threads; a stage could build models in
 /// threads). Hold this guard from `tch::manual_seed` until the last draw.
@@ -202,109 +161,3 @@ pub fn global_rng_lock() -> std::sync::MutexGuard<'static, ()> {
     LOCK.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-/// Builds a fresh policy; parameters are drawn from libtorch's generator, seeded with `seed`
-/// (under [`global_rng_lock`], so the same seed gives the same parameters in any thread).
-/// FlyGM and the GNNs need `graph`.
-pub fn build(cfg: &PolicyConfig, graph: Option<ModelGraph>, seed: u64) -> Result<Box<dyn Policy>> {
-    if let Some(r) = cfg.blind.iter().find(|r| !(r[0] < r[1] && r[1] <= cfg.obs_dim)) {
-        bail!("blind range {:?} is not a non-empty range within the {} observation values", r, cfg.obs_dim);
-    }
-    let _rng = global_rng_lock();
-    tch::manual_seed(seed as i64);
-    let norm = RunningNorm::new(cfg.obs_dim, cfg.norm_eps, cfg.norm_clip);
-    Ok(match (&cfg.model, graph) {
-        (ModelConfig::Flygm(_), Some(g)) => Box::new(FlyGm::new(cfg.clone(), g, norm)?),
-        (ModelConfig::Flygm(_), None) => bail!("a FlyGM policy needs its graph"),
-        (ModelConfig::Gnn(_), Some(g)) => Box::new(crate::gnn::GnnPolicy::new(cfg.clone(), g, norm)?),
-        (ModelConfig::Gnn(_), None) => bail!("a GNN policy needs its graph"),
-        (ModelConfig::Mlp(_), _) => Box::new(Mlp::new(cfg.clone(), norm)?),
-        (ModelConfig::Snn(_), _) => Box::new(Snn::new(cfg.clone(), norm)?),
-    })
-}
-
-/// The graph folder a FlyGM variant runs on, relative to the connectome and controls stages.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Topology {
-    /// The `connectome` stage's graph.
-    Connectome,
-    /// `controls/rewired/`: degree-preserving rewiring (unit weights).
-    Rewired,
-    /// `controls/erdos_renyi/`: matched node and edge counts (unit weights).
-    ErdosRenyi,
-}
-
-/// Descriptor variant (paper App. G).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Descriptors {
-    /// One trainable `eta_v` per neuron (the full model).
-    PerNeuron,
-    /// One per super_class, shared by its neurons ("Shared Desc").
-    PerSuperClass,
-    /// No descriptor ("No Desc"): `f_psi` sees only `M[v]`.
-    None,
-}
-
-/// The model variants of the study (the `il` stage's `model` matrix axis), by name.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Variant {
-    /// A FlyGM variant; `vision: false` is blind to the observation's eye images (an ablation).
-    Graph {
-        /// Which graph.
-        topology: Topology,
-        /// Signed weights or unit edges.
-        weights: Weights,
-        /// The descriptor variant.
-        descriptors: Descriptors,
-        /// Whether the model sees the eye images.
-        vision: bool,
-    },
-    /// The MLP baseline.
-    Mlp,
-    /// The SNN baseline.
-    Snn,
-    /// A standard GNN on the connectome's (unweighted) edges.
-    Gnn(crate::gnn::GnnLayer),
-}
-
-/// `(name, variant)` for every model the study trains: paper Table 1 (FlyGM, DP rewiring,
-/// Erdos-Renyi, MLP), App. F (SNN), App. G (the weight x descriptor ablations), App. H (the
-/// standard GNNs), and FlyGM blind to the eye images (`flygm_no_vision`, our ablation of the
-/// observation's vision block, which needs a dataset made with `walk.vision` on). The graph controls are unit-weighted with per-neuron descriptors (paper
-/// Sec. 4.1).
-pub const VARIANTS: [(&str, Variant); 16] = [
-    ("flygm", graph(Topology::Connectome, Weights::Weighted, Descriptors::PerNeuron)),
-    ("flygm_unweighted", graph(Topology::Connectome, Weights::Unweighted, Descriptors::PerNeuron)),
-    ("flygm_shared_desc", graph(Topology::Connectome, Weights::Weighted, Descriptors::PerSuperClass)),
-    ("flygm_shared_desc_unweighted", graph(Topology::Connectome, Weights::Unweighted, Descriptors::PerSuperClass)),
-    ("flygm_no_desc", graph(Topology::Connectome, Weights::Weighted, Descriptors::None)),
-    ("flygm_no_desc_unweighted", graph(Topology::Connectome, Weights::Unweighted, Descriptors::None)),
-    ("rewired", graph(Topology::Rewired, Weights::Unweighted, Descriptors::PerNeuron)),
-    ("erdos_renyi", graph(Topology::ErdosRenyi, Weights::Unweighted, Descriptors::PerNeuron)),
-    ("flygm_no_vision", Variant::Graph { topology: Topology::Connectome, weights: Weights::Weighted, descriptors: Descriptors::PerNeuron, vision: false }),
-    ("mlp", Variant::Mlp),
-    ("snn", Variant::Snn),
-    ("gcn", Variant::Gnn(crate::gnn::GnnLayer::Gcn)),
-    ("edgecnn", Variant::Gnn(crate::gnn::GnnLayer::Edgeconv)),
-    ("gat", Variant::Gnn(crate::gnn::GnnLayer::Gat)),
-    ("sage", Variant::Gnn(crate::gnn::GnnLayer::Sage)),
-    ("pna", Variant::Gnn(crate::gnn::GnnLayer::Pna)),
-];
-
-const fn graph(topology: Topology, weights: Weights, descriptors: Descriptors) -> Variant {
-    Variant::Graph { topology, weights, descriptors, vision: true }
-}
-
-impl Variant {
-    /// Looks a variant up by its name in [`VARIANTS`].
-    pub fn parse(name: &str) -> Result<Variant> {
-        match VARIANTS.iter().find(|(n, _)| *n == name) {
-            Some((_, v)) => Ok(*v),
-            None => bail!(
-                "unknown model `{name}`; known: {}",
-                VARIANTS.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")
-            ),
-        }
-    }
-}

@@ -51,7 +51,7 @@ impl Rng {
     pub fn normal(&mut self) -> f64 {
         let u1 = self.uniform();
         let u2 = self.uniform();
-        (-2.0 * (1.0 - u1).ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+        flypipe_rng::box_muller(1.0 - u1, u2)
     }
 
     /// An `f32` tensor of `shape` filled with [`Rng::normal`] draws in row-major order.

@@ -11,29 +11,13 @@
 //! value is exactly the step and the backward is `g'`. Membrane potentials are the recurrent
 //! state: carried across control steps, cleared per sequence / episode.
 
+pub use crate::model_config::SnnConfig;
 use crate::layers::{GaussianHead, Linear};
 use crate::policy::{Gaussian, ModelConfig, Policy, PolicyConfig, PolicyCore};
 use crate::running_norm::RunningNorm;
 use anyhow::{bail, ensure, Result};
-use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 use tch::Tensor;
-
-/// SNN widths and neuron constants.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SnnConfig {
-    /// Widths of the spiking layers (paper App. F: [32, 512, 512, 512, 512]).
-    pub widths: Vec<usize>,
-    /// Membrane time constant (paper App. F: 2.0).
-    pub tau: f64,
-    /// Firing threshold (SpikingJelly default 1.0).
-    pub v_threshold: f64,
-    /// Reset potential (SpikingJelly default 0.0).
-    pub v_reset: f64,
-    /// ATan surrogate sharpness (SpikingJelly default 2.0).
-    pub surrogate_alpha: f64,
-}
 
 /// `Heaviside(u)` forward, arctangent surrogate backward.
 pub fn spike(u: &Tensor, alpha: f64) -> Tensor {

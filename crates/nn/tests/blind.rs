@@ -6,11 +6,12 @@ mod common;
 use common::*;
 use flypipe_nn::flygm::Update;
 use flypipe_nn::graph::Weights;
-use flypipe_nn::policy::{self, Descriptors, PolicyConfig, Variant};
+use flypipe_nn::policy::{Descriptors, PolicyConfig};
+use flypipe_nn::models::{self, Variant};
 use tch::Tensor;
 
 fn means(cfg: &PolicyConfig, obs: &[Tensor]) -> Vec<Vec<f32>> {
-    let mut p = policy::build(cfg, Some(graph(40, Weights::Weighted)), 3).unwrap();
+    let mut p = models::build(cfg, Some(graph(40, Weights::Weighted)), 3).unwrap();
     p.reset();
     obs.iter().map(|o| Vec::<f32>::try_from(p.step(o).mean.flatten(0, -1)).unwrap()).collect()
 }
@@ -25,7 +26,7 @@ fn blind_values_change_nothing() {
     assert_eq!(means(&blind, &a), means(&blind, &b), "the blind model saw the blind values");
     assert_ne!(means(&base, &a), means(&base, &b), "the test cannot fail: the values matter to a seeing model");
     // The same parameters either way: blindness is in the input, not the architecture.
-    let n = |c: &PolicyConfig| policy::build(c, Some(graph(40, Weights::Weighted)), 3).unwrap().var_store().trainable_variables().len();
+    let n = |c: &PolicyConfig| models::build(c, Some(graph(40, Weights::Weighted)), 3).unwrap().var_store().trainable_variables().len();
     assert_eq!(n(&blind), n(&base));
     // The blind range travels with the config (checkpoints) and an old config reads as seeing.
     let json = serde_json::to_string(&blind).unwrap();
@@ -33,7 +34,7 @@ fn blind_values_change_nothing() {
     assert!(!serde_json::to_string(&base).unwrap().contains("blind"));
     for bad in [[OBS - 1, OBS + 1], [2, 2]] {
         let cfg = PolicyConfig { blind: vec![bad], ..base.clone() };
-        assert!(policy::build(&cfg, Some(graph(40, Weights::Weighted)), 3).is_err(), "{bad:?} accepted");
+        assert!(models::build(&cfg, Some(graph(40, Weights::Weighted)), 3).is_err(), "{bad:?} accepted");
     }
     assert!(matches!(Variant::parse("flygm_no_vision").unwrap(), Variant::Graph { vision: false, .. }));
     assert!(matches!(Variant::parse("flygm").unwrap(), Variant::Graph { vision: true, .. }));

@@ -12,6 +12,7 @@ use flypipe_nn::device::{self, DeviceSpec};
 use flypipe_nn::flygm::Update;
 use flypipe_nn::graph::Weights;
 use flypipe_nn::il;
+use flypipe_nn::models;
 use flypipe_nn::policy::{self, Descriptors, Policy, PolicyConfig};
 use flypipe_nn::checkpoint;
 use tch::{Device, Kind, Tensor};
@@ -29,7 +30,7 @@ fn configs() -> Vec<(&'static str, PolicyConfig, Option<Weights>)> {
 }
 
 fn build(cfg: &PolicyConfig, w: Option<Weights>, device: Device) -> Box<dyn Policy> {
-    let mut p = policy::build(cfg, w.map(|w| graph(40, w)), 3).unwrap();
+    let mut p = models::build(cfg, w.map(|w| graph(40, w)), 3).unwrap();
     p.to_device(device);
     p
 }
@@ -69,7 +70,7 @@ fn short_il(p: &mut dyn Policy) -> il::Report {
 #[test]
 fn moving_to_the_cpu_changes_nothing() {
     for (name, cfg, w) in configs() {
-        let mut a = policy::build(&cfg, w.map(|w| graph(40, w)), 3).unwrap();
+        let mut a = models::build(&cfg, w.map(|w| graph(40, w)), 3).unwrap();
         let mut b = build(&cfg, w, Device::Cpu);
         assert_eq!(b.device(), Device::Cpu, "{name}");
         assert_eq!(rollout(a.as_mut()), rollout(b.as_mut()), "{name}: outputs");

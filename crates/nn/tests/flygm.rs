@@ -5,7 +5,8 @@ mod common;
 use common::*;
 use flypipe_nn::flygm::{FlyGm, PsiWeights, Update};
 use flypipe_nn::graph::Weights;
-use flypipe_nn::policy::{self, Descriptors, ModelConfig, Policy};
+use flypipe_nn::models;
+use flypipe_nn::policy::{Descriptors, ModelConfig, Policy};
 use flypipe_nn::running_norm::RunningNorm;
 use tch::{Kind, Tensor};
 
@@ -108,8 +109,8 @@ fn untied_rounds_with_equal_weights_equal_tied_rounds() {
     let ModelConfig::Flygm(g) = &mut untied_cfg.model else { unreachable!() };
     g.psi_weights = PsiWeights::Untied;
     let rounds = g.rounds;
-    let mut tied = policy::build(&tied_cfg, Some(graph(40, Weights::Weighted)), 11).unwrap();
-    let mut untied = policy::build(&untied_cfg, Some(graph(40, Weights::Weighted)), 12).unwrap();
+    let mut tied = models::build(&tied_cfg, Some(graph(40, Weights::Weighted)), 11).unwrap();
+    let mut untied = models::build(&untied_cfg, Some(graph(40, Weights::Weighted)), 12).unwrap();
     let tv = tied.var_store().variables();
     let uv = untied.var_store().variables();
     let psi_params: i64 = tv.iter().filter(|(n, _)| n.starts_with("f_psi.")).map(|(_, t)| t.numel() as i64).sum();
@@ -147,10 +148,10 @@ fn unweighted_equals_weighted_with_unit_weights() {
     let ones = flypipe_nn::graph::ModelGraph::from_parts(&w, &f, &s, Weights::Weighted).unwrap();
     assert_eq!(unweighted.fingerprint, ones.fingerprint);
     let cfg = flygm_cfg(Descriptors::PerNeuron, Update::Replace, Weights::Weighted);
-    let mut a = policy::build(&cfg, Some(ones), 11).unwrap();
-    let mut b = policy::build(&cfg, Some(unweighted), 11).unwrap();
+    let mut a = models::build(&cfg, Some(ones), 11).unwrap();
+    let mut b = models::build(&cfg, Some(unweighted), 11).unwrap();
     let (wd, _, _) = tiny_graph(40, 0.15, 7);
-    let mut c = policy::build(&cfg, Some(flypipe_nn::graph::ModelGraph::from_parts(&wd, &f, &s, Weights::Weighted).unwrap()), 11).unwrap();
+    let mut c = models::build(&cfg, Some(flypipe_nn::graph::ModelGraph::from_parts(&wd, &f, &s, Weights::Weighted).unwrap()), 11).unwrap();
     let mut differs = false;
     for o in obs_seq(3, 2, 4) {
         let (ga, gb, gc) = (a.step(&o), b.step(&o), c.step(&o));
@@ -165,8 +166,8 @@ fn unweighted_equals_weighted_with_unit_weights() {
 fn batched_environments_equal_separate_runs_and_reset_where_clears_one() {
     for d in [Descriptors::PerNeuron, Descriptors::PerSuperClass, Descriptors::None] {
         let cfg = flygm_cfg(d, Update::Gated, Weights::Weighted);
-        let mut batched = policy::build(&cfg, Some(graph(40, Weights::Weighted)), 2).unwrap();
-        let mut single = policy::build(&cfg, Some(graph(40, Weights::Weighted)), 2).unwrap();
+        let mut batched = models::build(&cfg, Some(graph(40, Weights::Weighted)), 2).unwrap();
+        let mut single = models::build(&cfg, Some(graph(40, Weights::Weighted)), 2).unwrap();
         let obs = obs_seq(4, 3, 8);
         let outs: Vec<Tensor> = obs.iter().map(|o| batched.step(o).mean).collect();
         for e in 0..3 {

@@ -6,7 +6,8 @@
 mod common;
 use common::*;
 use flypipe_nn::graph::Weights;
-use flypipe_nn::policy::{self, Variant};
+use flypipe_nn::{models, policy};
+use flypipe_nn::models::Variant;
 use tch::{Kind, Tensor};
 
 #[test]
@@ -14,7 +15,7 @@ fn every_parameter_learns_through_two_steps() {
     for (name, layer) in gnn_layers() {
         assert_eq!(Variant::parse(name).unwrap(), Variant::Gnn(layer), "{name}");
         let cfg = gnn_cfg(layer);
-        let mut p = policy::build(&cfg, Some(graph(40, Weights::Unweighted)), 3).unwrap();
+        let mut p = models::build(&cfg, Some(graph(40, Weights::Unweighted)), 3).unwrap();
         let obs = {
             let _rng = policy::global_rng_lock();
             tch::manual_seed(11);
@@ -34,6 +35,6 @@ fn every_parameter_learns_through_two_steps() {
 
 #[test]
 fn a_gnn_refuses_to_run_without_its_graph() {
-    let e = policy::build(&gnn_cfg(flypipe_nn::gnn::GnnLayer::Gat), None, 1).err().expect("built without a graph");
+    let e = models::build(&gnn_cfg(flypipe_nn::gnn::GnnLayer::Gat), None, 1).err().expect("built without a graph");
     assert!(e.to_string().contains("needs its graph"), "{e}");
 }

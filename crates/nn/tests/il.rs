@@ -5,6 +5,7 @@ mod common;
 use common::*;
 use flypipe_nn::flygm::Update;
 use flypipe_nn::graph::Weights;
+use flypipe_nn::models;
 use flypipe_nn::policy::{self, Descriptors, PolicyConfig};
 use flypipe_nn::{checkpoint, il};
 
@@ -15,7 +16,7 @@ fn run(cfg: &PolicyConfig, graph_needed: bool, epochs: usize, lr: f64, seed: u64
         policy::ModelConfig::Flygm(g) => g.weights,
         _ => Weights::Weighted,
     };
-    let mut p = policy::build(cfg, graph_needed.then(|| graph(40, w)), seed).unwrap();
+    let mut p = models::build(cfg, graph_needed.then(|| graph(40, w)), seed).unwrap();
     let r = il::train(p.as_mut(), &data, &il_params(epochs, lr), seed, |_| {}).unwrap();
     let dir = tempfile::tempdir().unwrap();
     checkpoint::save(p.as_ref(), dir.path(), "policy").unwrap();
@@ -83,7 +84,7 @@ fn logs_open_as_parquet_with_the_figure_columns() {
 fn run_with(cfg: &PolicyConfig, p: &il::IlParams, seed: u64, opts: &mut il::TrainOptions, notes: &mut Vec<String>) -> (anyhow::Result<il::Report>, Vec<u8>) {
     tch::set_num_threads(1);
     let data = teacher_dataset(20, 40, 1);
-    let mut pol = policy::build(cfg, Some(graph(40, Weights::Weighted)), seed).unwrap();
+    let mut pol = models::build(cfg, Some(graph(40, Weights::Weighted)), seed).unwrap();
     let r = il::train_with(pol.as_mut(), &data, p, seed, opts, |_| {}, |m| notes.push(m.to_string()));
     let mut bytes = Vec::new();
     if let Ok(rep) = &r {
@@ -173,7 +174,7 @@ fn the_kept_epoch_is_the_best_by_the_chosen_validation_score() {
         // (The forward KL: in this setting its minimum and the loss's fall on different epochs,
         // which is what makes the check below non-vacuous; the selection code is the same.)
         let p = il::IlParams { select_by: by, kl_direction: il::KlDirection::ExpertPolicy, ..il_params(EPOCHS, LR) };
-        let mut pol = policy::build(&cfg, Some(graph(40, Weights::Weighted)), 6).unwrap();
+        let mut pol = models::build(&cfg, Some(graph(40, Weights::Weighted)), 6).unwrap();
         let r = il::train(pol.as_mut(), &data, &p, 6, |_| {}).unwrap();
         eprintln!("{by:?}: best {} KL {:?}", r.best_epoch, r.epochs.iter().map(|e| (e.val.kl * 100.0).round() / 100.0).collect::<Vec<_>>());
         let scores: Vec<f64> = r.epochs.iter().map(|e| by.score(&e.val, None).unwrap()).collect();
@@ -202,7 +203,7 @@ fn warm_up_carries_each_windows_own_history() {
     // rarely reach its head, so its output would not tell).
     {
         let cfg = flygm_cfg(Descriptors::PerNeuron, Update::Replace, Weights::Weighted);
-        let mut pol = policy::build(&cfg, Some(graph(40, Weights::Weighted)), 2).unwrap();
+        let mut pol = models::build(&cfg, Some(graph(40, Weights::Weighted)), 2).unwrap();
         pol.obs_norm_mut().update(&data.steps.obs).unwrap();
         let spans = data.steps.episode_spans();
         let p = il::IlParams { seq_len: 4, burn_in: 6, batch_size: 5, ..il_params(1, 1e-3) };
@@ -236,7 +237,7 @@ fn warm_up_carries_each_windows_own_history() {
 fn carried_order_trains_from_the_state_reached_before() {
     let data = teacher_dataset(4, 40, 3);
     let cfg = flygm_cfg(Descriptors::PerNeuron, Update::Replace, Weights::Weighted);
-    let mut pol = policy::build(&cfg, Some(graph(40, Weights::Weighted)), 2).unwrap();
+    let mut pol = models::build(&cfg, Some(graph(40, Weights::Weighted)), 2).unwrap();
     // Normaliser statistics settled, so the training loop's online updates barely move them.
     for _ in 0..2000 {
         pol.obs_norm_mut().update(&data.steps.obs).unwrap();
@@ -279,7 +280,7 @@ fn carried_order_trains_from_the_state_reached_before() {
 fn exclude_start_keeps_the_runs_own_training() {
     tch::set_num_threads(1);
     let data = teacher_dataset(20, 40, 1);
-    let mut pol = policy::build(&mlp_cfg(), None, 0).unwrap();
+    let mut pol = models::build(&mlp_cfg(), None, 0).unwrap();
     il::train(pol.as_mut(), &data, &il_params(6, 3e-3), 0, |_| {}).unwrap();
     let trained = checkpoint::copy_tensors(pol.as_ref());
     // A learning rate far too large: every epoch of the continued run is worse than its start.
@@ -316,7 +317,7 @@ fn averaged_weights_are_what_is_judged_and_kept() {
     // the start is kept.
     tch::set_num_threads(1);
     let data = teacher_dataset(20, 40, 1);
-    let mut pol = policy::build(&cfg, None, 0).unwrap();
+    let mut pol = models::build(&cfg, None, 0).unwrap();
     let start: Vec<Vec<f32>> = checkpoint::copy_tensors(pol.as_ref()).iter().map(|(_, t)| Vec::<f32>::try_from(t.flatten(0, -1).to_kind(tch::Kind::Float)).unwrap()).collect();
     let frozen = il::train(pol.as_mut(), &data, &il::IlParams { ema: 1.0, ..plain.clone() }, 0, |_| {}).unwrap();
     let v0 = frozen.epochs[0].val.kl;
@@ -354,7 +355,7 @@ fn fit_by_group_matches_each_groups_own_fit() {
     tch::set_num_threads(1);
     let data = teacher_dataset(20, 40, 1);
     let p = il_params(4, 3e-3);
-    let mut pol = policy::build(&mlp_cfg(), None, 0).unwrap();
+    let mut pol = models::build(&mlp_cfg(), None, 0).unwrap();
     let wins = il::validation_windows(&data, &p).unwrap();
     assert!(wins.len() > 2 * p.batch_size, "{} windows: too few to span several batches", wins.len());
     let scale = vec![1.0; data.summary.act_dim];
@@ -406,7 +407,7 @@ fn a_snapshots_kept_weights_are_the_runs_kept_weights() {
     let p = il::IlParams { ema: 0.9, ..il_params(4, 3e-3) };
     let data = teacher_dataset(20, 40, 1);
     let scratch = tempfile::tempdir().unwrap();
-    let mut pol = policy::build(&cfg, Some(graph(40, Weights::Weighted)), 2).unwrap();
+    let mut pol = models::build(&cfg, Some(graph(40, Weights::Weighted)), 2).unwrap();
     let mut opts = il::TrainOptions { resume_dir: Some(scratch.path()), resume_key: "k".into(), ..Default::default() };
     let rep = il::train_with(pol.as_mut(), &data, &p, 2, &mut opts, |_| {}, |_| {}).unwrap();
     let values = |pol: &dyn flypipe_nn::policy::Policy| -> Vec<(String, Vec<f32>)> {
@@ -418,14 +419,14 @@ fn a_snapshots_kept_weights_are_the_runs_kept_weights() {
     let differs = kept.iter().any(|(k, v)| current.iter().any(|(c, w)| c == k && w != v));
     assert!(differs, "the snapshot's current weights equal the kept ones: the check could not tell them apart");
 
-    let mut fresh = policy::build(&cfg, Some(graph(40, Weights::Weighted)), 7).unwrap();
+    let mut fresh = models::build(&cfg, Some(graph(40, Weights::Weighted)), 7).unwrap();
     assert!(values(fresh.as_ref()) != kept, "another seed must start elsewhere for the check to mean anything");
     let pos = il::resume::restore_kept(scratch.path(), fresh.as_mut()).unwrap();
     assert_eq!(pos, il::resume::Position { epoch: 4, update: rep.steps.len(), best_epoch: rep.best_epoch });
     assert_eq!(pos.to_string(), format!("the kept weights (epoch {}) of a snapshot after epoch 4, update {}", rep.best_epoch, rep.steps.len()));
     assert!(values(fresh.as_ref()) == kept, "restored weights differ from the run's kept weights");
 
-    let mut mlp = policy::build(&mlp_cfg(), None, 0).unwrap();
+    let mut mlp = models::build(&mlp_cfg(), None, 0).unwrap();
     let before = values(mlp.as_ref());
     let err = il::resume::restore_kept(scratch.path(), mlp.as_mut()).unwrap_err().to_string();
     assert!(err.contains("best/") && err.contains(&scratch.path().display().to_string()), "{err}");
@@ -445,8 +446,8 @@ fn two_batch_parts_are_one_batch_rounded_differently() {
     for order in [il::WindowOrder::Shuffled, il::WindowOrder::Carried] {
         let run = |parts: usize, threads: i32| -> (il::Report, Vec<u8>) {
             tch::set_num_threads(threads);
-            let mut pol = policy::build(&cfg, Some(graph(40, Weights::Weighted)), 3).unwrap();
-            let mut rep = policy::build(&cfg, Some(graph(40, Weights::Weighted)), 99).unwrap();
+            let mut pol = models::build(&cfg, Some(graph(40, Weights::Weighted)), 3).unwrap();
+            let mut rep = models::build(&cfg, Some(graph(40, Weights::Weighted)), 99).unwrap();
             let p = il::IlParams { batch_parts: parts, batch_size: 4, order, ..il_params(2, 1e-3) };
             let replica: Option<&mut dyn policy::Policy> = if parts == 2 { Some(rep.as_mut()) } else { None };
             let mut opts = il::TrainOptions { replica, ..Default::default() };
@@ -474,7 +475,7 @@ fn two_batch_parts_are_one_batch_rounded_differently() {
 fn two_batch_parts_need_a_replica() {
     let cfg = flygm_cfg(Descriptors::PerNeuron, Update::Replace, Weights::Weighted);
     let data = teacher_dataset(4, 40, 1);
-    let mut pol = policy::build(&cfg, Some(graph(40, Weights::Weighted)), 3).unwrap();
+    let mut pol = models::build(&cfg, Some(graph(40, Weights::Weighted)), 3).unwrap();
     let p = il::IlParams { batch_parts: 2, ..il_params(1, 1e-3) };
     let e = il::train_with(pol.as_mut(), &data, &p, 3, &mut il::TrainOptions::default(), |_| {}, |_| {}).unwrap_err();
     assert!(e.to_string().contains("needs a replica"), "{e}");

@@ -6,6 +6,7 @@ use common::*;
 use flypipe_nn::checkpoint;
 use flypipe_nn::flygm::Update;
 use flypipe_nn::graph::Weights;
+use flypipe_nn::models;
 use flypipe_nn::policy::{self, Descriptors, Policy, PolicyConfig};
 use flypipe_nn::snn::spike;
 use std::path::Path;
@@ -55,7 +56,7 @@ fn checkpoints_reload_to_identical_outputs_and_open_in_python() {
     let dir = tempfile::tempdir().unwrap();
     let obs = obs_seq(3, 2, 1);
     for (name, cfg, needs_graph) in configs() {
-        let mut p = policy::build(&cfg, graph_for(&cfg, needs_graph), 5).unwrap();
+        let mut p = models::build(&cfg, graph_for(&cfg, needs_graph), 5).unwrap();
         p.obs_norm_mut().update(&Vec::<f32>::try_from(obs[0].flatten(0, -1)).unwrap()).unwrap();
         let want = outputs(p.as_mut(), &obs);
         checkpoint::save(p.as_ref(), dir.path(), name).unwrap();
@@ -63,7 +64,7 @@ fn checkpoints_reload_to_identical_outputs_and_open_in_python() {
         assert_eq!(outputs(q.as_mut(), &obs), want, "{name}: reloaded outputs differ");
         assert_eq!(q.config(), &cfg);
         // A freshly built model (another seed) differs, so the comparison above is not vacuous.
-        let mut other = policy::build(&cfg, graph_for(&cfg, needs_graph), 6).unwrap();
+        let mut other = models::build(&cfg, graph_for(&cfg, needs_graph), 6).unwrap();
         assert_ne!(outputs(other.as_mut(), &obs), want, "{name}: seed does not matter?");
         // The same file from Python: every tensor with its shape and sum.
         check_python(&dir.path().join(format!("{name}.safetensors")), p.as_ref());
@@ -110,7 +111,7 @@ fn spike_is_a_step_with_the_atan_surrogate_gradient() {
 fn recurrent_models_carry_state_and_the_mlp_does_not() {
     let obs = obs_seq(2, 2, 3);
     for (name, cfg, needs_graph) in configs() {
-        let mut p = policy::build(&cfg, graph_for(&cfg, needs_graph), 5).unwrap();
+        let mut p = models::build(&cfg, graph_for(&cfg, needs_graph), 5).unwrap();
         let first = p.step(&obs[0]).mean;
         let second = p.step(&obs[0]).mean;
         let carried = (&first - &second).abs().max().double_value(&[]) > 0.0;

@@ -7,6 +7,7 @@ use common::*;
 use flypipe_nn::flygm::Update;
 use flypipe_nn::graph::Weights;
 use flypipe_nn::optim::{AdamW, DecayOn};
+use flypipe_nn::models;
 use flypipe_nn::policy::{self, Descriptors, Policy};
 use tch::nn::OptimizerConfig;
 use tch::{Kind, Tensor};
@@ -31,9 +32,9 @@ fn same_bits_as_libtorch_adamw_and_state_restores_exactly() {
         tch::manual_seed(3);
         Tensor::randn([4, OBS as i64], (Kind::Float, tch::Device::Cpu))
     };
-    let mut a = policy::build(&cfg, Some(graph(40, Weights::Weighted)), 1).unwrap();
-    let mut b = policy::build(&cfg, Some(graph(40, Weights::Weighted)), 1).unwrap();
-    let mut c = policy::build(&cfg, Some(graph(40, Weights::Weighted)), 1).unwrap();
+    let mut a = models::build(&cfg, Some(graph(40, Weights::Weighted)), 1).unwrap();
+    let mut b = models::build(&cfg, Some(graph(40, Weights::Weighted)), 1).unwrap();
+    let mut c = models::build(&cfg, Some(graph(40, Weights::Weighted)), 1).unwrap();
     let mut theirs = tch::nn::AdamW { wd: 0.01, ..Default::default() }.build(a.var_store(), 1e-2).unwrap();
     let mut ours = AdamW::new(b.var_store(), 1e-2, 0.01);
     let mut resumed = AdamW::new(c.var_store(), 1e-2, 0.01);
@@ -59,7 +60,7 @@ fn same_bits_as_libtorch_adamw_and_state_restores_exactly() {
         assert_eq!(params(a.as_ref()), params(b.as_ref()), "step {step}: differs from libtorch's AdamW");
         assert_eq!(params(b.as_ref()), params(c.as_ref()), "step {step}: the restored optimizer differs");
     }
-    let fresh = policy::build(&cfg, Some(graph(40, Weights::Weighted)), 1).unwrap();
+    let fresh = models::build(&cfg, Some(graph(40, Weights::Weighted)), 1).unwrap();
     assert_ne!(params(fresh.as_ref()), params(b.as_ref()), "no update happened");
     // A state with a missing entry is refused.
     let saved: std::collections::BTreeMap<String, Tensor> = ours.state_tensors("adamw/").into_iter().filter(|(k, _)| !k.ends_with("eta")).collect();
@@ -74,7 +75,7 @@ fn weight_decay_groups_exempt_biases_norms_and_descriptors() {
     let (lr, wd) = (1e-2, 0.5);
     for cfg in [flygm_cfg(Descriptors::PerNeuron, Update::Gated, Weights::Weighted), mlp_cfg()] {
         for on in [DecayOn::Weights, DecayOn::All] {
-            let p = policy::build(&cfg, matches!(cfg.model, flypipe_nn::policy::ModelConfig::Flygm(_)).then(|| graph(40, Weights::Weighted)), 1).unwrap();
+            let p = models::build(&cfg, matches!(cfg.model, flypipe_nn::policy::ModelConfig::Flygm(_)).then(|| graph(40, Weights::Weighted)), 1).unwrap();
             let before = params(p.as_ref());
             let mut opt = AdamW::with_decay(p.var_store(), lr, wd, on);
             for (_, t) in p.var_store().variables() {

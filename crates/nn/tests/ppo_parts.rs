@@ -9,6 +9,7 @@ use flypipe_nn::critic::{ValueConfig, ValueNet};
 use flypipe_nn::flygm::Update;
 use flypipe_nn::graph::Weights;
 use flypipe_nn::optim::{clip_grad_norm, AdamW};
+use flypipe_nn::models;
 use flypipe_nn::policy::{self, Descriptors, Gaussian, Policy, PolicyConfig};
 use flypipe_nn::rng::Rng;
 use flypipe_nn::{logs, snapshot, state};
@@ -123,7 +124,7 @@ const SNN_THRESHOLD: f64 = 0.1;
 fn build(cfg: &PolicyConfig, seed: u64) -> Box<dyn Policy> {
     tch::set_num_threads(1);
     let g = matches!(cfg.model, policy::ModelConfig::Flygm(_)).then(|| graph(40, Weights::Weighted));
-    policy::build(cfg, g, seed).unwrap()
+    models::build(cfg, g, seed).unwrap()
 }
 
 /// `steps` observation batches `[b, OBS]` (raw: mean 3, std 2), from our own generator.

@@ -53,6 +53,9 @@ pub fn render(r: &Report) -> String {
     for sec in &r.sections {
         h += &format!("<li><a href=\"#{}\">{}</a></li>\n", sec.spec.id, esc(sec.spec.title));
     }
+    if !s.experiments.is_empty() {
+        h += "<li><a href=\"#experiments\">Named experiments</a></li>\n";
+    }
     h += "<li><a href=\"#what-differs\">What differs from the paper</a></li>\n<li><a href=\"#run-time\">Run time</a></li>\n<li><a href=\"#provenance\">Provenance</a></li>\n</ol></nav>\n";
     for sec in &r.sections {
         h += &format!("<section id=\"{}\">\n<h2>{}</h2>\n<p><em>Paper: {}.</em> {}</p>\n", sec.spec.id, esc(sec.spec.title), esc(sec.spec.paper), esc(sec.spec.what));
@@ -76,6 +79,31 @@ pub fn render(r: &Report) -> String {
         }
         if !sec.missing.is_empty() {
             h += &format!("<p class=\"missing\">Not produced by this run: {}.</p>\n", esc(&sec.missing.join(", ")));
+        }
+        h += "</section>\n";
+    }
+    if !s.experiments.is_empty() {
+        h += "<section id=\"experiments\">\n<h2>Named experiments</h2>\n<p>Each experiment is an overlay on a profile, declared in <code>experiments/NAME.yaml</code> and run by name; its results below are its last run's, as the cache holds them.</p>\n";
+        for e in &s.experiments {
+            h += &format!("<h3 id=\"{}\"><code>{}</code>: {}</h3>\n", e.anchor(), esc(&e.def.name), esc(&e.def.question));
+            h += &format!(
+                "<p>Profile <code>{}</code>, file <code>{}</code>{}. {}</p>\n",
+                esc(&e.def.profile),
+                esc(&e.def.file),
+                e.def.finding.as_ref().map(|f| format!(", written up in <code>{}</code>", esc(f))).unwrap_or_default(),
+                esc(&e.status())
+            );
+            if !e.def.overrides.is_empty() {
+                h += &format!("<p>Overrides: {}.</p>\n", e.def.overrides.iter().map(|o| format!("<code>{}</code>", esc(o))).collect::<Vec<_>>().join(", "));
+            }
+            let rows = e.rows();
+            if !rows.is_empty() {
+                h += &format!("<table><thead><tr><th>Instance</th><th>Key</th>{}</tr></thead><tbody>\n", e.columns().iter().map(|c| format!("<th>{}</th>", esc(c))).collect::<String>());
+                for r in rows {
+                    h += &format!("<tr>{}</tr>\n", r.iter().map(|c| format!("<td>{}</td>", esc(c))).collect::<String>());
+                }
+                h += "</tbody></table>\n";
+            }
         }
         h += "</section>\n";
     }

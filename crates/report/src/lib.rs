@@ -1,8 +1,8 @@
 //! The study's literate report (stage `report`): every figure and table the run produced, in
 //! the paper's order ([`outline`]), each with its provenance ([`provenance`]: the stage, cache
 //! key, parameters, input hashes, code identity, library versions), a "what differs from the
-//! paper" section generated from the configuration ([`differs`]), and the run's wall time per
-//! stage ([`timing`]). Rendered twice: a self-contained HTML page ([`html`], figures inlined, no
+//! paper" section generated from the configuration ([`differs`]), a section per named experiment
+//! with its last run's results ([`experiments`]), and the run's wall time per stage ([`timing`]). Rendered twice: a self-contained HTML page ([`html`], figures inlined, no
 //! network) and Markdown ([`markdown`], figures beside it under `figures/`).
 //!
 //! [`Study`] gathers what the renderers read; [`Report`] is the rendered document's content.
@@ -11,6 +11,7 @@
 
 pub mod build_info;
 pub mod differs;
+pub mod experiments;
 pub mod html;
 pub mod markdown;
 pub mod outline;
@@ -59,6 +60,8 @@ pub struct Study {
     pub calibration: serde_json::Value,
     /// The checkout the report was built from.
     pub build: build_info::BuildInfo,
+    /// The named experiments with their instances found in the cache.
+    pub experiments: Vec<experiments::ExperimentResult>,
 }
 
 impl Study {

@@ -66,6 +66,25 @@ pub fn render(r: &Report) -> String {
             md += &format!("Not produced by this run: {}.\n\n", sec.missing.join(", "));
         }
     }
+    if !s.experiments.is_empty() {
+        md += "## Named experiments\n\nEach experiment is an overlay on a profile, declared in `experiments/NAME.yaml` and run by name; its results below are its last run's, as the cache holds them.\n\n";
+        for e in &s.experiments {
+            md += &format!("<a id=\"{}\"></a>\n### `{}`: {}\n\n", e.anchor(), e.def.name, e.def.question);
+            md += &format!("Profile `{}`, file `{}`{}. {}\n\n", e.def.profile, e.def.file, e.def.finding.as_ref().map(|f| format!(", written up in `{f}`")).unwrap_or_default(), e.status());
+            if !e.def.overrides.is_empty() {
+                md += &format!("Overrides: {}.\n\n", e.def.overrides.iter().map(|o| format!("`{o}`")).collect::<Vec<_>>().join(", "));
+            }
+            let rows = e.rows();
+            if !rows.is_empty() {
+                let cols = e.columns();
+                md += &format!("| Instance | Key | {} |\n|{}\n", cols.iter().map(|c| cell(c)).collect::<Vec<_>>().join(" | "), " --- |".repeat(cols.len() + 2));
+                for r in rows {
+                    md += &format!("| {} |\n", r.iter().map(|c| cell(c)).collect::<Vec<_>>().join(" | "));
+                }
+                md += "\n";
+            }
+        }
+    }
     md += "## What differs from the paper\n\n| Aspect | Paper | This run | Same |\n| --- | --- | --- | --- |\n";
     for d in &r.differences {
         md += &format!("| {} | {} | {} | {} |\n", cell(&d.aspect), cell(&d.paper), cell(&d.ours), if d.same { "yes" } else { "no" });

@@ -2,6 +2,7 @@
 //! differences read from the configuration, and only the timing block changing with wall times.
 
 use flypipe_report::build_info::BuildInfo;
+use flypipe_report::experiments::{Definition, ExperimentResult};
 use flypipe_report::markdown::without_timing;
 use flypipe_report::provenance::Provenance;
 use flypipe_report::{html, markdown, Figure, Report, Study, TableItem};
@@ -41,7 +42,50 @@ fn study(wall: f64) -> Study {
         connectome_stats: json!({"data_source": "synthetic", "neurons": 300, "edges": 1246}),
         calibration: json!({"speed_scale": 0.5, "yaw_scale": 0.25, "grid": [[1.0, 0.0], [1.5, 1.0]]}),
         build: BuildInfo { commit: Some("abc".into()), dirty: true, crates: vec![("tch".into(), "0.26.0".into())] },
+        experiments: vec![],
     }
+}
+
+fn experiment(name: &str, found: &[&str], not_run: &[&str], metrics: &[&str]) -> ExperimentResult {
+    let def: Definition = serde_json::from_value(json!({
+        "name": name, "file": format!("experiments/{name}.yaml"), "question": format!("Does {name} <hold>?"), "profile": "demo",
+        "finding": "docs/findings/x.md", "overrides": ["il.train: {lr: 0.001}"], "metrics": metrics, "command": format!("./flypipe -e {name} run"),
+        "lock": if found.is_empty() { serde_json::Value::Null } else { json!(format!("pipeline.demo.{name}.lock")) },
+        "instances": found.iter().chain(not_run).collect::<Vec<_>>(), "found": found, "missing": [], "not_run": not_run
+    }))
+    .unwrap();
+    let instances = found
+        .iter()
+        .map(|n| {
+            let mut p = instance(n, "il", json!({}), 5.0);
+            p.metrics = json!({"closed_loop_survival": 0.9375, "updates": 11000, "fit_r2": {"joints": 0.97123}});
+            p
+        })
+        .collect();
+    ExperimentResult { def, instances }
+}
+
+#[test]
+fn each_named_experiment_has_its_results_or_its_command() {
+    let mut s = study(10.0);
+    s.experiments = vec![experiment("ran", &["il[model=mlp,seed=0]"], &["il[model=mlp,seed=1]"], &["closed_loop_survival", "fit_r2.joints", "absent"]), experiment("fresh", &[], &["il[model=mlp,seed=0]"], &[])];
+    let r = Report::new(&s);
+    let md = markdown::render(&r);
+    assert!(md.contains("## Named experiments"), "{md}");
+    assert!(md.contains("### `ran`: Does ran <hold>?"), "{md}");
+    assert!(md.contains("| Instance | Key | closed_loop_survival | fit_r2.joints | absent |"), "{md}");
+    assert!(md.contains("| il[model=mlp,seed=0] | il0123456789 | 0.9375 | 0.9712 | — |"), "{md}");
+    assert!(md.contains("1 of 2 instances in the cache (its last run: `pipeline.demo.ran.lock`); not run yet: il[model=mlp,seed=1]. Run it with `./flypipe -e ran run`."), "{md}");
+    assert!(md.contains("0 of 1 instance in the cache; not run yet: il[model=mlp,seed=0]. Run it with `./flypipe -e fresh run`."), "{md}");
+    assert!(md.contains("Overrides: `il.train: {lr: 0.001}`."), "{md}");
+    let h = html::render(&r);
+    assert!(h.contains("<section id=\"experiments\">") && h.contains("<a href=\"#experiments\">"), "the page has the section and its link");
+    assert!(h.contains("<h3 id=\"experiment-ran\"><code>ran</code>: Does ran &lt;hold&gt;?</h3>"), "escaped");
+    assert!(h.contains("<td>0.9375</td>"));
+    // Without a metrics list, every scalar metric is a column; no experiments, no section.
+    let all = experiment("all", &["il[model=mlp,seed=0]"], &[], &[]);
+    assert_eq!(all.columns(), ["closed_loop_survival", "fit_r2.joints", "updates"]);
+    assert!(!markdown::render(&Report::new(&study(10.0))).contains("Named experiments"));
 }
 
 #[test]

@@ -19,7 +19,8 @@ use flypipe_nn::critic::{ValueConfig, ValueNet};
 use flypipe_nn::flygm::{FlyGmConfig, Inject, LayerInit, PsiOutput, Update};
 use flypipe_nn::graph::{ModelGraph, Weights};
 use flypipe_nn::mlp::MlpConfig;
-use flypipe_nn::policy::{self, Descriptors, ModelConfig, PolicyConfig, Topology};
+use flypipe_nn::models;
+use flypipe_nn::policy::{Descriptors, ModelConfig, PolicyConfig, Topology};
 use flypipe_nn::schedule::LrSchedule;
 use flypipe_rl::env::VecEnvironment;
 use flypipe_rl::{train, Models, PpoParams, TrainOptions};
@@ -134,7 +135,7 @@ fn main() -> anyhow::Result<()> {
         for round in 0..rounds {
             for threads in [1usize, 2] {
                 let graph = (model == "flygm").then(|| ModelGraph::read(&gdir, Weights::Weighted)).transpose()?;
-                let mut pol = policy::build(&policy_cfg(model, obs, act), graph, 0)?;
+                let mut pol = models::build(&policy_cfg(model, obs, act), graph, 0)?;
                 let mut value = ValueNet::new(obs, &ValueConfig { hidden: vec![512, 512, 256], layer_norm: true }, 0)?;
                 let p = params();
                 let mut make_env = || -> anyhow::Result<Box<dyn VecEnvironment + '_>> {

@@ -22,8 +22,19 @@ use flypipe_nn::Policy;
 use flypipe_sim::vec_env::{Task, VecEnv};
 use flypipe_sim::metrics::HorizonMetrics;
 use flypipe_sim::walk::{heading, EpisodeMetrics};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use tch::Tensor;
+
+/// A fixed list of closed-loop episodes: every task `episodes_per_task` times (IL's check and
+/// report, PPO's evaluation).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EpisodeList {
+    /// Episodes per task.
+    pub episodes_per_task: usize,
+    /// Seed of the episodes' starts.
+    pub seed: u64,
+}
 
 /// Who acts.
 pub enum Driver<'p> {

@@ -20,26 +20,10 @@ pub struct EpisodeEnd {
     pub angle_error_deg: f64,
 }
 
-/// One step of every environment.
-#[derive(Debug, Clone)]
-pub struct Transition {
-    /// `[N * obs_dim]`: observations after the step; where an episode ended, the first
-    /// observation of the environment's next episode.
-    pub obs: Vec<f32>,
-    /// Rewards of the step.
-    pub reward: Vec<f32>,
-    /// The episode ended by a failure (no bootstrap).
-    pub terminated: Vec<bool>,
-    /// The episode ended by its time limit (bootstrap from `final_obs`).
-    pub truncated: Vec<bool>,
-    /// The last observation of each episode that ended at this step.
-    pub final_obs: Vec<Option<Vec<f32>>>,
-    /// How each episode that ended at this step went.
-    pub ended: Vec<Option<EpisodeEnd>>,
-    /// `[N * act_dim]`: the expert's mean action in the state each action was applied in,
-    /// where the environment has a teacher.
-    pub teacher: Option<Vec<f32>>,
-}
+/// One step of every environment (the walking body's [`flypipe_sim::vec_env::Transition`],
+/// with the loop's [`EpisodeEnd`]); `teacher` is the expert's mean action where the
+/// environment has one.
+pub type Transition = flypipe_sim::vec_env::Transition<EpisodeEnd>;
 
 /// The running episodes of a [`VecEnvironment`], as a resume snapshot stores them: a JSON
 /// description and a flat vector of numbers (actions, observations), their meaning the

@@ -18,19 +18,10 @@ use flypipe_nn::il::{self, ClosedLoopScore, IlParams};
 use flypipe_nn::Policy;
 use flypipe_sim::vec_env::{AutoReset, Task};
 use flypipe_sim::world::{BankConfig, World};
+pub use crate::closed_loop::EpisodeList;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 use std::path::Path;
-
-/// A fixed list of closed-loop episodes: every task `episodes_per_task` times.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct EpisodeList {
-    /// Episodes per task.
-    pub episodes_per_task: usize,
-    /// Seed of the episodes' starts.
-    pub seed: u64,
-}
 
 /// The policy in the loop (`il.closed_loop`): validation during training, DAgger's roll-outs,
 /// the final report.

@@ -26,6 +26,7 @@ pub mod env;
 pub mod evaluation;
 pub mod gae;
 pub mod imitation;
+pub mod job_setup;
 pub mod logs;
 pub mod loss;
 pub mod neuron_states;

@@ -18,20 +18,12 @@ impl VecEnvironment for VecEnv<'_> {
         self.observe_all()
     }
     fn step(&mut self, actions: &[f32]) -> Result<Transition> {
-        let o = VecEnv::step(self, actions)?;
-        let ended = o
-            .ended
-            .iter()
-            .map(|e| {
-                e.as_ref().map(|e| EpisodeEnd {
-                    length: e.metrics.length,
-                    success: e.metrics.success,
-                    reason: e.metrics.end_reason.clone(),
-                    angle_error_deg: e.metrics.angle_error_deg,
-                })
-            })
-            .collect();
-        Ok(Transition { obs: o.obs, reward: o.reward, terminated: o.terminated, truncated: o.truncated, final_obs: o.final_obs, ended, teacher: o.teacher })
+        Ok(VecEnv::step(self, actions)?.map_ended(|e| EpisodeEnd {
+            length: e.metrics.length,
+            success: e.metrics.success,
+            reason: e.metrics.end_reason,
+            angle_error_deg: e.metrics.angle_error_deg,
+        }))
     }
     /// `meta`: the slots ([`SlotCarry`]); `data`: the observation rows, then the actions.
     fn carry(&self) -> Result<EnvCarry> {

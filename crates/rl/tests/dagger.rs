@@ -67,7 +67,7 @@ fn dagger_labels_are_the_experts_and_retraining_fits_the_visited_states() {
         assert_eq!(l.expert, l.applied, "episode {}: the expert's labels are its actions", l.episode);
     }
     // A policy with the expert mixed in at every step: again the labels are what was applied.
-    let mut pol = flypipe_nn::policy::build(&mlp_cfg(w.obs_dim(), w.act_dim()), None, 0).unwrap();
+    let mut pol = flypipe_nn::models::build(&mlp_cfg(w.obs_dim(), w.act_dim()), None, 0).unwrap();
     let mixed = closed_loop::run_with(Driver::Policy(pol.as_mut()), &mut env, &list, &RunOptions { label: true, expert_mix: 1.0, mix_seed: 1, ..RunOptions::default() }).unwrap();
     for (l, e) in mixed.labelled.iter().zip(&out.labelled) {
         assert_eq!(l.expert, l.applied);

@@ -6,7 +6,7 @@ mod common;
 
 use common::*;
 use flypipe_nn::critic::ValueNet;
-use flypipe_nn::{checkpoint, policy, Policy};
+use flypipe_nn::{checkpoint, models, Policy};
 use flypipe_rl::env::VecEnvironment;
 use flypipe_rl::logs::UpdateLog;
 use flypipe_rl::{train, Models, PpoParams, Report, TrainOptions};
@@ -15,7 +15,7 @@ use tch::Tensor;
 fn build(flygm: bool, seed: u64) -> (Box<dyn Policy>, ValueNet) {
     let cfg = if flygm { flygm_cfg(MEM_OBS, 1) } else { mlp_cfg(MEM_OBS, 1) };
     let g = flygm.then(|| graph(40, 3));
-    (policy::build(&cfg, g, seed).unwrap(), ValueNet::new(MEM_OBS, &value_cfg(), seed).unwrap())
+    (models::build(&cfg, g, seed).unwrap(), ValueNet::new(MEM_OBS, &value_cfg(), seed).unwrap())
 }
 
 fn run(pol: &mut dyn Policy, value: &mut ValueNet, p: &PpoParams, seed: u64, opts: &TrainOptions) -> anyhow::Result<Report> {

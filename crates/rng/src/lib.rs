@@ -6,9 +6,10 @@
 //! every draw is a pure function of its seed, independent of any crate's sampling algorithm.
 //!
 //! [`splitmix64`] is the step on a bare `u64` state; [`SplitMix64`] wraps it with the derived
-//! draws that more than one crate needs. Normal deviates stay with their users (the simulator
-//! and training each document their own Box-Muller form, and their streams are part of cached
-//! results).
+//! draws that more than one crate needs. [`Xoshiro256pp`] (Blackman & Vigna), seeded through
+//! SplitMix64, is the connectome's generator. [`box_muller`] is the one normal transform; its
+//! users choose the uniform they feed it (`1 - u` or `max(u, 1e-300)`), a choice that is part of
+//! their cached results.
 
 #![deny(missing_docs)]
 
@@ -65,6 +66,83 @@ impl SplitMix64 {
     }
 }
 
+/// The basic (trigonometric) Box-Muller transform, the cosine half: a standard normal from
+/// `u1` in (0, 1] and `u2` in [0, 1): `sqrt(-2 ln u1) cos(2 pi u2)`.
+#[inline]
+pub fn box_muller(u1: f64, u2: f64) -> f64 {
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+/// xoshiro256++ (Blackman & Vigna), seeded through SplitMix64.
+#[derive(Debug, Clone)]
+pub struct Xoshiro256pp {
+    s: [u64; 4],
+}
+
+impl Xoshiro256pp {
+    /// A generator whose whole stream is determined by `seed`.
+    pub fn new(seed: u64) -> Xoshiro256pp {
+        let mut st = seed;
+        let s = [splitmix64(&mut st), splitmix64(&mut st), splitmix64(&mut st), splitmix64(&mut st)];
+        Xoshiro256pp { s }
+    }
+
+    /// An independent stream for sub-task `stream` of seed `seed` (e.g. one per block pair).
+    pub fn derive(seed: u64, stream: u64) -> Xoshiro256pp {
+        let mut st = seed ^ stream.wrapping_mul(0xD1B5_4A32_D192_ED03);
+        Xoshiro256pp::new(splitmix64(&mut st))
+    }
+
+    /// The next 64 random bits.
+    #[inline]
+    pub fn next_u64(&mut self) -> u64 {
+        let s = &mut self.s;
+        let result = (s[0].wrapping_add(s[3])).rotate_left(23).wrapping_add(s[0]);
+        let t = s[1] << 17;
+        s[2] ^= s[0];
+        s[3] ^= s[1];
+        s[1] ^= s[2];
+        s[0] ^= s[3];
+        s[2] ^= t;
+        s[3] = s[3].rotate_left(45);
+        result
+    }
+
+    /// Uniform in `[0, 1)` with 53 random bits.
+    #[inline]
+    pub fn f64(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    }
+
+    /// Uniform integer in `[0, n)` (Lemire's multiply-shift; `n > 0`).
+    #[inline]
+    pub fn below(&mut self, n: u64) -> u64 {
+        debug_assert!(n > 0);
+        ((self.next_u64() as u128 * n as u128) >> 64) as u64
+    }
+
+    /// `true` with probability `p`.
+    #[inline]
+    pub fn chance(&mut self, p: f64) -> bool {
+        self.f64() < p
+    }
+
+    /// Standard normal deviate ([`box_muller`] of `1 - u1` in (0, 1] and `u2`).
+    pub fn normal(&mut self) -> f64 {
+        let u1 = 1.0 - self.f64(); // (0, 1]
+        let u2 = self.f64();
+        box_muller(u1, u2)
+    }
+
+    /// Fisher–Yates shuffle.
+    pub fn shuffle<T>(&mut self, v: &mut [T]) {
+        for i in (1..v.len()).rev() {
+            let j = self.below(i as u64 + 1) as usize;
+            v.swap(i, j);
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -95,5 +173,31 @@ mod tests {
             assert!((9_500..10_500).contains(&h), "{hist:?}");
         }
         assert_eq!(SplitMix64::new(3).below(1), 0);
+    }
+}
+
+#[cfg(test)]
+mod xoshiro_tests {
+    use super::*;
+
+    #[test]
+    fn deterministic_and_in_range() {
+        let mut a = Xoshiro256pp::new(7);
+        let mut b = Xoshiro256pp::new(7);
+        for _ in 0..1000 {
+            assert_eq!(a.next_u64(), b.next_u64());
+        }
+        let mut r = Xoshiro256pp::new(1);
+        let mut hist = [0u32; 5];
+        for _ in 0..50_000 {
+            let x = r.f64();
+            assert!((0.0..1.0).contains(&x));
+            hist[r.below(5) as usize] += 1;
+        }
+        for h in hist {
+            assert!((9_500..10_500).contains(&h), "{hist:?}");
+        }
+        let mean: f64 = (0..20_000).map(|_| r.normal()).sum::<f64>() / 20_000.0;
+        assert!(mean.abs() < 0.05, "{mean}");
     }
 }

@@ -83,7 +83,7 @@ pub fn verify(project: &Project) -> Result<(Vec<String>, usize)> {
 pub fn gc(project: &Project, dry_run: bool, all: bool) -> Result<Vec<String>> {
     let store = &project.store;
     let mut locks = vec![project.lock_file()?];
-    for path in crate::project::all_lock_files(&project.root) {
+    for path in crate::lockfile::all_files(&project.root) {
         locks.push(crate::lockfile::LockFile::read(&path)?);
     }
     let referenced: BTreeSet<&str> = locks.iter().flat_map(|l| l.instances.values().map(|i| i.key.as_str())).collect();
@@ -181,12 +181,12 @@ pub fn experiments(root: &std::path::Path) -> Result<Vec<String>> {
         if let Some(f) = &e.finding {
             out.push(format!("    finding: {f}"));
         }
-        let ran: Vec<String> = crate::project::all_lock_files(root)
+        let ran: Vec<String> = crate::lockfile::all_files(root)
             .into_iter()
             .filter_map(|p| p.file_name().and_then(|f| f.to_str()).map(str::to_string))
             .filter(|f| f.ends_with(&format!(".{n}.lock")))
             .collect();
-        out.push(if ran.is_empty() { format!("    not run yet: ./flypipe -e {n} run") } else { format!("    last run recorded in {}", ran.join(", ")) });
+        out.push(if ran.is_empty() { format!("    not run yet: {}", e.command()) } else { format!("    last run recorded in {}", ran.join(", ")) });
     }
     Ok(out)
 }

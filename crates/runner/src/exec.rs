@@ -142,8 +142,9 @@ mod tests {
         assert_eq!(std::fs::read_to_string(&log).unwrap(), "out\nerr\n/x/job.json\n");
         let argv: Vec<String> = ["sh", "-c", "kill -9 $$"].iter().map(|s| s.to_string()).collect();
         assert_eq!(run_stage(&argv, Path::new("j"), d.path(), &log, 1).unwrap().signal, Some(9));
-        // CPU time is the child's: a busy loop of ~0.3 s counts, a sleep does not.
-        let busy: Vec<String> = ["sh", "-c", "end=$(($(date +%s%N) + 300000000)); while [ $(date +%s%N) -lt $end ]; do :; done"].iter().map(|s| s.to_string()).collect();
+        // CPU time is the child's: a fixed amount of work (0.2-0.5 s of CPU; a deadline loop
+        // would get little CPU on a loaded machine) counts, a sleep does not.
+        let busy: Vec<String> = ["sh", "-c", "i=0; while [ $i -lt 150000 ]; do i=$((i+1)); done"].iter().map(|s| s.to_string()).collect();
         let o = run_stage(&busy, Path::new("j"), d.path(), &log, 1).unwrap();
         assert!(o.cpu_s > 0.1 && o.cpu_s <= o.wall_s + 0.05, "cpu {} wall {}", o.cpu_s, o.wall_s);
         // 0.3 s is some 30 clock ticks per CPU: enough for /proc/stat to give a share.

@@ -12,11 +12,14 @@
 //!   il.matrix.model: [flygm, erdos_renyi]
 //! run: [il]                     # what `flypipe -e NAME run` builds without targets
 //! until: il                     # optional: stop after this stage (as run --until)
+//! metrics: [val_kl_best, closed_loop_survival]  # optional: the report's columns (default: all)
 //! ```
+//!
+//! The report stage shows each experiment with its results (see [`crate::experiment_inputs`]).
 //!
 //! Errors name the experiment file, the line and column, and the field, as for `pipeline.yaml`.
 
-use crate::pipeline::{ConfigError, Span};
+use crate::config_error::{yaml_message, ConfigError, Span};
 use crate::value::Value;
 use indexmap::IndexMap;
 use serde::Deserialize;
@@ -40,6 +43,8 @@ struct RawExperiment {
     run: Vec<String>,
     #[serde(default)]
     until: Option<String>,
+    #[serde(default)]
+    metrics: Vec<String>,
 }
 
 /// One named experiment.
@@ -61,6 +66,9 @@ pub struct Experiment {
     pub run: Vec<String>,
     /// Stop after this stage.
     pub until: Option<String>,
+    /// The metrics the report tabulates for its instances (dotted paths into each instance's
+    /// metrics record; empty: every scalar metric).
+    pub metrics: Vec<String>,
 }
 
 fn valid_name(name: &str) -> bool {
@@ -88,7 +96,7 @@ impl Experiment {
         let err = |span: Option<Span>, message: String| ConfigError { file: file.to_string(), span, message };
         let raw: RawExperiment = serde_saphyr::from_str(text).map_err(|e| {
             let span = e.location().map(|l| Span { line: l.line(), col: l.column() });
-            err(span, crate::pipeline::yaml_message(&e))
+            err(span, yaml_message(&e))
         })?;
         if raw.question.trim().is_empty() {
             return Err(err(None, "`question` is empty: say what the experiment asks".into()));
@@ -101,7 +109,12 @@ impl Experiment {
             }
             overrides.push((k, v.value, span));
         }
-        Ok(Experiment { name: name.to_string(), file: file.to_string(), question: raw.question.trim().to_string(), profile: raw.profile, finding: raw.finding, overrides, run: raw.run, until: raw.until })
+        Ok(Experiment { name: name.to_string(), file: file.to_string(), question: raw.question.trim().to_string(), profile: raw.profile, finding: raw.finding, overrides, run: raw.run, until: raw.until, metrics: raw.metrics })
+    }
+
+    /// The command that runs it.
+    pub fn command(&self) -> String {
+        format!("./flypipe -e {} run", self.name)
     }
 }
 
@@ -138,7 +151,7 @@ mod tests {
     #[test]
     fn errors_name_the_file_line_and_field() {
         for (t, want) in [
-            ("question: q\noverides: {}\n", "experiments/x.yaml:2:1: unknown field `overides`, expected one of question, profile, finding, overrides, run, until"),
+            ("question: q\noverides: {}\n", "experiments/x.yaml:2:1: unknown field `overides`, expected one of question, profile, finding, overrides, run, until, metrics"),
             ("question: q\noverrides:\n  n: 3\n", "experiments/x.yaml:3:6: override `n`: expected STAGE.PARAM, STAGE.matrix.AXIS or STAGE.deps"),
             ("question: ' '\n", "experiments/x.yaml: `question` is empty: say what the experiment asks"),
         ] {

@@ -7,8 +7,10 @@
 #![deny(missing_docs)]
 
 pub mod graph;
+pub mod config_error;
 pub mod pipeline;
 pub mod experiment;
+pub mod experiment_inputs;
 pub mod value;
 pub mod range;
 pub mod code_id;
@@ -22,6 +24,7 @@ pub mod executor;
 pub mod slurm;
 pub mod slurm_run;
 pub mod task;
+pub mod instance_build;
 pub mod lockfile;
 pub mod publish;
 pub mod project;

@@ -8,7 +8,8 @@ use crate::store::{write_atomic, Manifest};
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::path::Path;
+use crate::pipeline::Pipeline;
+use std::path::{Path, PathBuf};
 
 /// Version of the lock-file format.
 pub const LOCK_FORMAT: u32 = 1;
@@ -80,3 +81,30 @@ impl LockFile {
         Ok(())
     }
 }
+/// The lock file of `pipeline`'s profile: each profile keeps its own record, so a toy run
+/// leaves the committed record of the default profile alone; a named experiment keeps its own
+/// (`pipeline.PROFILE.NAME.lock`).
+pub fn file_name(pipeline: &Pipeline) -> String {
+    if let Some(e) = &pipeline.experiment {
+        return format!("pipeline.{}.{e}.lock", pipeline.profile);
+    }
+    if pipeline.default_profile.as_deref().is_none_or(|d| d == pipeline.profile) {
+        "pipeline.lock".to_string()
+    } else {
+        format!("pipeline.{}.lock", pipeline.profile)
+    }
+}
+
+/// Every profile's lock file in `root`: `pipeline.lock` and `pipeline.*.lock`.
+pub fn all_files(root: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(root)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n == "pipeline.lock" || (n.starts_with("pipeline.") && n.ends_with(".lock"))))
+        .collect();
+    v.sort();
+    v
+}
+

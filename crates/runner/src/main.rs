@@ -157,6 +157,9 @@ fn real_main(cli: Cli) -> Result<ExitCode> {
         }
         Command::Status => {
             print(&status_lines(&assess(&project)?));
+            if let Some(line) = flypipe::status::LockAge::of(&project)?.and_then(|a| a.line()) {
+                println!("{line}");
+            }
             Ok(ExitCode::SUCCESS)
         }
         Command::Why { selector } => {

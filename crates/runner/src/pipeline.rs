@@ -15,11 +15,14 @@
 //!     publish: figures             # copy outputs there after a run
 //!     resources: {cpus: 2, mem: 6G}  # what a Slurm job of it asks for (never in a key)
 //!     ranges: {lr: (0, inf)}       # each number's valid range (crate::range; never in a key)
+//!     experiments: true            # also reads the named experiments' results (crate::experiment_inputs)
 //! executor: {kind: local}          # or slurm (see [`crate::executor`])
 //! profiles:
 //!   toy: {il.lr: 1.0e-3, il.matrix.seed: [1], connectome.deps: [synthetic]}
 //! ```
 
+pub use crate::config_error::{ConfigError, Span};
+use crate::config_error::yaml_message;
 use crate::executor::ExecutorConfig;
 use crate::experiment::Experiment;
 use crate::range::{self, Range, Violation};
@@ -28,48 +31,14 @@ use indexmap::IndexMap;
 use serde::Deserialize;
 use serde_saphyr::Spanned;
 use std::collections::{BTreeMap, HashMap};
-use std::fmt;
 use std::path::{Path, PathBuf};
+
+/// The parameter a stage with `experiments: true` gets (see [`crate::experiment_inputs`]); as a
+/// stage key it is never a parameter name.
+pub const EXPERIMENTS_PARAM: &str = "experiments";
 
 /// The current `version:` of the pipeline file format.
 pub const FILE_VERSION: u32 = 1;
-
-/// A line and column in `pipeline.yaml` (1-based; 0 = unknown).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct Span {
-    /// 1-based line.
-    pub line: u64,
-    /// 1-based column.
-    pub col: u64,
-}
-
-impl<T> From<&Spanned<T>> for Span {
-    fn from(s: &Spanned<T>) -> Span {
-        Span { line: s.referenced.line(), col: s.referenced.column() }
-    }
-}
-
-/// An error in the pipeline file, or in an override that refers to it.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ConfigError {
-    /// The file (or `-S` for a command-line override).
-    pub file: String,
-    /// Where in it, when known.
-    pub span: Option<Span>,
-    /// What is wrong.
-    pub message: String,
-}
-
-impl fmt::Display for ConfigError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self.span {
-            Some(s) if s.line > 0 => write!(f, "{}:{}:{}: {}", self.file, s.line, s.col, self.message),
-            _ => write!(f, "{}: {}", self.file, self.message),
-        }
-    }
-}
-
-impl std::error::Error for ConfigError {}
 
 /// How a stage is started.
 #[derive(Debug, Clone, PartialEq)]
@@ -109,6 +78,10 @@ pub struct Stage {
     /// Its `resources:` mapping, laid over the executor's defaults by [`Pipeline::resources`].
     pub resources: BTreeMap<String, Value>,
     resources_span: Span,
+    /// `experiments: true`: the stage also gets the named experiments (parameter `experiments`)
+    /// and their instances found in the cache (inputs `experiment:NAME`), see
+    /// [`crate::experiment_inputs`].
+    pub experiments: bool,
     /// Where the stage is declared.
     pub span: Span,
     deps_spans: Vec<Span>,
@@ -188,6 +161,8 @@ struct RawStage {
     resources: Option<Spanned<IndexMap<String, Spanned<Value>>>>,
     #[serde(default)]
     ranges: IndexMap<String, Spanned<String>>,
+    #[serde(default)]
+    experiments: Option<bool>,
 }
 
 impl Pipeline {
@@ -389,24 +364,7 @@ pub fn join_values(v: &[Value]) -> String {
     v.iter().map(Value::to_string).collect::<Vec<_>>().join(", ")
 }
 
-pub(crate) fn yaml_message(e: &serde_saphyr::Error) -> String {
-    // serde-saphyr renders a source snippet after the first line; the first line is the message.
-    let s = e.to_string();
-    let first = s.lines().find(|l| !l.trim().is_empty()).unwrap_or(&s).trim();
-    let first = first.strip_prefix("error: ").unwrap_or(first);
-    // ... and may start with its own "line L column C: "; we print file:line:col ourselves.
-    let first = match first.strip_prefix("line ").and_then(|r| r.split_once(": ")) {
-        Some((pos, msg)) if pos.split(" column ").all(|n| n.chars().all(|c| c.is_ascii_digit())) => msg,
-        _ => first,
-    };
-    // Drop a trailing " at line X, column Y" if the renderer added one: we print our own.
-    match first.find(" at line ") {
-        Some(i) => first[..i].to_string(),
-        None => first.to_string(),
-    }
-}
-
-const STAGE_KEYS: &[&str] = &["desc", "bin", "cmd", "code", "deps", "params", "matrix", "env", "publish", "enabled", "resources", "ranges"];
+const STAGE_KEYS: &[&str] = &["desc", "bin", "cmd", "code", "deps", "params", "matrix", "env", "publish", "enabled", "resources", "ranges", "experiments"];
 
 fn convert_stage(name: &str, rs: &Spanned<RawStage>) -> Result<Stage, (Span, String)> {
     let span = Span::from(rs);
@@ -475,6 +433,7 @@ fn convert_stage(name: &str, rs: &Spanned<RawStage>) -> Result<Stage, (Span, Str
         enabled: r.enabled.unwrap_or(true),
         resources: r.resources.as_ref().map(|m| m.value.iter().map(|(k, v)| (k.clone(), v.value.clone())).collect()).unwrap_or_default(),
         resources_span: r.resources.as_ref().map(Span::from).unwrap_or(span),
+        experiments: r.experiments.unwrap_or(false),
         span,
         matrix_span,
     })
@@ -789,14 +748,14 @@ mod tests {
         assert_eq!(p.profile, "toy");
         assert_eq!((&a.params["lr"], &a.params["n"]), (&Value::Float(3e-4), &Value::Int(9)), "the profile's lr, the experiment's n");
         assert_eq!(a.matrix[0].1, vec![Value::Int(2)]);
-        assert_eq!(crate::project::lock_file_name(&p), "pipeline.toy.x.lock");
+        assert_eq!(crate::lockfile::file_name(&p), "pipeline.toy.x.lock");
         assert_eq!(with(&x, None, &["a.n=4"]).unwrap().stage("a").unwrap().params["n"], Value::Int(4), "-S comes last");
         assert_eq!(with(&x, Some("demo"), &[]).unwrap_err().to_string(), "experiments/x.yaml: experiment `x` runs on profile `toy`, and -p `demo` was given");
         let bad = e("question: q\noverrides:\n  a.n: fast\n  a.nope: 1\n");
         assert_eq!(with(&bad, None, &[]).unwrap_err().to_string(), "experiments/x.yaml:3:8: `a.n`: expected integer (like the default 3), found string fast");
         let bad = e("question: q\noverrides:\n  a.nope: 1\n");
         assert_eq!(with(&bad, None, &[]).unwrap_err().to_string(), "experiments/x.yaml:3:11: `a.nope`: stage `a` has no parameter `nope` (parameters: lr, n)");
-        assert_eq!(crate::project::lock_file_name(&parse(GOOD).unwrap()), "pipeline.lock");
+        assert_eq!(crate::lockfile::file_name(&parse(GOOD).unwrap()), "pipeline.lock");
     }
 
     #[test]
@@ -890,7 +849,7 @@ mod tests {
         for (text, want) in [
             (
                 "version: 1\nstages:\n  a:\n    bin: a\n    dpes: [b]\n",
-                "pipeline.yaml:5:5: unknown field `dpes`, expected one of desc, bin, cmd, code, deps, params, matrix, env, publish, enabled, resources, ranges",
+                "pipeline.yaml:5:5: unknown field `dpes`, expected one of desc, bin, cmd, code, deps, params, matrix, env, publish, enabled, resources, ranges, experiments",
             ),
             ("version: 1\nstages:\n  a:\n    bin: a\n    deps: 3\n", "pipeline.yaml:5:11: expected sequence start"),
             ("version: one\nstages: {}\n", "pipeline.yaml:1:10: invalid u32"),

@@ -7,6 +7,7 @@ use crate::graph::Graph;
 use crate::key::{KeyRecord, KEY_FORMAT};
 use crate::lockfile::LockFile;
 use crate::pipeline::{Exec, Pipeline};
+use crate::experiment_inputs::ExperimentInputs;
 use crate::store::Store;
 use anyhow::{anyhow, Result};
 use std::collections::BTreeMap;
@@ -35,38 +36,12 @@ pub struct Project {
     /// The cache.
     pub store: Store,
     /// The profile's record of its last run: `pipeline.lock` for the default profile (or a file
-    /// without profiles), `pipeline.PROFILE.lock` for any other ([`lock_file_name`]).
+    /// without profiles), `pipeline.PROFILE.lock` for any other ([`crate::lockfile::file_name`]).
     pub lock_path: PathBuf,
     env: EnvFacts,
     workspace: OnceLock<Result<Option<Workspace>, String>>,
     code: Vec<OnceLock<Result<StageCode, String>>>,
-}
-
-/// The lock file of `pipeline`'s profile: each profile keeps its own record, so a toy run
-/// leaves the committed record of the default profile alone; a named experiment keeps its own
-/// (`pipeline.PROFILE.NAME.lock`).
-pub fn lock_file_name(pipeline: &Pipeline) -> String {
-    if let Some(e) = &pipeline.experiment {
-        return format!("pipeline.{}.{e}.lock", pipeline.profile);
-    }
-    if pipeline.default_profile.as_deref().is_none_or(|d| d == pipeline.profile) {
-        "pipeline.lock".to_string()
-    } else {
-        format!("pipeline.{}.lock", pipeline.profile)
-    }
-}
-
-/// Every profile's lock file in `root`: `pipeline.lock` and `pipeline.*.lock`.
-pub fn all_lock_files(root: &Path) -> Vec<PathBuf> {
-    let mut v: Vec<PathBuf> = std::fs::read_dir(root)
-        .into_iter()
-        .flatten()
-        .flatten()
-        .map(|e| e.path())
-        .filter(|p| p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n == "pipeline.lock" || (n.starts_with("pipeline.") && n.ends_with(".lock"))))
-        .collect();
-    v.sort();
-    v
+    experiments: OnceLock<Result<ExperimentInputs, String>>,
 }
 
 impl Project {
@@ -83,11 +58,12 @@ impl Project {
         let n = pipeline.stages.len();
         Ok(Project {
             store: Store::new(root.join("cache")),
-            lock_path: root.join(lock_file_name(&pipeline)),
+            lock_path: root.join(crate::lockfile::file_name(&pipeline)),
             graph: Graph::new(pipeline),
             env,
             workspace: OnceLock::new(),
             code: (0..n).map(|_| OnceLock::new()).collect(),
+            experiments: OnceLock::new(),
             root,
         })
     }
@@ -151,17 +127,34 @@ impl Project {
         }
     }
 
+    /// The named experiments and their instances in the cache, read once per invocation (for a
+    /// stage with `experiments: true`).
+    pub fn experiment_inputs(&self) -> Result<&ExperimentInputs> {
+        self.experiments
+            .get_or_init(|| crate::experiment_inputs::collect(&self.pipeline().file, &self.store).map_err(|e| format!("{e:#}")))
+            .as_ref()
+            .map_err(|e| anyhow!("reading the named experiments: {e}"))
+    }
+
     /// The key record of instance `ii` given its inputs' output hashes (instance name -> hash).
-    pub fn record(&self, ii: usize, inputs: BTreeMap<String, String>) -> Result<KeyRecord> {
+    /// A stage with `experiments: true` also gets the experiments' definitions and found
+    /// instances ([`crate::experiment_inputs`]).
+    pub fn record(&self, ii: usize, mut inputs: BTreeMap<String, String>) -> Result<KeyRecord> {
         let inst = &self.graph.instances[ii];
         let stage = &self.pipeline().stages[inst.stage];
         let sc = self.stage_code(inst.stage)?;
+        let mut params: BTreeMap<String, serde_json::Value> = stage.params.iter().map(|(k, v)| (k.clone(), v.to_json())).collect();
+        if stage.experiments {
+            let x = self.experiment_inputs()?;
+            params.insert(crate::experiment_inputs::PARAM.to_string(), x.param.clone());
+            inputs.extend(x.found.iter().map(|f| (f.input_name(), f.manifest.output_hash.clone())));
+        }
         Ok(KeyRecord {
             key_format: KEY_FORMAT,
             stage: stage.name.clone(),
             matrix: inst.matrix.iter().map(|(a, v)| (a.clone(), v.to_json())).collect(),
             code: sc.code.clone(),
-            params: stage.params.iter().map(|(k, v)| (k.clone(), v.to_json())).collect(),
+            params,
             inputs,
             env: sc.env.clone(),
         })

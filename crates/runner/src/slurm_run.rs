@@ -14,7 +14,7 @@
 use crate::executor::JobResources;
 use crate::lock::{this_process, InstanceLock};
 use crate::project::Project;
-use crate::run::{failure, lock_instance, prepare};
+use crate::instance_build::{failure, lock_instance, now_unix, prepare};
 use crate::slurm::{batch_script, interrupted, job_active, phase, sbatch_args, Phase, Row, Slurm};
 use crate::store::{write_atomic, Lookup, Manifest, Store, TmpEntry};
 use crate::task::{outcome_path, TaskOutcome, TaskSpec, TASK_FORMAT};
@@ -24,7 +24,7 @@ use flypipe_stage::Input;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant};
 
 /// One instance to build.
 pub struct Item {
@@ -79,10 +79,6 @@ pub fn read_record(store: &Store, key: &str) -> Option<JobRecord> {
 fn clear_job(store: &Store, key: &str) {
     let _ = std::fs::remove_file(record_path(store, key));
     let _ = std::fs::remove_file(spec_path(store, key));
-}
-
-fn now_unix() -> f64 {
-    SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0)
 }
 
 /// For the local executor, with the instance lock held: refuses to build over a Slurm job of an
@@ -144,7 +140,7 @@ fn write_record(store: &Store, key: &str, job: &str, instance: &str) -> Result<(
 /// Submits the specs as one job (an array when `array`) with `res`, excluding `exclude`.
 fn sbatch(project: &Project, slurm: &Slurm, res: &JobResources, stage: &str, specs: &[PathBuf], array: bool, exclude: &[String]) -> Result<Vec<String>> {
     let runner = std::env::current_exe().context("finding the flypipe binary the jobs run")?;
-    let log_dir = crate::run::abs(&slurm_log_dir(&project.store));
+    let log_dir = crate::instance_build::abs(&slurm_log_dir(&project.store));
     std::fs::create_dir_all(&log_dir).context("creating cache/slurm")?;
     slurm.submit(&sbatch_args(res, &format!("flypipe:{stage}"), &log_dir, specs.len(), array, exclude), &batch_script(&runner, specs), specs.len(), array)
 }
@@ -238,13 +234,13 @@ fn submit(project: &Project, slurm: &Slurm, res: &JobResources, stage: &str, fre
         let key = item.record.key();
         let made = (|| -> Result<TmpEntry> {
             let (tmp, argv) = prepare(project, item.i, &item.record, item.inputs, res.cpus as usize)?;
-            let spec = TaskSpec { format: TASK_FORMAT, instance: name.clone(), store: crate::run::abs(&store.root), tmp: tmp.clone(), argv, threads: res.cpus as usize, record: item.record.clone() };
+            let spec = TaskSpec { format: TASK_FORMAT, instance: name.clone(), store: crate::instance_build::abs(&store.root), tmp: tmp.clone(), argv, threads: res.cpus as usize, record: item.record.clone() };
             write_atomic(&spec_path(store, &key), &serde_json::to_vec_pretty(&spec)?)?;
             Ok(tmp)
         })();
         match made {
             Ok(tmp) => {
-                specs.push(crate::run::abs(&spec_path(store, &key)));
+                specs.push(crate::instance_build::abs(&spec_path(store, &key)));
                 ready.push((item.i, name, key, tmp, lock));
             }
             Err(e) => failed.push((item.i, format!("{e:#}"))),
@@ -367,7 +363,7 @@ fn resubmit(project: &Project, slurm: &Slurm, res: &JobResources, t: &mut Tracke
     if !nodes.is_empty() && !t.exclude.iter().any(|n| n == nodes) {
         t.exclude.push(nodes.to_string());
     }
-    let spec = crate::run::abs(&spec_path(store, &t.key));
+    let spec = crate::instance_build::abs(&spec_path(store, &t.key));
     let stage = &project.graph.pipeline.stages[project.graph.instances[t.i].stage].name;
     let ids = sbatch(project, slurm, res, stage, &[spec], false, &t.exclude)?;
     slurm.forget(&t.job);

@@ -113,6 +113,77 @@ pub fn status_lines(a: &[Assessment]) -> Vec<String> {
         .collect()
 }
 
+/// How far the profile's lock file (the last run's record, `pipeline.lock` for the default
+/// profile) is from this checkout: the instances it records whose stage code, parameters or
+/// environment differ from what this checkout would build, and those no longer in the pipeline.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LockAge {
+    /// The lock file's name.
+    pub file: String,
+    /// Instances it records.
+    pub recorded: usize,
+    /// Of those, built by other code than this checkout's (its stage's code identity differs).
+    pub other_code: Vec<String>,
+    /// Built with the same code but other parameters or environment facts.
+    pub other_config: Vec<String>,
+    /// Recorded but not in the pipeline any more.
+    pub gone: Vec<String>,
+}
+
+impl LockAge {
+    /// The lock file's instances compared with `project`'s (nothing recorded: `None`).
+    pub fn of(project: &Project) -> Result<Option<LockAge>> {
+        let lock = project.lock_file()?;
+        if lock.instances.is_empty() {
+            return Ok(None);
+        }
+        let file = project.lock_path.file_name().and_then(|f| f.to_str()).unwrap_or("pipeline.lock").to_string();
+        let mut age = LockAge { file, recorded: lock.instances.len(), other_code: vec![], other_config: vec![], gone: vec![] };
+        for (name, locked) in &lock.instances {
+            let Some(ii) = project.graph.instances.iter().position(|i| &i.name == name) else {
+                age.gone.push(name.clone());
+                continue;
+            };
+            let now = project.record(ii, locked.record.inputs.clone())?;
+            if now.code.hash != locked.record.code.hash {
+                age.other_code.push(name.clone());
+            } else if now.params != locked.record.params || now.env != locked.record.env {
+                age.other_config.push(name.clone());
+            }
+        }
+        Ok(Some(age))
+    }
+
+    /// Instances the record no longer describes.
+    pub fn outdated(&self) -> usize {
+        self.other_code.len() + self.other_config.len() + self.gone.len()
+    }
+
+    /// The line `status` ends with when the record is out of date (`None` when it is not).
+    pub fn line(&self) -> Option<String> {
+        if self.outdated() == 0 {
+            return None;
+        }
+        let mut parts = Vec::new();
+        if !self.other_code.is_empty() {
+            parts.push(format!("{} built by other code than this checkout's (first: {})", self.other_code.len(), self.other_code[0]));
+        }
+        if !self.other_config.is_empty() {
+            parts.push(format!("{} with other parameters or environment (first: {})", self.other_config.len(), self.other_config[0]));
+        }
+        if !self.gone.is_empty() {
+            parts.push(format!("{} no longer in the pipeline (first: {})", self.gone.len(), self.gone[0]));
+        }
+        Some(format!(
+            "record  {} is out of date: {} of the {} instances it records: {}; `flypipe run all` renews it",
+            self.file,
+            self.outdated(),
+            self.recorded,
+            parts.join("; ")
+        ))
+    }
+}
+
 /// Lines for `flypipe why SELECTOR`.
 pub fn why_lines(project: &Project, a: &[Assessment], selector: &str) -> Result<Vec<String>> {
     let mut out = Vec::new();

@@ -390,3 +390,62 @@ fn workspace_code_identity_follows_cargo_lock() {
     assert_eq!(code, 1, "{text}");
     assert!(text.contains("depends on environment fact `platform`") && text.contains("./flypipe setup"), "{text}");
 }
+
+#[test]
+fn a_stage_with_experiments_reads_their_last_runs() {
+    let pipeline = PIPELINE.replace("  d:\n    cmd", "  r:\n    cmd: [python3, stage.py]\n    code: [stage.py]\n    deps: [c]\n    experiments: true\n  d:\n    cmd");
+    let p = Project::new(&pipeline);
+    std::fs::create_dir(p.path().join("experiments")).unwrap();
+    let exp = "question: Does b's value reach c?\nprofile: toy\noverrides:\n  b.value: X\nrun: [b]\nuntil: b\nmetrics: [n_inputs]\n";
+    std::fs::write(p.path().join("experiments/x.yaml"), exp).unwrap();
+    let r_record = |p: &Project| p.lock()["instances"]["r"]["record"].clone();
+    let r_out = |p: &Project| std::fs::read_to_string(p.path().join("cache/entries").join(p.lock()["instances"]["r"]["key"].as_str().unwrap()).join("out/out.txt")).unwrap();
+    assert!(p.ran(&["run", "all"]).contains(&"r".to_string()));
+    let x = &r_record(&p)["params"]["experiments"][0];
+    assert_eq!((x["name"].as_str(), x["profile"].as_str(), x["command"].as_str()), (Some("x"), Some("toy"), Some("./flypipe -e x run")));
+    assert_eq!(x["overrides"], serde_json::json!(["b.value: X"]));
+    assert_eq!((x["not_run"].clone(), x["found"].clone(), x["lock"].clone()), (serde_json::json!(["b[seed=1]"]), serde_json::json!([]), serde_json::Value::Null));
+    // Running the experiment records it in its own lock; the reader reruns with its instance as
+    // an input (its bytes reach r), and nothing else reruns.
+    assert_eq!(p.ran(&["-e", "x", "run"]), ["a", "b[seed=1]"]);
+    assert_eq!(p.ran(&["run", "all"]), ["r"]);
+    let rec = r_record(&p);
+    assert_eq!(rec["params"]["experiments"][0]["found"], serde_json::json!(["b[seed=1]"]));
+    assert_eq!(rec["params"]["experiments"][0]["lock"], "pipeline.toy.x.lock");
+    let x_lock = p.lock_of("pipeline.toy.x.lock");
+    assert_eq!(rec["inputs"]["experiment:x/b[seed=1]"], x_lock["instances"]["b[seed=1]"]["output_hash"]);
+    assert!(r_out(&p).contains("X {\"seed\": 1}"), "{}", r_out(&p));
+    assert!(p.ran(&["run", "all"]).is_empty(), "an unchanged project leaves the reader cached");
+    assert!(p.ok(&["status"]).lines().all(|l| l.starts_with("fresh")));
+    // Its entry evicted: the reader says so (and reruns); editing the question reruns it too.
+    std::fs::remove_dir_all(p.path().join("cache/entries").join(x_lock["instances"]["b[seed=1]"]["key"].as_str().unwrap())).unwrap();
+    assert_eq!(p.ran(&["run", "all"]), ["r"]);
+    assert_eq!(r_record(&p)["params"]["experiments"][0]["missing"], serde_json::json!(["b[seed=1]"]));
+    std::fs::write(p.path().join("experiments/x.yaml"), exp.replace("reach c?", "reach r?")).unwrap();
+    assert_eq!(p.ran(&["run", "all"]), ["r"]);
+    // A broken experiment file stops the reader with its place named, and nothing else.
+    std::fs::write(p.path().join("experiments/x.yaml"), "question: q\nrun: [nope]\n").unwrap();
+    let (code, text) = p.out(&["run", "all"]);
+    assert_ne!(code, 0, "{text}");
+    assert!(text.contains("experiments/x.yaml: `run`") && text.contains("unknown stage `nope`"), "{text}");
+}
+
+#[test]
+fn status_says_how_much_of_the_record_is_out_of_date() {
+    let p = Project::new(PIPELINE);
+    p.ok(&["run", "all"]);
+    assert!(!p.ok(&["status"]).contains("record  "), "a fresh record is not called out of date");
+    std::fs::write(p.path().join("c_extra.txt"), "v2").unwrap();
+    let text = p.ok(&["-S", "a.value=other", "status"]);
+    assert!(
+        text.contains("record  pipeline.lock is out of date: 2 of the 5 instances it records: 1 built by other code than this checkout's (first: c); 1 with other parameters or environment (first: a); `flypipe run all` renews it"),
+        "{text}"
+    );
+    // A stage dropped from the pipeline leaves its record behind until the next run.
+    let p2 = Project::new(PIPELINE);
+    p2.ok(&["run", "all"]);
+    std::fs::write(p2.path().join("pipeline.yaml"), PIPELINE.replace("  d:\n    cmd: [python3, stage.py]\n    code: [stage.py]\n    params: {value: d}\n", "")).unwrap();
+    assert!(p2.ok(&["status"]).contains("1 of the 5 instances it records: 1 no longer in the pipeline (first: d)"));
+    p2.ok(&["run", "all"]);
+    assert!(!p2.ok(&["status"]).contains("record  "), "the run renewed the record");
+}

@@ -11,6 +11,9 @@ use std::sync::Arc;
 /// The six legs in the order every array in flypipe uses.
 pub const LEGS: [&str; 6] = ["LF", "LM", "LH", "RF", "RM", "RH"];
 
+/// The leg DoFs in flygym's order (`preprogrammed.all_leg_dofs`).
+pub const LEG_DOFS: [&str; 7] = ["Coxa", "Coxa_roll", "Coxa_yaw", "Femur", "Femur_roll", "Tibia", "Tarsus1"];
+
 /// A simulation state on a body's model.
 pub type Data = MjData<Arc<MjModel>>;
 

@@ -16,16 +16,9 @@ use crate::body::Body;
 use crate::expert::ExpertConfig;
 use crate::rollout::{run_episode, Drive, EpisodeConfig, StartKind};
 use crate::steps::PreprogrammedSteps;
-use crate::walk::{wrap, Command, WalkConfig};
+pub use crate::tracking::{drive_of, tracked_command, DriveInverse, TrackingGains, DRIVE_RANGE};
+use crate::walk::{Command, WalkConfig};
 use anyhow::{bail, Context, Result};
-
-/// Drive range of the hybrid turning controller.
-pub const DRIVE_RANGE: [f64; 2] = [-0.5, 1.5];
-
-/// (m, delta) -> (d_L, d_R), clipped.
-pub fn drive_of(m: f64, delta: f64) -> [f64; 2] {
-    [(m - delta).clamp(DRIVE_RANGE[0], DRIVE_RANGE[1]), (m + delta).clamp(DRIVE_RANGE[0], DRIVE_RANGE[1])]
-}
 
 /// One measured grid point.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -222,7 +215,7 @@ impl DriveMap {
                 cands.push([m, d, pv, pp]);
             }
         }
-        DriveInverse { cands, mirrored: self.mirrored() }
+        DriveInverse::new(cands, self.mirrored())
     }
 
     /// Reach of the measured points that walked without termination.
@@ -252,35 +245,6 @@ impl DriveMap {
 
 /// Candidate points per axis of the inverse search (our choice: 60 intervals).
 pub const INVERSE_SAMPLES: usize = 60;
-
-/// [`DriveMap::invert`] with its search table precomputed: a grid search, nearest prediction
-/// in squared error (1 cm/s ~ 1 rad/s), first minimum in table order. Of a mirrored map over
-/// (m, delta) in [m_min, m_max] x sign(psi) [0, delta_max]; of a two-sided map over every
-/// measured (m, delta), so a body that yaws at delta = 0 gets the delta that cancels it.
-#[derive(Debug, Clone)]
-pub struct DriveInverse {
-    /// (m, delta, predicted v, predicted psi), m-major; of a mirrored map delta = |delta|.
-    cands: Vec<[f64; 4]>,
-    mirrored: bool,
-}
-
-impl DriveInverse {
-    /// (m, delta, predicted v, predicted psi) for the command (v cm/s, psi rad/s).
-    pub fn invert(&self, v: f64, psi: f64) -> (f64, f64, f64, f64) {
-        let sgn = if self.mirrored { psi.signum() } else { 1.0 };
-        let mut best = (f64::INFINITY, 0.0, 0.0, 0.0, 0.0);
-        for c in &self.cands {
-            let d = c[1] * sgn;
-            // predict() mirrors the yaw rate for delta < 0 (not for -0.0) of a mirrored map.
-            let pp = if self.mirrored && d < 0.0 { -c[3] } else { c[3] };
-            let e = (c[2] - v).powi(2) + (pp - psi).powi(2);
-            if e < best.0 {
-                best = (e, c[0], d, c[2], pp);
-            }
-        }
-        (best.1, best.2, best.3, best.4)
-    }
-}
 
 /// The nearest faithful grid: the paper's commands scaled per axis, by one factor for speed and
 /// one for yaw rate, so that the largest commanded speed and yaw rate lie at `margin` (e.g.
@@ -384,31 +348,6 @@ impl Calibration {
         }
         Ok(c)
     }
-}
-
-/// Gains of the expert's tracking loop (our choice: the published controller is open-loop in
-/// its drive; the task needs it to follow a reference).
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct TrackingGains {
-    /// Yaw-rate correction per rad of heading error (1/s).
-    pub k_heading: f64,
-    /// Yaw-rate correction per mm of lateral offset (rad/s/mm).
-    pub k_lateral: f64,
-    /// Speed correction per mm of longitudinal offset (cm/s/mm).
-    pub k_forward: f64,
-}
-
-impl Default for TrackingGains {
-    fn default() -> Self {
-        TrackingGains { k_heading: 4.0, k_lateral: 1.0, k_forward: 0.5 }
-    }
-}
-
-/// Commanded (v cm/s, psi rad/s) corrected by the tracking loop, from the reference offset in
-/// the body frame (ex forward, ey left, mm) and the heading error dh = h_ref - h.
-pub fn tracked_command(cmd_v_cm_s: f64, cmd_psi: f64, ex: f64, ey: f64, dh: f64, g: &TrackingGains) -> (f64, f64) {
-    (cmd_v_cm_s + g.k_forward * ex, cmd_psi + g.k_heading * wrap(dh) + g.k_lateral * ey)
 }
 
 #[cfg(test)]

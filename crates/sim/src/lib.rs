@@ -12,6 +12,8 @@
 //!   auto-reset: what a learned policy and PPO drive), [`world`] (the dataset's task set-up,
 //!   `env.json`, rebuilt into a body, teacher and start bank for the `il` and `ppo` stages),
 //!   [`vision`] (the eye cameras, the arena they see and the eye images);
+//! - flight: [`flight`] (the NeuroMechFly body with wing joints and MuJoCo's fluid forces, the
+//!   wing-beat generator, the mean wrench of a beat);
 //! - plumbing: [`par`] (deterministic parallel map), [`rng`] (seeded SplitMix64), and [`Sim`],
 //!   a bare MJCF model plus state.
 //!
@@ -32,6 +34,7 @@ pub mod body;
 pub mod calibrate;
 pub mod cpg;
 pub mod expert;
+pub mod flight;
 pub mod metrics;
 pub mod neuromechfly;
 pub mod par;
@@ -40,6 +43,7 @@ pub mod rng;
 pub mod rollout;
 pub mod start_bank;
 pub mod steps;
+pub mod tracking;
 pub mod vec_env;
 pub mod vision;
 pub mod walk;

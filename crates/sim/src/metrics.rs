@@ -25,8 +25,8 @@
 //! So a fly that falls at step 2 scores about 180 degrees, not about 0 as a survived-steps mean
 //! would give it; the survived-steps means stay beside them as a second column.
 
-use crate::walk::wrap;
 use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
 
 /// Per-episode metrics over the steps survived (module docs).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -141,6 +141,15 @@ impl HorizonMetrics {
             yaw_rate_error_rad_s: (yaw - psi_rad_s).abs(),
         }
     }
+}
+
+/// Wraps an angle into (-pi, pi].
+pub fn wrap(a: f64) -> f64 {
+    let mut x = (a + PI).rem_euclid(2.0 * PI) - PI;
+    if x <= -PI {
+        x += 2.0 * PI;
+    }
+    x
 }
 
 #[cfg(test)]

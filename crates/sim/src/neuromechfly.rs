@@ -35,8 +35,7 @@ use mujoco_rs::wrappers::mj_editing::{MjtLimited, PositionConfig};
 use std::path::Path;
 use std::sync::Arc;
 
-/// The leg DoFs in flygym's order (`preprogrammed.all_leg_dofs`).
-pub const LEG_DOFS: [&str; 7] = ["Coxa", "Coxa_roll", "Coxa_yaw", "Femur", "Femur_roll", "Tibia", "Tarsus1"];
+pub use crate::body::LEG_DOFS;
 
 /// The leg segments that collide (`preprogrammed.get_collision_geometries("legs")`), in chain
 /// order; consecutive entries are parent and child.

@@ -31,7 +31,7 @@ impl Rng {
     pub fn normal(&mut self) -> f64 {
         let u1 = self.uniform().max(1e-300);
         let u2 = self.uniform();
-        (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+        flypipe_rng::box_muller(u1, u2)
     }
 }
 

@@ -5,7 +5,7 @@ use crate::body::Body;
 use crate::expert::{ExpertAction, ExpertConfig, HybridTurningController};
 use crate::rng::Rng;
 use crate::steps::PreprogrammedSteps;
-use crate::calibrate::{drive_of, tracked_command, DriveInverse, TrackingGains};
+use crate::tracking::{drive_of, tracked_command, DriveInverse, TrackingGains};
 use crate::walk::{heading, wrap, Command, EpisodeMetrics, WalkConfig, WalkEnv};
 
 /// Where the expert's descending drive comes from.

@@ -8,8 +8,7 @@
 //! `swing_start < theta mod 2*pi < swing_end`, with swing_end = 2*pi * t_stance / 0.135
 //! (stance onset 0.051 / 0.048 / 0.042 s for front / middle / hind legs).
 
-use crate::body::LEGS;
-use crate::neuromechfly::LEG_DOFS;
+use crate::body::{LEGS, LEG_DOFS};
 use crate::pickle;
 use anyhow::{bail, Context, Result};
 use std::f64::consts::PI;

@@ -137,26 +137,46 @@ pub struct Carry {
     pub obs: Vec<f32>,
 }
 
-/// The result of one [`VecEnv::step`]; per-env vectors have length N, row blocks N rows.
+/// One step of `N` environments stepped together; per-env vectors have length N, row blocks N
+/// rows. `E` says how an episode that ended went: [`EpisodeEnd`] here, the PPO loop's own
+/// summary in `flypipe_rl::env` (the same struct, one definition).
 #[derive(Debug, Clone)]
-pub struct StepOut {
+pub struct Transition<E> {
     /// `[N * obs_dim]` after the step; for an env that ended and was auto-reset, the first obs
     /// of its new episode.
     pub obs: Vec<f32>,
     /// Reward of the step (0 for inactive envs).
     pub reward: Vec<f32>,
-    /// The episode ended by flip, too_low, too_far or physics.
+    /// The episode ended by a failure (flip, too_low, too_far or physics): no bootstrap.
     pub terminated: Vec<bool>,
-    /// The episode reached the time limit.
+    /// The episode reached the time limit (bootstrap from `final_obs`).
     pub truncated: Vec<bool>,
     /// The last obs of an episode that ended this step, before any reset.
     pub final_obs: Vec<Option<Vec<f32>>>,
-    /// Task, seed and metrics of an episode that ended this step.
-    pub ended: Vec<Option<EpisodeEnd>>,
+    /// How each episode that ended this step went.
+    pub ended: Vec<Option<E>>,
     /// With `teacher` on, `[N * act_dim]`: the expert's mean action for the state each action
     /// was applied in; rows of inactive envs are 0.
     pub teacher: Option<Vec<f32>>,
 }
+
+impl<E> Transition<E> {
+    /// The same step with each ended episode's summary mapped by `f`.
+    pub fn map_ended<F>(self, f: impl Fn(E) -> F) -> Transition<F> {
+        Transition {
+            obs: self.obs,
+            reward: self.reward,
+            terminated: self.terminated,
+            truncated: self.truncated,
+            final_obs: self.final_obs,
+            ended: self.ended.into_iter().map(|e| e.map(&f)).collect(),
+            teacher: self.teacher,
+        }
+    }
+}
+
+/// The result of one [`VecEnv::step`]: task, seed and metrics of each episode that ended.
+pub type StepOut = Transition<EpisodeEnd>;
 
 /// One env slot.
 struct Slot<'a> {

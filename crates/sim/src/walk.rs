@@ -48,9 +48,9 @@
 use crate::body::{leg_contact_forces, Body, Data};
 use crate::expert::{HybridTurningController, PhaseSource};
 pub use crate::metrics::EpisodeMetrics;
+pub use crate::metrics::wrap;
 use crate::metrics::Tracker;
 use crate::vision::VisionConfig;
-use std::f64::consts::PI;
 
 /// Task parameters.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -340,14 +340,6 @@ impl EndReason {
     }
 }
 
-/// Wraps an angle into (-pi, pi].
-pub fn wrap(a: f64) -> f64 {
-    let mut x = (a + PI).rem_euclid(2.0 * PI) - PI;
-    if x <= -PI {
-        x += 2.0 * PI;
-    }
-    x
-}
 
 /// Block sizes of the observation, in order.
 pub fn obs_layout(cfg: &WalkConfig, n_joints: usize, n_adh: usize) -> Vec<(&'static str, usize)> {

@@ -5,7 +5,7 @@
 /// The four Table 1 conditions: (v cm/s, psi rad/s).
 pub const CONDITIONS: [(f64, f64); 4] = [(2.0, 0.0), (3.0, 0.0), (3.0, 4.0), (3.0, 7.0)];
 
-/// One row: model key (`flypipe_nn::policy::VARIANTS`) and (mean, std) per condition.
+/// One row: model key (`flypipe_nn::models::VARIANTS`) and (mean, std) per condition.
 pub type Row = (&'static str, [(f64, f64); 4]);
 
 /// Table 1 (Sec. 4.1, "tab:topology_reduction"): after IL + PPO.

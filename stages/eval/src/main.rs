@@ -20,12 +20,11 @@
 //! `states.condition` after IL + PPO; `flypipe_rl::neuron_states`).
 
 use anyhow::{ensure, Context};
-use flypipe_nn::checkpoint;
 use flypipe_nn::device::DeviceSpec;
+use flypipe_rl::job_setup::{self, WorldInputs};
 use flypipe_rl::evaluation::{self, EvalSpec, Row};
 use flypipe_rl::neuron_states;
-use flypipe_sim::calibrate::Calibration;
-use flypipe_sim::world::{BankConfig, EnvSpec, World};
+use flypipe_sim::world::BankConfig;
 use flypipe_sim::Body;
 use serde::Deserialize;
 use serde_json::json;
@@ -59,39 +58,29 @@ fn main() {
     flypipe_nn::memory::keep_freed_memory();
     flypipe_stage::run(|job| {
         let p: Params = job.params()?;
-        let name: String = job.matrix_value("model")?;
-        let seed: u64 = job.matrix_value("seed")?;
+        let (name, seed) = job_setup::model_and_seed(job)?;
         let device = flypipe_nn::device::init_torch("eval", p.torch_threads, p.device)?;
 
-        let il_dir = job.input("il")?;
-        let trained = checkpoint::Trained::open(il_dir, "policy", job.input("connectome")?, job.input("controls")?)?;
+        let (il_dir, trained) = job_setup::trained_il(job)?;
+        let il_dir = il_dir.as_path();
         let cfg = trained.config.clone();
         let data_source = trained.data_source("neuromechfly body, closed loop")?;
 
-        let flygym = flypipe_sim::flygym_data_dir(&job.project_dir)?;
-        let cal = Calibration::read(job.input("calibrate")?)?;
-        let env_spec = EnvSpec::read(job.input("rollouts")?)?;
+        let inputs = WorldInputs::read(job)?;
         // The evaluation's definition and the expert's reference row: eval_expert's.
         let expert_dir = job.input("eval_expert")?;
         let expert_path = expert_dir.join("eval.json");
         let expert = read_json(&expert_path)?;
         let spec: EvalSpec = serde_json::from_value(expert["spec"].clone()).with_context(|| format!("{}: field spec", expert_path.display()))?;
         let bank: BankConfig = serde_json::from_value(expert["bank"].clone()).with_context(|| format!("{}: field bank", expert_path.display()))?;
-        let resolved = spec.resolve(&cal)?;
+        let resolved = spec.resolve(&inputs.cal)?;
         let plan = spec.plan(&resolved);
         ensure!(expert["plan"] == evaluation::plan_json(&plan), "{}: its plan is not the one its spec gives on this calibration", expert_path.display());
 
         let threads = job.threads.max(1);
         let t0 = Instant::now();
-        let world = World::build(&flygym, cal, env_spec, &bank, threads)?;
-        ensure!(
-            cfg.obs_dim == world.obs_dim() && cfg.act_dim == world.act_dim(),
-            "the policy ({} -> {}) does not fit the rollouts' task ({} -> {})",
-            cfg.obs_dim,
-            cfg.act_dim,
-            world.obs_dim(),
-            world.act_dim()
-        );
+        let world = inputs.build(&bank, threads)?;
+        job_setup::ensure_fits(&world, cfg.obs_dim, cfg.act_dim, "policy")?;
         let bank_s = t0.elapsed().as_secs_f64();
 
         let mut results = Vec::new();

@@ -11,10 +11,10 @@
 //! `trajectories.parquet` (the first episode of each condition, step by step) and `eval.json`
 //! (the spec, the resolved conditions, the plan, the bank and the summary per condition).
 
+use flypipe_rl::job_setup::WorldInputs;
 use flypipe_rl::closed_loop::Driver;
 use flypipe_rl::evaluation::{self, EvalSpec, Row};
-use flypipe_sim::calibrate::Calibration;
-use flypipe_sim::world::{BankConfig, EnvSpec, World};
+use flypipe_sim::world::BankConfig;
 use flypipe_sim::Body;
 use serde::Deserialize;
 use serde_json::json;
@@ -31,14 +31,12 @@ struct Params {
 fn main() {
     flypipe_stage::run(|job| {
         let p: Params = job.params()?;
-        let flygym = flypipe_sim::flygym_data_dir(&job.project_dir)?;
-        let cal = Calibration::read(job.input("calibrate")?)?;
-        let env_spec = EnvSpec::read(job.input("rollouts")?)?;
-        let resolved = p.spec.resolve(&cal)?;
+        let inputs = WorldInputs::read(job)?;
+        let resolved = p.spec.resolve(&inputs.cal)?;
         let plan = p.spec.plan(&resolved);
         let threads = job.threads.max(1);
         let t0 = Instant::now();
-        let world = World::build(&flygym, cal, env_spec, &p.bank, threads)?;
+        let world = inputs.build(&p.bank, threads)?;
         // Held out: no start replays a rollouts episode's, and every episode of a condition
         // starts from its own state.
         let dataset_seeds: Vec<u64> = flypipe_dataset::read_episodes(&job.input("rollouts")?.join("episodes.parquet"))?.iter().map(|e| e.seed as u64).collect();

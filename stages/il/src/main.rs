@@ -3,7 +3,7 @@
 //! Inputs: `rollouts` (the expert dataset: `summary.json`, `steps.parquet`, `episodes.parquet`,
 //! `env.json`), `connectome` (the graph folder), `controls` (`rewired/`, `erdos_renyi/`) and,
 //! with `closed_loop.enabled`, `calibrate` (the drive map and action interface of the teacher).
-//! The matrix values `model` (a name from `flypipe_nn::policy::VARIANTS`) and `seed` pick the
+//! The matrix values `model` (a name from `flypipe_nn::models::VARIANTS`) and `seed` pick the
 //! instance.
 //!
 //! What it does: trains on the dataset (`flypipe_nn::il`), optionally checking the policy in
@@ -27,21 +27,22 @@
 //! byte-identical outputs (`flypipe_nn::il::train_with`). For tests,
 //! `FLYPIPE_IL_STOP_AFTER_EPOCH=k` makes the run stop right after epoch k's snapshot.
 
-use anyhow::{ensure, Context, Result};
+use anyhow::{Context, Result};
 use flypipe_dataset::Dataset;
+use flypipe_rl::job_setup::{self, WorldInputs};
 use flypipe_rl::closed_loop;
 use flypipe_rl::dagger::DaggerParams;
 use flypipe_rl::imitation::{self, ClosedLoopParams, Loop, Resume};
 use flypipe_rl::report::{self, score};
-use flypipe_sim::calibrate::Calibration;
-use flypipe_sim::world::{EnvSpec, World};
 use flypipe_nn::flygm::{FlyGmConfig, Inject, LayerInit, PsiOutput, PsiWeights, Update};
 use flypipe_nn::graph::{ModelGraph, OperatorScale};
 use flypipe_nn::il::{self, IlParams};
 use flypipe_nn::mlp::MlpConfig;
 use flypipe_nn::gnn::{Budget, GnnConfig, GnnLayer};
 use flypipe_nn::graph::Weights;
-use flypipe_nn::policy::{self, ModelConfig, PolicyConfig, Topology, Variant};
+use flypipe_nn::models;
+use flypipe_nn::policy::{ModelConfig, PolicyConfig, Topology};
+use flypipe_nn::models::Variant;
 use flypipe_nn::device::DeviceSpec;
 use flypipe_nn::{checkpoint, Policy};
 use flypipe_nn::snn::SnnConfig;
@@ -140,8 +141,7 @@ fn main() {
     flypipe_nn::memory::keep_freed_memory();
     flypipe_stage::run(|job| {
         let p: Params = job.params()?;
-        let name: String = job.matrix_value("model")?;
-        let seed: u64 = job.matrix_value("seed")?;
+        let (name, seed) = job_setup::model_and_seed(job)?;
         let device = flypipe_nn::device::init_torch("il", p.torch_threads, p.device)?;
         let variant = Variant::parse(&name)?;
         let data_dir = job.input("rollouts")?;
@@ -228,10 +228,10 @@ fn main() {
         };
         // With the batch in two parts, the second part's model (same config, same graph).
         let mut replica = match p.train.batch_parts {
-            2 => Some(policy::build(&cfg, graph.as_ref().map(ModelGraph::shallow_copy), seed)?),
+            2 => Some(models::build(&cfg, graph.as_ref().map(ModelGraph::shallow_copy), seed)?),
             _ => None,
         };
-        let mut pol = policy::build(&cfg, graph, seed)?;
+        let mut pol = models::build(&cfg, graph, seed)?;
         pol.to_device(device);
         let n_params: i64 = pol.var_store().trainable_variables().iter().map(|t| t.numel() as i64).sum();
         eprintln!("il[{name}, seed {seed}]: {n_params} parameters, {} steps of {} episodes", data.steps.len(), data.episodes.len());
@@ -242,11 +242,8 @@ fn main() {
         // The walking world, as the rollouts were made.
         let cl = &p.closed_loop;
         let world = if cl.enabled {
-            let flygym = flypipe_sim::flygym_data_dir(&job.project_dir)?;
-            let cal = Calibration::read(job.input("calibrate")?)?;
-            let spec = EnvSpec::read(data_dir)?;
-            let w = World::build(&flygym, cal, spec, &cl.bank, job.threads.max(1))?;
-            ensure!(w.obs_dim() == cfg.obs_dim && w.act_dim() == cfg.act_dim, "env.json's task is {} -> {}, the dataset {} -> {}", w.obs_dim(), w.act_dim(), cfg.obs_dim, cfg.act_dim);
+            let w = WorldInputs::read(job)?.build(&cl.bank, job.threads.max(1))?;
+            job_setup::ensure_fits(&w, cfg.obs_dim, cfg.act_dim, "dataset's policy")?;
             Some(w)
         } else {
             None

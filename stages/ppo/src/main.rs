@@ -30,12 +30,13 @@ use anyhow::{Context, Result};
 use flypipe_nn::critic::{ValueConfig, ValueNet};
 use flypipe_nn::device::DeviceSpec;
 use flypipe_nn::{checkpoint, Policy};
+use flypipe_rl::job_setup::{self, WorldInputs};
+use flypipe_rl::closed_loop::EpisodeList;
 use flypipe_rl::closed_loop::{self, Driver, EpisodeResult};
 use flypipe_rl::env::VecEnvironment;
 use flypipe_rl::ppo::{self, Models, PpoParams, TrainOptions};
-use flypipe_sim::calibrate::Calibration;
 use flypipe_sim::vec_env::{sample_task, AutoReset, Task};
-use flypipe_sim::world::{BankConfig, EnvSpec, World};
+use flypipe_sim::world::{BankConfig, World};
 use flypipe_sim::Body;
 use serde::Deserialize;
 use serde_json::json;
@@ -47,13 +48,6 @@ const STOP_ENV: &str = "FLYPIPE_PPO_STOP_AFTER_SEGMENT";
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct Eval {
-    episodes_per_task: usize,
-    seed: u64,
-}
-
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
 struct Params {
     torch_threads: usize,
     /// Where the policy, the reference and the value network compute: `cpu`, `cuda` or
@@ -61,7 +55,7 @@ struct Params {
     device: DeviceSpec,
     bank: BankConfig,
     value: ValueConfig,
-    eval: Eval,
+    eval: EpisodeList,
     train: PpoParams,
 }
 
@@ -90,13 +84,12 @@ fn main() {
     flypipe_nn::memory::keep_freed_memory();
     flypipe_stage::run(|job| {
         let p: Params = job.params()?;
-        let name: String = job.matrix_value("model")?;
-        let seed: u64 = job.matrix_value("seed")?;
+        let (name, seed) = job_setup::model_and_seed(job)?;
         let device = flypipe_nn::device::init_torch("ppo", p.torch_threads, p.device)?;
 
         // The IL policy, on its graph.
-        let il_dir = job.input("il")?;
-        let trained = checkpoint::Trained::open(il_dir, "policy", job.input("connectome")?, job.input("controls")?)?;
+        let (il_dir, trained) = job_setup::trained_il(job)?;
+        let il_dir = il_dir.as_path();
         let cfg = trained.config.clone();
         let data_source = trained.data_source("neuromechfly body, closed loop")?;
         let mut pol = trained.load_on(il_dir, "policy", device)?;
@@ -105,22 +98,12 @@ fn main() {
         value.to_device(device);
 
         // The body, the teacher and the start bank, as the IL data were made.
-        let flygym = flypipe_sim::flygym_data_dir(&job.project_dir)?;
-        let cal = Calibration::read(job.input("calibrate")?)?;
-        let spec = EnvSpec::read(job.input("rollouts")?)?;
         let threads = job.threads.max(1);
         let t0 = Instant::now();
-        let world = World::build(&flygym, cal, spec, &p.bank, threads)?;
+        let world = WorldInputs::read(job)?.build(&p.bank, threads)?;
         let bank_s = t0.elapsed().as_secs_f64();
         let tasks = world.tasks.clone();
-        anyhow::ensure!(
-            cfg.obs_dim == world.obs_dim() && cfg.act_dim == world.act_dim(),
-            "the IL policy ({} -> {}) does not fit the rollouts' task ({} -> {})",
-            cfg.obs_dim,
-            cfg.act_dim,
-            world.obs_dim(),
-            world.act_dim()
-        );
+        job_setup::ensure_fits(&world, cfg.obs_dim, cfg.act_dim, "IL policy")?;
         let new_env = |n: usize, auto: AutoReset| world.env(n, threads, auto);
 
         // Closed-loop check of a policy: every task `episodes_per_task` times, fixed seeds.

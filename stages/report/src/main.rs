@@ -3,7 +3,9 @@
 //! Inputs: every instance of the study's stages (their cache manifests give the provenance:
 //! key, parameters, input hashes, code identity, environment, wall time), `figures`
 //! (`figures.json` and the PNGs), `tables` (`tables.json`), `connectome` (`stats.json`) and
-//! `calibrate` (`calibration.json`). Links neither libtorch nor MuJoCo.
+//! `calibrate` (`calibration.json`); with `experiments: true` in `pipeline.yaml`, the named
+//! experiments (parameter `experiments`) and their instances found in the cache (inputs
+//! `experiment:NAME`). Links neither libtorch nor MuJoCo.
 //!
 //! Outputs: `report.html` (self-contained: figures inlined, no network), `report.md` with
 //! `figures/STEM.png` beside it, and `report.json` (what each section holds and lacks, the
@@ -12,6 +14,7 @@
 
 use anyhow::Context;
 use flypipe_report::build_info::BuildInfo;
+use flypipe_report::experiments::{Definition, ExperimentResult};
 use flypipe_report::provenance::Provenance;
 use flypipe_report::{html, markdown, Figure, Report, Study, TableItem};
 use flypipe_stage::{read_json, write_json};
@@ -40,6 +43,20 @@ fn main() {
         let tables_in = &job.inputs("tables").first().context("stage report: deps must include tables")?;
         let tables_path = tables_in.dir.join("tables.json");
         let tables: Vec<Table> = serde_json::from_value(read_json(&tables_path)?).with_context(|| format!("{}: not a list of tables", tables_path.display()))?;
+        let defs: Vec<Definition> = match job.params.get("experiments") {
+            Some(v) => serde_json::from_value(v.clone()).context("parameter `experiments`: not the runner's list of experiments")?,
+            None => Vec::new(),
+        };
+        let mut experiments = Vec::new();
+        for def in defs {
+            let inputs = job.inputs(&format!("experiment:{}", def.name));
+            let mut found = Vec::new();
+            for name in &def.found {
+                let i = inputs.iter().find(|i| &i.instance == name).with_context(|| format!("experiment `{}`: no input for its instance {name}", def.name))?;
+                found.push(Provenance::of_output_dir(&i.dir)?);
+            }
+            experiments.push(ExperimentResult { def, instances: found });
+        }
         let study = Study {
             profile: job.profile.clone(),
             instances,
@@ -48,6 +65,7 @@ fn main() {
             connectome_stats: read_json(&job.input("connectome")?.join("stats.json"))?,
             calibration: read_json(&job.input("calibrate")?.join("calibration.json"))?,
             build: BuildInfo::read(&job.project_dir)?,
+            experiments,
         };
         let report = Report::new(&study);
         let out = job.out_dir();
@@ -63,7 +81,11 @@ fn main() {
             .map(|s| json!({"id": s.spec.id, "title": s.spec.title, "paper": s.spec.paper, "figures": s.figures.iter().map(|f| &f.stem).collect::<Vec<_>>(), "tables": s.tables.iter().map(|t| &t.table.name).collect::<Vec<_>>(), "missing": s.missing}))
             .collect();
         let differences: Vec<_> = report.differences.iter().map(|d| json!({"aspect": d.aspect, "paper": d.paper, "ours": d.ours, "same": d.same})).collect();
-        write_json(&out.join("report.json"), &json!({"title": report.title(), "profile": study.profile, "data_source": study.data_source(), "commit": study.build.commit_text(), "sections": sections, "differences": differences}))?;
+        let experiments: Vec<_> = study.experiments.iter().map(|e| json!({"name": e.def.name, "question": e.def.question, "status": e.status(), "found": e.def.found, "columns": e.columns(), "rows": e.rows()})).collect();
+        write_json(
+            &out.join("report.json"),
+            &json!({"title": report.title(), "profile": study.profile, "data_source": study.data_source(), "commit": study.build.commit_text(), "sections": sections, "experiments": experiments, "differences": differences}),
+        )?;
         let missing: Vec<&String> = report.sections.iter().flat_map(|s| &s.missing).collect();
         job.write_metrics(&json!({
             "data_source": study.data_source(),

@@ -17,61 +17,14 @@
 
 use super::conv::{EdgeConv, GatConv, GcnConv, PnaConv, SageConv};
 use super::structure::GnnGraph;
+pub use crate::model_config::{GnnConfig, GnnLayer};
 use crate::graph::ModelGraph;
 use crate::layers::{GaussianHead, Linear};
-use crate::policy::{Gaussian, ModelConfig, Policy, PolicyConfig, PolicyCore, Topology};
+use crate::policy::{Gaussian, ModelConfig, Policy, PolicyConfig, PolicyCore};
 use crate::running_norm::RunningNorm;
 use crate::state::NodeState;
 use anyhow::{bail, ensure, Result};
-use serde::{Deserialize, Serialize};
 use tch::{Kind, Tensor};
-
-/// Which standard GNN layer.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum GnnLayer {
-    /// GCN (Kipf & Welling).
-    Gcn,
-    /// EdgeConv, the layer of PyG's EdgeCNN (Wang et al.).
-    Edgeconv,
-    /// GAT, one head (Velickovic et al.).
-    Gat,
-    /// GraphSAGE with mean aggregation (Hamilton et al.).
-    Sage,
-    /// PNA (Corso et al.).
-    Pna,
-}
-
-impl GnnLayer {
-    /// The memory-budget kind of this layer.
-    pub fn kind(self) -> super::LayerKind {
-        match self {
-            GnnLayer::Gcn => super::LayerKind::Gcn,
-            GnnLayer::Edgeconv => super::LayerKind::EdgeConv,
-            GnnLayer::Gat => super::LayerKind::Gat,
-            GnnLayer::Sage => super::LayerKind::Sage,
-            GnnLayer::Pna => super::LayerKind::Pna,
-        }
-    }
-}
-
-/// A standard-GNN policy's architecture.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct GnnConfig {
-    /// The layer.
-    pub layer: GnnLayer,
-    /// Node embedding dimension (paper App. H: GCN 16, EdgeCNN 4, GAT 8, SAGE 16, PNA 4).
-    pub dim: usize,
-    /// Layers per control step (paper App. H: GCN 4, EdgeCNN 2, GAT 2, SAGE 4, PNA 2).
-    pub depth: usize,
-    /// Encoder width (FlyGM's `enc_dim`).
-    pub enc_dim: usize,
-    /// Hidden widths of the decoder MLP (FlyGM's `dec_hidden`).
-    pub dec_hidden: Vec<usize>,
-    /// Which graph's edges (recorded; the stage picks the folder). Always read unweighted.
-    pub topology: Topology,
-}
 
 enum Layer {
     Gcn(GcnConv),
@@ -89,6 +42,19 @@ impl Layer {
             Layer::Gat(l) => l.forward(g, x),
             Layer::Edge(l) => l.forward(g, x),
             Layer::Pna(l) => l.forward(g, x),
+        }
+    }
+}
+
+impl GnnLayer {
+    /// The memory-budget kind of this layer.
+    pub fn kind(self) -> super::LayerKind {
+        match self {
+            GnnLayer::Gcn => super::LayerKind::Gcn,
+            GnnLayer::Edgeconv => super::LayerKind::EdgeConv,
+            GnnLayer::Gat => super::LayerKind::Gat,
+            GnnLayer::Sage => super::LayerKind::Sage,
+            GnnLayer::Pna => super::LayerKind::Pna,
         }
     }
 }

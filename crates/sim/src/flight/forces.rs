@@ -1,0 +1,119 @@
+//! The mean aerodynamic wrench of a wing beat on a body held in place: after every physics step
+//! the free joint is put back at its pose with zero velocity, and the fluid force MuJoCo
+//! computed on the free joint's six dofs (`qfrc_fluid`: every body's fluid force mapped onto
+//! them, the world force and the torque about the thorax origin in the thorax frame) is summed
+//! over whole beats after a transient. Forces are reported in body weights, torques about the
+//! whole fly's centre of mass divided by the weight (mm of lever arm) in the thorax frame:
+//! roll about x, pitch about y (+ nose down), yaw about z (+ nose left). Lift is the world's +z,
+//! thrust its +x (the fly faces +x), side its +y.
+//!
+//! Checked in the prototype (docs/findings/flight.md): wings still give no force, and the force
+//! a weld needs to hold the body agrees with this readout to ~3% of the weight.
+
+use super::body::FlightBody;
+use super::quat;
+use super::wingbeat::WingBeat;
+use anyhow::{ensure, Result};
+
+/// Mean force (body weights) and torque about the centre of mass (mm: torque / weight).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Wrench {
+    /// Vertical force / weight.
+    pub lift: f64,
+    /// Forward force / weight.
+    pub thrust: f64,
+    /// Leftward force / weight.
+    pub side: f64,
+    /// Torque about the thorax x axis / weight (mm).
+    pub roll: f64,
+    /// Torque about the thorax y axis / weight (mm, + nose down).
+    pub pitch: f64,
+    /// Torque about the thorax z axis / weight (mm, + nose left).
+    pub yaw: f64,
+}
+
+/// What a held run measured.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct HeldRun {
+    /// The mean wrench over the measured beats.
+    pub wrench: Wrench,
+    /// RMS of (joint angle - template target) over the measured beats, per joint (yaw, roll,
+    /// pitch; both wings pooled), rad: how well the servo follows the template.
+    pub tracking_rms: [f64; 3],
+    /// The largest distance of a target past its joint's range (rad; 0 inside).
+    pub overrun: f64,
+    /// Physics steps simulated.
+    pub steps: usize,
+}
+
+/// Beats the wings for `transient` beats, then measures `beats` more, the body held at its
+/// flight pose. `beat.freq_hz = 0` holds the wings still at their targets.
+pub fn mean_wrench(body: &FlightBody, beat: &WingBeat, transient: usize, beats: usize) -> Result<HeldRun> {
+    ensure!(beats > 0, "measure at least one beat");
+    let dt = body.config.timestep;
+    let per_beat = if beat.freq_hz > 0.0 { (1.0 / (beat.freq_hz * dt)).round() as usize } else { 200 };
+    let (n_transient, n_measure) = (transient * per_beat, beats * per_beat);
+    let mut beat = beat.clone();
+    let mut d = body.data();
+    let q0: Vec<f64> = d.qpos()[body.root_qpos..body.root_qpos + 7].to_vec();
+    // Start the wings on their template with its velocity.
+    let (t, dtgt) = beat.targets();
+    for i in 0..6 {
+        d.qpos_mut()[body.wing_qpos[i]] = t[i];
+        d.qvel_mut()[body.wing_dof[i]] = dtgt[i];
+    }
+    let ranges: [[f64; 2]; 6] = std::array::from_fn(|i| super::body::WING_JOINTS[i % 3].2);
+    let (kp, kv) = (body.config.servo_kp, body.config.servo_kv);
+    let mut sum = [0.0f64; 6];
+    let mut sq = [0.0f64; 3];
+    let mut overrun = 0.0f64;
+    for step in 0..n_transient + n_measure {
+        let (t, dtgt) = beat.targets();
+        for i in 0..6 {
+            // Position servo with velocity feed-forward: kp (target - q) + kv (target' - q').
+            d.ctrl_mut()[body.wing_actuator[i]] = t[i] + kv / kp * dtgt[i];
+        }
+        let measuring = step >= n_transient;
+        if measuring {
+            for i in 0..6 {
+                let e = d.qpos()[body.wing_qpos[i]] - t[i];
+                sq[i % 3] += e * e;
+                overrun = overrun.max(ranges[i][0] - t[i]).max(t[i] - ranges[i][1]);
+            }
+        }
+        d.step();
+        ensure!(d.qpos().iter().all(|x| x.is_finite()), "the held flight body's state is not finite after step {step}");
+        if measuring {
+            let f = &d.qfrc_fluid()[body.root_dof..body.root_dof + 6];
+            // Force in the world frame; torque about the thorax origin in the thorax frame,
+            // moved to the centre of mass: tau_com = tau_o - r x F (r from origin to CoM).
+            let xq = d.xquat()[body.thorax];
+            let r_world = {
+                let (c, o) = (d.subtree_com()[body.thorax], d.xpos()[body.thorax]);
+                [c[0] - o[0], c[1] - o[1], c[2] - o[2]]
+            };
+            let r = quat::rotate_inverse(xq, r_world);
+            let fl = quat::rotate_inverse(xq, [f[0], f[1], f[2]]);
+            let rxf = [r[1] * fl[2] - r[2] * fl[1], r[2] * fl[0] - r[0] * fl[2], r[0] * fl[1] - r[1] * fl[0]];
+            let w = [f[0], f[1], f[2], f[3] - rxf[0], f[4] - rxf[1], f[5] - rxf[2]];
+            for i in 0..6 {
+                sum[i] += w[i];
+            }
+        }
+        // Hold the body: back at its pose, at rest.
+        d.qpos_mut()[body.root_qpos..body.root_qpos + 7].copy_from_slice(&q0);
+        for v in &mut d.qvel_mut()[body.root_dof..body.root_dof + 6] {
+            *v = 0.0;
+        }
+        beat.advance(dt);
+    }
+    let n = n_measure as f64;
+    let wgt = body.weight();
+    let m = sum.map(|s| s / n / wgt);
+    Ok(HeldRun {
+        wrench: Wrench { thrust: m[0], side: m[1], lift: m[2], roll: m[3], pitch: m[4], yaw: m[5] },
+        tracking_rms: sq.map(|s| (s / (2.0 * n)).sqrt()),
+        overrun: overrun.max(0.0),
+        steps: n_transient + n_measure,
+    })
+}

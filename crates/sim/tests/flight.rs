@@ -1,0 +1,52 @@
+//! Flight, stage 1 (issue 38): the NeuroMechFly body with wing joints and MuJoCo's ellipsoid
+//! fluid model. The tuned stroke holds the body up (lift within 10% of its weight on a body held
+//! in place) with no large thrust or pitch torque; flybody's own template lifts much less on
+//! this body; wings held still make no force; a left-right amplitude difference yaws the body
+//! toward the weaker wing. Numbers and their commands: docs/findings/flight.md.
+
+use flypipe_sim::flight::body::{FlightBody, FlightConfig};
+use flypipe_sim::flight::forces::mean_wrench;
+use flypipe_sim::flight::wingbeat::{Stroke, WingBeat, BEAT_HZ};
+use std::path::PathBuf;
+
+fn body() -> FlightBody {
+    let dir = flypipe_sim::flygym_data_dir(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")).unwrap();
+    FlightBody::build(&dir, &FlightConfig::default()).unwrap()
+}
+
+#[test]
+fn the_body_has_the_flys_mass_and_wings() {
+    let b = body();
+    // NeuroMechFly's 1.03 mg with flybody's 8 ug wings (a fly: about 1 mg).
+    assert!((0.9e-3..1.2e-3).contains(&b.mass()), "mass {} g", b.mass());
+    for (m, inertia, com) in b.wings() {
+        assert_eq!(m, 8e-6, "the wing's mass is its inertial box's (the ellipsoid and mesh are massless)");
+        assert!(inertia.iter().all(|&i| i > 0.0) && (1.0..2.0).contains(&com), "{inertia:?} {com}");
+    }
+    assert_eq!((b.model.opt().timestep, b.model.nu()), (5e-5, 6));
+}
+
+#[test]
+fn the_tuned_stroke_holds_the_body_up_and_flybodys_lifts_less() {
+    let b = body();
+    let tuned = mean_wrench(&b, &WingBeat::symmetric(Stroke::TUNED, BEAT_HZ), 4, 6).unwrap();
+    let w = tuned.wrench;
+    assert!((0.9..1.1).contains(&w.lift), "tuned lift / weight {}", w.lift);
+    assert!(w.thrust.abs() < 0.1 && w.pitch.abs() < 0.1 && w.side.abs() < 0.02, "{w:?}");
+    assert!(tuned.tracking_rms.iter().all(|&e| e < 0.05), "the servo follows the template: {:?}", tuned.tracking_rms);
+    assert!(tuned.overrun < 0.02, "the tuned template stays within the joint ranges: {}", tuned.overrun);
+    let flybody = mean_wrench(&b, &WingBeat::symmetric(Stroke::FLYBODY, BEAT_HZ), 4, 6).unwrap().wrench;
+    assert!((0.3..0.8).contains(&flybody.lift), "flybody's template: lift / weight {}", flybody.lift);
+}
+
+#[test]
+fn still_wings_make_no_force_and_a_weaker_right_wing_turns_right() {
+    let b = body();
+    let still = mean_wrench(&b, &WingBeat::symmetric(Stroke::TUNED, 0.0), 1, 1).unwrap().wrench;
+    assert!([still.lift, still.thrust, still.side, still.roll, still.pitch, still.yaw].iter().all(|x| x.abs() < 1e-3), "{still:?}");
+    let mut beat = WingBeat::symmetric(Stroke::TUNED, BEAT_HZ);
+    beat.left = Stroke::TUNED.scaled(1.1);
+    beat.right = Stroke::TUNED.scaled(0.9);
+    let turn = mean_wrench(&b, &beat, 4, 4).unwrap().wrench;
+    assert!(turn.yaw < -0.05 && turn.roll > 0.02, "more stroke on the left: nose right (yaw < 0), roll right-down (roll > 0): {turn:?}");
+}
