@@ -235,7 +235,7 @@ stages:
         k_lateral: 1.0         # rad/s per mm lateral offset
         k_forward: 0.5         # cm/s per mm longitudinal offset
       action_std: 0.05         # our choice: Gaussian teacher std in normalised action units ([-1, 1])
-      episodes_per_command: 4  # our choice: expert episodes per (command, start); 8 did no better (2026-12-19) → parameters.md#rollouts-episodes-per-command
+      episodes_per_command: 4  # our choice: expert episodes per (command, start); 8 did no better → parameters.md#rollouts-episodes-per-command
       starts: [rest, walking]  # paper App. B: gait initiation (from rest) and walking
       mirror_turns: true       # our choice: right turns (psi -> -psi) too, so the data set is left/right balanced
       min_length: 100          # paper Sec. 4 (opening): keep only successful episodes exceeding 100 steps

@@ -11,3 +11,4 @@ overrides:
   il.closed_loop: {report: {episodes_per_task: 16}}
 run: ["il[model=mlp,seed=0]"]
 until: il
+metrics: [closed_loop_survival, closed_loop_horizon_angle_error_deg, expert_survival, expert_horizon_angle_error_deg, val_kl_best, updates]   # the report's columns

@@ -9,3 +9,4 @@ overrides:
   il.matrix.seed: [0, 1]
 run: ["il[model=flygm,seed=0]", "il[model=flygm,seed=1]", "il[model=erdos_renyi,seed=0]", "il[model=erdos_renyi,seed=1]"]
 until: il
+metrics: [val_kl_best, val_mse_best, fit_r2.joints, updates]   # the report's columns

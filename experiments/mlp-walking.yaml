@@ -11,3 +11,4 @@ overrides:
   il.matrix.seed: [0, 1, 2]
 run: ["il[model=mlp,seed=0]", "il[model=mlp,seed=1]", "il[model=mlp,seed=2]"]
 until: il
+metrics: [closed_loop_survival, closed_loop_horizon_angle_error_deg, expert_survival, expert_horizon_angle_error_deg, val_kl_best, updates]   # the report's columns

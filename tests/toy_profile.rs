@@ -169,6 +169,8 @@ fn report_opens_in_a_browser(dir: &Path) {
         assert!(dir.join("figures").join(format!("{f}.png")).exists() && md.contains(&format!("](figures/{f}.png)")), "{f} missing from report.md");
     }
     assert!(md.contains("## What differs from the paper") && md.contains("| Connectome | FlyWire FAFB v783"), "report.md lacks the differences");
+    // A section per named experiment of the repository (none has run on the toy: each says how).
+    assert!(md.contains("## Named experiments") && md.contains("Run it with `./flypipe -e mlp-walking run`."), "report.md lacks the named experiments");
     let url = format!("file://{}", dir.join("report.html").display());
     let Some((dom, _)) = chromium(&["--virtual-time-budget=10000", "--dump-dom", &url]) else { return };
     assert!(dom.contains(&format!("data-figures-rendered=\"{}\"", figures.len())), "not every figure rendered: {}", dom.split("<body").nth(1).unwrap_or("").chars().take(200).collect::<String>());
@@ -180,7 +182,7 @@ fn report_opens_in_a_browser(dir: &Path) {
     for t in &tables {
         assert!(dom.contains(&format!("id=\"table-{t}\"")), "table {t} not in the rendered page");
     }
-    for id in ["what-differs", "run-time", "provenance"] {
+    for id in ["experiments", "what-differs", "run-time", "provenance"] {
         assert!(dom.contains(&format!("id=\"{id}\"")), "section {id} not in the rendered page");
     }
     let shot = tempfile::tempdir().unwrap();
@@ -226,4 +228,50 @@ fn mask_ours(md: &str) -> String {
         })
         .collect::<Vec<_>>()
         .join("\n")
+}
+
+/// The toy study's committed output hashes (`tests/expected/toy-output-hashes.json`), as a lock
+/// file checked against a fresh run: every instance whose bytes do not depend on the CPU's
+/// vector instruction set (no `cpu_isa` in its key or in any input's, transitively) must give
+/// the committed bytes on any machine of this kind; the others on a machine with the committed
+/// instruction set (and are skipped elsewhere). The report is left out (it states the commit
+/// and the run's times). After an intended change of the toy outputs, rerun this test with
+/// `FLYPIPE_UPDATE_TOY_HASHES=1` and commit the file.
+#[test]
+fn toy_outputs_match_the_committed_hashes() {
+    let lock = clean_study().lock();
+    let instances = lock["instances"].as_object().expect("instances");
+    let isa = |name: &str| instances[name]["record"]["env"].get("cpu_isa").and_then(|v| v.as_str()).map(str::to_string);
+    fn depends(instances: &serde_json::Map<String, serde_json::Value>, name: &str) -> bool {
+        let r = &instances[name]["record"];
+        r["env"].get("cpu_isa").is_some() || r["inputs"].as_object().is_some_and(|i| i.keys().any(|n| instances.contains_key(n) && depends(instances, n)))
+    }
+    let here = instances.keys().find_map(|n| isa(n)).expect("some instance is keyed by cpu_isa");
+    let file = flypipe_e2e::repo().join("tests/expected/toy-output-hashes.json");
+    let now: serde_json::Map<String, serde_json::Value> = instances
+        .iter()
+        .filter(|(n, _)| n.as_str() != "report")
+        .map(|(n, v)| (n.clone(), serde_json::json!({"output_hash": v["output_hash"], "isa_dependent": depends(instances, n)})))
+        .collect();
+    if std::env::var_os("FLYPIPE_UPDATE_TOY_HASHES").is_some() {
+        let doc = serde_json::json!({"cpu_isa": here, "written_by": "FLYPIPE_UPDATE_TOY_HASHES=1 cargo test --release -p flypipe-e2e --test toy_profile toy_outputs_match", "instances": now});
+        std::fs::write(&file, serde_json::to_string_pretty(&doc).unwrap() + "\n").unwrap();
+        return;
+    }
+    let want: serde_json::Value = serde_json::from_slice(&std::fs::read(&file).expect("tests/expected/toy-output-hashes.json")).expect("JSON");
+    let same_isa = want["cpu_isa"].as_str() == Some(here.as_str());
+    let hint = "if the change is intended, rerun with FLYPIPE_UPDATE_TOY_HASHES=1 and commit tests/expected/toy-output-hashes.json";
+    let (mut compared, mut skipped) = (0, 0);
+    for (name, got) in &now {
+        let w = want["instances"].get(name).unwrap_or_else(|| panic!("{name} is not in the committed toy hashes: {hint}"));
+        if got["isa_dependent"].as_bool() == Some(true) && !same_isa {
+            skipped += 1;
+            continue;
+        }
+        assert_eq!(got["output_hash"], w["output_hash"], "{name}: its outputs differ from the committed ones ({} machine): {hint}", want["cpu_isa"]);
+        compared += 1;
+    }
+    let gone: Vec<&String> = want["instances"].as_object().unwrap().keys().filter(|n| !now.contains_key(*n)).collect();
+    assert!(gone.is_empty(), "committed toy hashes name instances the study no longer has: {gone:?}: {hint}");
+    eprintln!("toy output hashes: {compared} equal to the committed ones, {skipped} skipped (they depend on the vector ISA: committed {}, here {here})", want["cpu_isa"]);
 }
