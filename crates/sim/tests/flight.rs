@@ -50,3 +50,22 @@ fn still_wings_make_no_force_and_a_weaker_right_wing_turns_right() {
     let turn = mean_wrench(&b, &beat, 4, 4).unwrap().wrench;
     assert!(turn.yaw < -0.05 && turn.roll > 0.02, "more stroke on the left: nose right (yaw < 0), roll right-down (roll > 0): {turn:?}");
 }
+
+#[test]
+fn the_expert_holds_hover_and_straight_flight_and_open_loop_does_not() {
+    use flypipe_sim::flight::controller::Gains;
+    use flypipe_sim::flight::task::{run, FlightCommand, FlightTask};
+    let b = body();
+    let task = FlightTask::default();
+    for speed in [0.0, 100.0] {
+        for seed in [1000, 1001] {
+            let m = run(&b, &Gains::default(), &task, FlightCommand { speed, yaw_rate: 0.0 }, seed).unwrap();
+            assert!(m.success && m.flown > 0.59, "{speed} mm/s, seed {seed}: {m:?}");
+            assert!(m.height_error < 0.5 && m.distance_max < task.max_distance && m.heading_error_deg < 15.0, "{speed} mm/s, seed {seed}: {m:?}");
+        }
+    }
+    // Without feedback the body tumbles and falls out of the reference's 2 cm well before 0.6 s.
+    let zero = Gains { pitch: [0.0; 3], height: [0.0; 3], roll: [0.0; 2], yaw: [0.0; 3], speed: [0.0; 2], ..Gains::default() };
+    let open = run(&b, &zero, &FlightTask { tracking: [0.0, 0.0], ..task }, FlightCommand { speed: 0.0, yaw_rate: 0.0 }, 1000).unwrap();
+    assert!(!open.success && open.flown < 0.3, "{open:?}");
+}

@@ -1,21 +1,28 @@
-//! Flight (the paper's fourth task, issue 38), stage 1: a NeuroMechFly body that can fly, on
-//! MuJoCo's ellipsoid fluid model, a wing-beat pattern generator, and the mean aerodynamic
-//! wrench over a beat on a body held in place. This is **NeuroMechFly with MuJoCo fluid forces
-//! and our wing-beat generator**, not flybody: flybody's wing joints, wing geometry, fluid
+//! Flight (the paper's fourth task, issue 38): a NeuroMechFly body that can fly, on MuJoCo's
+//! ellipsoid fluid model, a wing-beat pattern generator, the mean aerodynamic wrench over a beat
+//! on a body held in place (stage 1), the free body, a feedback controller that flies it and
+//! the flight task it is measured on (stage 2). This is **NeuroMechFly with MuJoCo fluid forces,
+//! our wing-beat generator and our flight controller**, not flybody: flybody's wing joints, wing geometry, fluid
 //! coefficients and stroke template are taken over as facts (converted from its cm-g-s to
 //! NeuroMechFly's mm-g-s), nothing of its code.
 //!
 //! - [`body`]: the flight variant of the body ([`body::FlightBody`], its [`body::FlightConfig`]);
 //! - [`wingbeat`]: the stroke template and its modulations ([`wingbeat::Stroke`],
 //!   [`wingbeat::WingBeat`]);
-//! - [`forces`]: the mean lift, thrust and torques over whole beats ([`forces::mean_wrench`]).
+//! - [`forces`]: the mean lift, thrust and torques over whole beats ([`forces::mean_wrench`]);
+//! - [`free`]: the body free in the air, its state as a controller reads it ([`free::FreeFlight`]);
+//! - [`controller`]: the expert, feedback to the stroke's modulations ([`controller::Controller`]);
+//! - [`task`]: the flight task (start, reference, termination) and its metrics ([`task::run`]).
 //!
 //! Units: mm, g, s (NeuroMechFly's); forces in g mm / s^2 (1 = 1e-6 N), torques g mm^2 / s^2.
 //! From flybody's cm-g-s: lengths x 10, density x 1e-3, viscosity x 1e-1, inertia, torque,
 //! joint stiffness and damping x 100.
 
 pub mod body;
+pub mod controller;
 pub mod forces;
+pub mod free;
+pub mod task;
 pub mod wingbeat;
 
 /// A rotation as a unit quaternion `[w, x, y, z]` (MuJoCo's order), and the few operations the
@@ -42,6 +49,13 @@ pub(crate) mod quat {
     pub fn normalise(q: [f64; 4]) -> [f64; 4] {
         let n = q.iter().map(|x| x * x).sum::<f64>().sqrt();
         q.map(|x| x / n)
+    }
+
+    /// `v` rotated by `q` (body to world frame for a body's `xquat`).
+    pub fn rotate(q: [f64; 4], v: [f64; 3]) -> [f64; 3] {
+        let c = [q[0], -q[1], -q[2], -q[3]];
+        let r = mul(mul(q, [0.0, v[0], v[1], v[2]]), c);
+        [r[1], r[2], r[3]]
     }
 
     /// `v` rotated by the inverse of `q` (world to body frame for a body's `xquat`).
