@@ -16,7 +16,8 @@ fn main() -> anyhow::Result<()> {
     let gains: Gains = std::env::args().skip(1).find_map(|a| a.strip_prefix("gains=").map(|v| serde_json::from_str(v).expect("gains JSON"))).unwrap_or_default();
     let dir = flypipe_sim::flygym_data_dir(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../.."))?;
     let b = FlightBody::build(&dir, &FlightConfig { wing_mass, ..FlightConfig::default() })?;
-    let (g, task) = (gains, FlightTask::default());
+    let task: FlightTask = std::env::args().skip(1).find_map(|a| a.strip_prefix("task=").map(|v| serde_json::from_str(v).expect("task JSON"))).unwrap_or_default();
+    let g = gains;
     println!("NeuroMechFly with MuJoCo fluid forces, our flight controller (not flybody); wing mass {wing_mass:e} g; {seeds} seeds per command, {} s episodes\n", task.duration);
     println!("| speed (mm/s) | yaw rate (rad/s) | success | distance mean / max (mm) | heading error (deg) | height error (mm) | speed, 2nd half (mm/s) |\n| --- | --- | --- | --- | --- | --- | --- |");
     let t = Instant::now();

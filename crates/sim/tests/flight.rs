@@ -57,11 +57,12 @@ fn the_expert_holds_hover_and_straight_flight_and_open_loop_does_not() {
     use flypipe_sim::flight::task::{run, FlightCommand, FlightTask};
     let b = body();
     let task = FlightTask::default();
-    for speed in [0.0, 100.0] {
+    // Hover, 10 cm/s and the paper's 20 cm/s straight flight.
+    for speed in [0.0, 100.0, 200.0] {
         for seed in [1000, 1001] {
             let m = run(&b, &Gains::default(), &task, FlightCommand { speed, yaw_rate: 0.0 }, seed).unwrap();
             assert!(m.success && m.flown > 0.59, "{speed} mm/s, seed {seed}: {m:?}");
-            assert!(m.height_error < 0.5 && m.distance_max < task.max_distance && m.heading_error_deg < 15.0, "{speed} mm/s, seed {seed}: {m:?}");
+            assert!(m.height_error < 0.5 && m.distance_max < task.max_distance && m.heading_error_deg < 15.0 && (m.speed_late - speed).abs() < 30.0, "{speed} mm/s, seed {seed}: {m:?}");
         }
     }
     // Without feedback the body tumbles and falls out of the reference's 2 cm well before 0.6 s.

@@ -66,6 +66,8 @@ pub struct Controller {
     pub heading: f64,
     /// Commanded forward speed along the heading (mm/s).
     pub speed: f64,
+    /// Roll reference (rad, right wing down positive): a bank tilts the lift sideways.
+    pub roll: f64,
     pitch_integral: f64,
     height_integral: f64,
     speed_integral: f64,
@@ -101,7 +103,7 @@ fn mean(w: &std::collections::VecDeque<FlightState>) -> FlightState {
 impl Controller {
     /// Holds `height` and `heading` at `speed` over `base`.
     pub fn new(gains: Gains, base: Stroke, height: f64, heading: f64, speed: f64) -> Controller {
-        Controller { gains, base, height, heading, speed, pitch_integral: 0.0, height_integral: 0.0, speed_integral: 0.0, heading_integral: 0.0, window: Default::default() }
+        Controller { gains, base, height, heading, speed, roll: 0.0, pitch_integral: 0.0, height_integral: 0.0, speed_integral: 0.0, heading_integral: 0.0, window: Default::default() }
     }
 
     /// Sets `beat`'s strokes and frequency from the state, for a control step of `dt` seconds.
@@ -126,7 +128,7 @@ impl Controller {
         let rot = u.clamp(-g.limits[1], g.limits[1]);
         beat.freq_hz = BEAT_HZ * (1.0 + (u - rot).clamp(-0.05, 0.05));
         let dh = (s.heading - self.heading + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
-        let roll_demand = -(g.roll[0] * s.roll + g.roll[1] * s.omega[0]);
+        let roll_demand = -(g.roll[0] * (s.roll - self.roll) + g.roll[1] * s.omega[0]);
         self.heading_integral += dh * dt;
         let yaw_demand = -(g.yaw[0] * dh + g.yaw[1] * s.omega[2] + g.yaw[2] * self.heading_integral);
         let det = MIX[0][0] * MIX[1][1] - MIX[0][1] * MIX[1][0];

@@ -45,11 +45,15 @@ pub struct FlightTask {
     /// correction per mm of lateral offset from the reference (rad/mm, bounded by 0.5 rad) and
     /// speed correction per mm behind it (1/s).
     pub tracking: [f64; 2],
+    /// Banking toward the reference: sideways acceleration demanded per mm of lateral offset
+    /// (1/s^2) and per mm/s of lateral velocity (1/s), flown as a roll reference of
+    /// -demand / g (bounded by 0.3 rad).
+    pub bank: [f64; 2],
 }
 
 impl Default for FlightTask {
     fn default() -> Self {
-        FlightTask { duration: 0.6, control_step: 2e-4, max_distance: 20.0, perturb_speed: 20.0, perturb_rate: 2.0, tracking: [0.05, 10.0] }
+        FlightTask { duration: 0.6, control_step: 2e-4, max_distance: 20.0, perturb_speed: 20.0, perturb_rate: 2.0, tracking: [0.05, 10.0], bank: [200.0, 20.0] }
     }
 }
 
@@ -103,6 +107,8 @@ pub fn run(body: &FlightBody, gains: &Gains, task: &FlightTask, cmd: FlightComma
         let (ahead, left) = (ex * c + ey * sn, -ex * sn + ey * c);
         ctrl.heading = heading + (task.tracking[0] * left).clamp(-0.5, 0.5);
         ctrl.speed = cmd.speed + task.tracking[1] * ahead;
+        let v_left = -s.vel[0] * sn + s.vel[1] * c;
+        ctrl.roll = (-(task.bank[0] * left - task.bank[1] * v_left) / super::body::GRAVITY).clamp(-0.3, 0.3);
         ctrl.act(&s, dt, &mut f.beat);
         f.step(n_sub)?;
         heading += cmd.yaw_rate * dt;
