@@ -19,7 +19,7 @@ fn main() -> anyhow::Result<()> {
     let task: FlightTask = std::env::args().skip(1).find_map(|a| a.strip_prefix("task=").map(|v| serde_json::from_str(v).expect("task JSON"))).unwrap_or_default();
     let g = gains;
     println!("NeuroMechFly with MuJoCo fluid forces, our flight controller (not flybody); wing mass {wing_mass:e} g; {seeds} seeds per command, {} s episodes\n", task.duration);
-    println!("| speed (mm/s) | yaw rate (rad/s) | success | distance mean / max (mm) | heading error (deg) | height error (mm) | speed, 2nd half (mm/s) |\n| --- | --- | --- | --- | --- | --- | --- |");
+    println!("| speed (mm/s) | yaw rate (rad/s) | success | distance mean / max (mm) | heading error (deg) | height error (mm) | speed, 2nd half (mm/s) | reward |\n| --- | --- | --- | --- | --- | --- | --- | --- |");
     let t = Instant::now();
     let mut flown = 0.0;
     for speed in [0.0, 100.0, 200.0, 300.0] {
@@ -29,12 +29,13 @@ fn main() -> anyhow::Result<()> {
             let ok = ms.iter().filter(|m| m.success).count();
             let mean = |f: &dyn Fn(&flypipe_sim::flight::task::FlightMetrics) -> f64| ms.iter().map(f).sum::<f64>() / ms.len() as f64;
             println!(
-                "| {speed:.0} | {yaw_rate:+.1} | {ok}/{seeds} | {:.1} / {:.1} | {:.1} | {:.2} | {:.0} |",
+                "| {speed:.0} | {yaw_rate:+.1} | {ok}/{seeds} | {:.1} / {:.1} | {:.1} | {:.2} | {:.0} | {:.2} |",
                 mean(&|m| m.distance_mean),
                 ms.iter().map(|m| m.distance_max).fold(0.0, f64::max),
                 mean(&|m| m.heading_error_deg),
                 mean(&|m| m.height_error),
-                mean(&|m| m.speed_late)
+                mean(&|m| m.speed_late),
+                mean(&|m| m.reward_mean)
             );
         }
     }

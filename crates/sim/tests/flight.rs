@@ -70,3 +70,25 @@ fn the_expert_holds_hover_and_straight_flight_and_open_loop_does_not() {
     let open = run(&b, &zero, &FlightTask { tracking: [0.0, 0.0], ..task }, FlightCommand { speed: 0.0, yaw_rate: 0.0 }, 1000).unwrap();
     assert!(!open.success && open.flown < 0.3, "{open:?}");
 }
+
+#[test]
+fn the_observation_has_the_bodys_parts_and_the_reward_follows_the_reference() {
+    use flypipe_sim::flight::controller::Gains;
+    use flypipe_sim::flight::task::{reward, run_with, FlightCommand, FlightTask, OBS_DIM};
+    let b = body();
+    let task = FlightTask::default();
+    let mut steps = 0usize;
+    let m = run_with(&b, &Gains::default(), &task, FlightCommand { speed: 100.0, yaw_rate: 0.0 }, 1000, |obs, r| {
+        assert_eq!(obs.len(), OBS_DIM);
+        assert!(obs.iter().all(|x| x.is_finite()) && (0.0..=1.0).contains(&r));
+        // The world's z axis in the thorax frame, pitched nose up by about 47.5 deg (the body
+        // swings by tens of degrees): about (sin, 0, cos).
+        assert!((0.3..0.95).contains(&obs[9]) && (0.3..0.95).contains(&obs[11]) && obs[10].abs() < 0.4, "{:?}", &obs[9..12]);
+        steps += 1;
+    })
+    .unwrap();
+    assert_eq!((OBS_DIM, steps), (66, 3000));
+    assert!(m.reward_mean > 0.2, "a flight within a few mm of the reference is rewarded: {m:?}");
+    // flybody's tolerances: 0.1 at the margins, 1 on the reference.
+    assert!((reward(4.0, 0.0, &task) - 0.1).abs() < 1e-12 && (reward(0.0, 0.5, &task) - 0.1).abs() < 1e-12 && reward(0.0, 0.0, &task) == 1.0);
+}

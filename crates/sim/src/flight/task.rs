@@ -8,15 +8,32 @@
 //! at the commanded velocity along its heading, with a seeded perturbation (each of the body's
 //! linear velocity components +-`perturb_speed` mm/s, angular velocity +-`perturb_rate` rad/s,
 //! uniform). The reference: the start's centre of mass moving at the commanded speed along a
-//! heading that turns at the commanded yaw rate, at the start's height.
+//! heading that turns at the commanded yaw rate, at the start's height, in the flight pose.
+//!
+//! The observation ([`observe`], [`OBS_DIM`] values) is flybody's flight observation where this
+//! body has the parts: accelerometer, gyro, velocimeter, the world's z axis (3 each, thorax
+//! frame), the joint positions and velocities (the 6 wing joints; flybody's 25 include head,
+//! abdomen and legs, which are rigid here), and the reference [`REF_FRAMES`] frames ahead: its
+//! displacement from the centre of mass in the thorax frame (3 each) and its orientation
+//! relative to the thorax (`current^-1 * reference`, 4 each). So 66 values where the paper
+//! has 104. The reward ([`reward`]) is flybody's: the product of a centre-of-mass tolerance and
+//! an orientation tolerance.
 
 use super::body::FlightBody;
 use super::controller::{Controller, Gains};
 use super::free::FreeFlight;
+use super::quat;
 use super::wingbeat::{Stroke, WingBeat, BEAT_HZ};
 
 use crate::rng::Rng;
 use anyhow::Result;
+
+/// Reference frames the observation looks ahead (flybody's flight task: 6).
+pub const REF_FRAMES: usize = 6;
+
+/// Observation length on this body (flybody's flight task: 104 with its head, abdomen and leg
+/// joints).
+pub const OBS_DIM: usize = 4 * 3 + 2 * 6 + REF_FRAMES * (3 + 4);
 
 /// What to fly.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -49,11 +66,18 @@ pub struct FlightTask {
     /// (1/s^2) and per mm/s of lateral velocity (1/s), flown as a roll reference of
     /// -demand / g (bounded by 0.3 rad).
     pub bank: [f64; 2],
+    /// Spacing of the observation's reference frames (s; our choice: flybody's reference is
+    /// recorded flight at its own rate, not in reach here).
+    pub ref_spacing: f64,
+    /// The reward's tolerances: the centre of mass's distance from the reference (mm; flybody's
+    /// 0.4 cm margin) and the thorax's angle from the reference orientation (rad; our choice),
+    /// at which each factor is 0.1.
+    pub reward_margins: [f64; 2],
 }
 
 impl Default for FlightTask {
     fn default() -> Self {
-        FlightTask { duration: 0.6, control_step: 2e-4, max_distance: 20.0, perturb_speed: 20.0, perturb_rate: 2.0, tracking: [0.05, 10.0], bank: [200.0, 20.0] }
+        FlightTask { duration: 0.6, control_step: 2e-4, max_distance: 20.0, perturb_speed: 20.0, perturb_rate: 2.0, tracking: [0.05, 10.0], bank: [200.0, 20.0], ref_spacing: 0.01, reward_margins: [4.0, 0.5] }
     }
 }
 
@@ -74,10 +98,75 @@ pub struct FlightMetrics {
     pub height_error: f64,
     /// Mean forward speed along the reference heading over the second half (mm/s).
     pub speed_late: f64,
+    /// Mean reward per control step flown ([`reward`]).
+    pub reward_mean: f64,
+}
+
+/// dm_control's Gaussian tolerance with bounds (0, 0): 1 at 0, 0.1 at `margin`.
+fn tolerance(x: f64, margin: f64) -> f64 {
+    (-(x / margin).powi(2) * 10f64.ln()).exp()
+}
+
+/// flybody's flight reward: the centre-of-mass tolerance times the orientation tolerance.
+pub fn reward(distance_mm: f64, angle_rad: f64, task: &FlightTask) -> f64 {
+    tolerance(distance_mm, task.reward_margins[0]) * tolerance(angle_rad, task.reward_margins[1])
+}
+
+/// The reference `tau` seconds after one at `pos` heading `heading`, under `cmd`.
+fn ahead(pos: [f64; 3], heading: f64, cmd: FlightCommand, tau: f64) -> ([f64; 3], f64) {
+    let h = heading + cmd.yaw_rate * tau;
+    let (dx, dy) = if cmd.yaw_rate.abs() < 1e-9 {
+        (cmd.speed * tau * heading.cos(), cmd.speed * tau * heading.sin())
+    } else {
+        let r = cmd.speed / cmd.yaw_rate;
+        (r * (h.sin() - heading.sin()), -r * (h.cos() - heading.cos()))
+    };
+    ([pos[0] + dx, pos[1] + dy, pos[2]], h)
+}
+
+/// The flight pose turned to `heading`.
+fn pose(heading: f64, pitch_deg: f64) -> [f64; 4] {
+    quat::mul(quat::axis_angle([0.0, 0.0, 1.0], heading), quat::axis_angle([0.0, 1.0, 0.0], -pitch_deg.to_radians()))
+}
+
+/// The angle (rad) of the rotation `a^-1 b`.
+fn angle_between(a: [f64; 4], b: [f64; 4]) -> f64 {
+    let r = quat::mul([a[0], -a[1], -a[2], -a[3]], b);
+    2.0 * r[0].abs().min(1.0).acos()
+}
+
+/// The observation ([`OBS_DIM`] values) with the reference at `ref_pos`, `ref_heading` now;
+/// `accel_world` is the thorax's acceleration over the last control step (mm/s^2, world).
+pub fn observe(f: &FreeFlight, accel_world: [f64; 3], ref_pos: [f64; 3], ref_heading: f64, cmd: FlightCommand, task: &FlightTask) -> Vec<f32> {
+    let b = f.body;
+    let d = &f.data;
+    let q = b.root_qpos + 3;
+    let xq = [d.qpos()[q], d.qpos()[q + 1], d.qpos()[q + 2], d.qpos()[q + 3]];
+    let s = f.state();
+    let mut o = Vec::with_capacity(OBS_DIM);
+    let proper = [accel_world[0], accel_world[1], accel_world[2] + super::body::GRAVITY];
+    for v in [quat::rotate_inverse(xq, proper), s.omega, quat::rotate_inverse(xq, s.vel), quat::rotate_inverse(xq, [0.0, 0.0, 1.0])] {
+        o.extend(v.map(|x| x as f32));
+    }
+    o.extend(b.wing_qpos.iter().map(|&i| d.qpos()[i] as f32));
+    o.extend(b.wing_dof.iter().map(|&i| d.qvel()[i] as f32));
+    for k in 1..=REF_FRAMES {
+        let (p, h) = ahead(ref_pos, ref_heading, cmd, k as f64 * task.ref_spacing);
+        o.extend(quat::rotate_inverse(xq, [p[0] - s.com[0], p[1] - s.com[1], p[2] - s.com[2]]).map(|x| x as f32));
+        let r = quat::mul([xq[0], -xq[1], -xq[2], -xq[3]], pose(h, b.config.body_pitch_deg));
+        o.extend(r.map(|x| x as f32));
+    }
+    o
 }
 
 /// Flies one episode of `cmd` from the start seeded by `seed`.
 pub fn run(body: &FlightBody, gains: &Gains, task: &FlightTask, cmd: FlightCommand, seed: u64) -> Result<FlightMetrics> {
+    run_with(body, gains, task, cmd, seed, |_, _| {})
+}
+
+/// [`run`], handing every control step's observation (before the step) and reward (after it)
+/// to `on_step`.
+pub fn run_with(body: &FlightBody, gains: &Gains, task: &FlightTask, cmd: FlightCommand, seed: u64, mut on_step: impl FnMut(&[f32], f64)) -> Result<FlightMetrics> {
     let mut rng = Rng::new(seed);
     let mut f = FreeFlight::new(body, WingBeat::symmetric(Stroke::TUNED, BEAT_HZ));
     f.hold(4 * (1.0 / (BEAT_HZ * body.config.timestep)).round() as usize)?;
@@ -99,8 +188,12 @@ pub fn run(body: &FlightBody, gains: &Gains, task: &FlightTask, cmd: FlightComma
     let (mut sum_d, mut max_d, mut sum_h, mut sum_z, mut sum_v, mut n_late) = (0.0f64, 0.0f64, 0.0, 0.0, 0.0, 0usize);
     let mut n = 0usize;
     let mut success = true;
+    let (mut prev_vel, mut sum_r) = (f.state().vel, 0.0);
     for k in 0..steps {
         let s = f.state();
+        let accel = [(s.vel[0] - prev_vel[0]) / dt, (s.vel[1] - prev_vel[1]) / dt, (s.vel[2] - prev_vel[2]) / dt];
+        prev_vel = s.vel;
+        let obs = observe(&f, accel, ref_pos, heading, cmd, task);
         // The tracking loop: the offset from the reference in its frame (ahead, left).
         let (c, sn) = (heading.cos(), heading.sin());
         let (ex, ey) = (ref_pos[0] - s.com[0], ref_pos[1] - s.com[1]);
@@ -117,6 +210,11 @@ pub fn run(body: &FlightBody, gains: &Gains, task: &FlightTask, cmd: FlightComma
         let s = f.state();
         let d = ((s.com[0] - ref_pos[0]).powi(2) + (s.com[1] - ref_pos[1]).powi(2) + (s.com[2] - ref_pos[2]).powi(2)).sqrt();
         let dh = ((s.heading - heading + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI).abs();
+        let q = body.root_qpos + 3;
+        let xq = [f.data.qpos()[q], f.data.qpos()[q + 1], f.data.qpos()[q + 2], f.data.qpos()[q + 3]];
+        let r = reward(d, angle_between(xq, pose(heading, body.config.body_pitch_deg)), task);
+        sum_r += r;
+        on_step(&obs, r);
         sum_d += d;
         max_d = max_d.max(d);
         sum_h += dh;
@@ -140,5 +238,6 @@ pub fn run(body: &FlightBody, gains: &Gains, task: &FlightTask, cmd: FlightComma
         heading_error_deg: (sum_h / nf).to_degrees(),
         height_error: sum_z / nf,
         speed_late: if n_late > 0 { sum_v / n_late as f64 } else { f64::NAN },
+        reward_mean: sum_r / nf,
     })
 }
