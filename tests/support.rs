@@ -16,13 +16,13 @@ pub struct Project {
 }
 
 impl Project {
-    /// A project running this checkout's `pipeline.yaml`.
+    /// A project running this checkout's `pipeline.yaml` and its named experiments.
     pub fn new() -> Project {
         let repo = repo();
         let runner = repo.join("target/release/flypipe");
         assert!(runner.exists(), "{} is missing: run the tests with `./flypipe test` (it builds the release binaries first)", runner.display());
         let dir = tempfile::tempdir().expect("temp dir");
-        for shared in ["Cargo.toml", "Cargo.lock", "crates", "stages", "tests", "target", ".venv", ".flypipe"] {
+        for shared in ["Cargo.toml", "Cargo.lock", "crates", "stages", "tests", "experiments", "target", ".venv", ".flypipe"] {
             let src = repo.join(shared);
             if src.exists() {
                 std::os::unix::fs::symlink(&src, dir.path().join(shared)).expect("symlink");
