@@ -160,10 +160,24 @@ fn a_cancelled_and_a_requeued_job_end_in_a_correct_cache() {
     let reference = Project::new(&text);
     reference.ok(&["run", "all"]);
     let q = Project::new(&text);
-    let child = q.cmd(&["run", "all", "--executor", "slurm"]).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    let mut child = q.cmd(&["run", "all", "--executor", "slurm"]).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    // The runner's lines (stderr), read as they come: the requeue waits until the runner has
+    // itself seen the job running (a fixed pause once lost that race on a busy cluster, and the
+    // runner, never having seen the first run, could not call the second one a requeue).
+    let lines = std::sync::Arc::new(std::sync::Mutex::new(String::new()));
+    let reader = {
+        let (lines, err) = (lines.clone(), child.stderr.take().unwrap());
+        std::thread::spawn(move || {
+            use std::io::BufRead;
+            for l in std::io::BufReader::new(err).lines().map_while(Result::ok) {
+                let mut g = lines.lock().unwrap();
+                g.push_str(&l);
+                g.push('\n');
+            }
+        })
+    };
     let job = wait_started(&q);
-    // Long enough for the runner's poll (at most 1 s apart here) to have seen it running.
-    std::thread::sleep(Duration::from_secs(2));
+    wait_for(|| lines.lock().unwrap().contains(&format!("run     a (Slurm job {job}")).then_some(()), Duration::from_secs(30)).unwrap_or_else(|| panic!("the runner never reported a running:\n{}", lines.lock().unwrap()));
     sh(&["scontrol", "requeue", &job]);
     wait_for(|| (job_state(&job) == "PENDING").then_some(()), Duration::from_secs(30)).expect("requeued job pending");
     // Slurm holds a requeued job back for two minutes; let it go sooner. Not within the second
@@ -172,7 +186,8 @@ fn a_cancelled_and_a_requeued_job_end_in_a_correct_cache() {
     std::thread::sleep(Duration::from_millis(1500));
     sh(&["scontrol", "update", &format!("JobId={job}"), "StartTime=now"]);
     let o = child.wait_with_output().unwrap();
-    let out = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    reader.join().unwrap();
+    let out = format!("{}{}", String::from_utf8_lossy(&o.stdout), lines.lock().unwrap());
     assert_eq!(o.status.code(), Some(0), "{out}");
     assert!(out.contains(&format!("requeue a (Slurm job {job}")), "{out}");
     let entry_log = std::fs::read_to_string(q.path().join("cache/entries").join(&results(&q).iter().find(|r| r.0 == "a").unwrap().1).join("log.txt")).unwrap();
