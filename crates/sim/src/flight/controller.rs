@@ -127,7 +127,7 @@ impl Controller {
         let u = g.height[0] * ez - g.height[1] * s.vel[2] + g.height[2] * self.height_integral;
         let rot = u.clamp(-g.limits[1], g.limits[1]);
         beat.freq_hz = BEAT_HZ * (1.0 + (u - rot).clamp(-0.05, 0.05));
-        let dh = (s.heading - self.heading + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+        let dh = crate::metrics::wrap(s.heading - self.heading);
         let roll_demand = -(g.roll[0] * (s.roll - self.roll) + g.roll[1] * s.omega[0]);
         self.heading_integral += dh * dt;
         let yaw_demand = -(g.yaw[0] * dh + g.yaw[1] * s.omega[2] + g.yaw[2] * self.heading_integral);

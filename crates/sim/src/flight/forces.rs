@@ -11,6 +11,7 @@
 //! a weld needs to hold the body agrees with this readout to ~3% of the weight.
 
 use super::body::FlightBody;
+use super::free::FreeFlight;
 use super::quat;
 use super::wingbeat::WingBeat;
 use anyhow::{ensure, Result};
@@ -53,38 +54,25 @@ pub fn mean_wrench(body: &FlightBody, beat: &WingBeat, transient: usize, beats: 
     let dt = body.config.timestep;
     let per_beat = if beat.freq_hz > 0.0 { (1.0 / (beat.freq_hz * dt)).round() as usize } else { 200 };
     let (n_transient, n_measure) = (transient * per_beat, beats * per_beat);
-    let mut beat = beat.clone();
-    let mut d = body.data();
-    let q0: Vec<f64> = d.qpos()[body.root_qpos..body.root_qpos + 7].to_vec();
-    // Start the wings on their template with its velocity.
-    let (t, dtgt) = beat.targets();
-    for i in 0..6 {
-        d.qpos_mut()[body.wing_qpos[i]] = t[i];
-        d.qvel_mut()[body.wing_dof[i]] = dtgt[i];
-    }
+    let mut f = FreeFlight::new(body, beat.clone());
     let ranges: [[f64; 2]; 6] = std::array::from_fn(|i| super::body::WING_JOINTS[i % 3].2);
-    let (kp, kv) = (body.config.servo_kp, body.config.servo_kv);
     let mut sum = [0.0f64; 6];
     let mut sq = [0.0f64; 3];
     let mut overrun = 0.0f64;
     for step in 0..n_transient + n_measure {
-        let (t, dtgt) = beat.targets();
-        for i in 0..6 {
-            // Position servo with velocity feed-forward: kp (target - q) + kv (target' - q').
-            d.ctrl_mut()[body.wing_actuator[i]] = t[i] + kv / kp * dtgt[i];
-        }
         let measuring = step >= n_transient;
         if measuring {
+            let (t, _) = f.beat.targets();
             for i in 0..6 {
-                let e = d.qpos()[body.wing_qpos[i]] - t[i];
+                let e = f.data.qpos()[body.wing_qpos[i]] - t[i];
                 sq[i % 3] += e * e;
                 overrun = overrun.max(ranges[i][0] - t[i]).max(t[i] - ranges[i][1]);
             }
         }
-        d.step();
-        ensure!(d.qpos().iter().all(|x| x.is_finite()), "the held flight body's state is not finite after step {step}");
+        f.step(1)?;
         if measuring {
-            let f = &d.qfrc_fluid()[body.root_dof..body.root_dof + 6];
+            let d = &f.data;
+            let fl = &d.qfrc_fluid()[body.root_dof..body.root_dof + 6];
             // Force in the world frame; torque about the thorax origin in the thorax frame,
             // moved to the centre of mass: tau_com = tau_o - r x F (r from origin to CoM).
             let xq = d.xquat()[body.thorax];
@@ -93,19 +81,15 @@ pub fn mean_wrench(body: &FlightBody, beat: &WingBeat, transient: usize, beats: 
                 [c[0] - o[0], c[1] - o[1], c[2] - o[2]]
             };
             let r = quat::rotate_inverse(xq, r_world);
-            let fl = quat::rotate_inverse(xq, [f[0], f[1], f[2]]);
-            let rxf = [r[1] * fl[2] - r[2] * fl[1], r[2] * fl[0] - r[0] * fl[2], r[0] * fl[1] - r[1] * fl[0]];
-            let w = [f[0], f[1], f[2], f[3] - rxf[0], f[4] - rxf[1], f[5] - rxf[2]];
+            let fb = quat::rotate_inverse(xq, [fl[0], fl[1], fl[2]]);
+            let rxf = [r[1] * fb[2] - r[2] * fb[1], r[2] * fb[0] - r[0] * fb[2], r[0] * fb[1] - r[1] * fb[0]];
+            let w = [fl[0], fl[1], fl[2], fl[3] - rxf[0], fl[4] - rxf[1], fl[5] - rxf[2]];
             for i in 0..6 {
                 sum[i] += w[i];
             }
         }
         // Hold the body: back at its pose, at rest.
-        d.qpos_mut()[body.root_qpos..body.root_qpos + 7].copy_from_slice(&q0);
-        for v in &mut d.qvel_mut()[body.root_dof..body.root_dof + 6] {
-            *v = 0.0;
-        }
-        beat.advance(dt);
+        f.put_back();
     }
     let n = n_measure as f64;
     let wgt = body.weight();

@@ -37,6 +37,7 @@ pub struct FreeFlight<'a> {
     /// The wing beat the servos follow.
     pub beat: WingBeat,
     pose: [f64; 4],
+    root0: [f64; 7],
     steps: usize,
 }
 
@@ -52,25 +53,30 @@ impl<'a> FreeFlight<'a> {
         data.forward();
         let q = body.root_qpos + 3;
         let pose = [data.qpos()[q], data.qpos()[q + 1], data.qpos()[q + 2], data.qpos()[q + 3]];
-        FreeFlight { body, data, beat, pose, steps: 0 }
+        let root0 = std::array::from_fn(|i| data.qpos()[body.root_qpos + i]);
+        FreeFlight { body, data, beat, pose, root0, steps: 0 }
     }
 
     /// Beats the wings for `n` physics steps with the body held at the flight pose (put back at
     /// rest after every step), so that a release starts from a running beat instead of wings
     /// set moving at once, whose reaction would spin the body. The clock restarts at 0.
     pub fn hold(&mut self, n: usize) -> Result<()> {
-        let b = self.body;
-        let q0: Vec<f64> = self.data.qpos()[b.root_qpos..b.root_qpos + 7].to_vec();
         for _ in 0..n {
             self.step(1)?;
-            self.data.qpos_mut()[b.root_qpos..b.root_qpos + 7].copy_from_slice(&q0);
-            for v in &mut self.data.qvel_mut()[b.root_dof..b.root_dof + 6] {
-                *v = 0.0;
-            }
+            self.put_back();
         }
         self.data.forward();
         self.steps = 0;
         Ok(())
+    }
+
+    /// Puts the body back at its start pose, at rest (the wings keep their state).
+    pub fn put_back(&mut self) {
+        let b = self.body;
+        self.data.qpos_mut()[b.root_qpos..b.root_qpos + 7].copy_from_slice(&self.root0);
+        for v in &mut self.data.qvel_mut()[b.root_dof..b.root_dof + 6] {
+            *v = 0.0;
+        }
     }
 
     /// Simulates `n` physics steps, the servos' targets set from the wing beat at every one.

@@ -209,7 +209,7 @@ pub fn run_with(body: &FlightBody, gains: &Gains, task: &FlightTask, cmd: Flight
         ref_pos[1] += cmd.speed * heading.sin() * dt;
         let s = f.state();
         let d = ((s.com[0] - ref_pos[0]).powi(2) + (s.com[1] - ref_pos[1]).powi(2) + (s.com[2] - ref_pos[2]).powi(2)).sqrt();
-        let dh = ((s.heading - heading + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI).abs();
+        let dh = crate::metrics::wrap(s.heading - heading).abs();
         let q = body.root_qpos + 3;
         let xq = [f.data.qpos()[q], f.data.qpos()[q + 1], f.data.qpos()[q + 2], f.data.qpos()[q + 3]];
         let r = reward(d, angle_between(xq, pose(heading, body.config.body_pitch_deg)), task);
