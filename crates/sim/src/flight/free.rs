@@ -95,12 +95,16 @@ impl<'a> FreeFlight<'a> {
         Ok(())
     }
 
+    /// The thorax's orientation now (the free joint's quaternion, world frame).
+    pub fn orientation(&self) -> [f64; 4] {
+        std::array::from_fn(|i| self.data.qpos()[self.body.root_qpos + 3 + i])
+    }
+
     /// The state now.
     pub fn state(&self) -> FlightState {
         let d = &self.data;
         let b = self.body;
-        let q = b.root_qpos + 3;
-        let xq = [d.qpos()[q], d.qpos()[q + 1], d.qpos()[q + 2], d.qpos()[q + 3]];
+        let xq = self.orientation();
         // The rotation from the flight pose, in the pose's frame: r = pose^-1 * xq.
         let c = [self.pose[0], -self.pose[1], -self.pose[2], -self.pose[3]];
         let r = quat::mul(c, xq);

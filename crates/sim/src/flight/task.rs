@@ -140,8 +140,7 @@ fn angle_between(a: [f64; 4], b: [f64; 4]) -> f64 {
 pub fn observe(f: &FreeFlight, accel_world: [f64; 3], ref_pos: [f64; 3], ref_heading: f64, cmd: FlightCommand, task: &FlightTask) -> Vec<f32> {
     let b = f.body;
     let d = &f.data;
-    let q = b.root_qpos + 3;
-    let xq = [d.qpos()[q], d.qpos()[q + 1], d.qpos()[q + 2], d.qpos()[q + 3]];
+    let xq = f.orientation();
     let s = f.state();
     let mut o = Vec::with_capacity(OBS_DIM);
     let proper = [accel_world[0], accel_world[1], accel_world[2] + super::body::GRAVITY];
@@ -210,9 +209,7 @@ pub fn run_with(body: &FlightBody, gains: &Gains, task: &FlightTask, cmd: Flight
         let s = f.state();
         let d = ((s.com[0] - ref_pos[0]).powi(2) + (s.com[1] - ref_pos[1]).powi(2) + (s.com[2] - ref_pos[2]).powi(2)).sqrt();
         let dh = crate::metrics::wrap(s.heading - heading).abs();
-        let q = body.root_qpos + 3;
-        let xq = [f.data.qpos()[q], f.data.qpos()[q + 1], f.data.qpos()[q + 2], f.data.qpos()[q + 3]];
-        let r = reward(d, angle_between(xq, pose(heading, body.config.body_pitch_deg)), task);
+        let r = reward(d, angle_between(f.orientation(), pose(heading, body.config.body_pitch_deg)), task);
         sum_r += r;
         on_step(&obs, r);
         sum_d += d;
