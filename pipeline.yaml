@@ -601,6 +601,68 @@ stages:
       num_envs:         "[1, inf)"
       states.max_steps: "[1, inf)"
 
+  # ---------------------------------------------------------------- flight (paper Sec. 4, Fig. 5b, App. "Flight Task"; issue 38)
+  # NeuroMechFly with MuJoCo fluid forces, our wing-beat generator and our flight controller: not flybody's body or expert
+  # (flybody cannot be installed here; docs/findings/flight.md). Units mm, g, s.
+  flight_rollouts:
+    desc: the flight expert (feedback to the wing-beat generator's modulations, no training) flown over the flight commands; successful episodes > 100
+      control steps as a Parquet dataset, and flight.json (body, task, gains) for the later flight stages
+    bin: flight_rollouts
+    env: [flygym]
+    params:
+      body:                    # crates/sim flight/body.rs FlightConfig
+        body_pitch_deg: 47.5   # flybody's flight pose
+        timestep: 5.0e-5       # flybody's flight physics step (s)
+        density: 1.28e-6       # air, g/mm^3 (flybody 0.00128 g/cm^3)
+        viscosity: 1.85e-5     # air, g/(mm s) (flybody 0.000185 g/(cm s))
+        fluid_coefs: [1.0, 0.5, 1.5, 1.7, 1.0]   # flybody: blunt drag, slender drag, angular drag, Kutta lift, Magnus lift
+        wing_mass: 8.0e-6      # flybody's wing (g); NeuroMechFly's mesh gives 2.5e-6
+        wing_half_size: [0.005, 0.551, 1.14]   # flybody's wing box and fluid ellipsoid (mm)
+        joint_stiffness: 1.0   # flybody 0.01 (cm units) x 100
+        joint_damping: 0.777   # flybody's flight task 0.00777 x 100
+        joint_armature: 1.0e-4 # flybody 1e-6 x 100
+        servo_kp: 2.0e5        # deviation: position servos; flybody's force actuators cannot follow 218 Hz on this body (docs/findings/flight.md)
+        servo_kv: 40.0
+      task:                    # crates/sim flight/task.rs FlightTask
+        duration: 0.6          # paper App. "Flight Task": 0.6 s episodes
+        control_step: 2.0e-4   # flybody: 2e-4 s control (4 physics steps)
+        max_distance: 20.0     # flybody: more than 2 cm from the reference ends an episode (mm)
+        perturb_speed: 20.0    # our choice: start velocity perturbation per component (mm/s)
+        perturb_rate: 2.0      # our choice: start angular velocity perturbation per component (rad/s)
+        tracking: [0.05, 10.0] # our choice: the expert's tracking loop (rad/mm lateral, 1/s along-track)
+        bank: [200.0, 20.0]    # our choice: the expert banks toward the reference (1/s^2 per mm, 1/s per mm/s)
+        ref_spacing: 0.01      # our choice: the observation's 6 reference frames 10 ms apart
+        reward_margins: [4.0, 0.5]   # flybody: CoM tolerance 0.1 at 0.4 cm; our choice: orientation 0.1 at 0.5 rad
+      gains:                   # crates/sim flight/controller.rs Gains; chosen by hand on the free body (docs/findings/flight.md)
+        pitch: [1.0, 0.01, 20.0]
+        height: [0.2, 0.01, 2.0]
+        roll: [0.2, 0.002]
+        yaw: [0.05, 0.0005, 0.05]
+        speed: [0.004, 0.01]
+        limits: [0.5, 0.3, 0.3]
+      # paper Fig. 5b: straight flight at 20 cm/s; our choice: hover and 10 cm/s too, so the data cover slower flight (the expert's
+      # envelope: straight 0-300 mm/s on every seed, turns only partly: docs/findings/flight.md)
+      commands:
+        - {speed: 0.0, yaw_rate: 0.0}
+        - {speed: 100.0, yaw_rate: 0.0}
+        - {speed: 200.0, yaw_rate: 0.0}
+      episodes_per_command: 8  # our choice
+      heldout_seeds: 2         # our choice: the last 2 repetitions of each command are validation (split val_seed)
+      action_std: 0.05         # our choice, as rollouts.action_std: the Gaussian teacher's std in normalised action units
+      min_length: 100          # paper Sec. 4: keep only successful episodes exceeding 100 steps
+      seed: 0                  # our choice
+    ranges:
+      body:                    "(0, inf)"
+      task:                    "[0, inf)"
+      gains:                   "[0, inf)"
+      commands.speed:          "[0, inf)"
+      commands.yaw_rate:       "(-inf, inf)"
+      episodes_per_command:    "[1, inf)"
+      heldout_seeds:           "[0, inf)"
+      action_std:              "(0, inf)"
+      min_length:              "[0, inf)"
+      seed:                    "[0, inf)"
+
   # ---------------------------------------------------------------- snapshots (paper Figs. 4-6: the fly at chosen moments)
   snapshots:
     desc: the fly rendered offscreen (MuJoCo through EGL; Mesa's software renderer without a GPU) at evenly spaced moments of the first episode of chosen

@@ -12,16 +12,22 @@
 //! - [`forces`]: the mean lift, thrust and torques over whole beats ([`forces::mean_wrench`]);
 //! - [`free`]: the body free in the air, its state as a controller reads it ([`free::FreeFlight`]);
 //! - [`controller`]: the expert, feedback to the stroke's modulations ([`controller::Controller`]);
-//! - [`task`]: the flight task (start, reference, termination) and its metrics ([`task::run`]).
+//! - [`task`]: the flight task (start, reference, termination) and its metrics ([`task::run`]);
+//! - [`episode`]: one episode stepped by the expert or a policy ([`episode::FlightEpisode`]);
+//! - [`spec`]: the set-up a flight dataset was made under (`flight.json`);
+//! - [`action`]: the policy's action, the generator's modulations normalised ([`action::ACT_DIM`]).
 //!
 //! Units: mm, g, s (NeuroMechFly's); forces in g mm / s^2 (1 = 1e-6 N), torques g mm^2 / s^2.
 //! From flybody's cm-g-s: lengths x 10, density x 1e-3, viscosity x 1e-1, inertia, torque,
 //! joint stiffness and damping x 100.
 
+pub mod action;
 pub mod body;
 pub mod controller;
+pub mod episode;
 pub mod forces;
 pub mod free;
+pub mod spec;
 pub mod task;
 pub mod wingbeat;
 

@@ -20,12 +20,10 @@
 //! an orientation tolerance.
 
 use super::body::FlightBody;
-use super::controller::{Controller, Gains};
+use super::controller::Gains;
+use super::episode::{Drive, FlightEpisode};
 use super::free::FreeFlight;
 use super::quat;
-use super::wingbeat::{Stroke, WingBeat, BEAT_HZ};
-
-use crate::rng::Rng;
 use anyhow::Result;
 
 /// Reference frames the observation looks ahead (flybody's flight task: 6).
@@ -100,6 +98,8 @@ pub struct FlightMetrics {
     pub speed_late: f64,
     /// Mean reward per control step flown ([`reward`]).
     pub reward_mean: f64,
+    /// Mean yaw rate of the nose's heading over the time flown (rad/s, + to the left).
+    pub yaw_rate: f64,
 }
 
 /// dm_control's Gaussian tolerance with bounds (0, 0): 1 at 0, 0.1 at `margin`.
@@ -125,12 +125,12 @@ fn ahead(pos: [f64; 3], heading: f64, cmd: FlightCommand, tau: f64) -> ([f64; 3]
 }
 
 /// The flight pose turned to `heading`.
-fn pose(heading: f64, pitch_deg: f64) -> [f64; 4] {
+pub(crate) fn pose(heading: f64, pitch_deg: f64) -> [f64; 4] {
     quat::mul(quat::axis_angle([0.0, 0.0, 1.0], heading), quat::axis_angle([0.0, 1.0, 0.0], -pitch_deg.to_radians()))
 }
 
 /// The angle (rad) of the rotation `a^-1 b`.
-fn angle_between(a: [f64; 4], b: [f64; 4]) -> f64 {
+pub(crate) fn angle_between(a: [f64; 4], b: [f64; 4]) -> f64 {
     let r = quat::mul([a[0], -a[1], -a[2], -a[3]], b);
     2.0 * r[0].abs().min(1.0).acos()
 }
@@ -158,7 +158,7 @@ pub fn observe(f: &FreeFlight, accel_world: [f64; 3], ref_pos: [f64; 3], ref_hea
     o
 }
 
-/// Flies one episode of `cmd` from the start seeded by `seed`.
+/// Flies one episode of `cmd` from the start seeded by `seed`, the expert at the wings.
 pub fn run(body: &FlightBody, gains: &Gains, task: &FlightTask, cmd: FlightCommand, seed: u64) -> Result<FlightMetrics> {
     run_with(body, gains, task, cmd, seed, |_, _| {})
 }
@@ -166,75 +166,11 @@ pub fn run(body: &FlightBody, gains: &Gains, task: &FlightTask, cmd: FlightComma
 /// [`run`], handing every control step's observation (before the step) and reward (after it)
 /// to `on_step`.
 pub fn run_with(body: &FlightBody, gains: &Gains, task: &FlightTask, cmd: FlightCommand, seed: u64, mut on_step: impl FnMut(&[f32], f64)) -> Result<FlightMetrics> {
-    let mut rng = Rng::new(seed);
-    let mut f = FreeFlight::new(body, WingBeat::symmetric(Stroke::TUNED, BEAT_HZ));
-    f.hold(4 * (1.0 / (BEAT_HZ * body.config.timestep)).round() as usize)?;
-    let s0 = f.state();
-    {
-        let mut u = || 2.0 * rng.uniform() - 1.0;
-        let (c, s) = (s0.heading.cos(), s0.heading.sin());
-        let v = [cmd.speed * c + task.perturb_speed * u(), cmd.speed * s + task.perturb_speed * u(), task.perturb_speed * u()];
-        let w = [task.perturb_rate * u(), task.perturb_rate * u(), task.perturb_rate * u()];
-        let qv = &mut f.data.qvel_mut()[body.root_dof..body.root_dof + 6];
-        qv[..3].copy_from_slice(&v);
-        qv[3..].copy_from_slice(&w);
+    let mut ep = FlightEpisode::new(body, gains, task, cmd, seed)?;
+    while !ep.done() {
+        let obs = ep.observe();
+        let out = ep.step(Drive::Expert)?;
+        on_step(&obs, out.reward);
     }
-    let mut ctrl = Controller::new(gains.clone(), Stroke::TUNED, s0.com[2], s0.heading, cmd.speed);
-    let n_sub = (task.control_step / body.config.timestep).round().max(1.0) as usize;
-    let dt = n_sub as f64 * body.config.timestep;
-    let steps = (task.duration / dt).round() as usize;
-    let (mut heading, mut ref_pos) = (s0.heading, s0.com);
-    let (mut sum_d, mut max_d, mut sum_h, mut sum_z, mut sum_v, mut n_late) = (0.0f64, 0.0f64, 0.0, 0.0, 0.0, 0usize);
-    let mut n = 0usize;
-    let mut success = true;
-    let (mut prev_vel, mut sum_r) = (f.state().vel, 0.0);
-    for k in 0..steps {
-        let s = f.state();
-        let accel = [(s.vel[0] - prev_vel[0]) / dt, (s.vel[1] - prev_vel[1]) / dt, (s.vel[2] - prev_vel[2]) / dt];
-        prev_vel = s.vel;
-        let obs = observe(&f, accel, ref_pos, heading, cmd, task);
-        // The tracking loop: the offset from the reference in its frame (ahead, left).
-        let (c, sn) = (heading.cos(), heading.sin());
-        let (ex, ey) = (ref_pos[0] - s.com[0], ref_pos[1] - s.com[1]);
-        let (ahead, left) = (ex * c + ey * sn, -ex * sn + ey * c);
-        ctrl.heading = heading + (task.tracking[0] * left).clamp(-0.5, 0.5);
-        ctrl.speed = cmd.speed + task.tracking[1] * ahead;
-        let v_left = -s.vel[0] * sn + s.vel[1] * c;
-        ctrl.roll = (-(task.bank[0] * left - task.bank[1] * v_left) / super::body::GRAVITY).clamp(-0.3, 0.3);
-        ctrl.act(&s, dt, &mut f.beat);
-        f.step(n_sub)?;
-        heading += cmd.yaw_rate * dt;
-        ref_pos[0] += cmd.speed * heading.cos() * dt;
-        ref_pos[1] += cmd.speed * heading.sin() * dt;
-        let s = f.state();
-        let d = ((s.com[0] - ref_pos[0]).powi(2) + (s.com[1] - ref_pos[1]).powi(2) + (s.com[2] - ref_pos[2]).powi(2)).sqrt();
-        let dh = crate::metrics::wrap(s.heading - heading).abs();
-        let r = reward(d, angle_between(f.orientation(), pose(heading, body.config.body_pitch_deg)), task);
-        sum_r += r;
-        on_step(&obs, r);
-        sum_d += d;
-        max_d = max_d.max(d);
-        sum_h += dh;
-        sum_z += (s.com[2] - ref_pos[2]).abs();
-        n += 1;
-        if 2 * k >= steps {
-            sum_v += s.vel[0] * heading.cos() + s.vel[1] * heading.sin();
-            n_late += 1;
-        }
-        if d > task.max_distance {
-            success = false;
-            break;
-        }
-    }
-    let nf = n.max(1) as f64;
-    Ok(FlightMetrics {
-        success,
-        flown: n as f64 * dt,
-        distance_mean: sum_d / nf,
-        distance_max: max_d,
-        heading_error_deg: (sum_h / nf).to_degrees(),
-        height_error: sum_z / nf,
-        speed_late: if n_late > 0 { sum_v / n_late as f64 } else { f64::NAN },
-        reward_mean: sum_r / nf,
-    })
+    Ok(ep.metrics())
 }
