@@ -663,6 +663,66 @@ stages:
       min_length:              "[0, inf)"
       seed:                    "[0, inf)"
 
+  flight_il:
+    desc: imitation learning of one model variant and seed from the flight expert's rollouts (the walking IL loss and loop, the paper's flight learning
+      rate), then the policy flown next to the expert on held-out starts; training curves, trajectories, the closed-loop report per command
+    bin: flight_il
+    resources: {cpus: 1, mem: 3G, time: "4:00:00"}
+    deps: [connectome, controls, flight_rollouts]
+    env: [flygym, cpu_isa]   # cpu_isa: as il (the CSR kernels' clone)
+    matrix:
+      model: [flygm, mlp]      # issue 38: FlyGM and the MLP on flight (paper Fig. 5b shows FlyGM)
+      seed: [0, 1, 2]          # as il
+    params:
+      torch_threads: "${il.torch_threads}"
+      device: "${il.device}"
+      policy: "${il.policy}"   # the architectures are the walking ones, written once
+      flygm: "${il.flygm}"
+      mlp: "${il.mlp}"
+      snn: "${il.snn}"
+      gnn: "${il.gnn}"
+      train:                   # flypipe_nn::il, as il.train except where said
+        epochs: 100            # as il: the best-validation epoch is kept
+        batch_size: 16
+        seq_len: 8             # our choice: as il (a beat is ~23 control steps)
+        burn_in: 0
+        order: shuffled
+        lr: 1.0e-5             # paper App. "Flight Task": learning rate 1e-5
+        weight_decay: 0.01
+        decay_on: weights
+        grad_clip: 1.0
+        alpha: 1.0
+        lambda0: 10.0
+        lambda_steps: 100.0
+        plateau_factor: 0.5
+        plateau_patience: 5
+        plateau_threshold: 1.0e-4
+        min_lr: 0.0
+        val_fraction: 0.2
+        split_seed: 0
+        max_sequences_per_epoch: 0
+        max_val_sequences: 0
+        select_by: kl
+        kl_direction: policy_expert
+        balance: blocks        # our choice, as il: the wings' 6 values and the frequency weigh alike
+        split: dataset         # validate on flight_rollouts' held-out episodes (split val_seed)
+        closed_loop_every: 0
+        ema: 0.0               # our choice: no weight averaging
+        batch_parts: 1
+      eval:                    # flypipe_rl::flight: the policy and the expert on the same held-out starts
+        episodes_per_command: 4   # our choice
+        seed: 500000000        # our choice: far from flight_rollouts' episode seeds (the stage refuses an overlap)
+        num_envs: 4            # episodes through one batched forward pass
+    ranges:
+      seed:              "[0, inf)"
+      train.epochs:      "[1, inf)"
+      train.batch_size:  "[1, inf)"
+      train.seq_len:     "[1, inf)"
+      train.lr:          "(0, inf)"
+      eval.episodes_per_command: "[1, inf)"
+      eval.seed:         "[0, inf)"
+      eval.num_envs:     "[1, inf)"
+
   # ---------------------------------------------------------------- snapshots (paper Figs. 4-6: the fly at chosen moments)
   snapshots:
     desc: the fly rendered offscreen (MuJoCo through EGL; Mesa's software renderer without a GPU) at evenly spaced moments of the first episode of chosen

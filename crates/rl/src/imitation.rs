@@ -91,7 +91,7 @@ impl Loop<'_> {
 }
 
 /// One epoch's log line.
-fn print_epoch(e: &il::EpochLog) {
+pub fn print_epoch(e: &il::EpochLog) {
     let cl = e.closed_loop.map(|c| format!("  closed loop: survival {:.2}, angle {:6.1} deg", c.survival, c.horizon_angle_error_deg)).unwrap_or_default();
     eprintln!(
         "epoch {:3}  updates {:6}  lr {:.2e}  train loss {:9.4}  val loss {:9.4}  val KL {:8.4}  val mu MSE {:8.5}{cl}{}",

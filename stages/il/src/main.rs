@@ -34,14 +34,11 @@ use flypipe_rl::closed_loop;
 use flypipe_rl::dagger::DaggerParams;
 use flypipe_rl::imitation::{self, ClosedLoopParams, Loop, Resume};
 use flypipe_rl::report::{self, score};
-use flypipe_nn::flygm::{FlyGmConfig, Inject, LayerInit, PsiOutput, PsiWeights, Update};
-use flypipe_nn::graph::{ModelGraph, OperatorScale};
+use flypipe_nn::graph::ModelGraph;
+use flypipe_rl::model_setup::{FlyGmParams, GnnParams, ModelParams, PolicyParams};
 use flypipe_nn::il::{self, IlParams};
 use flypipe_nn::mlp::MlpConfig;
-use flypipe_nn::gnn::{Budget, GnnConfig, GnnLayer};
-use flypipe_nn::graph::Weights;
 use flypipe_nn::models;
-use flypipe_nn::policy::{ModelConfig, PolicyConfig, Topology};
 use flypipe_nn::models::Variant;
 use flypipe_nn::device::DeviceSpec;
 use flypipe_nn::{checkpoint, Policy};
@@ -53,67 +50,6 @@ use std::time::Instant;
 /// Environment variable for testing the resume: stop (exit non-zero, as a killed run) right
 /// after the snapshot of this epoch.
 const STOP_ENV: &str = "FLYPIPE_IL_STOP_AFTER_EPOCH";
-
-/// FlyGM's architecture; the variant adds topology, weights and descriptors.
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct FlyGmParams {
-    channels: usize,
-    rounds: usize,
-    enc_dim: usize,
-    descriptor_dim: usize,
-    psi_hidden: Vec<usize>,
-    psi_output: PsiOutput,
-    psi_weights: PsiWeights,
-    update: Update,
-    inject: Inject,
-    dec_hidden: Vec<usize>,
-    init: LayerInit,
-    operator: OperatorScale,
-}
-
-/// A standard GNN's size (paper App. H: node dimension and depth).
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct GnnSize {
-    dim: usize,
-    depth: usize,
-}
-
-/// The standard GNNs (paper App. H); encoder and decoder widths are FlyGM's.
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct GnnParams {
-    gcn: GnnSize,
-    edgecnn: GnnSize,
-    gat: GnnSize,
-    sage: GnnSize,
-    pna: GnnSize,
-    /// What one training update may keep for the backward pass (GiB), estimated before the
-    /// model is built (`flypipe_nn::gnn::budget`): over it the instance fails with a message.
-    memory_budget_gib: f64,
-}
-
-impl GnnParams {
-    fn size(&self, layer: GnnLayer) -> &GnnSize {
-        match layer {
-            GnnLayer::Gcn => &self.gcn,
-            GnnLayer::Edgeconv => &self.edgecnn,
-            GnnLayer::Gat => &self.gat,
-            GnnLayer::Sage => &self.sage,
-            GnnLayer::Pna => &self.pna,
-        }
-    }
-}
-
-/// Shared by every model.
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct PolicyParams {
-    norm_clip: f64,
-    norm_eps: f64,
-    min_std: f64,
-}
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -147,85 +83,9 @@ fn main() {
         let data_dir = job.input("rollouts")?;
         let data = Dataset::read(data_dir).with_context(|| format!("reading the expert dataset in {}", data_dir.display()))?;
 
-        let model = match variant {
-            Variant::Graph { topology, weights, descriptors, .. } => ModelConfig::Flygm(FlyGmConfig {
-                channels: p.flygm.channels,
-                rounds: p.flygm.rounds,
-                enc_dim: p.flygm.enc_dim,
-                descriptors,
-                descriptor_dim: p.flygm.descriptor_dim,
-                psi_hidden: p.flygm.psi_hidden.clone(),
-                psi_output: p.flygm.psi_output,
-                psi_weights: p.flygm.psi_weights,
-                update: p.flygm.update,
-                inject: p.flygm.inject,
-                dec_hidden: p.flygm.dec_hidden.clone(),
-                init: p.flygm.init,
-                weights,
-                topology,
-                operator: p.flygm.operator.clone(),
-            }),
-            Variant::Mlp => ModelConfig::Mlp(p.mlp.clone()),
-            Variant::Snn => ModelConfig::Snn(p.snn.clone()),
-            Variant::Gnn(layer) => {
-                let size = p.gnn.size(layer);
-                ModelConfig::Gnn(GnnConfig { layer, dim: size.dim, depth: size.depth, enc_dim: p.flygm.enc_dim, dec_hidden: p.flygm.dec_hidden.clone(), topology: Topology::Connectome })
-            }
-        };
-        let cfg = PolicyConfig {
-            obs_dim: data.summary.obs_dim,
-            act_dim: data.summary.act_dim,
-            norm_clip: p.policy.norm_clip,
-            norm_eps: p.policy.norm_eps,
-            min_std: p.policy.min_std,
-            blind: blind_ranges(variant, &data.summary, data_dir)?,
-            model,
-        };
-        let (graph, graph_info, data_source) = match variant {
-            Variant::Graph { topology, weights, .. } => {
-                let dir = flypipe_nn::graph::folder(topology, job.input("connectome")?, job.input("controls")?);
-                let g = ModelGraph::read_with(&dir, weights, &p.flygm.operator)?;
-                let stats = flypipe_nn::graph::stats(&dir)?;
-                let src = stats["data_source"].as_str().unwrap_or("unknown").to_string();
-                let info = json!({
-                    "topology": topology, "weights": weights, "neurons": g.n(), "edges": g.w.nnz(),
-                    "afferent": g.afferent.len(), "efferent": g.efferent.len(), "super_classes": g.super_classes.len(),
-                    "fingerprint": g.fingerprint, "operator": p.flygm.operator, "radius_before": g.radius_before, "radius_after": g.radius_after,
-                    // Fewest edges from the afferent set to each efferent neuron: the current observation reaches it within one control step only at <= rounds hops.
-                    // (The pattern's, from the folder's stats.json: the weight variant and the scaling keep it.)
-                    "efferent_hops": stats["efferent_hops_from_afferent"], "rounds": p.flygm.rounds,
-                });
-                let ds = format!("{src} connectome ({}); {}", serde_json::to_value(topology)?.as_str().unwrap_or(""), data.summary.data_source);
-                (Some(g), info, ds)
-            }
-            Variant::Gnn(layer) => {
-                // The connectome's edges, unit weights (checkpoint::Trained reads it the same way).
-                let dir = flypipe_nn::graph::folder(Topology::Connectome, job.input("connectome")?, job.input("controls")?);
-                let g = ModelGraph::read_with(&dir, Weights::Unweighted, &OperatorScale::AsStored)?;
-                let size = p.gnn.size(layer);
-                let budget = Budget {
-                    kind: layer.kind(),
-                    nodes: g.n() as u64,
-                    edges: g.w.nnz() as u64,
-                    dim: size.dim as u64,
-                    depth: size.depth as u64,
-                    batch: p.train.batch_size as u64,
-                    steps: p.train.seq_len as u64,
-                    bytes_per_element: 4,
-                };
-                let bytes = budget.check((p.gnn.memory_budget_gib * (1u64 << 30) as f64) as u64)?;
-                let stats = flypipe_nn::graph::stats(&dir)?;
-                let src = stats["data_source"].as_str().unwrap_or("unknown").to_string();
-                let info = json!({
-                    "topology": Topology::Connectome, "weights": Weights::Unweighted, "neurons": g.n(), "edges": g.w.nnz(),
-                    "afferent": g.afferent.len(), "efferent": g.efferent.len(), "fingerprint": g.fingerprint,
-                    "layer": layer, "dim": size.dim, "depth": size.depth, "estimated_backward_bytes": bytes,
-                    "efferent_hops": stats["efferent_hops_from_afferent"],
-                });
-                (Some(g), info, format!("{src} connectome (edges only); {}", data.summary.data_source))
-            }
-            _ => (None, serde_json::Value::Null, format!("{} (no connectome)", data.summary.data_source)),
-        };
+        let models = ModelParams { policy: &p.policy, flygm: &p.flygm, mlp: &p.mlp, snn: &p.snn, gnn: &p.gnn };
+        let cfg = models.config(variant, data.summary.obs_dim, data.summary.act_dim, blind_ranges(variant, &data.summary, data_dir)?);
+        let (graph, graph_info, data_source) = models.graph(variant, job.input("connectome")?, job.input("controls")?, p.train.batch_size, p.train.seq_len, &data.summary.data_source)?;
         // With the batch in two parts, the second part's model (same config, same graph).
         let mut replica = match p.train.batch_parts {
             2 => Some(models::build(&cfg, graph.as_ref().map(ModelGraph::shallow_copy), seed)?),
