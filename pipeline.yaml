@@ -718,7 +718,24 @@ stages:
       train.epochs:      "[1, inf)"
       train.batch_size:  "[1, inf)"
       train.seq_len:     "[1, inf)"
+      train.burn_in:     "[0, inf)"
       train.lr:          "(0, inf)"
+      train.weight_decay: "[0, inf)"
+      train.grad_clip:   "(0, inf)"
+      train.alpha:       "[0, inf)"
+      train.lambda0:     "[0, inf)"
+      train.lambda_steps: "(0, inf)"
+      train.plateau_factor: "(0, 1)"
+      train.plateau_patience: "[0, inf)"
+      train.plateau_threshold: "[0, inf)"
+      train.min_lr:      "[0, inf)"
+      train.val_fraction: "[0, 1)"
+      train.split_seed:  "[0, inf)"
+      train.max_sequences_per_epoch: "[0, inf)"
+      train.max_val_sequences: "[0, inf)"
+      train.closed_loop_every: "[0, inf)"
+      train.ema:         "[0, 1)"
+      train.batch_parts: "[1, 2]"
       eval.episodes_per_command: "[1, inf)"
       eval.seed:         "[0, inf)"
       eval.num_envs:     "[1, inf)"
@@ -821,6 +838,13 @@ profiles:
     eval.matrix.seed: [0]
     eval.num_envs: 4
     layout.forceatlas2: {iterations: 50}   # CI: the toy graph keeps ~100 edges over 25 synapses
+    flight_rollouts.task: {duration: 0.05}   # CI: 250 control steps per episode (maps merge into the defaults)
+    flight_rollouts.commands: [{speed: 200.0, yaw_rate: 0.0}]
+    flight_rollouts.episodes_per_command: 3
+    flight_rollouts.heldout_seeds: 1
+    flight_il.matrix.seed: [0]
+    flight_il.train: {epochs: 2, lr: 1.0e-3, max_sequences_per_epoch: 64}   # CI: 8 updates per epoch; a larger lr so that 16 updates move the loss
+    flight_il.eval: {episodes_per_command: 2, num_envs: 2}
     il.resources: {cpus: 1}      # under Slurm: two one-CPU jobs at a time on a 2-CPU node, as the local runner's -j 2
     ppo.resources: {cpus: 1}
     eval.resources: {cpus: 1}

@@ -101,21 +101,21 @@ pub fn fly(body: &FlightBody, spec: &FlightSpec, mut pol: Option<&mut dyn Policy
         }
         for (e, (c, s)) in eps.into_iter().zip(chunk) {
             let m = e.metrics();
-            let flown = (m.flown / spec.task.duration).clamp(0.0, 1.0);
-            out.push(FlightRun {
-                command: *c,
-                seed: *s,
-                horizon_heading_error_deg: m.heading_error_deg * flown + 180.0 * (1.0 - flown),
-                horizon_distance_mm: m.distance_mean * flown + spec.task.max_distance * (1.0 - flown),
-                metrics: m,
-                trace: e.trace,
-            });
+            let (horizon_heading_error_deg, horizon_distance_mm) = horizon_errors(&m, spec.task.duration, spec.task.max_distance);
+            out.push(FlightRun { command: *c, seed: *s, horizon_heading_error_deg, horizon_distance_mm, metrics: m, trace: e.trace });
         }
     }
     if let Some(p) = pol {
         p.reset();
     }
     Ok(out)
+}
+
+/// An episode's heading error (deg) and distance (mm) over the whole `duration`, the steps after
+/// a termination counting 180 degrees and `max_distance`.
+pub fn horizon_errors(m: &FlightMetrics, duration: f64, max_distance: f64) -> (f64, f64) {
+    let flown = (m.flown / duration).clamp(0.0, 1.0);
+    (m.heading_error_deg * flown + 180.0 * (1.0 - flown), m.distance_mean * flown + max_distance * (1.0 - flown))
 }
 
 /// The fraction of episodes that reached the end, and the mean heading error over the horizon
@@ -176,4 +176,20 @@ pub fn write_trajectories(path: &std::path::Path, flyers: &[(&str, &[FlightRun])
         ("ref_z", f64s(rows().map(|(.., p)| p.reference[2]))),
     ];
     write_parquet(path, cols)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_short_flight_never_scores_better_than_a_full_one() {
+        let full = FlightMetrics { success: true, flown: 0.6, distance_mean: 3.0, distance_max: 9.0, heading_error_deg: 6.0, height_error: 0.1, speed_late: 200.0, reward_mean: 0.3, yaw_rate: 0.0 };
+        assert_eq!(horizon_errors(&full, 0.6, 20.0), (6.0, 3.0));
+        // A flight that ends a third of the way in with small errors up to its end.
+        let short = FlightMetrics { success: false, flown: 0.2, distance_mean: 1.0, heading_error_deg: 2.0, ..full.clone() };
+        let (h, d) = horizon_errors(&short, 0.6, 20.0);
+        assert!((h - (2.0 / 3.0 + 120.0)).abs() < 1e-9 && (d - (1.0 / 3.0 + 40.0 / 3.0)).abs() < 1e-9, "{h} {d}");
+        assert!(h > 6.0 && d > 3.0);
+    }
 }

@@ -92,3 +92,37 @@ fn the_observation_has_the_bodys_parts_and_the_reward_follows_the_reference() {
     // flybody's tolerances: 0.1 at the margins, 1 on the reference.
     assert!((reward(4.0, 0.0, &task) - 0.1).abs() < 1e-12 && (reward(0.0, 0.5, &task) - 0.1).abs() < 1e-12 && reward(0.0, 0.0, &task) == 1.0);
 }
+
+/// The policy's action interface (stage 3): the expert's labels, replayed as actions from the
+/// same start, fly the same flight (they differ from the expert's own beat only by f32
+/// rounding), and a null action (the nominal stroke, no feedback) leaves the 2 cm.
+#[test]
+fn the_experts_labels_replayed_as_actions_fly_as_the_expert() {
+    use flypipe_sim::flight::controller::Gains;
+    use flypipe_sim::flight::episode::{Drive, FlightEpisode};
+    use flypipe_sim::flight::task::{FlightCommand, FlightTask};
+    let b = body();
+    let task = FlightTask { duration: 0.15, ..FlightTask::default() };
+    let cmd = FlightCommand { speed: 200.0, yaw_rate: 0.0 };
+    let mut expert = FlightEpisode::new(&b, &Gains::default(), &task, cmd, 7).unwrap();
+    let mut labels = Vec::new();
+    while !expert.done() {
+        labels.push(expert.step(Drive::Expert).unwrap().label);
+    }
+    assert_eq!(labels.len(), expert.horizon());
+    assert!(labels.iter().flatten().all(|x| x.abs() <= 1.0 + 1e-6), "the expert's actions lie in [-1, 1]");
+    let mut replay = FlightEpisode::new(&b, &Gains::default(), &task, cmd, 7).unwrap();
+    for a in &labels {
+        replay.step(Drive::Action(a)).unwrap();
+    }
+    let (e, r) = (expert.metrics(), replay.metrics());
+    assert!(e.success && r.success, "{e:?} {r:?}");
+    let end = |ep: &FlightEpisode| ep.trace.last().unwrap().com;
+    let gap: f64 = (0..3).map(|i| (end(&expert)[i] - end(&replay)[i]).powi(2)).sum::<f64>().sqrt();
+    assert!(gap < 0.05, "the replay ends {gap} mm from the expert");
+    let mut null = FlightEpisode::new(&b, &Gains::default(), &FlightTask { duration: 0.6, ..task }, cmd, 7).unwrap();
+    while !null.done() {
+        null.step(Drive::Action(&[0.0; 7])).unwrap();
+    }
+    assert!(!null.metrics().success, "the nominal stroke without feedback flies off: {:?}", null.metrics());
+}
