@@ -766,7 +766,7 @@ stages:
     desc: the paper's tables as Markdown and LaTeX (Table 1 after IL + PPO and after IL alone, SNN, ablations, Eval KL and return), the paper's numbers beside
       ours, the best per column in bold, captions naming data source, body, grid, profile and seeds
     bin: tables
-    deps: [eval, eval_expert, il]   # every instance of eval and il
+    deps: [eval, eval_expert, il, flight_il]   # every instance of eval, il and flight_il
     publish: paper-tables
 
   # ---------------------------------------------------------------- figures (paper Figs. 2, 3, 6-8; trajectories)
@@ -775,7 +775,7 @@ stages:
       thorax paths per evaluation condition, Figs. 6a/6c/7 the App. E representation analysis, Fig. 8 coxa kinematics), PNG and SVG with the same bytes on
       every run
     bin: figures
-    deps: [il, ppo, eval, eval_expert, connectome, layout, snapshots]   # every instance; connectome: the graph … → parameters.md#figures-deps
+    deps: [il, ppo, eval, eval_expert, connectome, layout, snapshots, flight_il]   # every instance; connectome: the graph … → parameters.md#figures-deps
     params:
       representation:          # paper App. E (flypipe_repr::Params)
         clip_low: 5.0          # paper App. E: clip to the 5th-95th percentile
@@ -803,7 +803,7 @@ stages:
       stage
     bin: report
     # every instance: their manifests are the provenance
-    deps: [connectome, controls, layout, calibrate, rollouts, il, ppo, eval_expert, eval, snapshots, tables, figures]
+    deps: [connectome, controls, layout, calibrate, rollouts, il, ppo, eval_expert, eval, snapshots, flight_rollouts, flight_il, tables, figures]
     experiments: true   # a section per named experiment (experiments/*.yaml) with its last run's metrics, or its command
     publish: report
 

@@ -1,4 +1,5 @@
-//! Top-down paths of the thorax against the reference (walking, turning, gait initiation).
+//! Paths of the thorax against the reference, top-down or from the side (walking, turning, gait
+//! initiation, flight).
 
 use crate::style::{err, series, Figure};
 use anyhow::{ensure, Result};
@@ -52,6 +53,8 @@ pub struct Trajectories {
     pub title: String,
     /// Panels: a title and its paths (one per model).
     pub panels: Vec<(String, Vec<Path2>)>,
+    /// The axes' labels (e.g. `x (mm)`, `y (mm)`; a side view's second is the height).
+    pub axes: (String, String),
 }
 
 impl Figure for Trajectories {
@@ -71,7 +74,7 @@ impl Figure for Trajectories {
                 .y_label_area_size(Y_LABELS)
                 .build_cartesian_2d(x_range, y_range)
                 .map_err(err)?;
-            c.configure_mesh().x_desc("x (mm)").y_desc("y (mm)").label_style(("sans-serif", 11)).draw().map_err(err)?;
+            c.configure_mesh().x_desc(self.axes.0.as_str()).y_desc(self.axes.1.as_str()).label_style(("sans-serif", 11)).draw().map_err(err)?;
             for (i, p) in paths.iter().enumerate() {
                 let style = series(i);
                 let col = style.colour;

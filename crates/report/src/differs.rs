@@ -187,6 +187,29 @@ pub fn differences(study: &Study) -> Vec<Difference> {
         false,
     ));
     out.push(diff("Seeds", "mean +- std over \"multiple runs\" (count not stated)", format!("seeds {seeds:?}"), false));
+    if let Some(f) = study.of_stage("flight_rollouts").next() {
+        out.push(diff(
+            "Flight body and expert",
+            "flybody's fly with its wing-beat pattern generator (recorded kinematics) and a pre-trained expert MLP 256 x 3; observation 104, actions 12 (head 3, wings 6 as residuals, abdomen 2, frequency), 0.6 s episodes, control 2e-4 s (App. \"Flight Task\")",
+            format!(
+                "NeuroMechFly with MuJoCo fluid forces (flybody's wing joints and fluid ellipsoids on flygym's body, legs rigid), position servos on the wings, our wing-beat generator \
+                 (flybody's fallback template, tuned to lift the body) and our feedback flight controller as the expert (no training); observation 66 (no head, abdomen or leg joints), \
+                 actions 7 (per wing stroke amplitude, stroke offset, rotation offset; the frequency), {} s episodes, control {} s; commands {}",
+                text(f.param("/task/duration")),
+                text(f.param("/task/control_step")),
+                text(f.param("/commands")),
+            ),
+            false,
+        ));
+    }
+    if let Some(f) = study.of_stage("flight_il").next() {
+        out.push(diff(
+            "Flight training",
+            "IL then PPO for FlyGM, learning rate 1e-5 (App. \"Flight Task\"); no flight numbers are printed (Fig. 5b)",
+            format!("IL only (no flight PPO yet), learning rate {}, {} epochs; the models flown on {} held-out starts per command", text(f.param("/train/lr")), text(f.param("/train/epochs")), text(f.param("/eval/episodes_per_command"))),
+            false,
+        ));
+    }
     out.push(diff(
         "Compute",
         "NVIDIA A100 80 GB GPUs, Intel Xeon Gold 6348 (App. A)",

@@ -57,6 +57,14 @@ pub const OUTLINE: &[SectionSpec] = &[
         tables: &["table1_topologies", "table1_topologies_il"],
     },
     SectionSpec {
+        id: "flight",
+        title: "Flight",
+        paper: "Sec. 4, Fig. 5b; App. \"Flight Task\"",
+        what: "Straight flight at commanded speeds (the paper's 20 cm/s among them) on NeuroMechFly with MuJoCo fluid forces and our flight controller as the expert (not flybody's body or expert): each model after flight IL beside the expert on the same held-out starts, and their paths.",
+        figures: &["trajectories_flight"],
+        tables: &["table_flight"],
+    },
+    SectionSpec {
         id: "behaviour",
         title: "Walking, gait initiation and turning",
         paper: "Sec. 4.2, Figs. 4-5",

@@ -25,6 +25,9 @@
 //! - `snapshots_{condition}`: strips of the fly rendered offscreen by the `snapshots` stage at
 //!   evenly spaced moments of each listed condition's first episode (the expert and the listed
 //!   policies; paper Figs. 4-6b);
+//! - `trajectories_flight`: flight (issue 38) from the `flight_il` instances: per commanded
+//!   speed the first held-out episode of FlyGM and the MLP (first seed, after flight IL) and the
+//!   expert, top-down and from the side (height), against the reference;
 //! - `figures.json`: what each figure shows and its data source.
 
 use anyhow::{Context, Result};
@@ -167,6 +170,41 @@ fn coxa(file: &Path, checkpoint: &str, condition: &str, control_dt_s: f64, max_s
     Ok(Some(Coxa { title, t_ms: rows.iter().map(|&k| (t[k] + 1.0) * control_dt_s * 1000.0).collect(), angle, command, note }))
 }
 
+/// Flight paths: per command, the first episode of `flyer` in a flight `trajectories.parquet`,
+/// top-down (x, y) and from the side (x, z), with the reference's, and whether it flew the
+/// whole `horizon`.
+type FlightPaths = Vec<(f64, [Vec<(f64, f64)>; 4], bool)>;
+
+fn flight_paths(file: &Path, flyer: &str, horizon: usize) -> Result<FlightPaths> {
+    let c = Columns::read(file).with_context(|| format!("reading {}", file.display()))?;
+    let (who, ep, speed) = (c.text("flyer")?, c.get("episode")?, c.get("speed_mm_s")?);
+    let [x, y, z, rx, ry, rz] = ["x", "y", "z", "ref_x", "ref_y", "ref_z"].map(|n| c.get(n));
+    let (x, y, z, rx, ry, rz) = (x?, y?, z?, rx?, ry?, rz?);
+    // Per speed, the first episode seen; its rows only.
+    let mut out: FlightPaths = Vec::new();
+    let mut first: Vec<(f64, f64)> = Vec::new();
+    for r in (0..who.len()).filter(|&r| who[r] == flyer) {
+        let k = match first.iter().position(|f| f.0 == speed[r]) {
+            Some(k) => k,
+            None => {
+                first.push((speed[r], ep[r]));
+                out.push((speed[r], Default::default(), false));
+                first.len() - 1
+            }
+        };
+        if first[k].1 != ep[r] {
+            continue;
+        }
+        let o = &mut out[k];
+        o.1[0].push((x[r], y[r]));
+        o.1[1].push((rx[r], ry[r]));
+        o.1[2].push((x[r], z[r]));
+        o.1[3].push((rx[r], rz[r]));
+        o.2 = o.1[0].len() >= horizon;
+    }
+    Ok(out)
+}
+
 fn main() {
     flypipe_stage::run(|job| {
         let params: Params = job.params()?;
@@ -244,9 +282,40 @@ fn main() {
                 })
                 .collect();
             let stem = format!("trajectories_{checkpoint}");
-            let fig = Trajectories { title: format!("Thorax paths after {} (grey: reference; x: termination; {note})", if checkpoint == "il" { "IL" } else { "IL + PPO" }), panels };
+            let fig = Trajectories { title: format!("Thorax paths after {} (grey: reference; x: termination; {note})", if checkpoint == "il" { "IL" } else { "IL + PPO" }), panels, axes: ("x (mm)".into(), "y (mm)".into()) };
             save(&fig, out, &stem, (1200, 800))?;
             made.insert(stem, json!({"what": "top-down thorax paths against the reference, first episode of each condition, first seed"}));
+        }
+        // Flight: the first held-out episode per command of FlyGM and the MLP (first seed) and the expert.
+        let flights = job.inputs("flight_il");
+        if let Some(first) = flights.iter().min_by_key(|i| seed(i)) {
+            let rec = read_json(&first.dir.join("flight_il.json"))?;
+            let horizon = rec["horizon_steps"].as_u64().context("flight_il.json has no horizon_steps")? as usize;
+            let mut flyers: Vec<(String, FlightPaths)> = Vec::new();
+            for (m, label) in PATH_MODELS {
+                if let Some(i) = flights.iter().filter(|i| model(i) == m).min_by_key(|i| seed(i)) {
+                    flyers.push((format!("{label} after IL (seed {})", seed(i)), flight_paths(&i.dir.join("trajectories.parquet"), "policy", horizon)?));
+                }
+            }
+            flyers.push(("Expert".into(), flight_paths(&first.dir.join("trajectories.parquet"), "expert", horizon)?));
+            let mut panels: Vec<(String, Vec<Path2>)> = Vec::new();
+            let speeds: Vec<f64> = flyers.last().map(|f| f.1.iter().map(|p| p.0).collect()).unwrap_or_default();
+            for (view, (a, b)) in [("top view", (0, 1)), ("side view", (2, 3))] {
+                for &v in &speeds {
+                    let ps = flyers
+                        .iter()
+                        .filter_map(|(label, f)| f.iter().find(|p| p.0 == v).map(|p| Path2 { label: label.clone(), xy: p.1[a].clone(), reference: p.1[b].clone(), survived: p.2 }))
+                        .collect();
+                    panels.push((format!("{v:.0} mm/s, {view}"), ps));
+                }
+            }
+            let fig = Trajectories {
+                title: format!("Flight paths after flight IL (grey: reference; x: more than 2 cm off, the end; NeuroMechFly with MuJoCo fluid forces, not flybody; {note})"),
+                panels,
+                axes: ("x (mm)".into(), "y (mm), top view; z (mm), side view".into()),
+            };
+            save(&fig, out, "trajectories_flight", (1200, 800))?;
+            made.insert("trajectories_flight".into(), json!({"what": "flight: the centre of mass against the reference, first held-out episode per command, first seed, top-down and from the side", "data_source": rec["data_source"]}));
         }
         // Fig. 7: coxa kinematics of FlyGM (after IL + PPO, first seed) and the expert.
         let dt = expert["control_dt_s"].as_f64().context("eval_expert's eval.json has no control_dt_s")?;

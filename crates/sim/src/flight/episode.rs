@@ -98,9 +98,7 @@ impl<'a> FlightEpisode<'a> {
             qv[3..].copy_from_slice(&w);
         }
         let ctrl = Controller::new(gains.clone(), Stroke::TUNED, s0.com[2], s0.heading, cmd.speed);
-        let n_sub = (task.control_step / body.config.timestep).round().max(1.0) as usize;
-        let dt = n_sub as f64 * body.config.timestep;
-        let steps = (task.duration / dt).round() as usize;
+        let (n_sub, dt, steps) = task.steps(body.config.timestep);
         let prev_vel = f.state().vel;
         Ok(FlightEpisode {
             flight: f,

@@ -79,6 +79,16 @@ impl Default for FlightTask {
     }
 }
 
+impl FlightTask {
+    /// Physics steps per control step, the control step they make (s) and the control steps
+    /// of a whole episode, at the physics time step `timestep`.
+    pub fn steps(&self, timestep: f64) -> (usize, f64, usize) {
+        let n_sub = (self.control_step / timestep).round().max(1.0) as usize;
+        let dt = n_sub as f64 * timestep;
+        (n_sub, dt, (self.duration / dt).round() as usize)
+    }
+}
+
 /// What an episode measured.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct FlightMetrics {
