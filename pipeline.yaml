@@ -709,6 +709,16 @@ stages:
         closed_loop_every: 0
         ema: 0.0               # our choice: no weight averaging
         batch_parts: 1
+      dagger:                  # flypipe_rl::dagger on flight (flypipe_rl::flight::FlightLoop): the policy flies, the expert labels every step
+        rounds: 0
+        episodes_per_task: 4   # roll-outs per command per round
+        beta: 0.5              # as il.dagger
+        beta_decay: 0.5
+        epochs_per_round: 2
+        min_steps: 8
+        seed: 3000             # round r's episode seeds: (seed + 7919 r) * 1_000_003 + i, apart from the rollouts' and the evaluation's
+        keep: round
+        focus: 0               # not used by flight
       eval:                    # flypipe_rl::flight: the policy and the expert on the same held-out starts
         episodes_per_command: 4   # our choice
         seed: 500000000        # our choice: far from flight_rollouts' episode seeds (the stage refuses an overlap)
@@ -736,6 +746,14 @@ stages:
       train.closed_loop_every: "[0, inf)"
       train.ema:         "[0, 1)"
       train.batch_parts: "[1, 2]"
+      dagger.rounds:     "[0, inf)"
+      dagger.episodes_per_task: "[1, inf)"
+      dagger.beta:       "[0, 1]"
+      dagger.beta_decay: "[0, 1]"
+      dagger.epochs_per_round: "[1, inf)"
+      dagger.min_steps:  "[1, inf)"
+      dagger.seed:       "[0, inf)"
+      dagger.focus:      "[0, inf)"
       eval.episodes_per_command: "[1, inf)"
       eval.seed:         "[0, inf)"
       eval.num_envs:     "[1, inf)"

@@ -117,10 +117,41 @@ pub struct Added {
     pub too_short: usize,
 }
 
-/// Appends the labelled episodes to `data` as training episodes (ids after the last one),
-/// each step's teacher std `std` (the dataset's teacher sigma); episodes shorter than
-/// `min_steps` are left out.
+/// One labelled roll-out as the dataset stores it (walking's [`Labelled`], or flight's).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rollout {
+    /// Index into the round's episode list (for error messages).
+    pub episode: usize,
+    /// Its episode seed.
+    pub seed: u64,
+    /// Commanded speed (mm/s) and yaw rate (rad/s).
+    pub cmd: (f32, f32),
+    /// Its start (`rest`, `walking`, `air`).
+    pub start: String,
+    /// Observations before each step, `[steps * obs_dim]`.
+    pub obs: Vec<f32>,
+    /// The expert's mean action for each of those states, `[steps * act_dim]`.
+    pub expert: Vec<f32>,
+    /// The action applied (clipped), `[steps * act_dim]`.
+    pub applied: Vec<f32>,
+}
+
+impl Rollout {
+    /// A walking roll-out's.
+    pub fn of(l: &Labelled) -> Rollout {
+        Rollout { episode: l.episode, seed: l.seed, cmd: (l.task.cmd.v as f32, l.task.cmd.psi as f32), start: l.task.start.as_str().to_string(), obs: l.obs.clone(), expert: l.expert.clone(), applied: l.applied.clone() }
+    }
+}
+
+/// Appends the labelled walking episodes to `data` ([`aggregate_rollouts`]).
 pub fn aggregate(data: &mut Dataset, labelled: &[Labelled], std: f32, min_steps: usize) -> Result<Added> {
+    aggregate_rollouts(data, &labelled.iter().map(Rollout::of).collect::<Vec<_>>(), std, min_steps)
+}
+
+/// Appends the labelled roll-outs to `data` as training episodes (ids after the last one),
+/// each step's teacher std `std` (the dataset's teacher sigma); roll-outs shorter than
+/// `min_steps` are left out.
+pub fn aggregate_rollouts(data: &mut Dataset, labelled: &[Rollout], std: f32, min_steps: usize) -> Result<Added> {
     let (od, ad) = (data.summary.obs_dim, data.summary.act_dim);
     let mut next = data.episodes.iter().map(|e| e.episode).max().unwrap_or(-1) + 1;
     let mut added = Added { episodes: 0, steps: 0, too_short: 0 };
@@ -136,9 +167,9 @@ pub fn aggregate(data: &mut Dataset, labelled: &[Labelled], std: f32, min_steps:
             s.episode.push(next);
             s.step.push(t as i32);
             s.reward.push(0.0);
-            s.cmd_speed.push(l.task.cmd.v as f32);
-            s.cmd_yaw_rate.push(l.task.cmd.psi as f32);
-            s.start.push(l.task.start.as_str().to_string());
+            s.cmd_speed.push(l.cmd.0);
+            s.cmd_yaw_rate.push(l.cmd.1);
+            s.start.push(l.start.clone());
         }
         s.obs.extend_from_slice(&l.obs);
         s.expert_mean.extend_from_slice(&l.expert);
@@ -147,9 +178,9 @@ pub fn aggregate(data: &mut Dataset, labelled: &[Labelled], std: f32, min_steps:
         data.episodes.push(Episode {
             episode: next,
             seed: l.seed as i64,
-            cmd_speed: l.task.cmd.v as f32,
-            cmd_yaw_rate: l.task.cmd.psi as f32,
-            start: l.task.start.as_str().to_string(),
+            cmd_speed: l.cmd.0,
+            cmd_yaw_rate: l.cmd.1,
+            start: l.start.clone(),
             length: n as i32,
             success: false,
             kept: true,

@@ -4,6 +4,8 @@
 //! starts. The observation is the task's own ([`flypipe_sim::flight::task::observe`]): body
 //! sensors and the reference; the expert's label never enters it.
 
+use crate::dagger::{DaggerParams, Rollout};
+use crate::imitation::{ClosedLoop, RoundRollouts};
 use anyhow::{ensure, Result};
 use flypipe_nn::il::ClosedLoopScore;
 use flypipe_nn::Policy;
@@ -12,6 +14,7 @@ use flypipe_sim::flight::body::FlightBody;
 use flypipe_sim::flight::episode::{Drive, FlightEpisode, TracePoint};
 use flypipe_sim::flight::spec::FlightSpec;
 use flypipe_sim::flight::task::{FlightCommand, FlightMetrics, OBS_DIM};
+use flypipe_sim::rng::Rng;
 use serde::{Deserialize, Serialize};
 use tch::Tensor;
 
@@ -61,40 +64,75 @@ pub struct FlightRun {
     pub trace: Vec<TracePoint>,
 }
 
+/// Labels and expert mixing for [`fly_with`] (DAgger's roll-outs).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct FlyOptions {
+    /// Keep every step's observation, the expert's label there and the applied action.
+    pub label: bool,
+    /// Probability per step that the expert acts instead of the policy.
+    pub expert_mix: f64,
+    /// Seed of the mixing draws (one stream per episode of the list).
+    pub mix_seed: u64,
+}
+
 /// Flies `list` with `pol` at the wings (its mean action), or with the expert when `pol` is
 /// `None`, `num_envs` episodes at a time; clears the policy's state.
-pub fn fly(body: &FlightBody, spec: &FlightSpec, mut pol: Option<&mut dyn Policy>, list: &[(FlightCommand, u64)], num_envs: usize) -> Result<Vec<FlightRun>> {
+pub fn fly(body: &FlightBody, spec: &FlightSpec, pol: Option<&mut dyn Policy>, list: &[(FlightCommand, u64)], num_envs: usize) -> Result<Vec<FlightRun>> {
+    Ok(fly_with(body, spec, pol, list, num_envs, &FlyOptions::default())?.0)
+}
+
+/// [`fly`] with labels and expert mixing: also every episode's labelled steps when
+/// `opts.label` (the observation before each step, the expert's action there, the action
+/// applied, clipped to [-1, 1]).
+pub fn fly_with(body: &FlightBody, spec: &FlightSpec, mut pol: Option<&mut dyn Policy>, list: &[(FlightCommand, u64)], num_envs: usize, opts: &FlyOptions) -> Result<(Vec<FlightRun>, Vec<Rollout>)> {
     if let Some(p) = &pol {
         ensure!(p.config().obs_dim == OBS_DIM && p.config().act_dim == ACT_DIM, "the policy is {} -> {}, the flight task {OBS_DIM} -> {ACT_DIM}", p.config().obs_dim, p.config().act_dim);
     }
+    ensure!((0.0..=1.0).contains(&opts.expert_mix), "expert_mix {} is not a probability", opts.expert_mix);
     let mut out = Vec::with_capacity(list.len());
-    for chunk in list.chunks(num_envs.max(1)) {
+    let mut labelled = Vec::new();
+    for (b, chunk) in list.chunks(num_envs.max(1)).enumerate() {
+        let base = b * num_envs.max(1);
         let mut eps = chunk.iter().map(|(c, s)| FlightEpisode::new(body, &spec.gains, &spec.task, *c, *s)).collect::<Result<Vec<_>>>()?;
+        let mut mix: Vec<Rng> = (0..chunk.len()).map(|i| Rng::stream(opts.mix_seed, (base + i) as u64)).collect();
+        let mut lab: Vec<Rollout> = chunk
+            .iter()
+            .enumerate()
+            .map(|(i, (c, s))| Rollout { episode: base + i, seed: *s, cmd: (c.speed as f32, c.yaw_rate as f32), start: "air".into(), obs: vec![], expert: vec![], applied: vec![] })
+            .collect();
         if let Some(p) = pol.as_mut() {
             p.reset();
         }
         let mut last: Vec<Vec<f32>> = eps.iter().map(|e| e.observe()).collect();
         while eps.iter().any(|e| !e.done()) {
-            match pol.as_mut() {
+            for (e, o) in eps.iter().zip(last.iter_mut()) {
+                if !e.done() {
+                    *o = e.observe();
+                }
+            }
+            let act: Option<Vec<f32>> = match pol.as_mut() {
                 Some(p) => {
-                    for (e, o) in eps.iter().zip(last.iter_mut()) {
-                        if !e.done() {
-                            *o = e.observe();
-                        }
-                    }
                     let flat: Vec<f32> = last.concat();
                     let obs = Tensor::from_slice(&flat).view([eps.len() as i64, OBS_DIM as i64]);
                     let g = tch::no_grad(|| p.step(&obs));
-                    let act = Vec::<f32>::try_from(g.mean.flatten(0, -1))?;
-                    for (i, e) in eps.iter_mut().enumerate() {
-                        if !e.done() {
-                            e.step(Drive::Action(&act[i * ACT_DIM..(i + 1) * ACT_DIM]))?;
-                        }
-                    }
+                    Some(Vec::<f32>::try_from(g.mean.flatten(0, -1))?)
                 }
-                None => {
-                    for e in eps.iter_mut().filter(|e| !e.done()) {
-                        e.step(Drive::Expert)?;
+                None => None,
+            };
+            for (i, e) in eps.iter_mut().enumerate() {
+                if e.done() {
+                    continue;
+                }
+                let expert_acts = act.is_none() || (opts.expert_mix > 0.0 && mix[i].uniform() < opts.expert_mix);
+                let a = act.as_ref().map(|a| &a[i * ACT_DIM..(i + 1) * ACT_DIM]);
+                let o = if expert_acts { e.step(Drive::Expert)? } else { e.step(Drive::Action(a.expect("a policy acts")))? };
+                if opts.label {
+                    let l = &mut lab[i];
+                    l.obs.extend_from_slice(&last[i]);
+                    l.expert.extend_from_slice(&o.label);
+                    match (expert_acts, a) {
+                        (false, Some(a)) => l.applied.extend(a.iter().map(|x| x.clamp(-1.0, 1.0))),
+                        _ => l.applied.extend_from_slice(&o.label),
                     }
                 }
             }
@@ -104,11 +142,60 @@ pub fn fly(body: &FlightBody, spec: &FlightSpec, mut pol: Option<&mut dyn Policy
             let (horizon_heading_error_deg, horizon_distance_mm) = horizon_errors(&m, spec.task.duration, spec.task.max_distance);
             out.push(FlightRun { command: *c, seed: *s, horizon_heading_error_deg, horizon_distance_mm, metrics: m, trace: e.trace });
         }
+        if opts.label {
+            labelled.extend(lab);
+        }
     }
     if let Some(p) = pol {
         p.reset();
     }
-    Ok(out)
+    Ok((out, labelled))
+}
+
+/// IL's closed loop on flight ([`ClosedLoop`]): the check flies one held-out start per command,
+/// a DAgger round `dagger.episodes_per_task` starts per command (seeds of their own: from
+/// `dagger.seed` and the round, `* 1_000_003 + i`), the expert labelling every step.
+pub struct FlightLoop<'a> {
+    /// The body.
+    pub body: &'a FlightBody,
+    /// Task and expert.
+    pub spec: &'a FlightSpec,
+    /// The commands (the dataset's).
+    pub commands: Vec<FlightCommand>,
+    /// The check's episodes.
+    pub check: Vec<(FlightCommand, u64)>,
+    /// Episodes per batched forward pass.
+    pub num_envs: usize,
+    /// The teacher's std of the dataset.
+    pub action_std: f32,
+}
+
+impl ClosedLoop for FlightLoop<'_> {
+    fn enabled(&self) -> bool {
+        true
+    }
+
+    fn check(&self, pol: &mut dyn Policy) -> Result<ClosedLoopScore> {
+        Ok(score(&fly(self.body, self.spec, Some(pol), &self.check, self.num_envs)?))
+    }
+
+    fn roll(&self, pol: &mut dyn Policy, round: usize, beta: f64, dagger: &DaggerParams) -> Result<RoundRollouts> {
+        let round_seed = dagger.seed.wrapping_add(round as u64 * 7919);
+        let mut list = Vec::new();
+        for c in &self.commands {
+            for _ in 0..dagger.episodes_per_task {
+                list.push((*c, round_seed.wrapping_mul(1_000_003).wrapping_add(list.len() as u64)));
+            }
+        }
+        let (runs, labelled) = fly_with(self.body, self.spec, Some(pol), &list, self.num_envs, &FlyOptions { label: true, expert_mix: beta, mix_seed: dagger.seed ^ round as u64 })?;
+        let mut detail = serde_json::Map::new();
+        detail.insert("rollouts_by_command".into(), serde_json::Value::Array(by_command(&runs)));
+        Ok(RoundRollouts { labelled, score: score(&runs), count: list.len(), detail })
+    }
+
+    fn action_std(&self) -> f32 {
+        self.action_std
+    }
 }
 
 /// An episode's heading error (deg) and distance (mm) over the whole `duration`, the steps after

@@ -70,6 +70,8 @@ pub struct Loop<'a> {
     pub params: &'a ClosedLoopParams,
     /// Threads stepping the environments.
     pub threads: usize,
+    /// The last DAgger round's episodes (where its focused roll-outs go next).
+    pub previous: std::cell::RefCell<Vec<EpisodeResult>>,
 }
 
 impl Loop<'_> {
@@ -90,6 +92,69 @@ impl Loop<'_> {
     }
 }
 
+/// What a DAgger round rolled out: the labelled episodes, their score and the round's row of
+/// the stage's record.
+pub struct RoundRollouts {
+    /// The roll-outs, every step labelled with the expert's action.
+    pub labelled: Vec<dagger::Rollout>,
+    /// Their closed-loop score.
+    pub score: ClosedLoopScore,
+    /// Roll-outs run (the focused ones included).
+    pub count: usize,
+    /// The world's own detail for the record (per task, focused roll-outs, ...).
+    pub detail: serde_json::Map<String, Value>,
+}
+
+/// The closed loop IL trains against: a world that can check a policy and roll it out with
+/// the expert labelling every step (the walking world, [`Loop`]; flight,
+/// `crate::flight::FlightLoop`).
+pub trait ClosedLoop {
+    /// Whether a world is there (`false`: plain behaviour cloning, no check, no DAgger).
+    fn enabled(&self) -> bool;
+    /// The score of `pol` on the world's check episodes.
+    fn check(&self, pol: &mut dyn Policy) -> Result<ClosedLoopScore>;
+    /// Round `round`'s roll-outs (from 1): `pol` acting, the expert instead with probability
+    /// `beta` per step, every step labelled.
+    fn roll(&self, pol: &mut dyn Policy, round: usize, beta: f64, dagger: &DaggerParams) -> Result<RoundRollouts>;
+    /// The teacher's std that aggregated steps carry (the dataset's).
+    fn action_std(&self) -> f32;
+}
+
+impl ClosedLoop for Loop<'_> {
+    fn enabled(&self) -> bool {
+        self.world.is_some()
+    }
+
+    fn check(&self, pol: &mut dyn Policy) -> Result<ClosedLoopScore> {
+        let w = self.world.expect("closed loop enabled");
+        let list = World::eval_list(&w.tasks, self.params.check.episodes_per_task, self.params.check.seed);
+        Ok(score(&self.run(pol, &list, &RunOptions::default())?.results))
+    }
+
+    fn roll(&self, pol: &mut dyn Policy, round: usize, beta: f64, dagger: &DaggerParams) -> Result<RoundRollouts> {
+        let w = self.world.expect("dagger needs the closed loop (checked)");
+        let round_seed = dagger.seed.wrapping_add(round as u64 * 7919);
+        let mut list = World::eval_list(&w.tasks, dagger.episodes_per_task, round_seed);
+        // From round 2 on, `focus` extra roll-outs where the last round's failed.
+        let previous = self.previous.borrow();
+        let extra = if round > 1 { dagger::focus_list(&w.tasks, &previous, dagger.focus, round_seed, list.len()) } else { Vec::new() };
+        drop(previous);
+        list.extend(extra.iter().cloned());
+        let out = self.run(pol, &list, &RunOptions { label: true, expert_mix: beta, mix_seed: dagger.seed ^ round as u64, ..RunOptions::default() })?;
+        let labelled = out.labelled.iter().map(dagger::Rollout::of).collect();
+        let sc = score(&out.results);
+        let mut detail = serde_json::Map::new();
+        detail.insert("rollouts_by_task".into(), json!(report::by_task(&out.results)));
+        detail.insert("focused".into(), json!(extra.len()));
+        *self.previous.borrow_mut() = out.results;
+        Ok(RoundRollouts { labelled, score: sc, count: list.len(), detail })
+    }
+
+    fn action_std(&self) -> f32 {
+        self.world.expect("closed loop enabled").spec.action_std as f32
+    }
+}
+
 /// One epoch's log line.
 pub fn print_epoch(e: &il::EpochLog) {
     let cl = e.closed_loop.map(|c| format!("  closed loop: survival {:.2}, angle {:6.1} deg", c.survival, c.horizon_angle_error_deg)).unwrap_or_default();
@@ -99,8 +164,9 @@ pub fn print_epoch(e: &il::EpochLog) {
     );
 }
 
-/// Trains `pol` on `data`, then `dagger.rounds` DAgger rounds (see the module text). `replica`
-/// is the second model of `train.batch_parts: 2`. `tag` names the instance in log lines.
+/// Trains `pol` on `data`, then `dagger.rounds` DAgger rounds (see the module text) against
+/// `cl`. `replica` is the second model of `train.batch_parts: 2`. `tag` names the instance in
+/// log lines.
 #[allow(clippy::too_many_arguments)]
 pub fn train(
     pol: &mut dyn Policy,
@@ -108,44 +174,37 @@ pub fn train(
     data: Dataset,
     train: &IlParams,
     dagger: &DaggerParams,
-    cl: &Loop,
+    cl: &dyn ClosedLoop,
     seed: u64,
     resume: &Resume,
     tag: &str,
 ) -> Result<Rounds> {
-    ensure!(cl.params.enabled || (train.closed_loop_every == 0 && dagger.rounds == 0), "closed_loop.enabled is false: train.closed_loop_every and dagger.rounds must be 0");
-    ensure!(cl.params.enabled == cl.world.is_some(), "closed_loop.enabled needs the walking world, and only then");
-    let check_list = cl.world.map(|w| World::eval_list(&w.tasks, cl.params.check.episodes_per_task, cl.params.check.seed)).unwrap_or_default();
-    let mut check = |pol: &mut dyn Policy| -> Result<ClosedLoopScore> { Ok(score(&cl.run(pol, &check_list, &RunOptions::default())?.results)) };
+    ensure!(cl.enabled() || (train.closed_loop_every == 0 && dagger.rounds == 0), "the closed loop is off: train.closed_loop_every and dagger.rounds must be 0");
+    let mut check = |pol: &mut dyn Policy| -> Result<ClosedLoopScore> { cl.check(pol) };
     let mut data = data;
     let mut reports: Vec<il::Report> = Vec::new();
     let mut rounds = Vec::new();
-    let mut previous: Vec<EpisodeResult> = Vec::new();
     for round in 0..=dagger.rounds {
         let mut tp = train.clone();
         if round > 0 {
             // Roll the current policy out, label what it visits, aggregate.
-            let w = cl.world.expect("dagger needs the closed loop (checked)");
-            let round_seed = dagger.seed.wrapping_add(round as u64 * 7919);
-            let mut list = World::eval_list(&w.tasks, dagger.episodes_per_task, round_seed);
-            // From round 2 on, `focus` extra roll-outs where the last round's failed.
-            let extra = if round > 1 { dagger::focus_list(&w.tasks, &previous, dagger.focus, round_seed, list.len()) } else { Vec::new() };
-            list.extend(extra.iter().cloned());
             let beta = dagger.beta_of(round);
-            let out = cl.run(pol, &list, &RunOptions { label: true, expert_mix: beta, mix_seed: dagger.seed ^ round as u64, ..RunOptions::default() })?;
-            let added = dagger::aggregate(&mut data, &out.labelled, w.spec.action_std as f32, dagger.min_steps.max(tp.seq_len))?;
-            let sc = score(&out.results);
+            let r = cl.roll(pol, round, beta, dagger)?;
+            let added = dagger::aggregate_rollouts(&mut data, &r.labelled, cl.action_std(), dagger.min_steps.max(tp.seq_len))?;
+            let sc = r.score;
+            let focused = r.detail.get("focused").and_then(Value::as_u64).unwrap_or(0);
             eprintln!(
-                "{tag}: DAgger round {round}: beta {beta:.2}, {} roll-outs ({} focused) survive {:.2} (angle {:.1} deg); added {} episodes, {} steps",
-                list.len(),
-                extra.len(),
-                sc.survival,
-                sc.horizon_angle_error_deg,
-                added.episodes,
-                added.steps
+                "{tag}: DAgger round {round}: beta {beta:.2}, {} roll-outs ({focused} focused) survive {:.2} (angle {:.1} deg); added {} episodes, {} steps",
+                r.count, sc.survival, sc.horizon_angle_error_deg, added.episodes, added.steps
             );
-            rounds.push(json!({"round": round, "beta": beta, "rollouts": sc, "rollouts_by_task": report::by_task(&out.results), "focused": extra.len(), "added": added, "dataset_steps": data.steps.len()}));
-            previous = out.results;
+            let mut row = serde_json::Map::new();
+            row.insert("round".into(), json!(round));
+            row.insert("beta".into(), json!(beta));
+            row.insert("rollouts".into(), json!(sc));
+            row.extend(r.detail);
+            row.insert("added".into(), json!(added));
+            row.insert("dataset_steps".into(), json!(data.steps.len()));
+            rounds.push(Value::Object(row));
             tp.epochs = dagger.epochs_per_round;
         }
         let resume_dir = resume.scratch.join(format!("round{round}"));

@@ -7,7 +7,9 @@
 //! instance; the architecture parameters are the walking `il` stage's (`${il.flygm}`, ...).
 //!
 //! What it does: trains on the dataset (`flypipe_nn::il`, resumable from the job's scratch
-//! folder after a kill), keeps the best-validation epoch, then flies the policy (its mean
+//! folder after a kill), keeps the best-validation epoch, runs `dagger.rounds` DAgger rounds on
+//! flight (`flypipe_rl::imitation::train` with `flypipe_rl::flight::FlightLoop`: the policy
+//! flies, the expert labels every step, the data grow, training goes on), then flies the policy (its mean
 //! action) and the expert on the same `eval` episodes, whose seeds must not be among the
 //! rollouts' (`flypipe_rl::flight`). The closed loop's score counts every step after a
 //! termination at 180 degrees of heading error and the termination distance (a short flight
@@ -18,7 +20,7 @@
 //! step by step), `closed_loop.json` (per episode), `flight_il.json` (what was trained on what,
 //! the closed-loop report per command).
 
-use anyhow::{ensure, Context, Result};
+use anyhow::{ensure, Context};
 use flypipe_dataset::Dataset;
 use flypipe_nn::device::DeviceSpec;
 use flypipe_nn::il::{self, IlParams};
@@ -26,7 +28,9 @@ use flypipe_nn::mlp::MlpConfig;
 use flypipe_nn::models::{self, Variant};
 use flypipe_nn::snn::SnnConfig;
 use flypipe_nn::{checkpoint, Policy};
-use flypipe_rl::flight::{self, FlightEpisodes};
+use flypipe_rl::dagger::DaggerParams;
+use flypipe_rl::flight::{self, FlightEpisodes, FlightLoop};
+use flypipe_rl::imitation::{self, Resume};
 use flypipe_rl::job_setup;
 use flypipe_rl::model_setup::{FlyGmParams, GnnParams, ModelParams, PolicyParams};
 use flypipe_sim::flight::spec::FlightSpec;
@@ -52,6 +56,8 @@ struct Params {
     snn: SnnConfig,
     gnn: GnnParams,
     train: IlParams,
+    /// DAgger rounds on flight (`flypipe_rl::flight::FlightLoop`).
+    dagger: DaggerParams,
     /// The closed-loop evaluation (held-out starts).
     eval: FlightEpisodes,
 }
@@ -95,28 +101,30 @@ fn main() {
             anyhow::bail!("flight_il.params.eval.seed: episode seed {s} also made a rollouts episode; move eval.seed past the rollouts' seeds");
         }
         let num_envs = p.eval.num_envs.max(1);
-        let check_list = FlightEpisodes { episodes_per_command: 1, ..p.eval.clone() }.list(&commands);
-        let mut check = |pol: &mut dyn Policy| -> Result<il::ClosedLoopScore> { Ok(flight::score(&flight::fly(&body, &spec, Some(pol), &check_list, num_envs)?)) };
-
+        let action_std = data.steps.expert_std.first().copied().unwrap_or(0.05);
+        let cl = FlightLoop {
+            body: &body,
+            spec: &spec,
+            commands: commands.clone(),
+            check: FlightEpisodes { episodes_per_command: 1, ..p.eval.clone() }.list(&commands),
+            num_envs,
+            action_std,
+        };
         let inputs: Vec<(&String, Vec<&str>)> = job.inputs.iter().map(|(k, v)| (k, v.iter().map(|i| i.hash.as_str()).collect())).collect();
-        let resume_key = serde_json::to_string(&json!({"params": job.params, "matrix": job.matrix, "inputs": inputs, "env": job.env}))?;
-        let resume_dir = job.scratch_dir.join("round0");
-        std::fs::create_dir_all(&resume_dir)?;
-        let mut opts = il::TrainOptions {
-            resume_dir: Some(&resume_dir),
-            resume_key,
+        let resume = Resume {
+            scratch: &job.scratch_dir,
+            key: serde_json::to_string(&json!({"params": job.params, "matrix": job.matrix, "inputs": inputs, "env": job.env}))?,
             stop_after_epoch: match std::env::var(STOP_ENV) {
                 Ok(v) => Some(v.parse::<usize>().with_context(|| format!("{STOP_ENV}={v}: not an epoch number"))?),
                 Err(_) => None,
             },
-            closed_loop: if p.train.closed_loop_every > 0 { Some(&mut check) } else { None },
-            update_offset: 0,
-            exclude_start: false,
-            replica: replica.as_mut().map(|r| -> &mut dyn Policy { r.as_mut() }),
         };
         let t0 = Instant::now();
-        let report = il::train_with(pol.as_mut(), &data, &p.train, seed, &mut opts, flypipe_rl::imitation::print_epoch, |msg| eprintln!("{tag}: {msg}"))?;
+        let replica = replica.as_mut().map(|r| -> &mut dyn Policy { r.as_mut() });
+        let imitation::Rounds { reports, rounds, .. } = imitation::train(pol.as_mut(), replica, data, &p.train, &p.dagger, &cl, seed, &resume, &tag)?;
         let train_wall = t0.elapsed().as_secs_f64();
+        let report = reports.last().expect("round 0 always runs").clone();
+        let updates: usize = reports.iter().map(|r| r.steps.len()).sum();
 
         let t1 = Instant::now();
         let flown = flight::fly(&body, &spec, Some(pol.as_mut()), &list, num_envs)?;
@@ -128,7 +136,7 @@ fn main() {
 
         let out = job.out_dir();
         checkpoint::save(pol.as_ref(), out, "policy")?;
-        il::write_logs(out, &report)?;
+        il::write_logs_rounds(out, &reports)?;
         flight::write_trajectories(&out.join("trajectories.parquet"), &[("policy", &flown), ("expert", &expert)])?;
         std::fs::write(out.join("closed_loop.json"), serde_json::to_string_pretty(&json!({"policy": flown, "expert": expert}))? + "\n")?;
         let best = &report.epochs[report.best_epoch].val;
@@ -137,8 +145,8 @@ fn main() {
         let horizon_distance = |r: &[flight::FlightRun]| r.iter().map(|r| r.horizon_distance_mm).sum::<f64>() / r.len().max(1) as f64;
         let record = json!({
             "model": name, "seed": seed, "data_source": data_source, "device": p.device, "graph": graph_info, "parameters": n_params,
-            "train_windows": report.windows.0, "val_windows": report.windows.1, "updates": report.steps.len(), "best_epoch": report.best_epoch,
-            "train": serde_json::to_value(&p.train)?, "eval": p.eval, "horizon_steps": spec.task.steps(spec.body.timestep).2,
+            "train_windows": report.windows.0, "val_windows": report.windows.1, "updates": updates, "best_epoch": report.best_epoch,
+            "train": serde_json::to_value(&p.train)?, "dagger": {"params": p.dagger, "rounds": rounds}, "eval": p.eval, "horizon_steps": spec.task.steps(spec.body.timestep).2,
             "val_best": {"loss": best.loss, "kl": best.kl, "mu_mse": best.mu_mse, "log_std_mse": best.log_std_mse},
             "closed_loop": {"policy": flight::by_command(&flown), "expert": flight::by_command(&expert)},
         });
@@ -147,7 +155,7 @@ fn main() {
             "data_source": data_source, "model": name, "seed": seed, "device": p.device, "parameters": n_params,
             "updates": last.updates, "best_epoch": report.best_epoch,
             "val_kl_initial": first.kl, "val_kl_best": best.kl, "val_mu_mse_initial": first.mu_mse, "val_mu_mse_best": best.mu_mse,
-            "train_wall_s": train_wall, "eval_wall_s": eval_wall, "updates_per_s": report.steps.len() as f64 / train_wall.max(1e-9),
+            "train_wall_s": train_wall, "eval_wall_s": eval_wall, "updates_per_s": updates as f64 / train_wall.max(1e-9),
             "closed_loop_success": ps.survival, "closed_loop_horizon_heading_error_deg": ps.horizon_angle_error_deg, "closed_loop_horizon_distance_mm": horizon_distance(&flown),
             "expert_success": es.survival, "expert_horizon_heading_error_deg": es.horizon_angle_error_deg, "expert_horizon_distance_mm": horizon_distance(&expert),
             "episodes": flown.len(),

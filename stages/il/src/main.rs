@@ -108,7 +108,7 @@ fn main() {
         } else {
             None
         };
-        let cl_loop = Loop { world: world.as_ref(), params: cl, threads: job.threads.max(1) };
+        let cl_loop = Loop { world: world.as_ref(), params: cl, threads: job.threads.max(1), previous: Default::default() };
 
         // Resume: a snapshot in the scratch folder (kept by the runner across a killed run of
         // the same cache key) whose key also covers everything the job names; one per round.
