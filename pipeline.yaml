@@ -882,6 +882,10 @@ profiles:
     ppo.train: {actor_lr: 2.0e-5, iterations: 6, segment_iterations: 3}   # 3,072 environment steps per instance … → parameters.md#profiles-demo-ppo-train
     eval.matrix.model: [flygm, flygm_unweighted, rewired, erdos_renyi, mlp, snn, gcn, edgecnn, gat, sage, pna]   # = il.matrix.model
     eval.matrix.seed: [0]
+    # Flight at the demo's IL budget, 600 updates per model as il's: the MLP ~40 s and flies 10 of 12 held-out starts, FlyGM ~5.5 min
+    # and flies none (docs/findings/flight.md, 2026-12-24); lr 1e-3 as the demo's il (the paper's 1e-5 does not fly in 4,220 updates)
+    flight_il.matrix.seed: [0]
+    flight_il.train: {epochs: 2, lr: 1.0e-3, max_sequences_per_epoch: 4800, max_val_sequences: 64}
   paper:                       # real FlyWire v783 at the paper's sizes, on a CUDA GPU machine … → parameters.md#profiles-paper
     fetch.enabled: true
     synthetic.enabled: false

@@ -25,6 +25,7 @@ pub mod dagger;
 pub mod env;
 pub mod evaluation;
 pub mod flight;
+pub mod flight_env;
 pub mod gae;
 pub mod imitation;
 pub mod job_setup;
