@@ -758,6 +758,82 @@ stages:
       eval.seed:         "[0, inf)"
       eval.num_envs:     "[1, inf)"
 
+  flight_ppo:
+    desc: PPO on flight after flight IL for one model and seed (the walking PPO loop on the flight environment, the paper's flight learning rate),
+      the policy flown on the held-out starts before and after, the expert beside it
+    bin: flight_ppo
+    resources: {cpus: 1, mem: 3G, time: "4:00:00"}
+    deps: [flight_il, connectome, controls, flight_rollouts]   # one instance per flight_il instance (same matrix values)
+    env: [flygym, cpu_isa]
+    matrix:
+      model: [flygm, mlp]      # = flight_il.matrix.model
+      seed: [0, 1, 2]          # = flight_il.matrix.seed
+    params:
+      torch_threads: "${il.torch_threads}"
+      device: "${il.device}"
+      value: "${ppo.value}"    # the walking critic
+      eval: "${flight_il.eval}"   # the same held-out starts as after IL
+      episode_seed: 7000       # our choice: training episodes' seeds, apart from the rollouts', DAgger's and the evaluation's (the stage refuses an overlap)
+      train:                   # flypipe_rl::ppo::PpoParams, as ppo.train except where said
+        num_envs: 8
+        rollout_steps: 64      # 8 x 64 = 512 steps per update: ~1/6 of an episode per env (3,000 steps); episodes run on across updates
+        seq_len: 16
+        iterations: 24         # 12,288 environment steps per instance: 4 episodes' worth (our choice, as ppo's; far below flybody's flight training)
+        segment_iterations: 8
+        epochs: 4
+        minibatches: 4
+        gamma: 0.99
+        gae_lambda: 0.95
+        clip: 0.2
+        value_clip: 0.0
+        vf_coef: 0.5
+        ent_coef: 0.0
+        norm_adv: true
+        max_grad_norm: 0.5
+        actor_lr: 1.0e-5       # paper App. "Flight Task": learning rate 1e-5
+        critic_lr: 1.0e-3
+        weight_decay: 0.0
+        decay_on: weights
+        lr_schedule: linear
+        plateau_factor: 0.5
+        plateau_patience: 5
+        plateau_threshold: 1.0e-4
+        min_lr: 0.0
+        target_kl: 0.05
+        critic_warmup: 2
+        kl_to_il: 0.0
+        norm_reward: true
+        reward_clip: 10.0
+        update_obs_norm: true
+    ranges:
+      seed:                     "[0, inf)"
+      episode_seed:             "[0, inf)"
+      train.num_envs:           "[1, inf)"
+      train.rollout_steps:      "[1, inf)"
+      train.seq_len:            "[1, inf)"
+      train.iterations:         "[1, inf)"
+      train.segment_iterations: "[1, inf)"
+      train.epochs:             "[1, inf)"
+      train.minibatches:        "[1, inf)"
+      train.gamma:              "[0, 1]"
+      train.gae_lambda:         "[0, 1]"
+      train.clip:               "(0, inf)"
+      train.value_clip:         "[0, inf)"
+      train.vf_coef:            "[0, inf)"
+      train.ent_coef:           "[0, inf)"
+      train.max_grad_norm:      "(0, inf)"
+      train.actor_lr:           "(0, inf)"
+      train.critic_lr:          "(0, inf)"
+      train.weight_decay:       "[0, inf)"
+      train.plateau_factor:     "(0, 1)"
+      train.plateau_patience:   "[0, inf)"
+      train.plateau_threshold:  "[0, inf)"
+      train.min_lr:             "[0, inf)"
+      train.target_kl:          "[0, inf)"
+      train.critic_warmup:      "[0, inf)"
+      train.kl_to_il:           "[0, inf)"
+      train.reward_clip:        "(0, inf)"
+
   # ---------------------------------------------------------------- snapshots (paper Figs. 4-6: the fly at chosen moments)
   snapshots:
     desc: the fly rendered offscreen (MuJoCo through EGL; Mesa's software renderer without a GPU) at evenly spaced moments of the first episode of chosen
@@ -784,7 +860,7 @@ stages:
     desc: the paper's tables as Markdown and LaTeX (Table 1 after IL + PPO and after IL alone, SNN, ablations, Eval KL and return), the paper's numbers beside
       ours, the best per column in bold, captions naming data source, body, grid, profile and seeds
     bin: tables
-    deps: [eval, eval_expert, il, flight_il]   # every instance of eval, il and flight_il
+    deps: [eval, eval_expert, il, flight_il, flight_ppo]   # every instance of eval, il, flight_il and flight_ppo
     publish: paper-tables
 
   # ---------------------------------------------------------------- figures (paper Figs. 2, 3, 6-8; trajectories)
@@ -793,7 +869,7 @@ stages:
       thorax paths per evaluation condition, Figs. 6a/6c/7 the App. E representation analysis, Fig. 8 coxa kinematics), PNG and SVG with the same bytes on
       every run
     bin: figures
-    deps: [il, ppo, eval, eval_expert, connectome, layout, snapshots, flight_il]   # every instance; connectome: the graph … → parameters.md#figures-deps
+    deps: [il, ppo, eval, eval_expert, connectome, layout, snapshots, flight_il, flight_ppo]   # every instance; connectome: the graph … → parameters.md#figures-deps
     params:
       representation:          # paper App. E (flypipe_repr::Params)
         clip_low: 5.0          # paper App. E: clip to the 5th-95th percentile
@@ -821,7 +897,7 @@ stages:
       stage
     bin: report
     # every instance: their manifests are the provenance
-    deps: [connectome, controls, layout, calibrate, rollouts, il, ppo, eval_expert, eval, snapshots, flight_rollouts, flight_il, tables, figures]
+    deps: [connectome, controls, layout, calibrate, rollouts, il, ppo, eval_expert, eval, snapshots, flight_rollouts, flight_il, flight_ppo, tables, figures]
     experiments: true   # a section per named experiment (experiments/*.yaml) with its last run's metrics, or its command
     publish: report
 
@@ -863,6 +939,8 @@ profiles:
     flight_il.matrix.seed: [0]
     flight_il.train: {epochs: 2, lr: 1.0e-3, max_sequences_per_epoch: 64}   # CI: 8 updates per epoch; a larger lr so that 16 updates move the loss
     flight_il.eval: {episodes_per_command: 2, num_envs: 2}
+    flight_ppo.matrix.seed: [0]
+    flight_ppo.train: {num_envs: 2, rollout_steps: 32, seq_len: 8, iterations: 10, segment_iterations: 5, critic_warmup: 1}   # CI: 640 steps, an episode end and a reset per env
     il.resources: {cpus: 1}      # under Slurm: two one-CPU jobs at a time on a 2-CPU node, as the local runner's -j 2
     ppo.resources: {cpus: 1}
     eval.resources: {cpus: 1}
@@ -886,6 +964,8 @@ profiles:
     # and flies none (docs/findings/flight.md, 2026-12-24); lr 1e-3 as the demo's il (the paper's 1e-5 does not fly in 4,220 updates)
     flight_il.matrix.seed: [0]
     flight_il.train: {epochs: 2, lr: 1.0e-3, max_sequences_per_epoch: 4800, max_val_sequences: 64}
+    flight_ppo.matrix.seed: [0]
+    flight_ppo.train: {iterations: 6, segment_iterations: 3}   # 3,072 environment steps per instance, as the demo's ppo
   paper:                       # real FlyWire v783 at the paper's sizes, on a CUDA GPU machine … → parameters.md#profiles-paper
     fetch.enabled: true
     synthetic.enabled: false

@@ -18,7 +18,13 @@ pub fn model_and_seed(job: &Job) -> Result<(String, u64)> {
 /// The IL policy a later stage starts from: the `il` input's `policy` checkpoint on its graph
 /// (from the `connectome` and `controls` inputs), and the `il` folder.
 pub fn trained_il(job: &Job) -> Result<(PathBuf, Trained)> {
-    let il_dir = job.input("il")?.to_path_buf();
+    trained_from(job, "il")
+}
+
+/// The `policy` checkpoint of the input from `stage` (e.g. `il`, `flight_il`) on its graph, and
+/// that input's folder.
+pub fn trained_from(job: &Job, stage: &str) -> Result<(PathBuf, Trained)> {
+    let il_dir = job.input(stage)?.to_path_buf();
     let trained = Trained::open(&il_dir, "policy", job.input("connectome")?, job.input("controls")?)?;
     Ok((il_dir, trained))
 }

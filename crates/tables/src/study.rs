@@ -19,6 +19,8 @@ pub struct Records {
     pub ils: Vec<Json>,
     /// `flight_il.json` of every `flight_il` instance (none where flight did not run).
     pub flights: Vec<Json>,
+    /// `flight_ppo.json` of every `flight_ppo` instance.
+    pub flight_ppos: Vec<Json>,
     /// The profile the study ran under.
     pub profile: String,
 }
@@ -363,7 +365,7 @@ impl Records {
                 &[],
             )?);
         }
-        tables.extend(crate::flight::flight_table(&self.flights, &self.profile)?);
+        tables.extend(crate::flight::flight_table(&self.flights, &self.flight_ppos, &self.profile)?);
         Ok(tables)
     }
 }
@@ -426,7 +428,7 @@ mod tests {
         let eval = |seed: u64, t4: f64| {
             json!({"model": "mlp", "seed": seed, "data_source": "no connectome", "summary": {"ppo": {"s2": sum(6.0, 2.0, 1.0), "s3": sum(7.0, 2.0, 1.0), "t4": sum(1.0, 0.0, 1.0), "t4_both": sum(t4, 3.0, 0.75), "t7": sum(20.0, 4.0, 0.5)}}})
         };
-        let r = Records { evals: vec![eval(0, 10.0), eval(1, 14.0)], expert, ils: vec![], flights: vec![], profile: "test".into() };
+        let r = Records { evals: vec![eval(0, 10.0), eval(1, 14.0)], expert, ils: vec![], flights: vec![], flight_ppos: vec![], profile: "test".into() };
         let t = r.condition_table("t1", "Table 1.", &["mlp"], "ppo", &[]).unwrap();
         assert_eq!(t.columns, vec!["v=2, ψ=0 (ours 1.00, 0.00)", "v=3, ψ=0 (ours 1.50, 0.00)", "v=3, ψ=4 (ours 1.50, ±1.00)", "v=3, ψ=7 (ours 1.50, 1.75)"]);
         let row = |name: &str| t.groups[0].rows.iter().find(|r| r.metric.starts_with(name)).unwrap().cells.clone();
@@ -455,6 +457,8 @@ mod tests {
             evals: vec![],
             expert: Json::Null,
             ils: vec![il("flygm", 0, [1.0, 0.5], [6.0, 40.0], false), il("flygm", 1, [1.0, 1.0], [4.0, 8.0], true), il("mlp", 0, [1.0, 1.0], [5.0, 12.0], true), json!({"model": "snn", "seed": 0, "closed_loop": null})],
+            flights: vec![],
+            flight_ppos: vec![],
             profile: "test".into(),
         };
         let t = r.imitation_table(&["flygm", "mlp", "snn"]).unwrap().expect("reports present");
@@ -475,7 +479,7 @@ mod tests {
         assert!(t.caption.contains("Runs: mean ± sample std over seeds 0, 1."), "{}", t.caption);
         assert!(t.markdown().contains("Survival from rest"));
         // Records without any report: no table.
-        let none = Records { evals: vec![], expert: Json::Null, ils: vec![json!({"model": "mlp", "closed_loop": null})], flights: vec![], profile: "test".into() };
+        let none = Records { evals: vec![], expert: Json::Null, ils: vec![json!({"model": "mlp", "closed_loop": null})], flights: vec![], flight_ppos: vec![], profile: "test".into() };
         assert!(none.imitation_table(&["mlp"]).unwrap().is_none());
     }
 }

@@ -25,9 +25,10 @@
 //! - `snapshots_{condition}`: strips of the fly rendered offscreen by the `snapshots` stage at
 //!   evenly spaced moments of each listed condition's first episode (the expert and the listed
 //!   policies; paper Figs. 4-6b);
-//! - `trajectories_flight`: flight (issue 38) from the `flight_il` instances: per commanded
-//!   speed the first held-out episode of FlyGM and the MLP (first seed, after flight IL) and the
-//!   expert, top-down and from the side (height), against the reference;
+//! - `trajectories_flight`: flight (issue 38) from the `flight_il` and `flight_ppo` instances:
+//!   per commanded speed the first held-out episode of FlyGM and the MLP (first seed, after IL
+//!   and after IL + PPO) and the expert, top-down and from the side (height), against the
+//!   reference;
 //! - `figures.json`: what each figure shows and its data source.
 
 use anyhow::{Context, Result};
@@ -296,6 +297,9 @@ fn main() {
                 if let Some(i) = flights.iter().filter(|i| model(i) == m).min_by_key(|i| seed(i)) {
                     flyers.push((format!("{label} after IL (seed {})", seed(i)), flight_paths(&i.dir.join("trajectories.parquet"), "policy", horizon)?));
                 }
+                if let Some(i) = job.inputs("flight_ppo").iter().filter(|i| model(i) == m).min_by_key(|i| seed(i)) {
+                    flyers.push((format!("{label} after IL + PPO (seed {})", seed(i)), flight_paths(&i.dir.join("trajectories.parquet"), "policy", horizon)?));
+                }
             }
             flyers.push(("Expert".into(), flight_paths(&first.dir.join("trajectories.parquet"), "expert", horizon)?));
             let mut panels: Vec<(String, Vec<Path2>)> = Vec::new();
@@ -310,7 +314,7 @@ fn main() {
                 }
             }
             let fig = Trajectories {
-                title: format!("Flight paths after flight IL (grey: reference; x: more than 2 cm off, the end; NeuroMechFly with MuJoCo fluid forces, not flybody; {note})"),
+                title: format!("Flight paths (grey: reference; x: more than 2 cm off, the end; NeuroMechFly with MuJoCo fluid forces, not flybody; {note})"),
                 panels,
                 axes: ("x (mm)".into(), "y (mm), top view; z (mm), side view".into()),
             };

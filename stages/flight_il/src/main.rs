@@ -146,7 +146,7 @@ fn main() {
         let record = json!({
             "model": name, "seed": seed, "data_source": data_source, "device": p.device, "graph": graph_info, "parameters": n_params,
             "train_windows": report.windows.0, "val_windows": report.windows.1, "updates": updates, "best_epoch": report.best_epoch,
-            "train": serde_json::to_value(&p.train)?, "dagger": {"params": p.dagger, "rounds": rounds}, "eval": p.eval, "horizon_steps": spec.task.steps(spec.body.timestep).2,
+            "train": serde_json::to_value(&p.train)?, "dagger": {"params": p.dagger, "rounds": rounds}, "eval": p.eval, "horizon_steps": spec.task.steps(spec.body.timestep).2, "duration_s": spec.task.duration, "max_distance_mm": spec.task.max_distance,
             "val_best": {"loss": best.loss, "kl": best.kl, "mu_mse": best.mu_mse, "log_std_mse": best.log_std_mse},
             "closed_loop": {"policy": flight::by_command(&flown), "expert": flight::by_command(&expert)},
         });

@@ -21,7 +21,8 @@ fn main() {
         let ils = job.inputs("il").iter().map(|i| read_json(&i.dir.join("il.json"))).collect::<Result<Vec<_>>>()?;
         let expert = read_json(&job.input("eval_expert")?.join("eval.json"))?;
         let flights = job.inputs("flight_il").iter().map(|i| read_json(&i.dir.join("flight_il.json"))).collect::<Result<Vec<_>>>()?;
-        let records = Records { evals, expert, ils, flights, profile: job.profile.clone() };
+        let flight_ppos = job.inputs("flight_ppo").iter().map(|i| read_json(&i.dir.join("flight_ppo.json"))).collect::<Result<Vec<_>>>()?;
+        let records = Records { evals, expert, ils, flights, flight_ppos, profile: job.profile.clone() };
         let tables = records.tables()?;
         let out = job.out_dir();
         for t in &tables {
