@@ -203,10 +203,21 @@ pub fn differences(study: &Study) -> Vec<Difference> {
         ));
     }
     if let Some(f) = study.of_stage("flight_il").next() {
+        let ppo = match study.of_stage("flight_ppo").next() {
+            Some(p) => format!(
+                "then PPO, actor lr {}, {} environment steps per instance ({} x {} x {}; an episode is 3,000 steps)",
+                text(p.param("/train/actor_lr")),
+                ["/train/num_envs", "/train/rollout_steps", "/train/iterations"].iter().map(|k| p.param(k).and_then(|v| v.as_u64()).unwrap_or(0)).product::<u64>(),
+                text(p.param("/train/num_envs")),
+                text(p.param("/train/rollout_steps")),
+                text(p.param("/train/iterations")),
+            ),
+            None => "no flight PPO in this profile".into(),
+        };
         out.push(diff(
             "Flight training",
             "IL then PPO for FlyGM, learning rate 1e-5 (App. \"Flight Task\"); no flight numbers are printed (Fig. 5b)",
-            format!("IL only (no flight PPO yet), learning rate {}, {} epochs; the models flown on {} held-out starts per command", text(f.param("/train/lr")), text(f.param("/train/epochs")), text(f.param("/eval/episodes_per_command"))),
+            format!("IL at learning rate {}, {} epochs, {ppo}; the models flown on {} held-out starts per command", text(f.param("/train/lr")), text(f.param("/train/epochs")), text(f.param("/eval/episodes_per_command"))),
             false,
         ));
     }
