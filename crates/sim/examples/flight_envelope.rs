@@ -6,7 +6,8 @@
 
 use flypipe_sim::flight::body::{FlightBody, FlightConfig};
 use flypipe_sim::flight::controller::Gains;
-use flypipe_sim::flight::task::{run, FlightCommand, FlightTask};
+use flypipe_sim::flight::episode::run;
+use flypipe_sim::flight::task::{FlightCommand, FlightTask};
 use std::path::PathBuf;
 use std::time::Instant;
 

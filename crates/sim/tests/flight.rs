@@ -54,7 +54,8 @@ fn still_wings_make_no_force_and_a_weaker_right_wing_turns_right() {
 #[test]
 fn the_expert_holds_hover_and_straight_flight_and_open_loop_does_not() {
     use flypipe_sim::flight::controller::Gains;
-    use flypipe_sim::flight::task::{run, FlightCommand, FlightTask};
+    use flypipe_sim::flight::episode::run;
+    use flypipe_sim::flight::task::{FlightCommand, FlightTask};
     let b = body();
     let task = FlightTask::default();
     // Hover, 10 cm/s and the paper's 20 cm/s straight flight.
@@ -74,7 +75,8 @@ fn the_expert_holds_hover_and_straight_flight_and_open_loop_does_not() {
 #[test]
 fn the_observation_has_the_bodys_parts_and_the_reward_follows_the_reference() {
     use flypipe_sim::flight::controller::Gains;
-    use flypipe_sim::flight::task::{reward, run_with, FlightCommand, FlightTask, OBS_DIM};
+    use flypipe_sim::flight::episode::run_with;
+    use flypipe_sim::flight::task::{reward, FlightCommand, FlightTask, OBS_DIM};
     let b = body();
     let task = FlightTask::default();
     let mut steps = 0usize;

@@ -215,3 +215,20 @@ impl<'a> FlightEpisode<'a> {
         }
     }
 }
+
+/// Flies one episode of `cmd` from the start seeded by `seed`, the expert at the wings.
+pub fn run(body: &FlightBody, gains: &Gains, task: &FlightTask, cmd: FlightCommand, seed: u64) -> Result<FlightMetrics> {
+    run_with(body, gains, task, cmd, seed, |_, _| {})
+}
+
+/// [`run`], handing every control step's observation (before the step) and reward (after it)
+/// to `on_step`.
+pub fn run_with(body: &FlightBody, gains: &Gains, task: &FlightTask, cmd: FlightCommand, seed: u64, mut on_step: impl FnMut(&[f32], f64)) -> Result<FlightMetrics> {
+    let mut ep = FlightEpisode::new(body, gains, task, cmd, seed)?;
+    while !ep.done() {
+        let obs = ep.observe();
+        let out = ep.step(Drive::Expert)?;
+        on_step(&obs, out.reward);
+    }
+    Ok(ep.metrics())
+}

@@ -12,8 +12,8 @@
 //! - [`forces`]: the mean lift, thrust and torques over whole beats ([`forces::mean_wrench`]);
 //! - [`free`]: the body free in the air, its state as a controller reads it ([`free::FreeFlight`]);
 //! - [`controller`]: the expert, feedback to the stroke's modulations ([`controller::Controller`]);
-//! - [`task`]: the flight task (start, reference, termination) and its metrics ([`task::run`]);
-//! - [`episode`]: one episode stepped by the expert or a policy ([`episode::FlightEpisode`]);
+//! - [`task`]: the flight task (start, reference, termination) and its metrics;
+//! - [`episode`]: one episode stepped by the expert or a policy ([`episode::FlightEpisode`], [`episode::run`]);
 //! - [`spec`]: the set-up a flight dataset was made under (`flight.json`);
 //! - [`action`]: the policy's action, the generator's modulations normalised ([`action::ACT_DIM`]).
 //!

@@ -19,12 +19,8 @@
 //! has 104. The reward ([`reward`]) is flybody's: the product of a centre-of-mass tolerance and
 //! an orientation tolerance.
 
-use super::body::FlightBody;
-use super::controller::Gains;
-use super::episode::{Drive, FlightEpisode};
 use super::free::FreeFlight;
 use super::quat;
-use anyhow::Result;
 
 /// Reference frames the observation looks ahead (flybody's flight task: 6).
 pub const REF_FRAMES: usize = 6;
@@ -166,21 +162,4 @@ pub fn observe(f: &FreeFlight, accel_world: [f64; 3], ref_pos: [f64; 3], ref_hea
         o.extend(r.map(|x| x as f32));
     }
     o
-}
-
-/// Flies one episode of `cmd` from the start seeded by `seed`, the expert at the wings.
-pub fn run(body: &FlightBody, gains: &Gains, task: &FlightTask, cmd: FlightCommand, seed: u64) -> Result<FlightMetrics> {
-    run_with(body, gains, task, cmd, seed, |_, _| {})
-}
-
-/// [`run`], handing every control step's observation (before the step) and reward (after it)
-/// to `on_step`.
-pub fn run_with(body: &FlightBody, gains: &Gains, task: &FlightTask, cmd: FlightCommand, seed: u64, mut on_step: impl FnMut(&[f32], f64)) -> Result<FlightMetrics> {
-    let mut ep = FlightEpisode::new(body, gains, task, cmd, seed)?;
-    while !ep.done() {
-        let obs = ep.observe();
-        let out = ep.step(Drive::Expert)?;
-        on_step(&obs, out.reward);
-    }
-    Ok(ep.metrics())
 }
