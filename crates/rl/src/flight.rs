@@ -44,6 +44,18 @@ impl FlightEpisodes {
     }
 }
 
+/// The distinct commands of a flight dataset's episodes, in their first episode's order.
+pub fn commands(episodes: &[flypipe_dataset::Episode]) -> Vec<FlightCommand> {
+    let mut out: Vec<FlightCommand> = Vec::new();
+    for e in episodes {
+        let c = FlightCommand { speed: e.cmd_speed as f64, yaw_rate: e.cmd_yaw_rate as f64 };
+        if !out.contains(&c) {
+            out.push(c);
+        }
+    }
+    out
+}
+
 /// One flown episode.
 #[derive(Debug, Clone, Serialize)]
 pub struct FlightRun {

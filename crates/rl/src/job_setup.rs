@@ -29,6 +29,24 @@ pub fn trained_from(job: &Job, stage: &str) -> Result<(PathBuf, Trained)> {
     Ok((il_dir, trained))
 }
 
+/// What identifies a job's run beyond the training parameters, for its resume snapshot: its
+/// parameters, matrix values, input hashes and environment facts (JSON). A snapshot written
+/// under another key is ignored.
+pub fn resume_key(job: &Job) -> Result<String> {
+    let inputs: Vec<(&String, Vec<&str>)> = job.inputs.iter().map(|(k, v)| (k, v.iter().map(|i| i.hash.as_str()).collect())).collect();
+    Ok(serde_json::to_string(&serde_json::json!({"params": job.params, "matrix": job.matrix, "inputs": inputs, "env": job.env}))?)
+}
+
+/// The test hook `var` (e.g. `FLYPIPE_PPO_STOP_AFTER_SEGMENT=k`): stop right after snapshot
+/// `k` of the loop's `what` (`an epoch`, `a segment`), as a killed run would; `None` when unset.
+pub fn stop_after(var: &str, what: &str) -> Result<Option<usize>> {
+    use anyhow::Context;
+    match std::env::var(var) {
+        Ok(v) => Ok(Some(v.parse::<usize>().with_context(|| format!("{var}={v}: not {what} number"))?)),
+        Err(_) => Ok(None),
+    }
+}
+
 /// What the walking world is built from, as the rollouts were made.
 pub struct WorldInputs {
     /// flygym's data files under the project.

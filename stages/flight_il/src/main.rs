@@ -34,7 +34,6 @@ use flypipe_rl::imitation::{self, Resume};
 use flypipe_rl::job_setup;
 use flypipe_rl::model_setup::{FlyGmParams, GnnParams, ModelParams, PolicyParams};
 use flypipe_sim::flight::spec::FlightSpec;
-use flypipe_sim::flight::task::FlightCommand;
 use serde::Deserialize;
 use serde_json::json;
 use std::time::Instant;
@@ -88,13 +87,7 @@ fn main() {
         eprintln!("{tag}: {n_params} parameters, {} steps of {} episodes", data.steps.len(), data.episodes.len());
 
         // Held-out starts: none of the evaluation's seeds made a training or validation episode.
-        let mut commands: Vec<FlightCommand> = Vec::new();
-        for e in &data.episodes {
-            let c = FlightCommand { speed: e.cmd_speed as f64, yaw_rate: e.cmd_yaw_rate as f64 };
-            if !commands.contains(&c) {
-                commands.push(c);
-            }
-        }
+        let commands = flight::commands(&data.episodes);
         let list = p.eval.list(&commands);
         let used: std::collections::BTreeSet<i64> = data.episodes.iter().map(|e| e.seed).collect();
         if let Some((_, s)) = list.iter().find(|(_, s)| used.contains(&(*s as i64))) {
@@ -110,15 +103,7 @@ fn main() {
             num_envs,
             action_std,
         };
-        let inputs: Vec<(&String, Vec<&str>)> = job.inputs.iter().map(|(k, v)| (k, v.iter().map(|i| i.hash.as_str()).collect())).collect();
-        let resume = Resume {
-            scratch: &job.scratch_dir,
-            key: serde_json::to_string(&json!({"params": job.params, "matrix": job.matrix, "inputs": inputs, "env": job.env}))?,
-            stop_after_epoch: match std::env::var(STOP_ENV) {
-                Ok(v) => Some(v.parse::<usize>().with_context(|| format!("{STOP_ENV}={v}: not an epoch number"))?),
-                Err(_) => None,
-            },
-        };
+        let resume = Resume { scratch: &job.scratch_dir, key: job_setup::resume_key(job)?, stop_after_epoch: job_setup::stop_after(STOP_ENV, "an epoch")? };
         let t0 = Instant::now();
         let replica = replica.as_mut().map(|r| -> &mut dyn Policy { r.as_mut() });
         let imitation::Rounds { reports, rounds, .. } = imitation::train(pol.as_mut(), replica, data, &p.train, &p.dagger, &cl, seed, &resume, &tag)?;

@@ -17,7 +17,7 @@
 //! Resumable as the walking `ppo` stage (snapshot and checkpoints in the job's scratch folder;
 //! `FLYPIPE_PPO_STOP_AFTER_SEGMENT=k` stops right after segment k's snapshot, for tests).
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use flypipe_nn::critic::{ValueConfig, ValueNet};
 use flypipe_nn::device::DeviceSpec;
 use flypipe_nn::{checkpoint, Policy};
@@ -27,7 +27,6 @@ use flypipe_rl::flight_env::FlightVecEnv;
 use flypipe_rl::job_setup;
 use flypipe_rl::ppo::{self, Models, PpoParams, TrainOptions};
 use flypipe_sim::flight::spec::FlightSpec;
-use flypipe_sim::flight::task::FlightCommand;
 use flypipe_stage::write_json;
 use serde::Deserialize;
 use serde_json::json;
@@ -69,13 +68,7 @@ fn main() {
         let body = spec.build_body(&flypipe_sim::flygym_data_dir(&job.project_dir)?)?;
         let data_source = trained.data_source(flypipe_sim::flight::spec::DATA_SOURCE)?;
         let episodes = flypipe_dataset::read_episodes(&data_dir.join("episodes.parquet"))?;
-        let mut tasks: Vec<FlightCommand> = Vec::new();
-        for e in &episodes {
-            let c = FlightCommand { speed: e.cmd_speed as f64, yaw_rate: e.cmd_yaw_rate as f64 };
-            if !tasks.contains(&c) {
-                tasks.push(c);
-            }
-        }
+        let tasks = flight::commands(&episodes);
         // Held out: neither the rollouts' nor PPO's episodes share a seed with the evaluation.
         let list = p.eval.list(&tasks);
         let used: std::collections::BTreeSet<u64> = episodes.iter().map(|e| e.seed as u64).collect();
@@ -91,12 +84,8 @@ fn main() {
 
         let scratch = &job.scratch_dir;
         let ckpt_dir = scratch.join("checkpoints");
-        let inputs: Vec<(&String, Vec<&str>)> = job.inputs.iter().map(|(k, v)| (k, v.iter().map(|i| i.hash.as_str()).collect())).collect();
-        let resume_key = serde_json::to_string(&json!({"params": job.params, "matrix": job.matrix, "inputs": inputs, "env": job.env}))?;
-        let stop_after_segment = match std::env::var(STOP_ENV) {
-            Ok(v) => Some(v.parse::<usize>().with_context(|| format!("{STOP_ENV}={v}: not a segment number"))?),
-            Err(_) => None,
-        };
+        let resume_key = job_setup::resume_key(job)?;
+        let stop_after_segment = job_setup::stop_after(STOP_ENV, "a segment")?;
         let opts = TrainOptions { checkpoint_dir: Some(&ckpt_dir), resume_dir: Some(scratch), resume_key, stop_after_segment };
         let mut make_env = || -> Result<Box<dyn VecEnvironment + '_>> { Ok(Box::new(FlightVecEnv::new(&body, &spec, tasks.clone(), p.train.num_envs, episode_seed)?)) };
         let t1 = Instant::now();

@@ -112,15 +112,7 @@ fn main() {
 
         // Resume: a snapshot in the scratch folder (kept by the runner across a killed run of
         // the same cache key) whose key also covers everything the job names; one per round.
-        let inputs: Vec<(&String, Vec<&str>)> = job.inputs.iter().map(|(k, v)| (k, v.iter().map(|i| i.hash.as_str()).collect())).collect();
-        let resume = Resume {
-            scratch: &job.scratch_dir,
-            key: serde_json::to_string(&json!({"params": job.params, "matrix": job.matrix, "inputs": inputs, "env": job.env}))?,
-            stop_after_epoch: match std::env::var(STOP_ENV) {
-                Ok(v) => Some(v.parse::<usize>().with_context(|| format!("{STOP_ENV}={v}: not an epoch number"))?),
-                Err(_) => None,
-            },
-        };
+        let resume = Resume { scratch: &job.scratch_dir, key: job_setup::resume_key(job)?, stop_after_epoch: job_setup::stop_after(STOP_ENV, "an epoch")? };
         let t0 = Instant::now();
         let original_val = il::validation_windows(&data, &p.train)?;
         let tag = format!("il[{name}, seed {seed}]");

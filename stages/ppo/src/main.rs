@@ -118,12 +118,8 @@ fn main() {
         // Training.
         let scratch = &job.scratch_dir;
         let ckpt_dir = scratch.join("checkpoints");
-        let inputs: Vec<(&String, Vec<&str>)> = job.inputs.iter().map(|(k, v)| (k, v.iter().map(|i| i.hash.as_str()).collect())).collect();
-        let resume_key = serde_json::to_string(&json!({"params": job.params, "matrix": job.matrix, "inputs": inputs, "env": job.env}))?;
-        let stop_after_segment = match std::env::var(STOP_ENV) {
-            Ok(v) => Some(v.parse::<usize>().with_context(|| format!("{STOP_ENV}={v}: not a segment number"))?),
-            Err(_) => None,
-        };
+        let resume_key = job_setup::resume_key(job)?;
+        let stop_after_segment = job_setup::stop_after(STOP_ENV, "a segment")?;
         let opts = TrainOptions { checkpoint_dir: Some(&ckpt_dir), resume_dir: Some(scratch), resume_key, stop_after_segment };
         let n = p.train.num_envs;
         let train_seed = seed.wrapping_mul(0x9e37_79b9).wrapping_add(17);
