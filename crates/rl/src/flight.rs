@@ -115,10 +115,13 @@ pub fn fly_with(body: &FlightBody, spec: &FlightSpec, mut pol: Option<&mut dyn P
         if let Some(p) = pol.as_mut() {
             p.reset();
         }
-        let mut last: Vec<Vec<f32>> = eps.iter().map(|e| e.observe()).collect();
+        // Each episode's latest observation (an ended one keeps its last row in the batch); the
+        // expert alone needs none unless its steps are labelled.
+        let observing = pol.is_some() || opts.label;
+        let mut last: Vec<Vec<f32>> = vec![vec![0.0; OBS_DIM]; eps.len()];
         while eps.iter().any(|e| !e.done()) {
             for (e, o) in eps.iter().zip(last.iter_mut()) {
-                if !e.done() {
+                if observing && !e.done() {
                     *o = e.observe();
                 }
             }
