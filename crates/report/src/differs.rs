@@ -203,9 +203,12 @@ pub fn differences(study: &Study) -> Vec<Difference> {
         ));
     }
     if let Some(f) = study.of_stage("flight_il").next() {
+        // Control steps of a flight episode, from the rollouts' task.
+        let horizon = study.of_stage("flight_rollouts").next().and_then(|r| Some((r.param("/task/duration")?.as_f64()? / r.param("/task/control_step")?.as_f64()?).round() as u64));
+        let horizon = horizon.map(|h| format!("an episode is {} steps", thousands(h))).unwrap_or_else(|| "episode length not recorded".into());
         let ppo = match study.of_stage("flight_ppo").next() {
             Some(p) => format!(
-                "then PPO, actor lr {}, {} environment steps per instance ({} x {} x {}; an episode is 3,000 steps)",
+                "then PPO, actor lr {}, {} environment steps per instance ({} x {} x {}; {horizon})",
                 text(p.param("/train/actor_lr")),
                 ["/train/num_envs", "/train/rollout_steps", "/train/iterations"].iter().map(|k| p.param(k).and_then(|v| v.as_u64()).unwrap_or(0)).product::<u64>(),
                 text(p.param("/train/num_envs")),

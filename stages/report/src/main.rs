@@ -21,13 +21,17 @@ use flypipe_stage::{read_json, write_json};
 use flypipe_tables::Table;
 use serde_json::json;
 
-/// The study's stages, in pipeline order: the provenance section lists their instances so.
-const STAGES: [&str; 13] = ["fetch", "synthetic", "connectome", "controls", "layout", "calibrate", "rollouts", "il", "ppo", "eval_expert", "eval", "snapshots", "tables"];
+/// The study's stages, in pipeline order: the provenance section lists their instances so;
+/// any other stage the report depends on follows them (by name), then `figures`.
+const STAGES: [&str; 16] = [
+    "fetch", "synthetic", "connectome", "controls", "layout", "calibrate", "rollouts", "il", "ppo", "eval_expert", "eval", "flight_rollouts", "flight_il", "flight_ppo", "snapshots", "tables",
+];
 
 fn main() {
     flypipe_stage::run(|job| {
+        let others = job.inputs.keys().map(String::as_str).filter(|k| !STAGES.contains(k) && *k != "figures" && !k.starts_with("experiment:"));
         let mut instances = Vec::new();
-        for stage in STAGES.iter().copied().chain(["figures"]) {
+        for stage in STAGES.iter().copied().chain(others).chain(["figures"]) {
             for i in job.inputs(stage) {
                 instances.push(Provenance::of_output_dir(&i.dir)?);
             }
