@@ -834,6 +834,27 @@ stages:
       train.kl_to_il:           "[0, inf)"
       train.reward_clip:        "(0, inf)"
 
+  flight_snapshots:
+    desc: the flying fly rendered offscreen (MuJoCo through EGL) at evenly spaced moments of the first held-out episode of one straight-flight command,
+      for the listed models and the expert (paper Fig. 5b); the figures stage lays out the strip. NeuroMechFly with MuJoCo fluid forces, not flybody
+    bin: flight_snapshots
+    deps: [flight_rollouts, flight_il, flight_ppo]   # flight.json: the body and the task; every flight_il and flight_ppo instance (trajectories.parquet: qpos per step)
+    env: [flygym]
+    params:
+      models: [flygm, mlp]     # our choice: FlyGM and the MLP (first seed each), beside the expert
+      checkpoint: ppo          # after IL + PPO, as the walking strips (il: after flight IL)
+      speed_mm_s: 200.0        # paper Fig. 5b: straight flight at 20 cm/s (one of flight_rollouts.commands)
+      frames: 6                # our choice: moments over the 0.6 s episode, first to last step (~26 wing beats apart)
+      size: [320, 240]         # our choice: pixels per frame, as the walking strips
+      camera: {distance: 6.5, azimuth_deg: 90, elevation_deg: -15}   # our choice: mm from the centre of mass, from the fly's left side, slightly above
+    ranges:
+      speed_mm_s:           "[0, inf)"
+      frames:               "[1, inf)"
+      size:                 "[1, inf)"
+      camera.distance:      "(0, inf)"
+      camera.azimuth_deg:   "[-360, 360]"
+      camera.elevation_deg: "[-90, 90]"
+
   # ---------------------------------------------------------------- snapshots (paper Figs. 4-6: the fly at chosen moments)
   snapshots:
     desc: the fly rendered offscreen (MuJoCo through EGL; Mesa's software renderer without a GPU) at evenly spaced moments of the first episode of chosen
@@ -869,7 +890,7 @@ stages:
       thorax paths per evaluation condition, Figs. 6a/6c/7 the App. E representation analysis, Fig. 8 coxa kinematics), PNG and SVG with the same bytes on
       every run
     bin: figures
-    deps: [il, ppo, eval, eval_expert, connectome, layout, snapshots, flight_il, flight_ppo]   # every instance; connectome: the graph … → parameters.md#figures-deps
+    deps: [il, ppo, eval, eval_expert, connectome, layout, snapshots, flight_il, flight_ppo, flight_snapshots]   # every instance; connectome: the graph … → parameters.md#figures-deps
     params:
       representation:          # paper App. E (flypipe_repr::Params)
         clip_low: 5.0          # paper App. E: clip to the 5th-95th percentile
@@ -897,7 +918,7 @@ stages:
       stage
     bin: report
     # every instance: their manifests are the provenance
-    deps: [connectome, controls, layout, calibrate, rollouts, il, ppo, eval_expert, eval, snapshots, flight_rollouts, flight_il, flight_ppo, tables, figures]
+    deps: [connectome, controls, layout, calibrate, rollouts, il, ppo, eval_expert, eval, snapshots, flight_rollouts, flight_il, flight_ppo, flight_snapshots, tables, figures]
     experiments: true   # a section per named experiment (experiments/*.yaml) with its last run's metrics, or its command
     publish: report
 

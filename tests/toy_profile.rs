@@ -147,6 +147,17 @@ print(n)
     for c in ["table1_v3_psi0", "gait_initiation", "turning_demo", "composite"] {
         assert!(p.path().join("figures").join(format!("snapshots_{c}.png")).exists(), "snapshots_{c} not published");
     }
+    // Flight's strip (Fig. 5b): the expert and both models, the fly in every frame, published.
+    let fkey = p.lock()["instances"]["flight_snapshots"]["key"].as_str().unwrap().to_string();
+    let fdir = p.entry(&fkey).join("out");
+    let rec: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(fdir.join("snapshots.json")).unwrap()).unwrap();
+    assert!(rec["data_source"].as_str().unwrap().contains("not flybody"), "{}", rec["data_source"]);
+    let who: Vec<&str> = rec["strips"].as_array().unwrap().iter().map(|s| s["who"].as_str().unwrap()).collect();
+    assert_eq!(who, ["expert", "flygm", "mlp"]);
+    for f in rec["strips"].as_array().unwrap().iter().flat_map(|s| s["frames"].as_array().unwrap()) {
+        assert!(f["file"].is_null() || (fdir.join(f["file"].as_str().unwrap()).exists() && f["fly_coverage"].as_f64().unwrap() > 0.03), "{f}");
+    }
+    assert!(p.path().join("figures").join("snapshots_flight.png").exists(), "snapshots_flight not published");
 
     report_opens_in_a_browser(&p.path().join("report"));
 }

@@ -10,9 +10,12 @@
 //! forward kinematics (no dynamics: a snapshot is a pose) and renders it from a free camera that
 //! looks at the thorax ([`Camera`]), and once more without the fly to measure how much of the
 //! frame it fills ([`Frame::fly_coverage`]). [`Frame::write_png`] writes 8-bit RGB, no compression
-//! options that vary: the same pose gives the same bytes on every run.
+//! options that vary: the same pose gives the same bytes on every run. [`strip`] renders one
+//! recorded episode at evenly spaced moments (the snapshot strips).
 
 #![deny(missing_docs)]
+
+pub mod strip;
 
 use anyhow::{anyhow, ensure, Context, Result};
 use mujoco_rs::prelude::*;

@@ -46,3 +46,40 @@ fn tempfile_dir() -> PathBuf {
     std::fs::create_dir_all(&d).unwrap();
     d
 }
+
+/// The flight body in the air (issue 38, paper Fig. 5b): a strip of an expert flight shows the
+/// fly in every frame, the wing beat moves the pixels between moments, a moment after the
+/// episode's last step has no frame, and a short episode is not counted as surviving.
+#[test]
+fn a_flight_strip_shows_the_flying_fly_and_marks_the_end() {
+    use flypipe_render::strip;
+    use flypipe_sim::flight::body::{FlightBody, FlightConfig};
+    use flypipe_sim::flight::controller::Gains;
+    use flypipe_sim::flight::episode::{Drive, FlightEpisode};
+    use flypipe_sim::flight::task::{FlightCommand, FlightTask};
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let body = FlightBody::build(&flypipe_sim::flygym_data_dir(&root).unwrap(), &FlightConfig::default()).unwrap();
+    let task = FlightTask { duration: 0.01, ..FlightTask::default() };
+    let mut ep = FlightEpisode::new(&body, &Gains::default(), &task, FlightCommand { speed: 200.0, yaw_rate: 0.0 }, 3).unwrap();
+    while !ep.done() {
+        ep.step(Drive::Expert).unwrap();
+    }
+    let qpos: Vec<Vec<f64>> = ep.trace.iter().map(|p| p.qpos.clone()).collect();
+    let com: Vec<[f64; 3]> = ep.trace.iter().map(|p| p.com).collect();
+    assert_eq!(qpos.len(), 50);
+    let poses = strip::Poses { qpos: &qpos, lookat: &com, heading: ep.trace[0].ref_heading };
+    let mut snap = Snapshotter::new(&body.model, 160, 120).unwrap();
+    let dir = tempfile_dir().join("flight");
+    std::fs::create_dir_all(dir.join("frames")).unwrap();
+    let cam = Camera { distance: 6.5, azimuth_deg: 90.0, elevation_deg: -15.0 };
+    // Steps 0 and 11 are half a wing beat apart (218 Hz at 0.2 ms per step); 60 is past the end.
+    let s = strip::render(&mut snap, &dir, "expert", "Expert", "expert", "flight", &poses, &[0, 11, 60], 100, 0.2, &cam).unwrap();
+    assert!(!s.survived && s.steps_run == 50, "50 of 100 steps is not surviving");
+    assert!(s.frames[2].ended && s.frames[2].file.is_none(), "{:?}", s.frames[2]);
+    for f in &s.frames[..2] {
+        assert!(f.fly_coverage.unwrap() > 0.03, "a frame without the fly: {f:?}");
+    }
+    let bytes = |k: usize| std::fs::read(dir.join(s.frames[k].file.as_ref().unwrap())).unwrap();
+    assert_ne!(bytes(0), bytes(1), "the wings beat between the two moments");
+    assert!((s.frames[1].t_ms - 2.4).abs() < 1e-12, "t = (step + 1) x dt: {}", s.frames[1].t_ms);
+}

@@ -60,8 +60,8 @@ pub const OUTLINE: &[SectionSpec] = &[
         id: "flight",
         title: "Flight",
         paper: "Sec. 4, Fig. 5b; App. \"Flight Task\"",
-        what: "Straight flight at commanded speeds (the paper's 20 cm/s among them) on NeuroMechFly with MuJoCo fluid forces and our flight controller as the expert (not flybody's body or expert): each model after flight IL beside the expert on the same held-out starts, and their paths.",
-        figures: &["trajectories_flight"],
+        what: "Straight flight at commanded speeds (the paper's 20 cm/s among them) on NeuroMechFly with MuJoCo fluid forces and our flight controller as the expert (not flybody's body or expert): each model after flight IL and after IL + PPO beside the expert on the same held-out starts, their paths, and the flying fly rendered along one held-out episode (paper Fig. 5b; the wings drawn as the fluid ellipsoids the forces act on).",
+        figures: &["trajectories_flight", "snapshots_flight"],
         tables: &["table_flight"],
     },
     SectionSpec {

@@ -258,26 +258,33 @@ pub fn by_command(runs: &[FlightRun]) -> Vec<serde_json::Value> {
 
 /// Writes every run's steps as `path` (Parquet): `flyer` (e.g. `policy`, `expert`),
 /// `episode` (its index in the list), `speed_mm_s`, `yaw_rate_rad_s`, `seed`, `step`, the
-/// centre of mass `x`, `y`, `z` and the reference `ref_x`, `ref_y`, `ref_z` (mm).
+/// centre of mass `x`, `y`, `z` and the reference `ref_x`, `ref_y`, `ref_z` (mm), the reference
+/// heading `ref_heading_rad`, and the pose `qpos_0` ... (MuJoCo's `qpos`, for the snapshots).
 pub fn write_trajectories(path: &std::path::Path, flyers: &[(&str, &[FlightRun])]) -> Result<()> {
     use flypipe_nn::logs::{f64s, i64s, write_parquet};
     let rows = || flyers.iter().flat_map(|(name, runs)| runs.iter().enumerate().flat_map(move |(i, r)| r.trace.iter().enumerate().map(move |(k, p)| (*name, i, r, k, p))));
+    let nq = rows().next().map_or(0, |(.., p)| p.qpos.len());
+    ensure!(rows().all(|(.., p)| p.qpos.len() == nq), "{}: the flights' poses differ in length", path.display());
     let names: Vec<String> = rows().map(|(n, ..)| n.to_string()).collect();
-    let cols: Vec<(&str, arrow_array::ArrayRef)> = vec![
-        ("flyer", std::sync::Arc::new(arrow_array::StringArray::from(names))),
-        ("episode", i64s(rows().map(|(_, i, ..)| i))),
-        ("speed_mm_s", f64s(rows().map(|(_, _, r, ..)| r.command.speed))),
-        ("yaw_rate_rad_s", f64s(rows().map(|(_, _, r, ..)| r.command.yaw_rate))),
-        ("seed", i64s(rows().map(|(_, _, r, ..)| r.seed as usize))),
-        ("step", i64s(rows().map(|(_, _, _, k, _)| k))),
-        ("x", f64s(rows().map(|(.., p)| p.com[0]))),
-        ("y", f64s(rows().map(|(.., p)| p.com[1]))),
-        ("z", f64s(rows().map(|(.., p)| p.com[2]))),
-        ("ref_x", f64s(rows().map(|(.., p)| p.reference[0]))),
-        ("ref_y", f64s(rows().map(|(.., p)| p.reference[1]))),
-        ("ref_z", f64s(rows().map(|(.., p)| p.reference[2]))),
+    let mut cols: Vec<(String, arrow_array::ArrayRef)> = vec![
+        ("flyer".into(), std::sync::Arc::new(arrow_array::StringArray::from(names))),
+        ("episode".into(), i64s(rows().map(|(_, i, ..)| i))),
+        ("speed_mm_s".into(), f64s(rows().map(|(_, _, r, ..)| r.command.speed))),
+        ("yaw_rate_rad_s".into(), f64s(rows().map(|(_, _, r, ..)| r.command.yaw_rate))),
+        ("seed".into(), i64s(rows().map(|(_, _, r, ..)| r.seed as usize))),
+        ("step".into(), i64s(rows().map(|(_, _, _, k, _)| k))),
+        ("x".into(), f64s(rows().map(|(.., p)| p.com[0]))),
+        ("y".into(), f64s(rows().map(|(.., p)| p.com[1]))),
+        ("z".into(), f64s(rows().map(|(.., p)| p.com[2]))),
+        ("ref_x".into(), f64s(rows().map(|(.., p)| p.reference[0]))),
+        ("ref_y".into(), f64s(rows().map(|(.., p)| p.reference[1]))),
+        ("ref_z".into(), f64s(rows().map(|(.., p)| p.reference[2]))),
+        ("ref_heading_rad".into(), f64s(rows().map(|(.., p)| p.ref_heading))),
     ];
-    write_parquet(path, cols)
+    for q in 0..nq {
+        cols.push((format!("qpos_{q}"), f64s(rows().map(move |(.., p)| p.qpos[q]))));
+    }
+    write_parquet(path, cols.iter().map(|(n, c)| (n.as_str(), c.clone())).collect())
 }
 
 #[cfg(test)]

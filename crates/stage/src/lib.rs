@@ -45,6 +45,24 @@ pub struct Input {
     pub hash: String,
 }
 
+impl Input {
+    /// Its matrix value `model` (`?` for an instance without one).
+    pub fn model(&self) -> &str {
+        self.matrix.get("model").and_then(|v| v.as_str()).unwrap_or("?")
+    }
+
+    /// Its matrix value `seed` (0 for an instance without one).
+    pub fn seed(&self) -> u64 {
+        self.matrix.get("seed").and_then(|v| v.as_u64()).unwrap_or(0)
+    }
+
+    /// Among `inputs`, the instance of `model` with the lowest seed (what a figure of "the first
+    /// seed" draws).
+    pub fn first_seed<'a>(inputs: &'a [Input], model: &str) -> Option<&'a Input> {
+        inputs.iter().filter(|i| i.model() == model).min_by_key(|i| i.seed())
+    }
+}
+
 /// Everything the runner tells one stage instance.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Job {

@@ -29,6 +29,9 @@
 //!   per commanded speed the first held-out episode of FlyGM and the MLP (first seed, after IL
 //!   and after IL + PPO) and the expert, top-down and from the side (height), against the
 //!   reference;
+//! - `snapshots_flight`: Fig. 5b, the flying fly rendered by `flight_snapshots` along the first
+//!   held-out episode of its straight-flight command (the expert and the listed
+//!   policies);
 //! - `figures.json`: what each figure shows and its data source.
 
 use anyhow::{Context, Result};
@@ -52,25 +55,17 @@ const TOPOLOGIES: [(&str, &str); 4] = [("flygm", "FlyGM"), ("erdos_renyi", "ER-R
 /// Models whose paths are drawn (the expert is added).
 const PATH_MODELS: [(&str, &str); 2] = [("flygm", "FlyGM"), ("mlp", "MLP")];
 
-fn model(i: &Input) -> String {
-    i.matrix.get("model").and_then(|v| v.as_str()).unwrap_or("?").to_string()
-}
-
-fn seed(i: &Input) -> u64 {
-    i.matrix.get("seed").and_then(|v| v.as_u64()).unwrap_or(0)
-}
-
 
 /// Per model, the `(x, y)` series of each seed from `file` in that stage's instances.
 fn runs(inputs: &[Input], file: &str, x: &str, y: &str, w: usize) -> Result<BTreeMap<String, Vec<(Vec<f64>, Vec<f64>)>>> {
     let mut out: BTreeMap<String, Vec<(Vec<f64>, Vec<f64>)>> = BTreeMap::new();
     let mut sorted: Vec<&Input> = inputs.iter().collect();
-    sorted.sort_by_key(|i| (model(i), seed(i)));
+    sorted.sort_by_key(|i| (i.model().to_string(), i.seed()));
     for i in sorted {
         let path = i.dir.join(file);
         let c = Columns::read(&path)?;
         let (xs, ys) = (c.get(x).with_context(|| path.display().to_string())?, c.get(y).with_context(|| path.display().to_string())?);
-        out.entry(model(i)).or_default().push((xs.to_vec(), if w > 1 { smooth(ys, w) } else { ys.to_vec() }));
+        out.entry(i.model().to_string()).or_default().push((xs.to_vec(), if w > 1 { smooth(ys, w) } else { ys.to_vec() }));
     }
     Ok(out)
 }
@@ -96,9 +91,10 @@ fn paths(file: &Path, checkpoint: &str, horizon: usize) -> Result<BTreeMap<Strin
     Ok(out)
 }
 
-/// Lays out `snapshots.json`'s strips (stage `snapshots`), one figure `snapshots_{condition}` per
-/// condition, rows in the stage's order; returns each stem and what it shows.
-fn snapshot_strips(dir: &Path, out: &Path, note: &str) -> Result<Vec<(String, String)>> {
+/// Lays out `snapshots.json`'s strips (stage `snapshots` or `flight_snapshots`), one figure per
+/// condition, rows in the stage's order, its file stem and title from `name(condition)`; returns
+/// each stem and what it shows.
+fn snapshot_strips(dir: &Path, out: &Path, note: &str, name: impl Fn(&str) -> (String, String)) -> Result<Vec<(String, String)>> {
     let rec = read_json(&dir.join("snapshots.json"))?;
     let size = (rec["size"][0].as_u64().unwrap_or(0) as u32, rec["size"][1].as_u64().unwrap_or(0) as u32);
     let strips = rec["strips"].as_array().context("snapshots.json: no `strips`")?;
@@ -129,8 +125,8 @@ fn snapshot_strips(dir: &Path, out: &Path, note: &str) -> Result<Vec<(String, St
             let ended_at_ms = (!survived).then(|| s["steps_run"].as_f64().unwrap_or(0.0) * dt_ms);
             rows.push(SnapRow { label: s["label"].as_str().unwrap_or("?").to_string(), ended_at_ms, cells });
         }
-        let stem = format!("snapshots_{c}");
-        let fig = Strips { title: format!("Snapshots: {c}, first episode"), t_ms, rows, note: format!("rendered offscreen (MuJoCo through EGL); {source}; {note}"), frame: size };
+        let (stem, title) = name(c);
+        let fig = Strips { title, t_ms, rows, note: format!("rendered offscreen (MuJoCo through EGL); {source}; {note}"), frame: size };
         save(&fig, out, &stem, fig.size())?;
         made.push((stem, format!("rendered snapshots of the fly at evenly spaced moments of the first episode of {c}: the expert and each listed policy")));
     }
@@ -265,7 +261,7 @@ fn main() {
         for checkpoint in ["il", "ppo"] {
             let mut per_model = Vec::new();
             for (m, label) in PATH_MODELS {
-                if let Some(i) = job.inputs("eval").iter().filter(|i| model(i) == m).min_by_key(|i| seed(i)) {
+                if let Some(i) = Input::first_seed(job.inputs("eval"), m) {
                     per_model.push((label.to_string(), paths(&i.dir.join("trajectories.parquet"), checkpoint, horizon)?));
                 }
             }
@@ -289,16 +285,16 @@ fn main() {
         }
         // Flight: the first held-out episode per command of FlyGM and the MLP (first seed) and the expert.
         let flights = job.inputs("flight_il");
-        if let Some(first) = flights.iter().min_by_key(|i| seed(i)) {
+        if let Some(first) = flights.iter().min_by_key(|i| i.seed()) {
             let rec = read_json(&first.dir.join("flight_il.json"))?;
             let horizon = rec["horizon_steps"].as_u64().context("flight_il.json has no horizon_steps")? as usize;
             let mut flyers: Vec<(String, FlightPaths)> = Vec::new();
             for (m, label) in PATH_MODELS {
-                if let Some(i) = flights.iter().filter(|i| model(i) == m).min_by_key(|i| seed(i)) {
-                    flyers.push((format!("{label} after IL (seed {})", seed(i)), flight_paths(&i.dir.join("trajectories.parquet"), "policy", horizon)?));
+                if let Some(i) = Input::first_seed(flights, m) {
+                    flyers.push((format!("{label} after IL (seed {})", i.seed()), flight_paths(&i.dir.join("trajectories.parquet"), "policy", horizon)?));
                 }
-                if let Some(i) = job.inputs("flight_ppo").iter().filter(|i| model(i) == m).min_by_key(|i| seed(i)) {
-                    flyers.push((format!("{label} after IL + PPO (seed {})", seed(i)), flight_paths(&i.dir.join("trajectories.parquet"), "policy", horizon)?));
+                if let Some(i) = Input::first_seed(job.inputs("flight_ppo"), m) {
+                    flyers.push((format!("{label} after IL + PPO (seed {})", i.seed()), flight_paths(&i.dir.join("trajectories.parquet"), "policy", horizon)?));
                 }
             }
             flyers.push(("Expert".into(), flight_paths(&first.dir.join("trajectories.parquet"), "expert", horizon)?));
@@ -323,10 +319,10 @@ fn main() {
         }
         // Fig. 7: coxa kinematics of FlyGM (after IL + PPO, first seed) and the expert.
         let dt = expert["control_dt_s"].as_f64().context("eval_expert's eval.json has no control_dt_s")?;
-        let flygm = job.inputs("eval").iter().filter(|i| model(i) == "flygm").min_by_key(|i| seed(i));
+        let flygm = Input::first_seed(job.inputs("eval"), "flygm");
         let mut drivers = vec![("expert", expert_dir.join("trajectories.parquet"), "expert", "Expert".to_string())];
         if let Some(i) = flygm {
-            drivers.insert(0, ("flygm", i.dir.join("trajectories.parquet"), "ppo", format!("FlyGM after IL + PPO (seed {})", seed(i))));
+            drivers.insert(0, ("flygm", i.dir.join("trajectories.parquet"), "ppo", format!("FlyGM after IL + PPO (seed {})", i.seed())));
         }
         for (name, file, checkpoint, who) in drivers {
             let title = format!("Coxa angles and commands: {who}, {COXA_CONDITION}");
@@ -341,7 +337,7 @@ fn main() {
         let nodes = connectome_dir.join("nodes.parquet");
         let super_class = Columns::read(&nodes)?.text("super_class").with_context(|| nodes.display().to_string())?.to_vec();
         for (m, stem, who) in REPRESENTATIONS {
-            let Some(i) = job.inputs("eval").iter().filter(|i| model(i) == m && i.dir.join("neuron_states.safetensors").exists()).min_by_key(|i| seed(i)) else { continue };
+            let Some(i) = job.inputs("eval").iter().filter(|i| i.model() == m && i.dir.join("neuron_states.safetensors").exists()).min_by_key(|i| i.seed()) else { continue };
             let facts = read_json(&i.dir.join("neuron_states.json"))?;
             let (states, [t, n, c]) = read_states(&i.dir.join("neuron_states.safetensors"))?;
             let analysis = flypipe_repr::analyse(&states, t, n, c, &super_class, &params.representation).with_context(|| format!("{}: the App. E analysis", i.instance))?;
@@ -349,7 +345,7 @@ fn main() {
             let condition = facts["condition"].as_str().unwrap_or("?");
             let ended = if facts["survived"].as_bool() == Some(true) { format!("{t} steps, no fall") } else { format!("fell after {t} steps") };
             let fig = Representation {
-                title: format!("Representation intensity: {who} after IL + PPO (seed {}), {condition}", seed(i)),
+                title: format!("Representation intensity: {who} after IL + PPO (seed {}), {condition}", i.seed()),
                 note: format!("PCA over {c} channels (explained variance {:.2}), 5-95th percentile clip, {} of {n} neurons by super_class, Fiedler order; {ended}; {note}", analysis.explained_variance, analysis.neurons.len()),
                 analysis,
                 dt_ms,
@@ -370,8 +366,16 @@ fn main() {
         }
         // Snapshot strips: the frames the `snapshots` stage rendered, one figure per condition.
         if let Some(snap_in) = job.inputs("snapshots").first() {
-            for (stem, what) in snapshot_strips(&snap_in.dir, out, &note)? {
+            for (stem, what) in snapshot_strips(&snap_in.dir, out, &note, |c| (format!("snapshots_{c}"), format!("Snapshots: {c}, first episode")))? {
                 made.insert(stem, json!({"what": what}));
+            }
+        }
+        // Flight's strip (paper Fig. 5b), rendered by `flight_snapshots`.
+        if let Some(snap_in) = job.inputs("flight_snapshots").first() {
+            let speed = read_json(&snap_in.dir.join("snapshots.json"))?["speed_mm_s"].as_f64().context("flight_snapshots: snapshots.json has no speed_mm_s")?;
+            let title = format!("Snapshots: straight flight at {speed:.0} mm/s, first held-out episode (NeuroMechFly with MuJoCo fluid forces; not flybody)");
+            for (stem, what) in snapshot_strips(&snap_in.dir, out, &note, |_| ("snapshots_flight".to_string(), title.clone()))? {
+                made.insert(stem, json!({"what": format!("paper Fig. 5b (flight; NeuroMechFly with MuJoCo fluid forces, the wings drawn as their fluid ellipsoids): {what}")}));
             }
         }
         write_json(&out.join("figures.json"), &json!({"figures": made, "data_sources": sources}))?;

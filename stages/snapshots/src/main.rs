@@ -14,7 +14,7 @@
 
 use anyhow::{ensure, Context, Result};
 use flypipe_figures::table::Columns;
-use flypipe_render::{Camera, Snapshotter};
+use flypipe_render::{strip, Camera, Snapshotter};
 use flypipe_sim::world::EnvSpec;
 use flypipe_sim::{Body, NeuroMechFly};
 use flypipe_stage::{read_json, write_json, Input};
@@ -61,14 +61,6 @@ fn episode(c: &Columns, file: &Path, checkpoint: &str, condition: &str, nq: usiz
     }))
 }
 
-fn model(i: &Input) -> String {
-    i.matrix.get("model").and_then(|v| v.as_str()).unwrap_or("?").to_string()
-}
-
-fn seed(i: &Input) -> u64 {
-    i.matrix.get("seed").and_then(|v| v.as_u64()).unwrap_or(0)
-}
-
 fn main() {
     flypipe_stage::run(|job| {
         let p: Params = job.params()?;
@@ -85,17 +77,16 @@ fn main() {
         let mut who: Vec<(String, String, std::path::PathBuf, String)> = vec![("expert".into(), "Expert".into(), expert_dir.join("trajectories.parquet"), "expert".into())];
         let mut sources = vec![];
         for m in &p.models {
-            let Some(i) = job.inputs("eval").iter().filter(|i| &model(i) == m).min_by_key(|i| seed(i)) else { continue };
+            let Some(i) = Input::first_seed(job.inputs("eval"), m) else { continue };
             let rec = read_json(&i.dir.join("eval.json"))?;
             sources.push(rec["data_source"].as_str().unwrap_or("not recorded").to_string());
-            who.push((m.clone(), format!("{} (seed {}, {})", display_name(m), seed(i), if p.checkpoint == "il" { "IL" } else { "IL + PPO" }), i.dir.join("trajectories.parquet"), p.checkpoint.clone()));
+            who.push((m.clone(), format!("{} (seed {}, {})", display_name(m), i.seed(), if p.checkpoint == "il" { "IL" } else { "IL + PPO" }), i.dir.join("trajectories.parquet"), p.checkpoint.clone()));
         }
-        let moments: Vec<usize> = (0..p.frames).map(|k| if p.frames == 1 { 0 } else { (k * (horizon - 1) + (p.frames - 1) / 2) / (p.frames - 1) }).collect();
+        let moments = strip::moments(p.frames, horizon);
         let out = job.out_dir();
         std::fs::create_dir_all(out.join("frames"))?;
         let mut snap = Snapshotter::new(fly.model(), p.size[0], p.size[1])?;
         let mut strips = Vec::new();
-        let mut rendered = 0usize;
         for (key, label, file, checkpoint) in &who {
             let cols = Columns::read(file)?;
             for condition in &p.conditions {
@@ -103,22 +94,11 @@ fn main() {
                     eprintln!("snapshots: {key} has no episode of {condition} in {}", file.display());
                     continue;
                 };
-                let mut frames = Vec::new();
-                for (k, &step) in moments.iter().enumerate() {
-                    let t_ms = (step + 1) as f64 * dt_ms;
-                    if step >= ep.qpos.len() {
-                        frames.push(json!({"k": k, "step": step, "t_ms": t_ms, "file": null, "ended": true}));
-                        continue;
-                    }
-                    let f = snap.frame(&ep.qpos[step], ep.thorax[step], ep.heading0, &p.camera).with_context(|| format!("{key}, {condition}, step {step}"))?;
-                    let name = format!("frames/{key}__{condition}__{k}.png");
-                    f.write_png(&out.join(&name))?;
-                    rendered += 1;
-                    frames.push(json!({"k": k, "step": step, "t_ms": t_ms, "file": name, "ended": false, "fly_coverage": f.fly_coverage}));
-                }
-                strips.push(json!({"who": key, "label": label, "checkpoint": checkpoint, "condition": condition, "steps_run": ep.qpos.len(), "survived": ep.qpos.len() >= horizon, "frames": frames}));
+                let poses = strip::Poses { qpos: &ep.qpos, lookat: &ep.thorax, heading: ep.heading0 };
+                strips.push(strip::render(&mut snap, out, key, label, checkpoint, condition, &poses, &moments, horizon, dt_ms, &p.camera)?);
             }
         }
+        let rendered: usize = strips.iter().map(|s| s.frames.iter().filter(|f| f.file.is_some()).count()).sum();
         sources.sort();
         sources.dedup();
         let data_source = format!("neuromechfly body; policies: {}", if sources.is_empty() { "none".to_string() } else { sources.join("; ") });

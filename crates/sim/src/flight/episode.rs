@@ -35,13 +35,17 @@ pub struct StepOut {
     pub done: bool,
 }
 
-/// The centre of mass and the reference at one control step (mm), for trajectories.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+/// The body and the reference after one control step, for trajectories and snapshots.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct TracePoint {
-    /// The body's centre of mass after the step.
+    /// The body's centre of mass (mm).
     pub com: [f64; 3],
-    /// The reference after the step.
+    /// The reference position (mm).
     pub reference: [f64; 3],
+    /// The reference heading (rad).
+    pub ref_heading: f64,
+    /// MuJoCo's whole `qpos` (the free joint, then the wing joints): the pose, for rendering.
+    pub qpos: Vec<f64>,
 }
 
 /// A running flight episode.
@@ -175,7 +179,7 @@ impl<'a> FlightEpisode<'a> {
         let d = ((s.com[0] - ref_pos[0]).powi(2) + (s.com[1] - ref_pos[1]).powi(2) + (s.com[2] - ref_pos[2]).powi(2)).sqrt();
         let dh = crate::metrics::wrap(s.heading - heading).abs();
         let r = reward(d, angle_between(f.orientation(), pose(heading, f.body.config.body_pitch_deg)), task);
-        self.trace.push(TracePoint { com: s.com, reference: ref_pos });
+        self.trace.push(TracePoint { com: s.com, reference: ref_pos, ref_heading: heading, qpos: f.data.qpos().to_vec() });
         let m = &mut self.sums;
         m.r += r;
         m.d += d;
