@@ -623,6 +623,8 @@ stages:
         joint_armature: 1.0e-4 # flybody 1e-6 x 100
         servo_kp: 2.0e5        # deviation: position servos; flybody's force actuators cannot follow 218 Hz on this body (docs/findings/flight.md)
         servo_kv: 40.0
+        leg_tuck: []           # deviation: the legs stay in flygym's tripod pose (flybody retracts them). Our tuck (experiment flight-tuck) is flown by
+                               # the expert, but the MLP no longer imitates it at the demo's budget (docs/findings/flight.md)
       task:                    # crates/sim flight/task.rs FlightTask
         duration: 0.6          # paper App. "Flight Task": 0.6 s episodes
         control_step: 2.0e-4   # flybody: 2e-4 s control (4 physics steps)
@@ -636,7 +638,7 @@ stages:
       gains:                   # crates/sim flight/controller.rs Gains; chosen by hand on the free body (docs/findings/flight.md)
         pitch: [1.0, 0.01, 20.0]
         height: [0.2, 0.01, 2.0]
-        roll: [0.2, 0.002]
+        roll: [0.2, 0.002]     # the tucked legs (experiment flight-tuck) need 0.85 x: their roll inertia is 30% lower
         yaw: [0.05, 0.0005, 0.05]
         speed: [0.004, 0.01]
         limits: [0.5, 0.3, 0.3]
@@ -652,7 +654,19 @@ stages:
       min_length: 100          # paper Sec. 4: keep only successful episodes exceeding 100 steps
       seed: 0                  # our choice
     ranges:
-      body:                    "(0, inf)"
+      body.body_pitch_deg:     "[-90, 90]"
+      body.timestep:           "(0, inf)"
+      body.density:            "(0, inf)"
+      body.viscosity:          "(0, inf)"
+      body.fluid_coefs:        "[0, inf)"
+      body.wing_mass:          "(0, inf)"
+      body.wing_half_size:     "(0, inf)"
+      body.joint_stiffness:    "[0, inf)"
+      body.joint_damping:      "[0, inf)"
+      body.joint_armature:     "[0, inf)"
+      body.servo_kp:           "(0, inf)"
+      body.servo_kv:           "[0, inf)"
+      body.leg_tuck.deg:       "[-360, 360]"
       task:                    "[0, inf)"
       gains:                   "[0, inf)"
       commands.speed:          "[0, inf)"
@@ -1015,3 +1029,10 @@ profiles:
     il.resources: {cpus: 8, mem: 32G, gpus: 1, time: "2-00:00:00"}
     ppo.resources: {cpus: 8, mem: 32G, gpus: 1, time: "2-00:00:00"}
     eval.resources: {cpus: 8, mem: 16G, gpus: 1, time: "1-00:00:00"}
+    # Flight at the paper's sizes: the devices follow il.device (flight_il's and flight_ppo's `${il.device}`). PPO with the walking
+    # paper budget: 1,024,000 environment steps per instance = 341 episodes of 0.6 s (3,000 control steps), 42 per environment, so
+    # episodes end during training (the default's 12,288 steps end none but by termination); ~2 h per instance on one H100 if a
+    # flight step costs what a walking step does (an estimate, not measured: model-costs.md). flybody trains flight with more.
+    flight_ppo.train: {iterations: 2000, segment_iterations: 50}
+    flight_il.resources: {cpus: 8, mem: 32G, gpus: 1, time: "2-00:00:00"}
+    flight_ppo.resources: {cpus: 8, mem: 32G, gpus: 1, time: "2-00:00:00"}

@@ -64,7 +64,7 @@ fn a_flight_strip_shows_the_flying_fly_and_marks_the_end() {
     while !ep.done() {
         ep.step(Drive::Expert).unwrap();
     }
-    let qpos: Vec<Vec<f64>> = ep.trace.iter().map(|p| p.qpos.clone()).collect();
+    let qpos: Vec<Vec<f64>> = ep.poses.chunks(ep.nq()).map(<[f64]>::to_vec).collect();
     let com: Vec<[f64; 3]> = ep.trace.iter().map(|p| p.com).collect();
     assert_eq!(qpos.len(), 50);
     let poses = strip::Poses { qpos: &qpos, lookat: &com, heading: ep.trace[0].ref_heading };

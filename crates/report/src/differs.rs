@@ -192,9 +192,13 @@ pub fn differences(study: &Study) -> Vec<Difference> {
             "Flight body and expert",
             "flybody's fly with its wing-beat pattern generator (recorded kinematics) and a pre-trained expert MLP 256 x 3; observation 104, actions 12 (head 3, wings 6 as residuals, abdomen 2, frequency), 0.6 s episodes, control 2e-4 s (App. \"Flight Task\")",
             format!(
-                "NeuroMechFly with MuJoCo fluid forces (flybody's wing joints and fluid ellipsoids on flygym's body, legs rigid), position servos on the wings, our wing-beat generator \
+                "NeuroMechFly with MuJoCo fluid forces (flybody's wing joints and fluid ellipsoids on flygym's body, {}), position servos on the wings, our wing-beat generator \
                  (flybody's fallback template, tuned to lift the body) and our feedback flight controller as the expert (no training); observation 66 (no head, abdomen or leg joints), \
                  actions 7 (per wing stroke amplitude, stroke offset, rotation offset; the frequency), {} s episodes, control {} s; commands {}",
+                match f.param("/body/leg_tuck").and_then(|v| v.as_array()).map(Vec::len) {
+                    Some(0) | None => "legs rigid in flygym's tripod pose, not retracted: our tuck left the MLP unable to imitate the expert at the demo's budget, docs/findings/flight.md".to_string(),
+                    Some(n) => format!("legs rigid in a flight tuck ({n} joint angles set)"),
+                },
                 text(f.param("/task/duration")),
                 text(f.param("/task/control_step")),
                 text(f.param("/commands")),

@@ -159,3 +159,18 @@ fn html_is_self_contained_and_only_timings_vary() {
     assert!(ma.contains("![IL loss](figures/fig3a_il_total_loss.png)") && ma.contains("| il | 1 | 10.0 s |"), "{ma}");
     assert_eq!(without_timing(&ma), without_timing(&mb));
 }
+
+/// The flight row says whether the legs are retracted, from `flight_rollouts.body.leg_tuck`.
+#[test]
+fn the_flight_row_reads_the_legs_from_the_configuration() {
+    let row = |tuck: serde_json::Value| {
+        let mut s = study(1.0);
+        s.instances.push(instance("flight_rollouts", "flight_rollouts", json!({"body": {"leg_tuck": tuck}, "task": {"duration": 0.6, "control_step": 0.0002}, "commands": []}), 1.0));
+        let d = flypipe_report::differs::differences(&s);
+        d.into_iter().find(|d| d.aspect == "Flight body and expert").expect("a flight row").ours
+    };
+    let tripod = row(json!([]));
+    assert!(tripod.contains("legs rigid in flygym's tripod pose, not retracted") && tripod.contains("0.6 s episodes"), "{tripod}");
+    let tuck = row(json!([{"joint": "joint_LFTibia", "deg": 140.0}, {"joint": "joint_RFTibia", "deg": 140.0}]));
+    assert!(tuck.contains("legs rigid in a flight tuck (2 joint angles set)") && !tuck.contains("not retracted"), "{tuck}");
+}

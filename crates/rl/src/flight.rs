@@ -74,6 +74,12 @@ pub struct FlightRun {
     /// The centre of mass and the reference after every step.
     #[serde(skip)]
     pub trace: Vec<TracePoint>,
+    /// The pose after every step, flat, `nq` values each ([`FlightEpisode::poses`]).
+    #[serde(skip)]
+    pub poses: Vec<f64>,
+    /// Values per pose.
+    #[serde(skip)]
+    pub nq: usize,
 }
 
 /// Labels and expert mixing for [`fly_with`] (DAgger's roll-outs).
@@ -155,7 +161,8 @@ pub fn fly_with(body: &FlightBody, spec: &FlightSpec, mut pol: Option<&mut dyn P
         for (e, (c, s)) in eps.into_iter().zip(chunk) {
             let m = e.metrics();
             let (horizon_heading_error_deg, horizon_distance_mm) = horizon_errors(&m, spec.task.duration, spec.task.max_distance);
-            out.push(FlightRun { command: *c, seed: *s, horizon_heading_error_deg, horizon_distance_mm, metrics: m, trace: e.trace });
+            let nq = e.nq();
+            out.push(FlightRun { command: *c, seed: *s, horizon_heading_error_deg, horizon_distance_mm, metrics: m, trace: e.trace, poses: e.poses, nq });
         }
         if opts.label {
             labelled.extend(lab);
@@ -263,8 +270,8 @@ pub fn by_command(runs: &[FlightRun]) -> Vec<serde_json::Value> {
 pub fn write_trajectories(path: &std::path::Path, flyers: &[(&str, &[FlightRun])]) -> Result<()> {
     use flypipe_nn::logs::{f64s, i64s, write_parquet};
     let rows = || flyers.iter().flat_map(|(name, runs)| runs.iter().enumerate().flat_map(move |(i, r)| r.trace.iter().enumerate().map(move |(k, p)| (*name, i, r, k, p))));
-    let nq = rows().next().map_or(0, |(.., p)| p.qpos.len());
-    ensure!(rows().all(|(.., p)| p.qpos.len() == nq), "{}: the flights' poses differ in length", path.display());
+    let nq = flyers.iter().flat_map(|(_, runs)| runs.iter()).map(|r| r.nq).next().unwrap_or(0);
+    ensure!(flyers.iter().flat_map(|(_, runs)| runs.iter()).all(|r| r.nq == nq && r.poses.len() == nq * r.trace.len()), "{}: the flights' poses differ in length", path.display());
     let names: Vec<String> = rows().map(|(n, ..)| n.to_string()).collect();
     let mut cols: Vec<(String, arrow_array::ArrayRef)> = vec![
         ("flyer".into(), std::sync::Arc::new(arrow_array::StringArray::from(names))),
@@ -282,7 +289,7 @@ pub fn write_trajectories(path: &std::path::Path, flyers: &[(&str, &[FlightRun])
         ("ref_heading_rad".into(), f64s(rows().map(|(.., p)| p.ref_heading))),
     ];
     for q in 0..nq {
-        cols.push((format!("qpos_{q}"), f64s(rows().map(move |(.., p)| p.qpos[q]))));
+        cols.push((format!("qpos_{q}"), f64s(rows().map(move |(_, _, r, k, _)| r.poses[k * nq + q]))));
     }
     write_parquet(path, cols.iter().map(|(n, c)| (n.as_str(), c.clone())).collect())
 }

@@ -1,8 +1,9 @@
 //! The flight variant of the NeuroMechFly body, built from flygym's model file by spec edits:
 //!
 //! 1. every joint of the file removed, its angle in flygym's tripod pose (`pose_tripod.yaml`,
-//!    read as flygym reads it: degrees) baked into its body's orientation: the legs, head and
-//!    abdomen are one rigid body in the air (a stand-in for a flight tuck), with no contacts;
+//!    read as flygym reads it: degrees), or the angles `leg_tuck` names instead (a flight
+//!    tuck, [`flight_tuck`]; none by default), baked into its body's orientation: the legs, head
+//!    and abdomen are one rigid body in the air, with no contacts;
 //! 2. a free joint on `Thorax`, pitched nose-up by `body_pitch_deg` (flybody's flight pose);
 //! 3. per wing (`LWing`, `RWing`, at NeuroMechFly's hinge) flybody's wing frame, its three hinge
 //!    joints (yaw z, roll x, pitch y; ranges and spring references flybody's), an inertial box
@@ -73,6 +74,19 @@ pub struct FlightConfig {
     pub servo_kp: f64,
     /// Servo damping (g mm^2 / s / rad).
     pub servo_kv: f64,
+    /// A flight tuck: joint angles that replace the tripod pose's for these joints, baked in as
+    /// the rest of the pose is; empty keeps the tripod pose.
+    pub leg_tuck: Vec<JointAngle>,
+}
+
+/// One joint's angle in a pose.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JointAngle {
+    /// flygym's joint name, e.g. `joint_LFTibia`.
+    pub joint: String,
+    /// The angle (deg).
+    pub deg: f64,
 }
 
 impl Default for FlightConfig {
@@ -90,8 +104,29 @@ impl Default for FlightConfig {
             joint_armature: 1e-4,
             servo_kp: 2e5,
             servo_kv: 40.0,
+            leg_tuck: Vec::new(),
         }
     }
+}
+
+/// Our flight tuck (chosen by eye: no recorded tuck kinematics are in reach): every tibia folded
+/// against its femur (140 deg at the femur-tibia joint), the middle and hind coxae swung back 45
+/// deg so those legs trail under the abdomen, the front legs folded under the head. The legs are
+/// fused into the thorax's rigid body: the tuck moves its centre of mass by ~0.02 mm and lowers
+/// its roll inertia 30%. Not the default: the expert flies the tucked body (with roll gains
+/// 0.85 x), but the MLP no longer imitates it at the demo's budget (docs/findings/flight.md;
+/// the named experiment `flight-tuck`).
+pub fn flight_tuck() -> Vec<JointAngle> {
+    let mut t = Vec::new();
+    for side in ["L", "R"] {
+        for leg in ["F", "M", "H"] {
+            t.push(JointAngle { joint: format!("joint_{side}{leg}Tibia"), deg: 140.0 });
+        }
+        for leg in ["M", "H"] {
+            t.push(JointAngle { joint: format!("joint_{side}{leg}Coxa"), deg: 45.0 });
+        }
+    }
+    t
 }
 
 /// The compiled flight body and where its parts sit in the model.
@@ -140,7 +175,11 @@ impl FlightBody {
         if !xml.is_file() {
             bail!("NeuroMechFly model {} not found (run scripts/setup.sh)", xml.display());
         }
-        let pose = tripod_pose(flygym_data_dir)?;
+        let mut pose = tripod_pose(flygym_data_dir)?;
+        for a in &cfg.leg_tuck {
+            let p = pose.iter_mut().find(|(n, _)| *n == a.joint).ok_or_else(|| anyhow!("leg_tuck: flygym's pose has no joint {}", a.joint))?;
+            p.1 = a.deg.to_radians();
+        }
         let mut spec = MjSpec::from_xml(&xml).map_err(|e| anyhow!("{e:?}")).with_context(|| format!("parsing {}", xml.display()))?;
         // 1. Joints out, their pose angles into the bodies' orientations (every joint of the file
         // sits at its body's origin; checked).

@@ -41,7 +41,8 @@ pub struct Gains {
 impl Default for Gains {
     fn default() -> Self {
         // Chosen by hand on the free body (docs/findings/flight.md, stage 2): stiffer roll or yaw
-        // feedback (0.5 / 0.3 per rad) rolls the body over within 0.15 s.
+        // feedback (0.5 / 0.3 per rad) rolls the body over within 0.15 s. For the tucked legs
+        // (`body::flight_tuck`) roll 0.85 x (0.17, 0.0017): docs/findings/flight.md.
         Gains { pitch: [1.0, 0.01, 20.0], height: [0.2, 0.01, 2.0], roll: [0.2, 0.002], yaw: [0.05, 0.0005, 0.05], speed: [0.004, 0.01], limits: [0.5, 0.3, 0.3] }
     }
 }

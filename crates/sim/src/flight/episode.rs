@@ -35,8 +35,8 @@ pub struct StepOut {
     pub done: bool,
 }
 
-/// The body and the reference after one control step, for trajectories and snapshots.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+/// The body and the reference after one control step, for trajectories.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct TracePoint {
     /// The body's centre of mass (mm).
     pub com: [f64; 3],
@@ -44,8 +44,6 @@ pub struct TracePoint {
     pub reference: [f64; 3],
     /// The reference heading (rad).
     pub ref_heading: f64,
-    /// MuJoCo's whole `qpos` (the free joint, then the wing joints): the pose, for rendering.
-    pub qpos: Vec<f64>,
 }
 
 /// A running flight episode.
@@ -58,6 +56,11 @@ pub struct FlightEpisode<'a> {
     pub cmd: FlightCommand,
     /// Every step's centre of mass and reference so far.
     pub trace: Vec<TracePoint>,
+    /// Every step's pose so far, flat: MuJoCo's whole `qpos` (the free joint, then the wing
+    /// joints; [`FlightEpisode::nq`] values) after each step, for rendering. One buffer, not a
+    /// `Vec` per step: small allocations between the policy's large transient tensors fragment
+    /// a heap that never trims (`flypipe_nn::memory::keep_freed_memory`; measured: 9 GB).
+    pub poses: Vec<f64>,
     ctrl: Controller,
     n_sub: usize,
     dt: f64,
@@ -109,6 +112,7 @@ impl<'a> FlightEpisode<'a> {
             task: task.clone(),
             cmd,
             trace: Vec::with_capacity(steps),
+            poses: Vec::with_capacity(steps * body.model.nq() as usize),
             ctrl,
             n_sub,
             dt,
@@ -121,6 +125,11 @@ impl<'a> FlightEpisode<'a> {
             success: true,
             done: false,
         })
+    }
+
+    /// Values per pose in [`FlightEpisode::poses`].
+    pub fn nq(&self) -> usize {
+        self.flight.body.model.nq() as usize
     }
 
     /// Control steps of a whole episode.
@@ -179,7 +188,8 @@ impl<'a> FlightEpisode<'a> {
         let d = ((s.com[0] - ref_pos[0]).powi(2) + (s.com[1] - ref_pos[1]).powi(2) + (s.com[2] - ref_pos[2]).powi(2)).sqrt();
         let dh = crate::metrics::wrap(s.heading - heading).abs();
         let r = reward(d, angle_between(f.orientation(), pose(heading, f.body.config.body_pitch_deg)), task);
-        self.trace.push(TracePoint { com: s.com, reference: ref_pos, ref_heading: heading, qpos: f.data.qpos().to_vec() });
+        self.trace.push(TracePoint { com: s.com, reference: ref_pos, ref_heading: heading });
+        self.poses.extend_from_slice(f.data.qpos());
         let m = &mut self.sums;
         m.r += r;
         m.d += d;
