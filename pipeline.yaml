@@ -716,11 +716,13 @@ stages:
         split_seed: 0
         max_sequences_per_epoch: 0
         max_val_sequences: 0
-        select_by: kl
+        select_by: closed_loop # deviation from il (kl): the epoch whose policy flies best on the check's starts. A lower validation KL did not
+                               # mean better flight: the demo MLP's val KL fell 4.14 -> 3.30 over epochs 2-6 while its check success fell 5/6 -> 0/6
+                               # (docs/findings/flight.md "Which epoch flies")
         kl_direction: policy_expert
         balance: blocks        # our choice, as il: the wings' 6 values and the frequency weigh alike
         split: dataset         # validate on flight_rollouts' held-out episodes (split val_seed)
-        closed_loop_every: 0
+        closed_loop_every: 1   # the check after every epoch (select_by: closed_loop)
         ema: 0.0               # our choice: no weight averaging
         batch_parts: 1
       dagger:                  # flypipe_rl::dagger on flight (flypipe_rl::flight::FlightLoop): the policy flies, the expert labels every step
@@ -737,6 +739,10 @@ stages:
         episodes_per_command: 4   # our choice
         seed: 500000000        # our choice: far from flight_rollouts' episode seeds (the stage refuses an overlap)
         num_envs: 4            # episodes through one batched forward pass
+      check:                   # the closed-loop check during training: DAgger's round reports, and the epoch choice under train.select_by: closed_loop
+        episodes_per_command: 2   # our choice: 1 per command chose a worse epoch (2 of 12 held-out starts against 10: findings)
+        seed: 600000000        # our choice: apart from the rollouts' and the evaluation's seeds (the stage refuses an overlap)
+        num_envs: 4
     ranges:
       seed:              "[0, inf)"
       train.epochs:      "[1, inf)"
@@ -771,6 +777,9 @@ stages:
       eval.episodes_per_command: "[1, inf)"
       eval.seed:         "[0, inf)"
       eval.num_envs:     "[1, inf)"
+      check.episodes_per_command: "[1, inf)"
+      check.seed:        "[0, inf)"
+      check.num_envs:    "[1, inf)"
 
   flight_ppo:
     desc: PPO on flight after flight IL for one model and seed (the walking PPO loop on the flight environment, the paper's flight learning rate),

@@ -120,6 +120,7 @@ fn at<'a>(v: &'a Value, path: &[&str]) -> Option<&'a Value> {
 fn a_value_outside_each_declared_range_is_refused_with_its_field() {
     let mut tried = 0;
     let mut unbounded = 0;
+    let mut empty = Vec::new();
     for profile in ["toy", "demo", "paper"] {
         let p = load(Some(profile), None, &[]).unwrap();
         for s in &p.stages {
@@ -130,6 +131,12 @@ fn a_value_outside_each_declared_range_is_refused_with_its_field() {
                     None => (format!("{}.{}", s.name, parts[0]), s.params[parts[0]].clone()),
                 };
                 let sub = if s.matrix.iter().any(|(a, _)| *a == r.path) { &[][..] } else { &parts[1..] };
+                // A list that is empty in this profile (the flight body's `leg_tuck`) holds no
+                // number to move out of range: tried below with an item of its own.
+                if matches!(at(&current, &sub[..sub.len().saturating_sub(1)]), Some(Value::List(l)) if l.is_empty()) {
+                    empty.push(format!("{}.{}", s.name, r.path));
+                    continue;
+                }
                 let number = at(&current, sub).and_then(first_number).unwrap_or_else(|| panic!("{profile}: {key}: `{}` holds no number", r.path));
                 let bad = r.range.outside(matches!(number, Value::Int(_)));
                 let field = format!("`{}.{}`", s.name, r.path);
@@ -148,6 +155,12 @@ fn a_value_outside_each_declared_range_is_refused_with_its_field() {
             }
         }
     }
-    eprintln!("{tried} out-of-range values refused, {unbounded} unbounded ranges (infinity refused by YAML)");
+    eprintln!("{tried} out-of-range values refused, {unbounded} unbounded ranges (infinity refused by YAML), empty in some profile: {empty:?}");
     assert!(tried > 450, "{tried}");
+    empty.sort();
+    empty.dedup();
+    assert_eq!(empty, ["flight_rollouts.body.leg_tuck.deg"], "ranges over a list that is empty: each needs its own out-of-range case here");
+    let o = "flight_rollouts.body.leg_tuck=[{joint: joint_LFTibia, deg: 500.0}]".to_string();
+    let e = load(Some("demo"), None, std::slice::from_ref(&o)).expect_err(&o);
+    assert!(e.contains("`flight_rollouts.body.leg_tuck.deg`: 500.0 is outside its range [-360, 360]"), "{e}");
 }

@@ -9,7 +9,8 @@
 //! What it does: trains on the dataset (`flypipe_nn::il`, resumable from the job's scratch
 //! folder after a kill), keeps the best-validation epoch, runs `dagger.rounds` DAgger rounds on
 //! flight (`flypipe_rl::imitation::train` with `flypipe_rl::flight::FlightLoop`: the policy
-//! flies, the expert labels every step, the data grow, training goes on), then flies the policy (its mean
+//! flies, the expert labels every step, the data grow, training goes on; `check`'s starts score
+//! the rounds, and the epochs under `train.select_by: closed_loop`), then flies the policy (its mean
 //! action) and the expert on the same `eval` episodes, whose seeds must not be among the
 //! rollouts' (`flypipe_rl::flight`). The closed loop's score counts every step after a
 //! termination at 180 degrees of heading error and the termination distance (a short flight
@@ -59,6 +60,9 @@ struct Params {
     dagger: DaggerParams,
     /// The closed-loop evaluation (held-out starts).
     eval: FlightEpisodes,
+    /// The closed-loop check during training (DAgger's round reports; the epoch choice under
+    /// `train.select_by: closed_loop`): its own starts, apart from the evaluation's.
+    check: FlightEpisodes,
 }
 
 fn main() {
@@ -93,14 +97,18 @@ fn main() {
         if let Some((_, s)) = list.iter().find(|(_, s)| used.contains(&(*s as i64))) {
             anyhow::bail!("flight_il.params.eval.seed: episode seed {s} also made a rollouts episode; move eval.seed past the rollouts' seeds");
         }
+        let check = p.check.list(&commands);
+        if let Some((_, s)) = check.iter().find(|(_, s)| used.contains(&(*s as i64)) || list.iter().any(|(_, e)| e == s)) {
+            anyhow::bail!("flight_il.params.check.seed: episode seed {s} is also a rollouts or an evaluation episode; move check.seed");
+        }
         let num_envs = p.eval.num_envs.max(1);
         let action_std = data.steps.expert_std.first().copied().unwrap_or(0.05);
         let cl = FlightLoop {
             body: &body,
             spec: &spec,
             commands: commands.clone(),
-            check: FlightEpisodes { episodes_per_command: 1, ..p.eval.clone() }.list(&commands),
-            num_envs,
+            check,
+            num_envs: p.check.num_envs.max(1),
             action_std,
         };
         let resume = Resume { scratch: &job.scratch_dir, key: job_setup::resume_key(job)?, stop_after_epoch: job_setup::stop_after(STOP_ENV, "an epoch")? };
@@ -131,7 +139,7 @@ fn main() {
         let record = json!({
             "model": name, "seed": seed, "data_source": data_source, "device": p.device, "graph": graph_info, "parameters": n_params,
             "train_windows": report.windows.0, "val_windows": report.windows.1, "updates": updates, "best_epoch": report.best_epoch,
-            "train": serde_json::to_value(&p.train)?, "dagger": {"params": p.dagger, "rounds": rounds}, "eval": p.eval, "horizon_steps": spec.task.steps(spec.body.timestep).2, "duration_s": spec.task.duration, "max_distance_mm": spec.task.max_distance,
+            "train": serde_json::to_value(&p.train)?, "dagger": {"params": p.dagger, "rounds": rounds}, "eval": p.eval, "check": p.check, "horizon_steps": spec.task.steps(spec.body.timestep).2, "duration_s": spec.task.duration, "max_distance_mm": spec.task.max_distance,
             "val_best": {"loss": best.loss, "kl": best.kl, "mu_mse": best.mu_mse, "log_std_mse": best.log_std_mse},
             "closed_loop": {"policy": flight::by_command(&flown), "expert": flight::by_command(&expert)},
         });
