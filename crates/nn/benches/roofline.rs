@@ -346,13 +346,17 @@ fn main() -> anyhow::Result<()> {
     tch::set_num_threads(1);
     let updates: usize = env_or("FLYPIPE_BENCH_IL_UPDATES", 12);
     let one = il_update_seconds(&graph, b, t, 1, updates)?;
-    let two = il_update_seconds(&graph, b, t, 2, updates)?;
-    println!(
-        "il::train_with, {updates} updates: batch_parts 1 {:.1} ms per update, batch_parts 2 (two threads) {:.1} ms: {:.2}x (goal: >= 1.7x)",
-        one * 1e3,
-        two * 1e3,
-        one / two
-    );
+    if b >= 2 {
+        let two = il_update_seconds(&graph, b, t, 2, updates)?;
+        println!(
+            "il::train_with, {updates} updates: batch_parts 1 {:.1} ms per update, batch_parts 2 (two threads) {:.1} ms: {:.2}x (goal: >= 1.7x)",
+            one * 1e3,
+            two * 1e3,
+            one / two
+        );
+    } else {
+        println!("il::train_with, {updates} updates: batch_parts 1 {:.1} ms per update; batch_parts 2 not timed (a batch of {b} has no second part)", one * 1e3);
+    }
     if let (Some(a), Some(z)) = (whole.first(), whole.last()) {
         if a.0 != z.0 {
             println!(

@@ -351,18 +351,36 @@ inline __attribute__((always_inline)) typename Vec<float, BYTES>::type tanh_vec(
   return __builtin_bit_cast(V, __builtin_bit_cast(VU, t) | sign);
 }
 
-FLYPIPE_CLONES void tanh_f32(float* y, int64_t n) {
-  typedef Vec<float, 32>::type V;
-  constexpr int64_t L = 8;
+// tanh_vec over n floats, BYTES at a time (the tail through one zero-padded vector). Each lane's
+// arithmetic is the same at every width, so the width changes the speed only, not the bits.
+template <int BYTES>
+inline __attribute__((always_inline)) void tanh_rows(float* y, int64_t n) {
+  typedef typename Vec<float, BYTES>::type V;
+  constexpr int64_t L = BYTES / sizeof(float);
   int64_t i = 0;
-  for (; i + L <= n; i += L) store(y + i, tanh_vec<32>(load<V>(y + i)));
+  for (; i + L <= n; i += L) store(y + i, tanh_vec<BYTES>(load<V>(y + i)));
   if (i < n) {
     V v{};
     __builtin_memcpy(&v, y + i, (n - i) * sizeof(float));
-    v = tanh_vec<32>(v);
+    v = tanh_vec<BYTES>(v);
     __builtin_memcpy(y + i, &v, (n - i) * sizeof(float));
   }
 }
+
+// One tanh per instruction-set level, each at its register width (the avx512f one was 32-byte
+// vectors like the fma one until 2026-12-25: half its width), picked at load time by the
+// sparse kernel's rule.
+__attribute__((target("avx512f"))) void tanh_f32_avx512f(float* y, int64_t n) { tanh_rows<64>(y, n); }
+__attribute__((target("fma"))) void tanh_f32_fma(float* y, int64_t n) { tanh_rows<32>(y, n); }
+void tanh_f32_default(float* y, int64_t n) { tanh_rows<16>(y, n); }
+typedef void (*tanh_f32_fn)(float*, int64_t);
+tanh_f32_fn pick_tanh_f32() {
+  __builtin_cpu_init();
+  if (__builtin_cpu_supports("avx512f")) return tanh_f32_avx512f;
+  if (__builtin_cpu_supports("fma")) return tanh_f32_fma;
+  return tanh_f32_default;
+}
+const tanh_f32_fn tanh_f32 = pick_tanh_f32();
 
 #define FLYPIPE_ROW_KERNELS(T, SUFFIX)                                                                        \
   FLYPIPE_CLONES void add_bias_act_##SUFFIX(T* y, const T* bias, int64_t r0, int64_t rows, int64_t o,         \
@@ -589,6 +607,23 @@ const char* flypipe_spmm_isa() {
   if (spmm_rows_f32 == spmm_f32_avx512f) return "avx512f";
   if (spmm_rows_f32 == spmm_f32_fma) return "fma";
   return "default";
+}
+
+// tanh_f32 of n floats in place by the kernel of one instruction-set level (avx512f, fma,
+// default), for the tests: 0 when it ran, -1 when this CPU lacks the level or the name is unknown.
+int flypipe_tanh_f32_isa(const char* isa, float* y, int64_t n) {
+  __builtin_cpu_init();
+  const std::string name(isa);
+  if (name == "avx512f" && __builtin_cpu_supports("avx512f")) {
+    tanh_f32_avx512f(y, n);
+  } else if (name == "fma" && __builtin_cpu_supports("fma")) {
+    tanh_f32_fma(y, n);
+  } else if (name == "default") {
+    tanh_f32_default(y, n);
+  } else {
+    return -1;
+  }
+  return 0;
 }
 
 }  // extern "C"

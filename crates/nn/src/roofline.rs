@@ -19,6 +19,7 @@ use std::ffi::{c_char, CStr};
 extern "C" {
     fn flypipe_kernel_clock(ns: *mut i64, calls: *mut i64);
     fn flypipe_spmm_isa() -> *const c_char;
+    fn flypipe_tanh_f32_isa(isa: *const c_char, y: *mut f32, n: i64) -> i32;
 }
 
 /// Wall time and calls of one kernel of the C++ shim.
@@ -59,6 +60,15 @@ pub fn take_kernel_times() -> KernelTimes {
 pub fn sparse_kernel_isa() -> &'static str {
     // SAFETY: the shim returns a pointer to a static NUL-terminated string.
     unsafe { CStr::from_ptr(flypipe_spmm_isa()) }.to_str().unwrap_or("?")
+}
+
+/// `tanh` of `y` in place by the fused layer's f32 kernel of one instruction-set level
+/// (`avx512f`, `fma`, `default`), whichever the CPU picked at load time: `false` (and `y`
+/// untouched) where this CPU lacks that level. For the tests that compare the levels' bits.
+pub fn tanh_f32_with(isa: &str, y: &mut [f32]) -> bool {
+    let Ok(name) = std::ffi::CString::new(isa) else { return false };
+    // SAFETY: `name` is NUL-terminated and `y` is `y.len()` writable floats.
+    unsafe { flypipe_tanh_f32_isa(name.as_ptr(), y.as_mut_ptr(), y.len() as i64) == 0 }
 }
 
 /// The sizes that fix one FlyGM training update's cost.

@@ -114,6 +114,41 @@ fn the_f32_tanh_is_within_4_ulp() {
     assert_eq!(&y[y.len() - special.len()..][..4], &[0.0, -0.0, 1.0, -1.0]);
 }
 
+/// The f32 tanh's bits with FMA: every 4,099th bit pattern from 1 and its negative, hashed. The
+/// avx512f kernel (64-byte vectors) and the fma kernel (32-byte) must give these same bytes, and
+/// the fused layer whichever of them the CPU picked: a change to the kernels' arithmetic shows
+/// here, one to a width or a loop alone must not. (Until 2026-12-25 the avx512f kernel was a
+/// 32-byte clone, which GCC contracted differently: 512 of these 1,043,716 values differed from
+/// the fma kernel's in their last bits.) The baseline kernel (no FMA) rounds differently.
+#[test]
+fn the_f32_tanh_gives_the_same_bits_on_every_fma_kernel() {
+    const PINNED: &str = "0ec7776f2a00605ea9f870033e15166e6dc88fef849c9b24246c7494c21052f2";
+    // (From the first positive float: the fused layer adds its zero bias, which makes -0 +0.)
+    let xs: Vec<f32> = (1..0x7f80_0000u32).step_by(4099).map(f32::from_bits).flat_map(|x| [x, -x]).collect();
+    let hash = |y: &[f32]| blake3::hash(&y.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>()).to_hex().to_string();
+    let mut ran = Vec::new();
+    for isa in ["avx512f", "fma"] {
+        let mut y = xs.clone();
+        if flypipe_nn::roofline::tanh_f32_with(isa, &mut y) {
+            assert_eq!(hash(&y), PINNED, "the {isa} kernel's tanh changed its bits");
+            ran.push(isa);
+        }
+    }
+    let mut y = xs.clone();
+    assert!(flypipe_nn::roofline::tanh_f32_with("default", &mut y), "the baseline kernel runs everywhere");
+    assert_ne!(hash(&y), PINNED, "the baseline kernel has no FMA: its bits should differ");
+    assert!(!flypipe_nn::roofline::tanh_f32_with("sse9", &mut y.clone()), "an unknown level is refused");
+    let picked = flypipe_nn::roofline::sparse_kernel_isa();
+    if ran.contains(&picked) {
+        let n = xs.len() as i64;
+        let x = Tensor::from_slice(&xs).view([n, 1]);
+        let w = Tensor::ones([1, 1], (Kind::Float, Device::Cpu));
+        let y = Vec::<f32>::try_from(linear_act(&x, &w, &Tensor::zeros([1], (Kind::Float, Device::Cpu)), 1, Act::Tanh).unwrap().view([n])).unwrap();
+        assert_eq!(hash(&y), PINNED, "the fused layer's tanh ({picked}) differs from its kernel's");
+    }
+    eprintln!("tanh kernels with the pinned bits here: {ran:?}; the fused layer uses {picked}");
+}
+
 trait NextUp {
     fn next_up_or(self, max: f32) -> f32;
 }
