@@ -498,6 +498,7 @@ stages:
         norm_reward: true      # CleanRL: NormalizeReward(gamma)
         reward_clip: 10.0      # CleanRL
         update_obs_norm: true  # paper App. A: RunningNorm "operates online and is updated during training" … → parameters.md#ppo-train-update-obs-norm
+        batch_parts: 1         # our choice: 1 or 2 parts per minibatch's policy re-run on 2 threads (as il.train.batch_parts; docs/findings/training-speed.md); -j 2 fills the cores
     ranges:                    # each number's valid interval (see the format note at the top)
       seed:                     "[0, inf)"
       torch_threads:            "[1, inf)"
@@ -532,6 +533,7 @@ stages:
       train.critic_warmup:      "[0, inf)"
       train.kl_to_il:           "[0, inf)"
       train.reward_clip:        "(0, inf)"
+      train.batch_parts:        "[1, 2]"
 
   # ---------------------------------------------------------------- evaluation (paper Sec. 4, Table 1)
   eval_expert:
@@ -828,6 +830,7 @@ stages:
         norm_reward: true
         reward_clip: 10.0
         update_obs_norm: true
+        batch_parts: 1
     ranges:
       seed:                     "[0, inf)"
       episode_seed:             "[0, inf)"
@@ -856,6 +859,7 @@ stages:
       train.critic_warmup:      "[0, inf)"
       train.kl_to_il:           "[0, inf)"
       train.reward_clip:        "(0, inf)"
+      train.batch_parts:        "[1, 2]"
 
   flight_snapshots:
     desc: the flying fly rendered offscreen (MuJoCo through EGL) at evenly spaced moments of the first held-out episode of one straight-flight command,

@@ -488,7 +488,7 @@ fn sequence_loss(policy: &mut dyn Policy, data: &Dataset, wins: &[Window], p: &I
 /// normaliser is `policy`'s (both set here first). A batch of one window runs on `policy` alone.
 #[allow(clippy::too_many_arguments)]
 fn two_part_backward(policy: &mut dyn Policy, rep: &mut dyn Policy, data: &Dataset, batch: &[Window], p: &IlParams, lam: f64, w: &Tensor, carried: Option<&[bool]>) -> Result<Parts> {
-    share_parameters(policy, rep)?;
+    crate::replica::share_parameters(policy, rep)?;
     let n = batch.len();
     let na = n.div_ceil(2);
     let (wa, wb) = batch.split_at(na);
@@ -518,32 +518,11 @@ fn two_part_backward(policy: &mut dyn Policy, rep: &mut dyn Policy, data: &Datas
     });
     let (pa, pb) = (ra?, rb.map_err(|_| anyhow::anyhow!("the second part's thread panicked"))??);
     // The replica's gradients into the policy's, then cleared for its next part.
-    let own = crate::optim::trainable_by_name(policy.var_store());
-    for ((name, o), (_, r)) in own.iter().zip(crate::optim::trainable_by_name(rep.var_store())) {
-        let mut rg = r.grad();
-        if rg.defined() {
-            let mut og = o.grad();
-            ensure!(og.defined(), "`{name}` has a gradient from the second part only");
-            let _ = og.f_add_(&rg)?;
-            let _ = rg.zero_();
-        }
-    }
+    crate::replica::add_gradients(policy, rep)?;
     let mut parts = Parts::default();
     parts.add(pa, na as f64 / n as f64);
     parts.add(pb, (n - na) as f64 / n as f64);
     Ok(parts)
-}
-
-/// Points every variable of `rep` at the storage of `policy`'s variable of the same name and
-/// copies the normaliser, so that `rep` computes what `policy` would (its gradients stay its own).
-fn share_parameters(policy: &dyn Policy, rep: &mut dyn Policy) -> Result<()> {
-    let src = policy.var_store().variables();
-    for (name, mut t) in rep.var_store().variables() {
-        let s = src.get(&name).ok_or_else(|| anyhow::anyhow!("the replica has a variable `{name}` the policy lacks"))?;
-        tch::no_grad(|| t.set_data(s));
-    }
-    let norm = policy.obs_norm().tensors("n");
-    rep.obs_norm_mut().load(&norm[0].1, &norm[1].1, &norm[2].1)
 }
 
 /// The per-dimension loss weights of `data`'s action layout under `p.balance`, as a tensor.

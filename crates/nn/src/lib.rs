@@ -48,6 +48,7 @@ pub mod memory;
 pub mod mlp;
 pub mod optim;
 pub mod policy;
+pub mod replica;
 pub mod model_config;
 pub mod models;
 pub mod roofline;

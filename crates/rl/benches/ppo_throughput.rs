@@ -3,8 +3,10 @@
 //! 4 epochs x 4 minibatches), for the demo-size FlyGM (synthetic 2,000-neuron graph, C = 32,
 //! K = 4) and the MLP (4 x 512), with the environments stepped on 1 and on 2 threads
 //! (libtorch on one thread, as the stage runs it), alternating `FLYPIPE_BENCH_ROUNDS` times
-//! (default 2). It prints, per run, steps/s and the split physics / inference / update, the
-//! load average and the share of the machine's CPU time the hypervisor stole.
+//! (default 2); FlyGM at each `batch_parts` of `FLYPIPE_BENCH_PARTS` (default `1,2`: each
+//! minibatch's policy re-run and backward in one part or in two on two threads), the MLP at 1. It
+//! prints, per run, steps/s and the split physics / inference / update, the load average and the
+//! share of the machine's CPU time the hypervisor stole.
 //!
 //! `cargo bench -p flypipe-rl --bench ppo_throughput`
 //!
@@ -99,6 +101,7 @@ fn params() -> PpoParams {
         norm_reward: true,
         reward_clip: 10.0,
         update_obs_norm: true,
+        batch_parts: 1,
     }
 }
 
@@ -131,13 +134,18 @@ fn main() -> anyhow::Result<()> {
         pipeline::connectome_stage(&groot.join("synthetic"), &gdir, &ConnectomeParams::default())?;
     }
     println!("PPO throughput: 8 envs x 64 steps per iteration, 2 iterations per run, libtorch 1 thread; obs {obs}, act {act}; FlyGM on a SYNTHETIC stand-in graph (2,000 neurons, not FlyWire), fresh (untrained) policies");
-    for model in ["flygm", "mlp"] {
+    let parts_list: Vec<usize> = std::env::var("FLYPIPE_BENCH_PARTS").ok().map(|s| s.split(',').filter_map(|x| x.trim().parse().ok()).collect()).unwrap_or_else(|| vec![1, 2]);
+    // FlyGM at each batch_parts (its update is half an iteration); the MLP at 1 (its update is ~1 s).
+    let runs: Vec<(&str, usize)> = parts_list.iter().map(|&k| ("flygm", k)).chain([("mlp", 1)]).collect();
+    for (model, parts) in runs {
         for round in 0..rounds {
             for threads in [1usize, 2] {
                 let graph = (model == "flygm").then(|| ModelGraph::read(&gdir, Weights::Weighted)).transpose()?;
-                let mut pol = models::build(&policy_cfg(model, obs, act), graph, 0)?;
+                let cfg = policy_cfg(model, obs, act);
+                let mut replica = (parts == 2).then(|| models::build(&cfg, graph.as_ref().map(ModelGraph::shallow_copy), 1)).transpose()?;
+                let mut pol = models::build(&cfg, graph, 0)?;
                 let mut value = ValueNet::new(obs, &ValueConfig { hidden: vec![512, 512, 256], layer_norm: true }, 0)?;
-                let p = params();
+                let p = PpoParams { batch_parts: parts, ..params() };
                 let mut make_env = || -> anyhow::Result<Box<dyn VecEnvironment + '_>> {
                     let seed = 7;
                     let mut v = VecEnv::new(&fly, steps.clone(), ex.clone(), inverse.clone(), gains.clone(), bank.clone(), walk.clone(), p.num_envs, threads, true, AutoReset::Sample { tasks: tasks.clone(), seed })?;
@@ -147,7 +155,7 @@ fn main() -> anyhow::Result<()> {
                 };
                 let (c0, s0) = cpu_jiffies();
                 let t = std::time::Instant::now();
-                let r = train(Models { policy: pol.as_mut(), value: &mut value, reference: None }, &p, 0, &mut make_env, &TrainOptions::default(), &mut |_| {}, &mut |_| {})?;
+                let r = train(Models { policy: pol.as_mut(), value: &mut value, reference: None, replica: replica.as_mut().map(|r| r.as_mut() as &mut dyn flypipe_nn::Policy) }, &p, 0, &mut make_env, &TrainOptions::default(), &mut |_| {}, &mut |_| {})?;
                 let wall = t.elapsed().as_secs_f64();
                 let (c1, s1) = cpu_jiffies();
                 let steal = (s1 - s0) as f64 / (c1 - c0).max(1) as f64;
@@ -155,7 +163,7 @@ fn main() -> anyhow::Result<()> {
                 let steps_done = r.updates.last().map(|u| u.env_steps).unwrap_or(0.0);
                 let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
                 println!(
-                    "{model:5} round {round} env threads {threads}: {:6.1} env steps/s  (physics {:5.1} s, inference {:4.1} s, update {:5.1} s of {:5.1} s; {} episodes ended; load {}, steal {:.0}%)",
+                    "{model:5} parts {parts} round {round} env threads {threads}: {:6.1} env steps/s  (physics {:5.1} s, inference {:4.1} s, update {:5.1} s of {:5.1} s; {} episodes ended; load {}, steal {:.0}%)",
                     steps_done / wall,
                     sum(|u| u.t_physics_s),
                     sum(|u| u.t_inference_s),

@@ -110,12 +110,7 @@ pub fn ppo_loss(b: &Batch, c: &LossCoefs) -> Loss {
         }
         _ => f64::NAN,
     };
-    let (approx_kl, clipfrac, ratio_mean, dev) = tch::no_grad(|| {
-        let approx = ((&ratio - 1.0) - &logratio).mean(Kind::Float).double_value(&[]);
-        let dev = (&ratio - 1.0).abs();
-        let cf = dev.gt(c.clip).to_kind(Kind::Float).mean(Kind::Float).double_value(&[]);
-        (approx, cf, ratio.mean(Kind::Float).double_value(&[]), dev.max().double_value(&[]))
-    });
+    let RatioStats { approx_kl, clipfrac, ratio_mean, ratio_max_dev: dev } = ratio_stats(&logratio, c.clip);
     Loss {
         value_total: &v * c.vf,
         policy: pg.double_value(&[]),
@@ -128,6 +123,54 @@ pub fn ppo_loss(b: &Batch, c: &LossCoefs) -> Loss {
         ratio_mean,
         ratio_max_dev: dev,
     }
+}
+
+/// The diagnostics of the ratios `r = exp(logratio)` of a minibatch.
+pub struct RatioStats {
+    /// `mean((r - 1) - log r)`.
+    pub approx_kl: f64,
+    /// `mean(|r - 1| > eps)`.
+    pub clipfrac: f64,
+    /// `mean(r)`.
+    pub ratio_mean: f64,
+    /// `max |r - 1|`.
+    pub ratio_max_dev: f64,
+}
+
+/// [`RatioStats`] of `logratio` (no gradient).
+pub fn ratio_stats(logratio: &Tensor, clip: f64) -> RatioStats {
+    tch::no_grad(|| {
+        let ratio = logratio.exp();
+        let approx = ((&ratio - 1.0) - logratio).mean(Kind::Float).double_value(&[]);
+        let dev = (&ratio - 1.0).abs();
+        let cf = dev.gt(clip).to_kind(Kind::Float).mean(Kind::Float).double_value(&[]);
+        RatioStats { approx_kl: approx, clipfrac: cf, ratio_mean: ratio.mean(Kind::Float).double_value(&[]), ratio_max_dev: dev.max().double_value(&[]) }
+    })
+}
+
+/// The mean and std with which [`ppo_loss`] normalises a minibatch's advantages (`None`: it
+/// does not), so that a minibatch computed in parts normalises every part alike.
+pub fn advantage_scale(adv: &Tensor, c: &LossCoefs) -> Option<(Tensor, Tensor)> {
+    (c.norm_adv && adv.numel() > 1).then(|| (adv.mean(Kind::Float), adv.std(true) + 1e-8))
+}
+
+/// One part of a minibatch's policy loss, for a minibatch computed in parts (`batch_parts: 2`):
+/// `sum(max(-A^ r, -A^ clip(r))) / rows - c_e sum(H) / rows` over the part's rows, with the
+/// whole minibatch's `rows` and advantage scale ([`advantage_scale`]), so that the parts' sums
+/// are [`Loss::policy_total`] (no KL term: parts refuse the reference). Returns the part's
+/// total (with gradient) and its `L_pi` and entropy shares.
+pub fn policy_part(logp: &Tensor, old_logp: &Tensor, adv: &Tensor, entropy: &Tensor, scale: Option<&(Tensor, Tensor)>, rows: usize, c: &LossCoefs) -> (Tensor, f64, f64) {
+    let ratio = (logp - old_logp).exp();
+    let adv = match scale {
+        Some((mean, std)) => (adv - mean) / std,
+        None => adv.shallow_clone(),
+    };
+    let pg1 = -&adv * &ratio;
+    let pg2 = -&adv * ratio.clamp(1.0 - c.clip, 1.0 + c.clip);
+    let pg = pg1.maximum(&pg2).sum(Kind::Float) / rows as f64;
+    let ent = entropy.sum(Kind::Float) / rows as f64;
+    let total = &pg - &ent * c.ent;
+    (total, pg.double_value(&[]), ent.double_value(&[]))
 }
 
 /// `1 - Var(R - V) / Var(R)` (CleanRL's explained variance; NaN when `Var(R)` is 0).

@@ -46,7 +46,7 @@
 use crate::env::VecEnvironment;
 use crate::gae::{gae, Trajectory};
 use crate::logs::{EpisodeLog, UpdateLog};
-use crate::loss::{explained_variance, ppo_loss, value_loss, Batch, LossCoefs};
+use crate::loss::{advantage_scale, explained_variance, policy_part, ppo_loss, ratio_stats, value_loss, Batch, LossCoefs};
 use crate::reward_norm::RewardNorm;
 use anyhow::{bail, ensure, Context, Result};
 use flypipe_nn::critic::ValueNet;
@@ -129,6 +129,10 @@ pub struct PpoParams {
     pub reward_clip: f64,
     /// Keep updating the observation normaliser during PPO.
     pub update_obs_norm: bool,
+    /// Each minibatch's policy re-run and backward in 1 part, or 2 on two CPU threads (the
+    /// second half of the sequences on [`Models::replica`]); 2 sums in another order, so it is
+    /// a parameter of the result. Not with the KL penalty (`kl_to_il > 0`).
+    pub batch_parts: usize,
 }
 
 impl PpoParams {
@@ -138,6 +142,9 @@ impl PpoParams {
         ensure!(self.segment_iterations > 0 && self.epochs > 0 && self.minibatches > 0, "segment_iterations, epochs and minibatches must be positive");
         let seqs = self.num_envs * self.rollout_steps / self.seq_len;
         ensure!(self.minibatches <= seqs, "{} minibatches but only {seqs} sequences per rollout", self.minibatches);
+        ensure!(matches!(self.batch_parts, 1 | 2), "batch_parts is 1 or 2, not {}", self.batch_parts);
+        ensure!(self.batch_parts == 1 || self.kl_to_il == 0.0, "batch_parts: 2 does not split the KL penalty's reference; set kl_to_il: 0 or batch_parts: 1");
+        ensure!(self.batch_parts == 1 || seqs / self.minibatches >= 2, "batch_parts: 2 needs at least 2 sequences per minibatch ({seqs} sequences in {} minibatches)", self.minibatches);
         Ok(())
     }
     fn coefs(&self) -> LossCoefs {
@@ -161,6 +168,9 @@ pub struct Models<'a> {
     pub value: &'a mut ValueNet,
     /// The IL policy for `kl_to_il` (frozen; `None` when the penalty is off).
     pub reference: Option<&'a mut dyn Policy>,
+    /// A second policy of the same configuration for `batch_parts: 2` (its weights are the
+    /// policy's, shared before every minibatch: [`flypipe_nn::replica`]); `None` otherwise.
+    pub replica: Option<&'a mut dyn Policy>,
 }
 
 /// Options beyond the parameters: checkpoints, resume, testing a kill.
@@ -246,8 +256,14 @@ pub fn train<'e>(
     note: &mut dyn FnMut(&str),
 ) -> Result<Report> {
     p.check()?;
-    let Models { policy, value, mut reference } = m;
+    let Models { policy, value, mut reference, mut replica } = m;
     ensure!(p.kl_to_il == 0.0 || reference.is_some(), "kl_to_il > 0 needs the IL policy as the reference");
+    if p.batch_parts == 2 {
+        let rep = replica.as_deref().ok_or_else(|| anyhow::anyhow!("batch_parts: 2 needs a replica of the policy (Models::replica)"))?;
+        ensure!(rep.config() == policy.config(), "the replica's configuration differs from the policy's");
+        ensure!(policy.device() == tch::Device::Cpu, "batch_parts: 2 splits the minibatch over CPU threads; the policy is on {:?}", policy.device());
+        ensure!(reference.is_none(), "batch_parts: 2 does not split the reference policy's re-run");
+    }
     let mut actor_opt = AdamW::with_decay(policy.var_store(), p.actor_lr, p.weight_decay, p.decay_on);
     let mut critic_opt = AdamW::with_decay(value.var_store(), p.critic_lr, p.weight_decay, p.decay_on);
     let actor_vars = policy.var_store().trainable_variables();
@@ -319,7 +335,7 @@ pub fn train<'e>(
             // ---- update
             let t_up = Instant::now();
             let Updated { ret, frozen, actor_lr, critic_lr, sums, epochs_run, first_dev } =
-                update(policy, value, reference.as_deref_mut(), &mut actor_opt, &mut critic_opt, &ro, &mut st, p, &coefs, &anneal, it, od, ad)?;
+                update(policy, value, reference.as_deref_mut(), replica.as_deref_mut(), &mut actor_opt, &mut critic_opt, &ro, &mut st, p, &coefs, &anneal, it, od, ad)?;
             policy.set_state(live);
             if let (Some(r), Some(s)) = (reference.as_deref_mut(), live_ref) {
                 r.set_state(s);
@@ -537,6 +553,7 @@ fn update<'r>(
     policy: &mut dyn Policy,
     value: &mut ValueNet,
     mut reference: Option<&mut (dyn Policy + 'r)>,
+    mut replica: Option<&mut (dyn Policy + 'r)>,
     actor_opt: &mut AdamW,
     critic_opt: &mut AdamW,
     ro: &Rollout,
@@ -567,7 +584,10 @@ fn update<'r>(
         let groups = split(&order, p.minibatches);
         epochs_run += 1;
         for mb in &groups {
-            let mb_sums = minibatch(policy, value, reference.as_deref_mut(), ro, &adv, &ret, mb, p, coefs, frozen, od, ad)?;
+            let mb_sums = match replica.as_deref_mut() {
+                Some(rep) if p.batch_parts == 2 && !frozen => minibatch_in_two(policy, rep, value, ro, &adv, &ret, mb, p, coefs, od, ad)?,
+                _ => minibatch(policy, value, reference.as_deref_mut(), ro, &adv, &ret, mb, p, coefs, frozen, od, ad)?,
+            };
             let check = [mb_sums.policy, mb_sums.value, mb_sums.actor_grad, mb_sums.critic_grad];
             if check.iter().any(|x| !x.is_finite()) {
                 bail!("update {update_no}: a non-finite loss or gradient (policy {}, value {}, grad norms {} / {}); the last good checkpoint is {}", mb_sums.policy, mb_sums.value, mb_sums.actor_grad, mb_sums.critic_grad, last_good(st));
@@ -769,3 +789,112 @@ fn minibatch(
     Ok(out)
 }
 
+/// One part of a minibatch for [`minibatch_in_two`]: its sequences' inputs, gathered on the
+/// calling thread (the rollout's tensors stay there), step-major as in [`minibatch`].
+struct Part {
+    /// Sequences in the part.
+    m: usize,
+    obs: Tensor,
+    actions: Tensor,
+    old_logp: Tensor,
+    adv: Tensor,
+    /// The recurrent state at the sequences' starts.
+    start: Vec<Tensor>,
+    /// Per step `k >= 1`: the sequences whose episode ended at step `k - 1` (`None`: none).
+    resets: Vec<Option<Vec<bool>>>,
+}
+
+/// [`minibatch`] with the policy's re-run and backward in two parts on two CPU threads
+/// (`batch_parts: 2`): the first half of the sequences on the policy, the second on `rep`, whose
+/// weights are the policy's ([`flypipe_nn::replica`]). The advantages are normalised over the
+/// whole minibatch and each part's loss is its share of the whole one's sums
+/// ([`policy_part`]), so the parts' gradients add up to the one-part gradient up to rounding;
+/// the replica's are added into the policy's before the clip. The critic's part is computed
+/// whole, as in [`minibatch`]. Not with a frozen actor or a reference (the caller's choice).
+#[allow(clippy::too_many_arguments)]
+fn minibatch_in_two(
+    policy: &mut dyn Policy,
+    rep: &mut dyn Policy,
+    value: &ValueNet,
+    ro: &Rollout,
+    adv: &[f32],
+    ret: &[f32],
+    mb: &[(usize, usize)],
+    p: &PpoParams,
+    c: &LossCoefs,
+    od: usize,
+    ad: usize,
+) -> Result<Sums> {
+    let n = ro.n;
+    let rows_of = |seqs: &[(usize, usize)]| -> Vec<(usize, usize)> { (0..p.seq_len).flat_map(|k| seqs.iter().map(move |&(i, ch)| (ch * p.seq_len + k, i))).collect() };
+    let pick = |rows: &[(usize, usize)], v: &[f32]| Tensor::from_slice(&rows.iter().map(|&(t, i)| v[t * n + i]).collect::<Vec<f32>>());
+    let rows = rows_of(mb);
+    let (adv_all, ret_t, old_v) = (pick(&rows, adv), pick(&rows, ret), pick(&rows, &ro.values));
+    let obs_all = gather(&ro.obs, od, n, &rows);
+    let v_new = value.forward(&policy.obs_norm().normalize(&obs_all));
+    let vl = value_loss(&v_new, &old_v, &ret_t, c.value_clip);
+    (&vl * c.vf).backward();
+    let scale = advantage_scale(&adv_all, c);
+    flypipe_nn::replica::share_parameters(policy, rep)?;
+    let part = |pol: &dyn Policy, seqs: &[(usize, usize)]| -> Part {
+        let rows = rows_of(seqs);
+        let resets = (0..p.seq_len)
+            .map(|k| {
+                let done: Vec<bool> = seqs.iter().map(|&(i, ch)| k > 0 && ro.done(ch * p.seq_len + k - 1, i)).collect();
+                done.iter().any(|&d| d).then_some(done)
+            })
+            .collect();
+        Part { m: seqs.len(), obs: gather(&ro.obs, od, n, &rows), actions: gather(&ro.actions, ad, n, &rows), old_logp: pick(&rows, &ro.logp), adv: pick(&rows, adv), start: start_state(pol, &ro.states, seqs), resets }
+    };
+    let (first_seqs, second_seqs) = mb.split_at(mb.len().div_ceil(2));
+    let (a_in, b_in) = (part(policy, first_seqs), part(rep, second_seqs));
+    let all_rows = rows.len();
+    // Re-runs a part's sequences, backpropagates its share of the loss; its L_pi and entropy
+    // shares and its detached log-ratios (for the diagnostics).
+    let run = |pol: &mut dyn Policy, x: Part, scale: Option<&(Tensor, Tensor)>| -> (f64, f64, Tensor) {
+        let m = x.m as i64;
+        pol.set_state(x.start);
+        let (mut logps, mut ents) = (Vec::new(), Vec::new());
+        for (k, done) in x.resets.iter().enumerate() {
+            if let Some(d) = done {
+                pol.reset_where(d);
+            }
+            let g = pol.step(&x.obs.narrow(0, k as i64 * m, m));
+            logps.push(g.log_prob(&x.actions.narrow(0, k as i64 * m, m)));
+            ents.push(g.entropy());
+        }
+        pol.reset();
+        let (logp, ent) = (Tensor::cat(&logps, 0), Tensor::cat(&ents, 0));
+        let (total, pg, e) = policy_part(&logp, &x.old_logp, &x.adv, &ent, scale, all_rows, c);
+        total.backward();
+        (pg, e, logp.detach() - &x.old_logp)
+    };
+    let run = &run;
+    // (A tensor is Send but not Sync: the second thread gets its own handles on the scale.)
+    let scale_b = scale.as_ref().map(|(m, s)| (m.shallow_clone(), s.shallow_clone()));
+    let rep_t: &mut dyn Policy = &mut *rep;
+    let (ra, rb) = std::thread::scope(|s| {
+        let second = s.spawn(move || {
+            tch::set_num_threads(1);
+            run(rep_t, b_in, scale_b.as_ref())
+        });
+        let first = run(&mut *policy, a_in, scale.as_ref());
+        (first, second.join())
+    });
+    let (pa, ea, lra) = ra;
+    let (pb, eb, lrb) = rb.map_err(|_| anyhow::anyhow!("the second part's thread panicked"))?;
+    flypipe_nn::replica::add_gradients(policy, rep)?;
+    let stats = ratio_stats(&Tensor::cat(&[lra, lrb], 0), c.clip);
+    Ok(Sums {
+        count: 1,
+        actor_grad: clip_grad_norm(&policy.var_store().trainable_variables(), p.max_grad_norm),
+        critic_grad: clip_grad_norm(&value.var_store().trainable_variables(), p.max_grad_norm),
+        policy: pa + pb,
+        value: vl.double_value(&[]),
+        entropy: ea + eb,
+        approx_kl: stats.approx_kl,
+        clipfrac: stats.clipfrac,
+        kl_ref: f64::NAN,
+        ratio_dev: stats.ratio_max_dev,
+    })
+}

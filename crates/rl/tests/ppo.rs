@@ -26,7 +26,7 @@ fn run(pol: &mut dyn Policy, value: &mut ValueNet, p: &PpoParams, seed: u64, opt
 fn run_len(pol: &mut dyn Policy, value: &mut ValueNet, p: &PpoParams, seed: u64, opts: &TrainOptions, len: usize) -> anyhow::Result<Report> {
     let n = p.num_envs;
     let mut make = || -> anyhow::Result<Box<dyn VecEnvironment>> { Ok(Box::new(MemoryEnv::new(n, len, seed * 1000))) };
-    train(Models { policy: pol, value, reference: None }, p, seed, &mut make, opts, &mut |_| {}, &mut |_| {})
+    train(Models { policy: pol, value, reference: None, replica: None }, p, seed, &mut make, opts, &mut |_| {}, &mut |_| {})
 }
 
 /// Mean reward per step of the deterministic policy over 64 fresh episodes.
@@ -151,7 +151,7 @@ fn resume_after_a_stop_equals_the_straight_run() {
     let n = p.num_envs;
     let mut make = || -> anyhow::Result<Box<dyn VecEnvironment>> { Ok(Box::new(MemoryEnv::new(n, 4, 5 * 1000))) };
     let opts = TrainOptions { resume_dir: Some(dir.path()), resume_key: "other".into(), ..Default::default() };
-    let r = train(Models { policy: d.as_mut(), value: &mut vd, reference: None }, &PpoParams { iterations: 1, ..p.clone() }, 5, &mut make, &opts, &mut |_| {}, &mut |m| notes.push(m.to_string())).unwrap();
+    let r = train(Models { policy: d.as_mut(), value: &mut vd, reference: None, replica: None }, &PpoParams { iterations: 1, ..p.clone() }, 5, &mut make, &opts, &mut |_| {}, &mut |m| notes.push(m.to_string())).unwrap();
     assert_eq!(r.resumed_from, None);
     assert!(notes.iter().any(|m| m.contains("ignoring")), "{notes:?}");
 }
@@ -198,7 +198,7 @@ fn a_non_finite_observation_stops_the_run() {
     let opts = TrainOptions { checkpoint_dir: Some(dir.path()), ..Default::default() };
     // 16 steps per iteration, one iteration per segment (a checkpoint after each): the 40th
     // step overall is in iteration 3, after the checkpoint of iteration 2.
-    let err = train(Models { policy: pol.as_mut(), value: &mut value, reference: None }, &p, 0, &mut make, &opts, &mut |_| {}, &mut |_| {}).unwrap_err();
+    let err = train(Models { policy: pol.as_mut(), value: &mut value, reference: None, replica: None }, &p, 0, &mut make, &opts, &mut |_| {}, &mut |_| {}).unwrap_err();
     let msg = format!("{err:#}");
     assert!(msg.contains("update 3") && msg.contains("not finite") && msg.contains("it00002"), "{msg}");
 }
@@ -221,4 +221,66 @@ fn recurrent_flygm_beats_a_feed_forward_model_on_the_memory_task() {
     // The best a feed-forward policy can do is -0.75 per step (0 at t = 0, then -1 x 3).
     assert!(mlp < -0.7, "the MLP cannot remember, yet scored {mlp}");
     assert!(flygm > mlp + 0.3, "FlyGM {flygm} vs MLP {mlp}");
+}
+
+/// [`run`] with a replica for `batch_parts: 2` (built from another seed, so that weights it
+/// did not take from the policy would show).
+fn run_parts<'a>(pol: &'a mut dyn Policy, value: &'a mut ValueNet, rep: Option<&'a mut dyn Policy>, p: &PpoParams, seed: u64) -> anyhow::Result<Report> {
+    let n = p.num_envs;
+    let mut make = || -> anyhow::Result<Box<dyn VecEnvironment>> { Ok(Box::new(MemoryEnv::new(n, 4, seed * 1000))) };
+    train(Models { policy: pol, value, reference: None, replica: rep }, p, seed, &mut make, &TrainOptions::default(), &mut |_| {}, &mut |_| {})
+}
+
+/// The largest absolute difference between two policies' parameters (same names).
+fn max_param_diff(a: &dyn Policy, b: &dyn Policy) -> f64 {
+    let vb = b.var_store().variables();
+    a.var_store().variables().iter().map(|(k, t)| (t - &vb[k]).abs().max().double_value(&[])).fold(0.0, f64::max)
+}
+
+/// Each minibatch's policy re-run and backward in two parts on two threads (`batch_parts: 2`)
+/// is the one-part minibatch rounded differently: on one update of one minibatch (16 FlyGM
+/// sequences with resets inside them, advantages normalised over the whole minibatch) the
+/// losses, the KL estimate and the gradient norm agree within 1e-5 and the updated weights
+/// within 1e-6; over three iterations of four epochs the re-run still reproduces each rollout
+/// (ratio 1) and two runs in two parts give the same bytes. Bad set-ups are refused by name.
+#[test]
+fn two_batch_parts_are_one_batch_rounded_differently() {
+    let one = PpoParams { iterations: 1, epochs: 1, minibatches: 1, rollout_steps: 8, ..ppo_params(1) };
+    let two = PpoParams { batch_parts: 2, ..one.clone() };
+    let (mut a, mut va) = build(true, 0);
+    let ra = run_parts(a.as_mut(), &mut va, None, &one, 0).unwrap();
+    let (mut b, mut vb) = build(true, 0);
+    let (mut rep, _) = build(true, 99);
+    let rb = run_parts(b.as_mut(), &mut vb, Some(rep.as_mut()), &two, 0).unwrap();
+    let (ua, ub) = (&ra.updates[0], &rb.updates[0]);
+    for (name, x, y) in [("policy_loss", ua.policy_loss, ub.policy_loss), ("value_loss", ua.value_loss, ub.value_loss), ("entropy", ua.entropy, ub.entropy), ("approx_kl", ua.approx_kl, ub.approx_kl), ("actor_grad_norm", ua.actor_grad_norm, ub.actor_grad_norm), ("critic_grad_norm", ua.critic_grad_norm, ub.critic_grad_norm)] {
+        assert!((x - y).abs() <= 1e-5 * x.abs().max(1.0), "{name}: one part {x}, two parts {y}");
+    }
+    assert!(ua.actor_grad_norm > 0.0, "the actor was updated");
+    let d = max_param_diff(a.as_ref(), b.as_ref());
+    assert!(d < 1e-6, "the weights after one update differ by {d}");
+    let (c0, _) = build(true, 0);
+    assert!(max_param_diff(a.as_ref(), c0.as_ref()) > 1e-5, "the update moved the weights");
+
+    let long = PpoParams { batch_parts: 2, ..ppo_params(3) };
+    let mut ends = Vec::new();
+    for _ in 0..2 {
+        let (mut b, mut vb) = build(true, 0);
+        let (mut rep, _) = build(true, 99);
+        let r = run_parts(b.as_mut(), &mut vb, Some(rep.as_mut()), &long, 0).unwrap();
+        for u in &r.updates {
+            assert!(u.first_ratio_max_dev < 1e-5, "iteration {}: |ratio - 1| up to {}", u.iteration, u.first_ratio_max_dev);
+        }
+        ends.push(b);
+    }
+    assert_eq!(max_param_diff(ends[0].as_ref(), ends[1].as_ref()), 0.0, "two runs in two parts differ");
+
+    let (mut b, mut vb) = build(true, 0);
+    let err = run_parts(b.as_mut(), &mut vb, None, &two, 0).unwrap_err();
+    assert!(format!("{err:#}").contains("needs a replica"), "{err:#}");
+    let err = run_parts(b.as_mut(), &mut vb, None, &PpoParams { batch_parts: 3, ..one.clone() }, 0).unwrap_err();
+    assert!(format!("{err:#}").contains("batch_parts is 1 or 2"), "{err:#}");
+    let (mut rep, _) = build(true, 99);
+    let err = run_parts(b.as_mut(), &mut vb, Some(rep.as_mut()), &PpoParams { kl_to_il: 0.1, ..two.clone() }, 0).unwrap_err();
+    assert!(format!("{err:#}").contains("kl_to_il"), "{err:#}");
 }

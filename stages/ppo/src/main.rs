@@ -94,6 +94,8 @@ fn main() {
         let data_source = trained.data_source("neuromechfly body, closed loop")?;
         let mut pol = trained.load_on(il_dir, "policy", device)?;
         let mut reference: Option<Box<dyn Policy>> = if p.train.kl_to_il > 0.0 { Some(trained.load_on(il_dir, "policy", device)?) } else { None };
+        // With each minibatch in two parts, the second part's copy (its weights shared with pol's).
+        let mut replica: Option<Box<dyn Policy>> = if p.train.batch_parts == 2 { Some(trained.load_on(il_dir, "policy", device)?) } else { None };
         let mut value = ValueNet::new(cfg.obs_dim, &p.value, seed)?;
         value.to_device(device);
 
@@ -133,7 +135,7 @@ fn main() {
         };
         let t1 = Instant::now();
         let report = ppo::train(
-            Models { policy: pol.as_mut(), value: &mut value, reference: reference.as_mut().map(|b| b.as_mut() as &mut dyn Policy) },
+            Models { policy: pol.as_mut(), value: &mut value, reference: reference.as_mut().map(|b| b.as_mut() as &mut dyn Policy), replica: replica.as_mut().map(|b| b.as_mut() as &mut dyn Policy) },
             &p.train,
             seed,
             &mut make_env,

@@ -194,6 +194,7 @@ pub fn ppo_params(iterations: usize) -> PpoParams {
         norm_reward: false,
         reward_clip: 10.0,
         update_obs_norm: true,
+        batch_parts: 1,
     }
 }
 
