@@ -62,9 +62,10 @@ pub fn sparse_kernel_isa() -> &'static str {
     unsafe { CStr::from_ptr(flypipe_spmm_isa()) }.to_str().unwrap_or("?")
 }
 
-/// `tanh` of `y` in place by the fused layer's f32 kernel of one instruction-set level
-/// (`avx512f`, `fma`, `default`), whichever the CPU picked at load time: `false` (and `y`
-/// untouched) where this CPU lacks that level. For the tests that compare the levels' bits.
+/// `tanh` of `y` in place by the fused layer's f32 kernel of the named instruction-set level
+/// (`avx512f`, `fma`, `default`), not necessarily the one the CPU picked at load time: `false`
+/// (and `y` untouched) where this CPU lacks that level or the name is unknown. For the tests
+/// that compare the levels' bits.
 pub fn tanh_f32_with(isa: &str, y: &mut [f32]) -> bool {
     let Ok(name) = std::ffi::CString::new(isa) else { return false };
     // SAFETY: `name` is NUL-terminated and `y` is `y.len()` writable floats.

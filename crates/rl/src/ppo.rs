@@ -707,6 +707,65 @@ fn start_state(pol: &dyn Policy, states: &[Vec<Tensor>], mb: &[(usize, usize)]) 
     state::cat(&parts, &dims)
 }
 
+/// The rollout rows `(step, environment)` of the sequences `seqs`, step-major: `k * M + j` is
+/// step `k` of sequence `j`.
+fn seq_rows(seqs: &[(usize, usize)], seq_len: usize) -> Vec<(usize, usize)> {
+    (0..seq_len).flat_map(|k| seqs.iter().map(move |&(i, ch)| (ch * seq_len + k, i))).collect()
+}
+
+/// `v` (one value per rollout step and environment, `n` environments) at `rows`, on the CPU.
+fn pick_rows(v: &[f32], n: usize, rows: &[(usize, usize)]) -> Tensor {
+    Tensor::from_slice(&rows.iter().map(|&(t, i)| v[t * n + i]).collect::<Vec<f32>>())
+}
+
+/// Per step `k` of the sequences `seqs`: which of them start a new episode there (their episode
+/// ended at step `k - 1`), `None` where none does (always at `k = 0`).
+fn chunk_resets(ro: &Rollout, seqs: &[(usize, usize)], seq_len: usize) -> Vec<Option<Vec<bool>>> {
+    (0..seq_len)
+        .map(|k| {
+            let done: Vec<bool> = seqs.iter().map(|&(i, ch)| k > 0 && ro.done(ch * seq_len + k - 1, i)).collect();
+            done.iter().any(|&d| d).then_some(done)
+        })
+        .collect()
+}
+
+/// The recurrent re-run of `m` sequences from the state already set: per step the resets, the
+/// policy's step on the step's `m` rows of `obs`, the log-probability of the step's `actions`
+/// and the entropy, and with a `reference` (its state set too) `KL(pi || pi_ref)`; both states
+/// cleared after. Returns the log-probabilities, entropies and KLs in the rows' order.
+fn rerun(
+    policy: &mut dyn Policy,
+    mut reference: Option<&mut (dyn Policy + '_)>,
+    obs: &Tensor,
+    actions: &Tensor,
+    m: usize,
+    resets: &[Option<Vec<bool>>],
+) -> (Tensor, Tensor, Option<Tensor>) {
+    let m = m as i64;
+    let (mut logps, mut ents, mut kls) = (Vec::new(), Vec::new(), Vec::new());
+    for (k, done) in resets.iter().enumerate() {
+        if let Some(done) = done {
+            policy.reset_where(done);
+            if let Some(r) = reference.as_deref_mut() {
+                r.reset_where(done);
+            }
+        }
+        let x = obs.narrow(0, k as i64 * m, m);
+        let g = policy.step(&x);
+        logps.push(g.log_prob(&actions.narrow(0, k as i64 * m, m)));
+        ents.push(g.entropy());
+        if let Some(r) = reference.as_deref_mut() {
+            let gr = tch::no_grad(|| r.step(&x));
+            kls.push(flypipe_nn::gaussian::kl(&g.mean, &g.std, &gr.mean, &gr.std));
+        }
+    }
+    policy.reset();
+    if let Some(r) = reference.as_deref_mut() {
+        r.reset();
+    }
+    (Tensor::cat(&logps, 0), Tensor::cat(&ents, 0), (!kls.is_empty()).then(|| Tensor::cat(&kls, 0)))
+}
+
 /// Re-runs the sequences `mb` (with gradient), computes the loss and the gradients (the caller
 /// steps the optimisers). The rows are step-major: `k * M + j` is step `k` of sequence `j`.
 #[allow(clippy::too_many_arguments)]
@@ -727,8 +786,8 @@ fn minibatch(
     let n = ro.n;
     // The minibatch moves to the policy's device once (the rollout buffers are on the CPU).
     let dev = policy.device();
-    let rows: Vec<(usize, usize)> = (0..p.seq_len).flat_map(|k| mb.iter().map(move |&(i, ch)| (ch * p.seq_len + k, i))).collect();
-    let pick = |v: &[f32]| Tensor::from_slice(&rows.iter().map(|&(t, i)| v[t * n + i]).collect::<Vec<f32>>()).to_device(dev);
+    let rows = seq_rows(mb, p.seq_len);
+    let pick = |v: &[f32]| pick_rows(v, n, &rows).to_device(dev);
     let (old_logp, adv_t, ret_t, old_v) = (pick(&ro.logp), pick(adv), pick(ret), pick(&ro.values));
     let obs_all = gather(&ro.obs, od, n, &rows).to_device(dev);
     let actions = gather(&ro.actions, ad, n, &rows).to_device(dev);
@@ -742,39 +801,11 @@ fn minibatch(
         out.ratio_dev = f64::NAN;
         return Ok(out);
     }
-    let m = mb.len() as i64;
     policy.set_state(start_state(policy, &ro.states, mb));
     if let Some(r) = reference.as_deref_mut() {
         r.set_state(start_state(r, &ro.ref_states, mb));
     }
-    let (mut logps, mut ents, mut kls) = (Vec::new(), Vec::new(), Vec::new());
-    for k in 0..p.seq_len {
-        if k > 0 {
-            let done: Vec<bool> = mb.iter().map(|&(i, ch)| ro.done(ch * p.seq_len + k - 1, i)).collect();
-            if done.iter().any(|&d| d) {
-                policy.reset_where(&done);
-                if let Some(r) = reference.as_deref_mut() {
-                    r.reset_where(&done);
-                }
-            }
-        }
-        let x = obs_all.narrow(0, k as i64 * m, m);
-        let g = policy.step(&x);
-        let a = actions.narrow(0, k as i64 * m, m);
-        logps.push(g.log_prob(&a));
-        ents.push(g.entropy());
-        if let Some(r) = reference.as_deref_mut() {
-            let gr = tch::no_grad(|| r.step(&x));
-            kls.push(flypipe_nn::gaussian::kl(&g.mean, &g.std, &gr.mean, &gr.std));
-        }
-    }
-    policy.reset();
-    if let Some(r) = reference.as_deref_mut() {
-        r.reset();
-    }
-    let logp = Tensor::cat(&logps, 0);
-    let ent = Tensor::cat(&ents, 0);
-    let kl = (!kls.is_empty()).then(|| Tensor::cat(&kls, 0));
+    let (logp, ent, kl) = rerun(policy, reference, &obs_all, &actions, mb.len(), &chunk_resets(ro, mb, p.seq_len));
     let l = ppo_loss(&Batch { logp: &logp, old_logp: &old_logp, adv: &adv_t, entropy: &ent, value: &v_new, old_value: &old_v, returns: &ret_t, kl_ref: kl.as_ref() }, c);
     (&l.policy_total + &l.value_total).backward();
     out.actor_grad = clip_grad_norm(&policy.var_store().trainable_variables(), p.max_grad_norm);
@@ -800,7 +831,7 @@ struct Part {
     adv: Tensor,
     /// The recurrent state at the sequences' starts.
     start: Vec<Tensor>,
-    /// Per step `k >= 1`: the sequences whose episode ended at step `k - 1` (`None`: none).
+    /// Per step, the sequences that start a new episode there ([`chunk_resets`]).
     resets: Vec<Option<Vec<bool>>>,
 }
 
@@ -826,10 +857,8 @@ fn minibatch_in_two(
     ad: usize,
 ) -> Result<Sums> {
     let n = ro.n;
-    let rows_of = |seqs: &[(usize, usize)]| -> Vec<(usize, usize)> { (0..p.seq_len).flat_map(|k| seqs.iter().map(move |&(i, ch)| (ch * p.seq_len + k, i))).collect() };
-    let pick = |rows: &[(usize, usize)], v: &[f32]| Tensor::from_slice(&rows.iter().map(|&(t, i)| v[t * n + i]).collect::<Vec<f32>>());
-    let rows = rows_of(mb);
-    let (adv_all, ret_t, old_v) = (pick(&rows, adv), pick(&rows, ret), pick(&rows, &ro.values));
+    let rows = seq_rows(mb, p.seq_len);
+    let (adv_all, ret_t, old_v) = (pick_rows(adv, n, &rows), pick_rows(ret, n, &rows), pick_rows(&ro.values, n, &rows));
     let obs_all = gather(&ro.obs, od, n, &rows);
     let v_new = value.forward(&policy.obs_norm().normalize(&obs_all));
     let vl = value_loss(&v_new, &old_v, &ret_t, c.value_clip);
@@ -837,14 +866,16 @@ fn minibatch_in_two(
     let scale = advantage_scale(&adv_all, c);
     flypipe_nn::replica::share_parameters(policy, rep)?;
     let part = |pol: &dyn Policy, seqs: &[(usize, usize)]| -> Part {
-        let rows = rows_of(seqs);
-        let resets = (0..p.seq_len)
-            .map(|k| {
-                let done: Vec<bool> = seqs.iter().map(|&(i, ch)| k > 0 && ro.done(ch * p.seq_len + k - 1, i)).collect();
-                done.iter().any(|&d| d).then_some(done)
-            })
-            .collect();
-        Part { m: seqs.len(), obs: gather(&ro.obs, od, n, &rows), actions: gather(&ro.actions, ad, n, &rows), old_logp: pick(&rows, &ro.logp), adv: pick(&rows, adv), start: start_state(pol, &ro.states, seqs), resets }
+        let rows = seq_rows(seqs, p.seq_len);
+        Part {
+            m: seqs.len(),
+            obs: gather(&ro.obs, od, n, &rows),
+            actions: gather(&ro.actions, ad, n, &rows),
+            old_logp: pick_rows(&ro.logp, n, &rows),
+            adv: pick_rows(adv, n, &rows),
+            start: start_state(pol, &ro.states, seqs),
+            resets: chunk_resets(ro, seqs, p.seq_len),
+        }
     };
     let (first_seqs, second_seqs) = mb.split_at(mb.len().div_ceil(2));
     let (a_in, b_in) = (part(policy, first_seqs), part(rep, second_seqs));
@@ -852,19 +883,8 @@ fn minibatch_in_two(
     // Re-runs a part's sequences, backpropagates its share of the loss; its L_pi and entropy
     // shares and its detached log-ratios (for the diagnostics).
     let run = |pol: &mut dyn Policy, x: Part, scale: Option<&(Tensor, Tensor)>| -> (f64, f64, Tensor) {
-        let m = x.m as i64;
         pol.set_state(x.start);
-        let (mut logps, mut ents) = (Vec::new(), Vec::new());
-        for (k, done) in x.resets.iter().enumerate() {
-            if let Some(d) = done {
-                pol.reset_where(d);
-            }
-            let g = pol.step(&x.obs.narrow(0, k as i64 * m, m));
-            logps.push(g.log_prob(&x.actions.narrow(0, k as i64 * m, m)));
-            ents.push(g.entropy());
-        }
-        pol.reset();
-        let (logp, ent) = (Tensor::cat(&logps, 0), Tensor::cat(&ents, 0));
+        let (logp, ent, _) = rerun(pol, None, &x.obs, &x.actions, x.m, &x.resets);
         let (total, pg, e) = policy_part(&logp, &x.old_logp, &x.adv, &ent, scale, all_rows, c);
         total.backward();
         (pg, e, logp.detach() - &x.old_logp)
