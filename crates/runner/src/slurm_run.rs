@@ -109,7 +109,6 @@ struct Tracked {
     since: Instant,
     exclude: Vec<String>,
     resubmits: u32,
-    state: String,
     /// Start time of the current run (to see a requeue that happened between two polls).
     started: String,
     shown: Option<Running>,
@@ -119,7 +118,7 @@ struct Tracked {
 impl Tracked {
     /// A task just submitted (or adopted) under `lock`.
     fn new(i: usize, name: String, key: String, tmp: TmpEntry, job: String, lock: InstanceLock) -> Tracked {
-        Tracked { i, name, key, tmp, job, since: Instant::now(), exclude: Vec::new(), resubmits: 0, state: String::new(), started: String::new(), shown: None, _lock: lock }
+        Tracked { i, name, key, tmp, job, since: Instant::now(), exclude: Vec::new(), resubmits: 0, started: String::new(), shown: None, _lock: lock }
     }
 
     /// Shows the task as running on `nodes` (its log's last line follows on a terminal).
@@ -128,6 +127,31 @@ impl Tracked {
             s.clear();
         }
         self.shown = Some(ui.start(&format!("{} (Slurm job {} on {nodes})", self.name, self.job), self.tmp.log.clone()));
+    }
+}
+
+/// What a listing says of a job seen running before.
+#[derive(Debug, PartialEq, Eq)]
+enum Requeue {
+    /// It waits to run again (requeued, preempted): the run shown is over.
+    Waiting,
+    /// It runs again since the last look (a start time other than the one seen running).
+    StartedAgain,
+}
+
+/// Whether `row` shows a requeue of a job last seen running since `started` (empty: never seen
+/// running), `shown` telling whether that run is still shown. The states in between two polls
+/// may be any (RUNNING, COMPLETING, PENDING, RUNNING again), so this reads only what is listed
+/// now against the last run seen, never the previous state: a job once seen COMPLETING on its
+/// way back to the queue is still a requeue when it runs again.
+fn requeue_sight(started: &str, shown: bool, row: &Row) -> Option<Requeue> {
+    if started.is_empty() {
+        return None;
+    }
+    match row.state.as_str() {
+        "PENDING" | "REQUEUED" | "PREEMPTED" | "REQUEUE_HOLD" | "REQUEUE_FED" if shown => Some(Requeue::Waiting),
+        "RUNNING" if row.start != started => Some(Requeue::StartedAgain).filter(|_| shown),
+        _ => None,
     }
 }
 
@@ -315,23 +339,22 @@ fn wait(project: &Project, slurm: &Slurm, res: &JobResources, mut tracked: Vec<T
                 None => Phase::Active,
             };
             if let Some(r) = &row {
-                if r.state == "RUNNING" && t.state == "RUNNING" && !t.started.is_empty() && r.start != t.started {
-                    ui.line(&format!("requeue {} (Slurm job {} was requeued and started again)", t.name, t.job));
-                    t.show_running(ui, &r.nodes);
-                }
-                if r.state == "RUNNING" {
-                    t.started = r.start.clone();
-                }
-                if r.state != t.state {
-                    if r.state == "RUNNING" && t.shown.is_none() {
-                        t.show_running(ui, &r.nodes);
-                    } else if matches!(r.state.as_str(), "REQUEUED" | "PREEMPTED" | "REQUEUE_HOLD") || (t.state == "RUNNING" && r.state == "PENDING") {
+                let sight = requeue_sight(&t.started, t.shown.is_some(), r);
+                match &sight {
+                    Some(Requeue::Waiting) => {
                         if let Some(s) = t.shown.take() {
                             s.clear();
                         }
                         ui.line(&format!("requeue {} (Slurm job {} {}, {})", t.name, t.job, r.state, r.reason));
                     }
-                    t.state = r.state.clone();
+                    Some(Requeue::StartedAgain) => ui.line(&format!("requeue {} (Slurm job {} was requeued and started again)", t.name, t.job)),
+                    None => {}
+                }
+                if r.state == "RUNNING" {
+                    if t.shown.is_none() || sight.is_some() {
+                        t.show_running(ui, &r.nodes);
+                    }
+                    t.started = r.start.clone();
                 }
             }
             match ph {
@@ -370,7 +393,7 @@ fn resubmit(project: &Project, slurm: &Slurm, res: &JobResources, t: &mut Tracke
     t.job = ids[0].clone();
     t.since = Instant::now();
     t.resubmits += 1;
-    t.state.clear();
+    t.started.clear();
     if let Some(s) = t.shown.take() {
         s.clear();
     }
@@ -454,4 +477,34 @@ fn finish_failed(project: &Project, slurm: &Slurm, t: Tracked, what: &str, repor
         }
     }
     report(t.i, Err(msg));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(state: &str, start: &str) -> Row {
+        Row { id: "7".into(), state: state.into(), reason: "None".into(), nodes: "vm".into(), start: start.into() }
+    }
+
+    #[test]
+    fn a_requeue_is_seen_whatever_state_the_poll_between_caught() {
+        let t0 = "2026-12-25T04:46:54";
+        // Never seen running: nothing to call a requeue.
+        assert_eq!(requeue_sight("", false, &row("PENDING", "N/A")), None);
+        assert_eq!(requeue_sight("", false, &row("RUNNING", t0)), None);
+        // The same run, listed again (or completing): no requeue.
+        assert_eq!(requeue_sight(t0, true, &row("RUNNING", t0)), None);
+        assert_eq!(requeue_sight(t0, true, &row("COMPLETING", t0)), None);
+        // Back in the queue, whether the poll before saw it RUNNING or COMPLETING.
+        for s in ["PENDING", "REQUEUED", "PREEMPTED", "REQUEUE_HOLD"] {
+            assert_eq!(requeue_sight(t0, true, &row(s, "2026-12-25T04:46:56")), Some(Requeue::Waiting), "{s}");
+        }
+        // The wait already reported (shown cleared): running again is just running.
+        assert_eq!(requeue_sight(t0, false, &row("PENDING", "N/A")), None);
+        assert_eq!(requeue_sight(t0, false, &row("RUNNING", "2026-12-25T04:46:57")), None);
+        // Requeued and started again between two polls (the poll caught it RUNNING, or
+        // COMPLETING on the way out, and then RUNNING with another start).
+        assert_eq!(requeue_sight(t0, true, &row("RUNNING", "2026-12-25T04:46:57")), Some(Requeue::StartedAgain));
+    }
 }
