@@ -994,22 +994,26 @@ profiles:
     eval.resources: {cpus: 1}
   # The demo's sizing (what each model costs on 2 cores, dated measurements) → parameters.md#profiles-demo-sizing
   demo:                        # the default: offline, a laptop-class 2-core machine, real physics, synthetic connectome
-    synthetic.neurons: 2000      # a few thousand neurons: trains on 2 cores in minutes
-    synthetic.mean_degree: 108.4 # v783's per-neuron partner count (~19 edges per neuron at >= 5)
-    # One seed and the paper's main comparison, ~600 updates for every model: → parameters.md#profiles-demo-sizing
-    il.matrix.model: [flygm, flygm_unweighted, rewired, erdos_renyi, mlp, snn, gcn, edgecnn, gat, sage, pna]
+    synthetic.neurons: 500       # 500 neurons: the walking schedule below fits the hour; 1,000: 1.5x the cost, no better … → parameters.md#profiles-demo-sizing
+    synthetic.mean_degree: 108.4 # v783's per-neuron partner count (~13 edges per neuron at >= 5 at this size)
+    # Table 1's models, one seed, the walking schedule, the same for every model; the other models of the study at this budget:
+    # `./flypipe -e demo-all-models run` (docs/findings/demo-sizing.md)
+    il.matrix.model: [flygm, rewired, erdos_renyi, mlp]
     il.matrix.seed: [0]
-    # 450 updates + 150 per DAgger round, the same for every model; no weight averaging at this budget (il.train.ema)
-    il.train: {epochs: 3, batch_size: 8, lr: 1.0e-3, max_sequences_per_epoch: 1200, max_val_sequences: 64, ema: 0.0}
-    il.dagger: {rounds: 1, epochs_per_round: 1}
-    il.closed_loop: {report: {episodes_per_task: 1}}
-    ppo.matrix.model: [flygm, flygm_unweighted, rewired, erdos_renyi, mlp, snn, gcn, edgecnn, gat, sage, pna]   # = il.matrix.model
+    il.flygm: {operator: {rows: in_degree}}   # deviation (paper: the sum of the inputs): each row of W over the neuron's in-degree, every graph alike … → parameters.md#il-flygm-operator-rows
+    # The walking schedule (experiments/mlp-walking.yaml): 6 epochs of every sequence, 5 DAgger rounds of focused roll-outs, weight
+    # averaging; ~9,900 updates; FlyGM ~20 min per instance here
+    il.train: {epochs: 6, batch_size: 8, lr: 1.0e-3, max_sequences_per_epoch: 0, max_val_sequences: 64, ema: 0.998}
+    il.dagger: {rounds: 5, episodes_per_task: 2, epochs_per_round: 2, focus: 12}
+    il.closed_loop: {report: {episodes_per_task: 8}}   # 96 report episodes (rest and walking starts), next to the expert
+    ppo.matrix.model: [flygm, rewired, erdos_renyi, mlp]   # = il.matrix.model
     ppo.matrix.seed: [0]
     ppo.train: {actor_lr: 2.0e-5, iterations: 6, segment_iterations: 3}   # 3,072 environment steps per instance … → parameters.md#profiles-demo-ppo-train
-    eval.matrix.model: [flygm, flygm_unweighted, rewired, erdos_renyi, mlp, snn, gcn, edgecnn, gat, sage, pna]   # = il.matrix.model
+    eval.matrix.model: [flygm, rewired, erdos_renyi, mlp]   # = il.matrix.model
     eval.matrix.seed: [0]
-    # Flight at the demo's IL budget, 600 updates per model as il's: the MLP ~40 s and flies 10 of 12 held-out starts, FlyGM ~5.5 min
-    # and flies none (docs/findings/flight.md, 2026-12-24); lr 1e-3 as the demo's il (the paper's 1e-5 does not fly in 4,220 updates)
+    # Flight at 600 updates per model (the walking IL's demo budget until 2026-12-25): the MLP ~30-40 s and flies 10 of 12 held-out
+    # starts on the fma machine (docs/findings/flight.md), FlyGM 1.5 min on the 500-neuron graph (5.5 min on 2,000) and flies none;
+    # lr 1e-3 (the paper's 1e-5 does not fly in 4,220 updates)
     flight_il.matrix.seed: [0]
     flight_il.train: {epochs: 2, lr: 1.0e-3, max_sequences_per_epoch: 4800, max_val_sequences: 64}
     flight_ppo.matrix.seed: [0]

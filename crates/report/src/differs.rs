@@ -116,6 +116,16 @@ pub fn differences(study: &Study) -> Vec<Difference> {
             format!("{} channels, {} rounds, d_enc = {}", il_param("/flygm/channels"), il_param("/flygm/rounds"), il_param("/flygm/enc_dim")),
             i.param("/flygm/channels") == Some(&Value::from(32)) && i.param("/flygm/rounds") == Some(&Value::from(4)) && i.param("/flygm/enc_dim") == Some(&Value::from(32)),
         ));
+        let rows = i.param("/flygm/operator/rows").and_then(|v| v.as_str()).unwrap_or("as_stored");
+        out.push(diff(
+            "Graph operator",
+            "M[v] sums v's weighted inputs (Sec. 4, injective sum aggregation)",
+            match rows {
+                "in_degree" => "each row of W divided by the neuron's in-degree (M[v] their mean), then the global scale; every graph alike".to_string(),
+                other => format!("rows {other}: M[v] sums v's weighted inputs, then the global scale"),
+            },
+            rows == "as_stored",
+        ));
         out.push(diff("MLP baseline", "4 x 512 (Sec. 4.1)", format!("{} hidden", il_param("/mlp/hidden")), i.param("/mlp/hidden") == Some(&serde_json::json!([512, 512, 512, 512]))));
         out.push(diff(
             "Imitation",

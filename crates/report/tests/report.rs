@@ -121,6 +121,14 @@ fn differences_come_from_the_configuration() {
         }
     }
     assert_eq!(get("FlyGM size").ours, "8 channels, 4 rounds, d_enc = 8");
+    // The graph operator: the paper's sum unless the configuration divides by the in-degree.
+    assert!(get("Graph operator").same && get("Graph operator").ours.contains("sums"), "{:?}", get("Graph operator").ours);
+    let mut s = study(10.0);
+    let il = s.instances.iter_mut().find(|p| p.record.stage == "il").unwrap();
+    il.record.params = serde_json::from_value(json!({"flygm": {"channels": 8, "operator": {"rows": "in_degree"}}})).unwrap();
+    let r2 = Report::new(&s);
+    let op = r2.differences.iter().find(|d| d.aspect == "Graph operator").unwrap();
+    assert!(!op.same && op.ours.contains("in-degree"), "{:?}", op.ours);
     assert!(get("Command grid").ours.contains("v x 0.500, psi x 0.250) = (1.00, 0.00), (1.50, 1.00)"), "{}", get("Command grid").ours);
     assert!(get("Body and simulator").ours.contains("flygym 1.2.1 in MuJoCo 3.17.0"));
     assert_eq!(get("Sensory input").ours, "not recorded", "no rollouts instance, no claim about vision");
