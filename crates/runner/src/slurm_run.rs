@@ -145,12 +145,12 @@ enum Requeue {
 /// now against the last run seen, never the previous state: a job once seen COMPLETING on its
 /// way back to the queue is still a requeue when it runs again.
 fn requeue_sight(started: &str, shown: bool, row: &Row) -> Option<Requeue> {
-    if started.is_empty() {
+    if started.is_empty() || !shown {
         return None;
     }
     match row.state.as_str() {
-        "PENDING" | "REQUEUED" | "PREEMPTED" | "REQUEUE_HOLD" | "REQUEUE_FED" if shown => Some(Requeue::Waiting),
-        "RUNNING" if row.start != started => Some(Requeue::StartedAgain).filter(|_| shown),
+        "PENDING" | "REQUEUED" | "PREEMPTED" | "REQUEUE_HOLD" | "REQUEUE_FED" => Some(Requeue::Waiting),
+        "RUNNING" if row.start != started => Some(Requeue::StartedAgain),
         _ => None,
     }
 }
