@@ -894,6 +894,37 @@ pub struct ForceLayout<'a> {
     pub note: String,
 }
 
+/// How far out, in multiples of the 95th percentile of the nodes' distances from their median
+/// centre, a node still lies in Fig. 2b's view.
+pub const VIEW_RADIUS_FACTOR: f32 = 1.5;
+
+/// The per-coordinate median of `positions` (the upper median for an even count).
+fn median_centre(positions: &[[f32; 2]]) -> [f32; 2] {
+    [0, 1].map(|k| {
+        let mut v: Vec<f32> = positions.iter().map(|p| p[k]).collect();
+        v.sort_by(f32::total_cmp);
+        v.get(v.len() / 2).copied().unwrap_or(0.0)
+    })
+}
+
+/// Which nodes lie outside Fig. 2b's view: farther from the median centre than
+/// [`VIEW_RADIUS_FACTOR`] times the 95th percentile of the distances. ForceAtlas2 pushes a
+/// node with few or weak connections far out (repulsion against its small pull), and a handful
+/// of them would otherwise shrink everyone else into a dot at the centre; in a compact cloud
+/// (a disc, a Gaussian blob to 3.7 sigma) no node is outside.
+pub fn view_outliers(positions: &[[f32; 2]]) -> Vec<bool> {
+    let m = median_centre(positions);
+    let d: Vec<f32> = positions.iter().map(|p| dist(*p, m)).collect();
+    let mut sorted = d.clone();
+    sorted.sort_by(f32::total_cmp);
+    let Some(&q95) = sorted.get(((sorted.len() as f64 * 0.95).ceil() as usize).saturating_sub(1)) else { return vec![] };
+    if !(q95 > 0.0) {
+        return vec![false; positions.len()];
+    }
+    let r = VIEW_RADIUS_FACTOR * q95;
+    d.iter().map(|&x| x > r).collect()
+}
+
 /// The colour of a node of flow `f` at intensity `i` in `[0, 1]`: from a pale tint of the flow
 /// colour (85% white) at 0 to the flow colour darkened by 40% at 1, linearly.
 pub fn shade(f: Flow, i: f32) -> [u8; 3] {
@@ -969,22 +1000,46 @@ impl<'a> ForceLayout<'a> {
         Ok(())
     }
 
-    /// The node positions in pixels on a `side` square.
-    fn pixels(&self, side: f32) -> Vec<[f32; 2]> {
+    /// The node positions in pixels on a `side` square, and which nodes lie outside the view
+    /// ([`view_outliers`]): the view is the bounding box of the others, fitted into 92% of the
+    /// square with equal axes, y pointing up; an outlier is drawn where the ray from the median
+    /// centre through it leaves that box.
+    fn pixels(&self, side: f32) -> (Vec<[f32; 2]>, Vec<bool>) {
+        let out = view_outliers(self.positions);
         let (mut x0, mut x1, mut y0, mut y1) = (f32::INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::NEG_INFINITY);
-        for p in self.positions {
+        for (p, _) in self.positions.iter().zip(&out).filter(|(_, o)| !**o) {
             (x0, x1, y0, y1) = (x0.min(p[0]), x1.max(p[0]), y0.min(p[1]), y1.max(p[1]));
         }
         let span = (x1 - x0).max(y1 - y0);
         let scale = if span > 0.0 { side * 0.92 / span } else { 1.0 };
         let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
-        self.positions.iter().map(|p| [0.5 * side + (p[0] - cx) * scale, 0.5 * side - (p[1] - cy) * scale]).collect()
+        let m = median_centre(self.positions);
+        let px = self
+            .positions
+            .iter()
+            .zip(&out)
+            .map(|(p, &o)| {
+                let q = if o {
+                    // The largest t in [0, 1] with m + t (p - m) inside the box.
+                    let t = [(p[0] - m[0], x0, x1, m[0]), (p[1] - m[1], y0, y1, m[1])]
+                        .iter()
+                        .map(|&(d, lo, hi, c)| if d > 0.0 { (hi - c) / d } else if d < 0.0 { (lo - c) / d } else { 1.0 })
+                        .fold(1.0f32, f32::min)
+                        .max(0.0);
+                    [m[0] + t * (p[0] - m[0]), m[1] + t * (p[1] - m[1])]
+                } else {
+                    *p
+                };
+                [0.5 * side + (q[0] - cx) * scale, 0.5 * side - (q[1] - cy) * scale]
+            })
+            .collect();
+        (px, out)
     }
 
     fn raster(&self, side: u32) -> Result<Pixmap> {
         let mut pm = Pixmap::new(side, side).with_context(|| format!("a {side}x{side} canvas"))?;
         let s = side as f32;
-        let px = self.pixels(s);
+        let (px, outside) = self.pixels(s);
         let id = Transform::identity();
         let width = (s / 2000.0).min(1.0);
         let alpha = self.edge_alpha.unwrap_or_else(|| {
@@ -1011,7 +1066,13 @@ impl<'a> ForceLayout<'a> {
                 None => self.flow[i].rgb(),
             };
             if let Some(path) = PathBuilder::from_circle(px[i][0], px[i][1], r) {
-                pm.fill_path(&path, &paint(Rgba(rgb, 255)), FillRule::Winding, id, None);
+                if outside[i] {
+                    // Outside the view: a ring on its edge.
+                    let stroke = Stroke { width: (0.4 * r).max(1.0), ..Stroke::default() };
+                    pm.stroke_path(&path, &paint(Rgba(rgb, 255)), &stroke, id, None);
+                } else {
+                    pm.fill_path(&path, &paint(Rgba(rgb, 255)), FillRule::Winding, id, None);
+                }
             }
         }
         Ok(pm)
@@ -1034,6 +1095,10 @@ impl<'a> ForceLayout<'a> {
             }
         }
         lines.push((None, format!("{} neurons, {} connections drawn", thousands(n as u64), thousands(self.edges.len() as u64))));
+        let outside = view_outliers(self.positions).iter().filter(|o| **o).count();
+        if outside > 0 {
+            lines.push((None, format!("{} outside the view, drawn as rings on its edge", if outside == 1 { "1 neuron lies".to_string() } else { format!("{} neurons lie", thousands(outside as u64)) })));
+        }
         if self.intensity.is_some() {
             lines.push((None, "dots shaded by intensity, 0 (pale) to 1 (dark)".to_string()));
         }

@@ -33,6 +33,9 @@ pub fn equal_axes(paths: &[Path2], w: u32, h: u32, legend_rows: usize) -> (std::
     (cx - mm_per_px * pw / 2.0..cx + mm_per_px * pw / 2.0, bottom..bottom + mm_per_px * ph)
 }
 
+/// The reference's colour: a mid grey, lighter than every series colour.
+pub const REFERENCE: RGBColor = RGBColor(160, 160, 160);
+
 /// One path in the xy plane (mm), with its reference.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Path2 {
@@ -67,7 +70,7 @@ impl Figure for Trajectories {
         for ((title, paths), area) in self.panels.iter().zip(areas.iter()) {
             let area = area.titled(title.as_str(), ("sans-serif", 14)).map_err(err)?;
             let (w, h) = area.dim_in_pixel();
-            let (x_range, y_range) = equal_axes(paths, w, h, paths.len());
+            let (x_range, y_range) = equal_axes(paths, w, h, paths.len() + 1);
             let mut c = ChartBuilder::on(&area)
                 .margin(MARGIN)
                 .x_label_area_size(X_LABELS)
@@ -75,10 +78,22 @@ impl Figure for Trajectories {
                 .build_cartesian_2d(x_range, y_range)
                 .map_err(err)?;
             c.configure_mesh().x_desc(self.axes.0.as_str()).y_desc(self.axes.1.as_str()).label_style(("sans-serif", 11)).draw().map_err(err)?;
+            // The references first, each distinct one once (models share a start, so mostly
+            // one line), so that the paths lie on top and overlaid copies do not darken it.
+            let mut references: Vec<&[(f64, f64)]> = Vec::new();
+            for p in paths.iter().filter(|p| !p.reference.is_empty()) {
+                if references.contains(&p.reference.as_slice()) {
+                    continue;
+                }
+                let s = c.draw_series(LineSeries::new(p.reference.iter().copied(), REFERENCE.stroke_width(2))).map_err(err)?;
+                if references.is_empty() {
+                    s.label("reference").legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], REFERENCE.stroke_width(2)));
+                }
+                references.push(&p.reference);
+            }
             for (i, p) in paths.iter().enumerate() {
                 let style = series(i);
                 let col = style.colour;
-                c.draw_series(LineSeries::new(p.reference.iter().copied(), BLACK.mix(0.4).stroke_width(1))).map_err(err)?;
                 style.line(&mut c, p.xy.clone(), 2, &p.label)?;
                 if let (false, Some(&end)) = (p.survived, p.xy.last()) {
                     c.draw_series(std::iter::once(Cross::new(end, 6, col.stroke_width(2)))).map_err(err)?;

@@ -259,3 +259,26 @@ fn intensity_shades_the_dots() {
     fig.intensity = Some(&bad);
     assert!(fig.save(tempfile::tempdir().unwrap().path(), "b", 200).unwrap_err().to_string().contains("intensity 1.5"));
 }
+
+#[test]
+fn far_out_neurons_do_not_shrink_the_rest_of_the_layout() {
+    // A ring of 400 around the origin, radius 1, and three neurons hundreds away.
+    let (mut pos, mut flow, edges) = ring(400);
+    pos.extend([[1000.0, -1000.0], [-1000.0, 0.0], [0.0, -700.0]]);
+    flow.extend([Flow::Intrinsic; 3]);
+    let out = view_outliers(&pos);
+    assert_eq!(out.iter().filter(|o| **o).count(), 3);
+    assert!(out[400] && out[401] && out[402]);
+    assert!(view_outliers(&pos[..400]).iter().all(|o| !o), "a ring has no outlier");
+    let mut fig = ForceLayout::new(&pos, &flow, &edges);
+    fig.edge_alpha = Some(1.0);
+    let d = tempfile::tempdir().unwrap();
+    fig.save(d.path(), "b", 1000).unwrap();
+    let svg = std::fs::read_to_string(d.path().join("b.svg")).unwrap();
+    assert!(svg.contains("3 neurons lie outside the view"), "the legend says what is not in view");
+    // The ring still fills 92% of the square: its rightmost neuron (1, 0) at x = 960, y = 500.
+    let pm = Pixmap::load_png(d.path().join("b.png")).unwrap();
+    assert!(darkest(&pm, (950..970).map(|x| (x, 500))).iter().sum::<f32>() > 100.0, "nothing drawn where the ring's edge should be");
+    // The one at (1000, -1000) is drawn in the view's corner (1, -1): x = y = 960.
+    assert!(darkest(&pm, (940..980).map(|x| (x, 960))).iter().sum::<f32>() > 100.0, "the outlier is not at the corner");
+}
