@@ -994,7 +994,7 @@ profiles:
     eval.resources: {cpus: 1}
   # The demo's sizing (what each model costs on 2 cores, dated measurements) → parameters.md#profiles-demo-sizing
   demo:                        # the default: offline, a laptop-class 2-core machine, real physics, synthetic connectome
-    synthetic.neurons: 500       # 500 neurons: the walking schedule below takes about the hour (estimated); 1,000: 1.5x the cost, no better … → parameters.md#profiles-demo-sizing
+    synthetic.neurons: 500       # 500 neurons: the whole demo 48.5 min from a fresh clone (measured, AVX-512); 1,000: 1.5x the cost, no better … → parameters.md#profiles-demo-sizing
     synthetic.mean_degree: 108.4 # v783's per-neuron partner count (~13 edges per neuron at >= 5 at this size)
     # Table 1's models, one seed, the walking schedule, the same for every model; the other models of the study at this budget:
     # `./flypipe -e demo-all-models run` (docs/findings/demo-sizing.md)
