@@ -299,10 +299,16 @@ pub fn run(project: &Project, opts: &RunOptions, ui: &Ui) -> Result<RunReport> {
             let all: Vec<usize> = graph.of_stage(si).collect();
             let done: Vec<&Manifest> = all.iter().filter_map(|&i| if let State::Done(m) = &state[i] { Some(&**m) } else { None }).collect();
             if !done.is_empty() && done.len() == all.len() {
-                let wrote = publish(&project.store, &project.root.join(folder), &done, all.len() == 1)
-                    .with_context(|| format!("publishing {} into {folder}/", stage.name))?;
+                // A named experiment publishes beside the profile's outputs, never over them
+                // (as it keeps its own lock file): FOLDER/experiments/NAME/.
+                let shown = match &project.pipeline().experiment {
+                    Some(name) => format!("{folder}/{}/{name}", crate::experiment::DIR),
+                    None => folder.to_string(),
+                };
+                let wrote = publish(&project.store, &project.root.join(&shown), &done, all.len() == 1)
+                    .with_context(|| format!("publishing {} into {shown}/", stage.name))?;
                 if wrote > 0 {
-                    ui.line(&format!("publish {} -> {folder}/ ({wrote} files)", stage.name));
+                    ui.line(&format!("publish {} -> {shown}/ ({wrote} files)", stage.name));
                 }
             }
         }

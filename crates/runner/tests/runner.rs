@@ -431,6 +431,24 @@ fn a_stage_with_experiments_reads_their_last_runs() {
 }
 
 #[test]
+fn an_experiment_publishes_beside_the_profiles_outputs() {
+    let p = Project::new(PIPELINE);
+    p.ok(&["run", "all"]);
+    let ours = || std::fs::read_to_string(p.path().join("figures/out.txt")).unwrap();
+    let before = ours();
+    std::fs::create_dir(p.path().join("experiments")).unwrap();
+    std::fs::write(p.path().join("experiments/x.yaml"), "question: q\noverrides:\n  c.value: X\nrun: [c]\n").unwrap();
+    let text = p.ok(&["-e", "x", "run"]);
+    assert!(text.contains("publish c -> figures/experiments/x/"), "{text}");
+    assert_eq!(ours(), before, "the profile's published file is left alone");
+    let theirs = std::fs::read_to_string(p.path().join("figures/experiments/x/out.txt")).unwrap();
+    assert!(theirs.starts_with("X {}"), "{theirs}");
+    // The profile's next run neither removes nor republishes the experiment's files.
+    assert!(p.ran(&["run", "all"]).is_empty());
+    assert!(p.path().join("figures/experiments/x/out.txt").exists());
+}
+
+#[test]
 fn status_says_how_much_of_the_record_is_out_of_date() {
     let p = Project::new(PIPELINE);
     p.ok(&["run", "all"]);
