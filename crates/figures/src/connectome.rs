@@ -907,22 +907,33 @@ fn median_centre(positions: &[[f32; 2]]) -> [f32; 2] {
     })
 }
 
+/// Fig. 2b's view of a layout: the nodes' median centre and which nodes lie outside the view.
+struct View {
+    centre: [f32; 2],
+    outside: Vec<bool>,
+}
+
+impl View {
+    fn of(positions: &[[f32; 2]]) -> View {
+        let centre = median_centre(positions);
+        let d: Vec<f32> = positions.iter().map(|p| dist(*p, centre)).collect();
+        let mut sorted = d.clone();
+        sorted.sort_by(f32::total_cmp);
+        let outside = match sorted.get(((sorted.len() as f64 * 0.95).ceil() as usize).saturating_sub(1)) {
+            Some(&q95) if q95 > 0.0 => d.iter().map(|&x| x > VIEW_RADIUS_FACTOR * q95).collect(),
+            _ => vec![false; positions.len()],
+        };
+        View { centre, outside }
+    }
+}
+
 /// Which nodes lie outside Fig. 2b's view: farther from the median centre than
 /// [`VIEW_RADIUS_FACTOR`] times the 95th percentile of the distances. ForceAtlas2 pushes a
 /// node with few or weak connections far out (repulsion against its small pull), and a handful
 /// of them would otherwise shrink everyone else into a dot at the centre; in a compact cloud
 /// (a disc, a Gaussian blob to 3.7 sigma) no node is outside.
 pub fn view_outliers(positions: &[[f32; 2]]) -> Vec<bool> {
-    let m = median_centre(positions);
-    let d: Vec<f32> = positions.iter().map(|p| dist(*p, m)).collect();
-    let mut sorted = d.clone();
-    sorted.sort_by(f32::total_cmp);
-    let Some(&q95) = sorted.get(((sorted.len() as f64 * 0.95).ceil() as usize).saturating_sub(1)) else { return vec![] };
-    if !(q95 > 0.0) {
-        return vec![false; positions.len()];
-    }
-    let r = VIEW_RADIUS_FACTOR * q95;
-    d.iter().map(|&x| x > r).collect()
+    View::of(positions).outside
 }
 
 /// The colour of a node of flow `f` at intensity `i` in `[0, 1]`: from a pale tint of the flow
@@ -1004,20 +1015,18 @@ impl<'a> ForceLayout<'a> {
     /// ([`view_outliers`]): the view is the bounding box of the others, fitted into 92% of the
     /// square with equal axes, y pointing up; an outlier is drawn where the ray from the median
     /// centre through it leaves that box.
-    fn pixels(&self, side: f32) -> (Vec<[f32; 2]>, Vec<bool>) {
-        let out = view_outliers(self.positions);
+    fn pixels(&self, side: f32, view: &View) -> Vec<[f32; 2]> {
+        let (out, m) = (&view.outside, view.centre);
         let (mut x0, mut x1, mut y0, mut y1) = (f32::INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::NEG_INFINITY);
-        for (p, _) in self.positions.iter().zip(&out).filter(|(_, o)| !**o) {
+        for (p, _) in self.positions.iter().zip(out).filter(|(_, o)| !**o) {
             (x0, x1, y0, y1) = (x0.min(p[0]), x1.max(p[0]), y0.min(p[1]), y1.max(p[1]));
         }
         let span = (x1 - x0).max(y1 - y0);
         let scale = if span > 0.0 { side * 0.92 / span } else { 1.0 };
         let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
-        let m = median_centre(self.positions);
-        let px = self
-            .positions
+        self.positions
             .iter()
-            .zip(&out)
+            .zip(out)
             .map(|(p, &o)| {
                 let q = if o {
                     // The largest t in [0, 1] with m + t (p - m) inside the box.
@@ -1032,14 +1041,14 @@ impl<'a> ForceLayout<'a> {
                 };
                 [0.5 * side + (q[0] - cx) * scale, 0.5 * side - (q[1] - cy) * scale]
             })
-            .collect();
-        (px, out)
+            .collect()
     }
 
-    fn raster(&self, side: u32) -> Result<Pixmap> {
+    fn raster(&self, side: u32, view: &View) -> Result<Pixmap> {
         let mut pm = Pixmap::new(side, side).with_context(|| format!("a {side}x{side} canvas"))?;
         let s = side as f32;
-        let (px, outside) = self.pixels(s);
+        let px = self.pixels(s, view);
+        let outside = &view.outside;
         let id = Transform::identity();
         let width = (s / 2000.0).min(1.0);
         let alpha = self.edge_alpha.unwrap_or_else(|| {
@@ -1083,7 +1092,8 @@ impl<'a> ForceLayout<'a> {
     pub fn save(&self, dir: &Path, stem: &str, side: u32) -> Result<()> {
         self.check()?;
         let mut sc = Scene::new((side, side));
-        sc.raster = Some(self.raster(side)?);
+        let view = View::of(self.positions);
+        sc.raster = Some(self.raster(side, &view)?);
         let s = side as f32;
         let fs = (s / 70.0).clamp(11.0, 26.0);
         let mut lines: Vec<(Option<Flow>, String)> = vec![(None, "Force-directed layout".to_string())];
@@ -1095,7 +1105,7 @@ impl<'a> ForceLayout<'a> {
             }
         }
         lines.push((None, format!("{} neurons, {} connections drawn", thousands(n as u64), thousands(self.edges.len() as u64))));
-        let outside = view_outliers(self.positions).iter().filter(|o| **o).count();
+        let outside = view.outside.iter().filter(|o| **o).count();
         if outside > 0 {
             lines.push((None, format!("{} outside the view, drawn as rings on its edge", if outside == 1 { "1 neuron lies".to_string() } else { format!("{} neurons lie", thousands(outside as u64)) })));
         }
