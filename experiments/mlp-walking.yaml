@@ -1,6 +1,7 @@
 # The MLP on the walking schedule, on the command clock (the default observation): IL with
 # weight averaging and 5 DAgger rounds with focused roll-outs, each instance's closed-loop report
-# on 16 episodes per task. ~1 h per seed on the 2-core development VM.
+# on 16 episodes per task. 18-19 min per seed two at a time (37 min for the three) on the 2-core
+# development VM with AVX-512 (2026-12-25).
 question: Does the MLP imitate the expert within 2x on every grid command when it steers by itself (the command clock)?
 profile: demo
 finding: docs/findings/clock-leak.md
