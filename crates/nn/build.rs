@@ -18,7 +18,9 @@ fn main() {
     let abi = std::env::var("LIBTORCH_CXX11_ABI").unwrap_or_else(|_| "1".to_owned());
     println!("cargo:rerun-if-env-changed=LIBTORCH_INCLUDE");
     println!("cargo:rerun-if-env-changed=LIBTORCH_CXX11_ABI");
-    println!("cargo:rerun-if-changed=csrc/csr_matmul.cpp");
+    for f in ["csrc/csr_matmul.cpp", "csrc/linear_act.cpp", "csrc/kernels.h"] {
+        println!("cargo:rerun-if-changed={f}");
+    }
 
     cc::Build::new()
         .cpp(true)
@@ -32,5 +34,6 @@ fn main() {
         .flag(format!("-D_GLIBCXX_USE_CXX11_ABI={abi}"))
         .flag("-DGLOG_USE_GLOG_EXPORT")
         .file("csrc/csr_matmul.cpp")
+        .file("csrc/linear_act.cpp")
         .compile("flypipe_nn_shim");
 }

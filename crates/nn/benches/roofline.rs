@@ -210,6 +210,24 @@ fn psi_layer_pieces(n: usize, b: usize, reps: usize) {
         }
     });
     println!("{line}");
+    // The same layer forward and backward on each kernel this CPU can run (the fma kernel here
+    // is what an AVX2 machine runs, on this machine's caches and clock).
+    let flops = 3.0 * 2.0 * rows as f64 * (C * C) as f64;
+    let mut line = String::from("  one f_psi layer forward + backward (relu, bias per neuron) per kernel, us per call (GFLOP/s):");
+    let x = x.set_requires_grad(true);
+    let bias_rows = bias_rows.set_requires_grad(true);
+    let w = w.set_requires_grad(true);
+    for isa in ["avx512f", "fma", "default"] {
+        if !flypipe_nn::fused::force_kernel(Some(isa)) {
+            continue;
+        }
+        let t = time(reps, || {
+            linear_act(&x, &w, &bias_rows, b, Act::Relu).unwrap().sum(Kind::Float).backward();
+        });
+        line += &format!(" {isa} {:.0} ({:.1})", us(t), flops / t / 1e9);
+    }
+    flypipe_nn::fused::force_kernel(None);
+    println!("{line}");
 }
 
 /// Seconds per IL update of `il::train_with` on a synthetic dataset (TEST DATA: sinusoid
@@ -289,7 +307,7 @@ fn main() -> anyhow::Result<()> {
     }
     let (model, isa) = cpu();
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
-    println!("CPU: {model}; vector ISA {isa} (sparse kernel: {}),", sparse_kernel_isa());
+    println!("CPU: {model}; vector ISA {isa} (sparse kernel: {}, dense kernel: {}),", sparse_kernel_isa(), flypipe_nn::fused::kernel_isa());
     println!("  {} logical CPUs; load average {}", std::thread::available_parallelism().map_or(0, |p| p.get()), load.split_whitespace().next().unwrap_or("?"));
     println!("FlyGM C={C} K={K} d_enc={ENC} D={D} f_psi {PSI:?} dec {DEC:?}, batch {b} x {t} steps, obs {OBS}, act {ACT}; median of {reps}");
     // v783 size, counted only: the synthetic stand-in at 139,255 neurons has 2,696,459 edges;

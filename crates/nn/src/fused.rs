@@ -1,11 +1,15 @@
 //! A linear layer fused with its bias and activation, `Y = act(X W^T + bias)`, as one libtorch
-//! custom autograd function (the C++ shim, `csrc/csr_matmul.cpp`): per block of 2,048 rows one
-//! GEMM, then bias and activation while the block is in cache; the backward likewise per block
-//! (`dPre = dY * act'(Y)`, `dX = dPre W`, `dW += dPre^T X`, `dbias` = row sums of `dPre`).
-//! Compared with `linear` followed by `relu` / `tanh` (what autograd builds), no
-//! pre-activation or `dPre` tensor is ever materialised at full size and no pass over the rows
-//! is added for the bias or the activation. The bias may be one row per group of consecutive
-//! rows: FlyGM's per-neuron descriptor term, broadcast over the environments of its neuron.
+//! custom autograd function (the C++ shim, `csrc/linear_act.cpp`) on register-blocked kernels:
+//! a tile of rows keeps its accumulators in registers over the whole inner dimension, starting
+//! from the bias, and is stored once, after the activation; the backward per block of 128 rows
+//! (`dPre = dY * act'(Y)`, `dX = dPre W`, the block's `dPre^T X` and bias sums, the blocks
+//! added in order). No pre-activation or `dPre` tensor is ever materialised at full size and no
+//! pass over the rows is added for the bias or the activation. The bias may be one row per
+//! group of consecutive rows: FlyGM's per-neuron descriptor term, broadcast over the
+//! environments of its neuron.
+//!
+//! Each output element is summed in one fixed order, so the kernels of the two FMA levels
+//! (AVX-512 and AVX2) give the same bits, and the thread count does not change them.
 
 use crate::shim::from_shim;
 use anyhow::{ensure, Result};
@@ -22,6 +26,23 @@ extern "C" {
         act: i64,
         err: *mut *mut c_char,
     ) -> *mut C_tensor;
+    fn flypipe_linear_act_force(isa: *const c_char) -> i32;
+    fn flypipe_linear_act_isa() -> *const c_char;
+}
+
+/// Makes this thread's fused layers run the kernels of one instruction-set level (`avx512f`,
+/// `fma`, `default`), or the one picked at load time (`None`): false, and nothing changed, when
+/// this CPU lacks the level or the name is unknown. For the tests and the benchmarks.
+pub fn force_kernel(isa: Option<&str>) -> bool {
+    let Ok(name) = std::ffi::CString::new(isa.unwrap_or("")) else { return false };
+    // SAFETY: a NUL-terminated string that outlives the call.
+    unsafe { flypipe_linear_act_force(name.as_ptr()) == 0 }
+}
+
+/// The instruction-set level of this thread's fused-layer kernels.
+pub fn kernel_isa() -> &'static str {
+    // SAFETY: the shim returns a static NUL-terminated string.
+    unsafe { std::ffi::CStr::from_ptr(flypipe_linear_act_isa()) }.to_str().unwrap_or("?")
 }
 
 /// The activation after the fused linear layer.

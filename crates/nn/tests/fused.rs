@@ -1,7 +1,9 @@
 //! The fused linear + bias + activation layer against the same computation in plain libtorch
 //! ops (forward and every gradient), for each activation, a shared and a per-group bias, and
-//! row counts below, at and across the 2,048-row block; and the unfused composition that runs
-//! on other devices against the same reference, on the CPU.
+//! row counts below, at and across the kernels' row tiles and the backward's 128-row blocks
+//! (and groups that do not divide 128, or exceed it); its bits on every FMA kernel and at 1 and
+//! 2 threads; and the unfused composition that runs on other devices against the same
+//! reference, on the CPU.
 
 use flypipe_nn::fused::{linear_act, linear_act_unfused, Act};
 use tch::{Device, Kind, Tensor};
@@ -26,7 +28,7 @@ fn fused_layer_equals_linear_then_activation_with_gradients() {
     tch::manual_seed(2);
     for kind in [Kind::Float, Kind::Double] {
         let tol = if kind == Kind::Float { 2e-4 } else { 1e-10 };
-        for (rows, group) in [(5i64, 1i64), (24, 8), (2048, 1), (2048, 4), (5000, 8), (4100, 1)] {
+        for (rows, group) in [(5i64, 1i64), (24, 8), (129, 3), (400, 200), (2048, 1), (2048, 4), (5000, 8), (4100, 1)] {
             for act in [Act::Identity, Act::Relu, Act::Tanh] {
                 for per_group in [false, true] {
                     let (i, o) = (12i64, 7i64);
@@ -158,4 +160,66 @@ impl NextUp for f32 {
     fn next_up_or(self, max: f32) -> f32 {
         if self >= max { max } else { f32::from_bits(self.to_bits() + 1) }
     }
+}
+
+/// One layer's forward and its three gradients, as bytes (blake3 of each), on the kernel of
+/// `isa` (`None`: the one picked at load time) at `threads` libtorch threads.
+fn layer_hashes(isa: Option<&str>, threads: i32, rows: i64, i: i64, o: i64, group: i64, act: Act) -> Option<Vec<String>> {
+    if !flypipe_nn::fused::force_kernel(isa) {
+        return None;
+    }
+    let before = tch::get_num_threads();
+    tch::set_num_threads(threads);
+    // Inputs from a fixed sequence (libtorch's generator is shared with the tests running beside).
+    let mut state = 0x9e37_79b9_7f4a_7c15u64;
+    let mut fill = |dims: &[i64]| {
+        let n: i64 = dims.iter().product();
+        let v: Vec<f32> = (0..n)
+            .map(|_| {
+                state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                ((state >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+            })
+            .collect();
+        Tensor::from_slice(&v).view(dims)
+    };
+    let x = fill(&[rows, i]).set_requires_grad(true);
+    let w = fill(&[o, i]).set_requires_grad(true);
+    let b = if group > 1 { fill(&[rows / group, o]) } else { fill(&[o]) }.set_requires_grad(true);
+    let probe = fill(&[rows, o]);
+    let y = linear_act(&x, &w, &b, group as usize, act).unwrap();
+    (&y * &probe).sum(Kind::Float).backward();
+    let hash = |t: &Tensor| {
+        let v = Vec::<f32>::try_from(t.contiguous().view([-1])).unwrap();
+        blake3::hash(&v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>()).to_hex().to_string()
+    };
+    let out = vec![hash(&y), hash(&x.grad()), hash(&w.grad()), hash(&b.grad())];
+    tch::set_num_threads(before);
+    flypipe_nn::fused::force_kernel(None);
+    Some(out)
+}
+
+/// Every output element is summed in one fixed order, so the avx512f and fma kernels give the
+/// same bits (forward and every gradient), and so do 1 and 2 threads; the baseline kernel (no
+/// FMA) agrees with them to rounding only. Shapes with and without panel tails (7 and 12
+/// columns; f_psi's 32 x 32), row counts across tiles, blocks and per-neuron groups.
+#[test]
+fn the_fused_layer_gives_the_same_bits_on_every_fma_kernel_and_thread_count() {
+    let mut ran = Vec::new();
+    for (rows, i, o, group, act) in [(4100i64, 12i64, 7i64, 1i64, Act::Tanh), (16000, 32, 32, 8, Act::Relu), (2000, 32, 32, 1, Act::Tanh), (131, 40, 20, 1, Act::Identity)] {
+        let what = format!("rows {rows}, {i} -> {o}, group {group}, {act:?}");
+        let picked = layer_hashes(None, 1, rows, i, o, group, act).unwrap();
+        assert_eq!(layer_hashes(None, 2, rows, i, o, group, act).unwrap(), picked, "{what}: 2 threads differ from 1");
+        for isa in ["avx512f", "fma"] {
+            if let Some(h) = layer_hashes(Some(isa), 1, rows, i, o, group, act) {
+                assert_eq!(h, picked, "{what}: the {isa} kernel's bits differ from the picked kernel's");
+                ran.push(isa);
+            }
+        }
+        let base = layer_hashes(Some("default"), 1, rows, i, o, group, act).expect("the baseline kernel runs everywhere");
+        if flypipe_nn::fused::kernel_isa() != "default" {
+            assert_ne!(base, picked, "{what}: the baseline kernel has no FMA, its bits should differ");
+        }
+    }
+    assert!(layer_hashes(Some("sse9"), 1, 8, 4, 4, 1, Act::Relu).is_none(), "an unknown level is refused");
+    eprintln!("fused-layer kernels checked here: {ran:?}; picked {}", flypipe_nn::fused::kernel_isa());
 }
