@@ -123,7 +123,7 @@ struct Dense {
   static constexpr int L = BYTES / sizeof(T);
   static constexpr int NV = 2;
   static constexpr int P = NV * L;
-  static constexpr int MR = BYTES >= 64 ? 12 : 6;
+  static constexpr int MR = BYTES >= 64 ? 8 : 6;
 
   // The first n values at p (all L when n >= L), zeros beyond; and the store of as many.
   static FLYPIPE_AI V load_n(const T* p, int64_t n) {

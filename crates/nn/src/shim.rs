@@ -1,4 +1,4 @@
-//! Calling the C++ shim (`csrc/csr_matmul.cpp`): turning what a call returned, a tensor or a
+//! Calling the C++ shim (`csrc/csr_matmul.cpp`, `csrc/linear_act.cpp`): turning what a call returned, a tensor or a
 //! status with a malloc'd error message, into a `Result`. Shared by [`crate::sparse`],
 //! [`crate::fused`] and [`crate::optim`].
 
