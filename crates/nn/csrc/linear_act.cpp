@@ -116,7 +116,8 @@ struct Bwd {
 
 // The kernels at one vector width. A tile is MR rows x one panel of NV vectors (P columns):
 // MR * NV accumulators, NV vectors of the panel's row of B and one broadcast, within the
-// registers (AVX-512: 24 + 2 + 1 of 32 zmm; AVX2 and SSE: 12 + 2 + 1 of 16).
+// registers (AVX-512: 16 + 2 + 1 of 32 zmm, 8 rows dividing f_psi's 32 outputs for dW, as fast
+// as 12 rows within the VM's noise; AVX2 and SSE: 12 + 2 + 1 of 16).
 template <typename T, int BYTES>
 struct Dense {
   typedef typename Vec<T, BYTES>::type V;
