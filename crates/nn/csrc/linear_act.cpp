@@ -417,7 +417,8 @@ at::Tensor forward_cpu(const at::Tensor& x, const at::Tensor& w, const at::Tenso
   at::Tensor y = at::empty({r, o}, x.options());
   const Fwd<T> f{x.data_ptr<T>(), wt.data_ptr<T>(), bias.data_ptr<T>(), y.data_ptr<T>(), i, o, op, group,
                  bias.dim() == 2, act};
-  // About 64 k multiply-adds per task, in whole blocks of 128 rows.
+  // Tasks of at least 128 rows and about 64 k multiply-adds (rows are independent: the split
+  // changes nothing in the result).
   const int64_t grain = std::max<int64_t>(128, 65536 / std::max<int64_t>(1, i * o) / 128 * 128);
   at::parallel_for(0, r, grain, [&](int64_t r0, int64_t r1) { k.forward(f, r0, r1); });
   return y;
