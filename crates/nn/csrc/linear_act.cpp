@@ -317,7 +317,9 @@ struct Dense {
 
 // One kernel set per instruction-set level, picked at load time by the sparse kernel's rule
 // (avx512f, else fma with AVX2, else the baseline), or for the calling thread by
-// flypipe_linear_act_force (the tests and the benchmark).
+// flypipe_linear_act_force (the tests and the benchmark). The fma level also needs AVX2 (the
+// tanh's integer vectors); a CPU with FMA and no AVX2 (AMD's 2012-2014 cores) runs the baseline
+// here while `cpu_isa` says fma, so its FlyGM results would not match other fma machines'.
 template <typename T>
 struct DenseKernels {
   const char* isa;
