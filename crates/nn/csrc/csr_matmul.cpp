@@ -22,8 +22,9 @@
 //
 // The sparse kernel is compiled for AVX-512, FMA (AVX2-class) and baseline x86-64, with a
 // register width per level, picked at load time; the kernel clock (kernels.h) counts the time
-// spent in the two custom functions (the roofline benchmark's attribution). Everything is called through a C ABI with the torch::Tensor pointers
-// tch/torch-sys use (torch-sys: `typedef torch::Tensor *tensor`).
+// spent in the two custom functions (the roofline benchmark's attribution). Everything is
+// called through a C ABI with the torch::Tensor pointers tch/torch-sys use (torch-sys:
+// `typedef torch::Tensor *tensor`).
 #include "kernels.h"
 
 #include <torch/csrc/autograd/custom_function.h>

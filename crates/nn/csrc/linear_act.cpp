@@ -328,34 +328,23 @@ struct DenseKernels {
   void (*backward_block)(const Bwd<T>&, int64_t, int64_t, int64_t, T*, T*);
 };
 
-#define FLYPIPE_DENSE_KERNELS(T, SUFFIX)                                                                 \
-  __attribute__((target("avx512f"))) void dense_fwd_##SUFFIX##_avx512f(const Fwd<T>& f, int64_t r0,     \
-                                                                       int64_t r1) {                    \
-    Dense<T, 64>::forward(f, r0, r1);                                                                   \
-  }                                                                                                     \
-  __attribute__((target("avx512f"))) void dense_bwd_##SUFFIX##_avx512f(const Bwd<T>& b, int64_t blk,    \
-                                                                       int64_t r0, int64_t n, T* dp,    \
-                                                                       T* xs) {                         \
-    Dense<T, 64>::backward_block(b, blk, r0, n, dp, xs);                                                \
-  }                                                                                                     \
-  __attribute__((target("avx2,fma"))) void dense_fwd_##SUFFIX##_fma(const Fwd<T>& f, int64_t r0,        \
-                                                                    int64_t r1) {                       \
-    Dense<T, 32>::forward(f, r0, r1);                                                                   \
-  }                                                                                                     \
-  __attribute__((target("avx2,fma"))) void dense_bwd_##SUFFIX##_fma(const Bwd<T>& b, int64_t blk,       \
-                                                                    int64_t r0, int64_t n, T* dp,       \
-                                                                    T* xs) {                            \
-    Dense<T, 32>::backward_block(b, blk, r0, n, dp, xs);                                                \
-  }                                                                                                     \
-  void dense_fwd_##SUFFIX##_default(const Fwd<T>& f, int64_t r0, int64_t r1) {                          \
-    Dense<T, 16>::forward(f, r0, r1);                                                                   \
-  }                                                                                                     \
-  void dense_bwd_##SUFFIX##_default(const Bwd<T>& b, int64_t blk, int64_t r0, int64_t n, T* dp, T* xs) { \
-    Dense<T, 16>::backward_block(b, blk, r0, n, dp, xs);                                                \
-  }                                                                                                     \
-  const DenseKernels<T> dense_##SUFFIX[3] = {                                                           \
-      {"avx512f", Dense<T, 64>::P, dense_fwd_##SUFFIX##_avx512f, dense_bwd_##SUFFIX##_avx512f},         \
-      {"fma", Dense<T, 32>::P, dense_fwd_##SUFFIX##_fma, dense_bwd_##SUFFIX##_fma},                     \
+// The forward and backward entry points of one level: the Dense templates compiled for TARGET.
+#define FLYPIPE_DENSE_LEVEL(T, SUFFIX, ISA, TARGET, BYTES)                                          \
+  TARGET void dense_fwd_##SUFFIX##_##ISA(const Fwd<T>& f, int64_t r0, int64_t r1) {                 \
+    Dense<T, BYTES>::forward(f, r0, r1);                                                            \
+  }                                                                                                 \
+  TARGET void dense_bwd_##SUFFIX##_##ISA(const Bwd<T>& b, int64_t blk, int64_t r0, int64_t n, T* dp, \
+                                         T* xs) {                                                   \
+    Dense<T, BYTES>::backward_block(b, blk, r0, n, dp, xs);                                         \
+  }
+#define FLYPIPE_NO_TARGET
+#define FLYPIPE_DENSE_KERNELS(T, SUFFIX)                                                            \
+  FLYPIPE_DENSE_LEVEL(T, SUFFIX, avx512f, __attribute__((target("avx512f"))), 64)                  \
+  FLYPIPE_DENSE_LEVEL(T, SUFFIX, fma, __attribute__((target("avx2,fma"))), 32)                     \
+  FLYPIPE_DENSE_LEVEL(T, SUFFIX, default, FLYPIPE_NO_TARGET, 16)                                   \
+  const DenseKernels<T> dense_##SUFFIX[3] = {                                                      \
+      {"avx512f", Dense<T, 64>::P, dense_fwd_##SUFFIX##_avx512f, dense_bwd_##SUFFIX##_avx512f},    \
+      {"fma", Dense<T, 32>::P, dense_fwd_##SUFFIX##_fma, dense_bwd_##SUFFIX##_fma},                \
       {"default", Dense<T, 16>::P, dense_fwd_##SUFFIX##_default, dense_bwd_##SUFFIX##_default}};
 FLYPIPE_DENSE_KERNELS(float, f32)
 FLYPIPE_DENSE_KERNELS(double, f64)

@@ -170,22 +170,12 @@ fn layer_hashes(isa: Option<&str>, threads: i32, rows: i64, i: i64, o: i64, grou
     }
     let before = tch::get_num_threads();
     tch::set_num_threads(threads);
-    // Inputs from a fixed sequence (libtorch's generator is shared with the tests running beside).
-    let mut state = 0x9e37_79b9_7f4a_7c15u64;
-    let mut fill = |dims: &[i64]| {
-        let n: i64 = dims.iter().product();
-        let v: Vec<f32> = (0..n)
-            .map(|_| {
-                state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-                ((state >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
-            })
-            .collect();
-        Tensor::from_slice(&v).view(dims)
-    };
-    let x = fill(&[rows, i]).set_requires_grad(true);
-    let w = fill(&[o, i]).set_requires_grad(true);
-    let b = if group > 1 { fill(&[rows / group, o]) } else { fill(&[o]) }.set_requires_grad(true);
-    let probe = fill(&[rows, o]);
+    // Inputs from the crate's own generator (libtorch's is shared with the tests running beside).
+    let mut rng = flypipe_nn::rng::Rng::new(7);
+    let x = rng.normal_tensor(&[rows, i]).set_requires_grad(true);
+    let w = rng.normal_tensor(&[o, i]).set_requires_grad(true);
+    let b = if group > 1 { rng.normal_tensor(&[rows / group, o]) } else { rng.normal_tensor(&[o]) }.set_requires_grad(true);
+    let probe = rng.normal_tensor(&[rows, o]);
     let y = linear_act(&x, &w, &b, group as usize, act).unwrap();
     (&y * &probe).sum(Kind::Float).backward();
     let hash = |t: &Tensor| {
